@@ -31,6 +31,7 @@ written out in full or derived from another set with bounded random errors::
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -65,7 +66,9 @@ class _Table:
         self.used.add(key)
         if key not in self.data:
             if required:
-                raise self.error(f"missing key '{self.where(key)}'; add it")
+                typo = difflib.get_close_matches(key, [k for k in self.data if k not in self.used])
+                hint = f"; is '{self.where(typo[0])}' a misspelling of it?" if typo else "; add it"
+                raise self.error(f"missing key '{self.where(key)}'{hint}")
             return None
         return self.data[key]
 
