@@ -77,9 +77,7 @@ def imes() -> RobotModel:
 
 
 # Poses of the experiments' workspace (ROBOT.md): |[x, y]| <= 0.3 m, |phi| <= 25 deg.
-poses = st.tuples(
-    st.floats(0.0, 0.3), st.floats(-math.pi, math.pi), st.floats(-25.0, 25.0)
-).map(lambda t: np.array([t[0] * math.cos(t[1]), t[0] * math.sin(t[1]), math.radians(t[2])]))
-twists = st.tuples(
-    st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-1.5, 1.5)
-).map(np.array)
+poses = st.tuples(st.floats(0.0, 0.3), st.floats(-math.pi, math.pi), st.floats(-25.0, 25.0)).map(
+    lambda t: np.array([t[0] * math.cos(t[1]), t[0] * math.sin(t[1]), math.radians(t[2])])
+)
+twists = st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-1.5, 1.5)).map(np.array)

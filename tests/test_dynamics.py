@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import poses, twists
 from hypothesis import given
 from scipy.integrate import solve_ivp
 
+from conftest import poses, twists
 from prcontact.robot import RobotModel, symmetric_robot
 from prcontact.robot.dynamics import leg_dynamics
 from prcontact.robot.kinematics import leg_kinematics
@@ -35,7 +35,7 @@ def test_leg_mass_matrix_has_the_published_base_parameters():
     for x in ([0.0, 0.0, 0.0], [0.12, -0.2, 0.3]):
         legs, _ = leg_kinematics(model.packed, x)
         M = leg_dynamics(model.packed, legs).M[0]
-        cq = np.cos(legs.angles.qp[0])
+        cq = legs.cos_qp[0]
         p1, p2, p3 = 0.6054, 0.0966, 0.1357
         # each published to four digits: within half a unit of the last one
         np.testing.assert_allclose(M[:, 0, 0], p1 + 2 * p3 * cq, atol=1.5e-4)

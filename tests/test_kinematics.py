@@ -6,11 +6,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import IMES_TOML, poses, twists
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
+from conftest import IMES_TOML, poses, twists
 from prcontact.errors import ForwardKinematicsError, SingularPoseError, UnreachablePoseError
 from prcontact.robot import RobotModel, load_robot, wrap_angle
 
@@ -25,12 +25,8 @@ def fd(f, x, direction):
 def test_inverse_kinematics_check_values_at_home(imes):
     # ROBOT.md: measured base joints and identified link lengths at x = 0
     angles = imes.inverse_kinematics(np.zeros(3))
-    np.testing.assert_allclose(
-        np.rad2deg(angles.qa), [25.5184, 25.9632, 24.3787], atol=1e-4
-    )
-    np.testing.assert_allclose(
-        np.rad2deg(angles.qp), [122.3049, 121.7747, 124.6086], atol=1e-4
-    )
+    np.testing.assert_allclose(np.rad2deg(angles.qa), [25.5184, 25.9632, 24.3787], atol=1e-4)
+    np.testing.assert_allclose(np.rad2deg(angles.qp), [122.3049, 121.7747, 124.6086], atol=1e-4)
 
 
 def test_nominal_link_lengths_move_home_angles_by_at_most_five_hundredths_degree(imes):

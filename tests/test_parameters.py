@@ -8,8 +8,8 @@ import re
 
 import numpy as np
 import pytest
-from conftest import IMES_TOML
 
+from conftest import IMES_TOML
 from prcontact.errors import ConfigError
 from prcontact.robot import (
     BodyParameters,
@@ -53,7 +53,7 @@ def test_plant_deviates_within_the_configured_bounds_and_is_reproducible():
         assert 0 < abs(m.psi - p.psi) <= math.radians(0.02)
         assert 0 < abs(p.active.mass / m.active.mass - 1) <= 0.10
         assert 0 < abs(p.passive.inertia / m.passive.inertia - 1) <= 0.15
-        assert 0 < max(abs(a - b) for a, b in zip(m.active.com, p.active.com, strict=True))
+        assert max(abs(a - b) for a, b in zip(m.active.com, p.active.com, strict=True)) > 0
         assert abs(p.friction_active.viscous / m.friction_active.viscous - 1) <= 0.30
     assert plant.platform.com != (0.0, 0.0)  # the platform's centre of mass leaves P
 
@@ -82,7 +82,10 @@ def test_symmetric_robot_matches_the_nominal_imes_robot():
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (("l1 = 0.58152", "l1 = 0.58152\nlength = 1.0"), r"unknown key 'model\.legs\[0\]\.length'"),
+        (
+            ("l1 = 0.58152", "l1 = 0.58152\nlength = 1.0"),
+            r"unknown key 'model\.legs\[0\]\.length'",
+        ),
         (("l1 = 0.58152\n", ""), r"missing key 'model\.legs\[0\]\.l1'"),
         (("l1 = 0.58152", 'l1 = "0.58"'), r"'model\.legs\[0\]\.l1' must be a number, got '0\.58'"),
         (("l1 = 0.58152", "l1 = true"), r"'model\.legs\[0\]\.l1' must be a number"),
@@ -98,7 +101,10 @@ def test_symmetric_robot_matches_the_nominal_imes_robot():
         (('derive_from = "model"', 'derive_from = "modle"'), r"unknown set 'modle'"),
         (("seed = 20240601", 'seed = "x"'), r"'plant\.seed' must be an integer"),
         (("mass_relative = 0.10", "mass_relative = 1.5"), r"mass_relative must be < 1"),
-        (("com_position = 0.01", "com_positon = 0.01"), r"unknown key 'plant\.errors\.com_positon'"),
+        (
+            ("com_position = 0.01", "com_positon = 0.01"),
+            r"unknown key 'plant\.errors\.com_positon'",
+        ),
     ],
 )
 def test_bad_keys_and_values_are_named_with_the_file(tmp_path, edit, message):

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import poses, twists
 from hypothesis import given
 from hypothesis import strategies as st
 
+from conftest import poses, twists
 from prcontact.errors import ForwardKinematicsError, SingularPoseError, UnreachablePoseError
 from prcontact.robot import RobotModel
 from prcontact.robot.realtime import ModelStatus

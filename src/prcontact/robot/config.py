@@ -154,9 +154,7 @@ def _body(t: _Table) -> BodyParameters:
 def _friction(t: _Table | None) -> JointFriction:
     if t is None:
         return JointFriction()
-    f = t.build(
-        JointFriction, viscous=t.number("viscous", 0.0), coulomb=t.number("coulomb", 0.0)
-    )
+    f = t.build(JointFriction, viscous=t.number("viscous", 0.0), coulomb=t.number("coulomb", 0.0))
     t.finish()
     return f
 
@@ -272,7 +270,7 @@ def load_robot_sets(path: str | Path) -> dict[str, RobotParameters]:
                 if "seed" in t.data or "errors" in t.data:
                     raise t.error(
                         f"[{name}] has 'seed' or 'errors' but no 'derive_from'; name the set "
-                        "it deviates from, for example derive_from = \"model\""
+                        'it deviates from, for example derive_from = "model"'
                     )
                 sets[name] = _full_set(t)
             else:
@@ -291,8 +289,10 @@ def load_robot_sets(path: str | Path) -> dict[str, RobotParameters]:
             del pending[name]
             progress = True
         if not progress:
-            raise ConfigError(f"{path}: the sets {', '.join(pending)} derive from each other in "
-                              "a cycle; let one of them be written out in full")
+            raise ConfigError(
+                f"{path}: the sets {', '.join(pending)} derive from each other in "
+                "a cycle; let one of them be written out in full"
+            )
     return {name: sets[name] for name in tables}
 
 
@@ -318,7 +318,5 @@ def load_robot(path: str | Path, name: str = "model") -> RobotParameters:
     """
     sets = load_robot_sets(path)
     if name not in sets:
-        raise ConfigError(
-            f"{path}: has no parameter set '{name}'; it has: {', '.join(sets)}"
-        )
+        raise ConfigError(f"{path}: has no parameter set '{name}'; it has: {', '.join(sets)}")
     return sets[name]

@@ -84,21 +84,24 @@ def leg_dynamics(P: PackedParameters, legs: LegKinematics) -> LegDynamics:
         Per-leg matrices.
     """
     L = P.legs
-    qp = legs.angles.qp
     m2l1 = L[:, M2] * L[:, L1]
-    cq, sq = np.cos(qp), np.sin(qp)
+    cq, sq = legs.cos_qp, legs.sin_qp
     a = m2l1 * (L[:, S2X] * cq - L[:, S2Y] * sq)
-    a_prime = -m2l1 * (L[:, S2X] * sq + L[:, S2Y] * cq)
     K1 = L[:, I1] + L[:, M1] * (L[:, S1X] ** 2 + L[:, S1Y] ** 2) + L[:, M2] * L[:, L1] ** 2
     K2 = L[:, I2] + L[:, M2] * (L[:, S2X] ** 2 + L[:, S2Y] ** 2)
-    K2b = np.broadcast_to(K2, a.shape)
-    M = np.stack([np.stack([K1 + K2 + 2.0 * a, K2 + a], -1), np.stack([K2 + a, K2b], -1)], -2)
+    M = np.empty((*a.shape, 2, 2))
+    M[..., 0, 0] = K1 + K2 + 2.0 * a
+    M[..., 0, 1] = M[..., 1, 0] = K2 + a
+    M[..., 1, 1] = K2
     if legs.qd is None:
         return LegDynamics(M, None)
+    a_prime = -m2l1 * (L[:, S2X] * sq + L[:, S2Y] * cq)
     qad, qpd = legs.qd[..., 0], legs.qd[..., 1]
-    C = a_prime[..., None, None] * np.stack(
-        [np.stack([qpd, qad + qpd], -1), np.stack([-qad, np.zeros_like(qad)], -1)], -2
-    )
+    C = np.empty_like(M)
+    C[..., 0, 0] = a_prime * qpd
+    C[..., 0, 1] = a_prime * (qad + qpd)
+    C[..., 1, 0] = -a_prime * qad
+    C[..., 1, 1] = 0.0
     return LegDynamics(M, C)
 
 
@@ -156,6 +159,13 @@ def platform_coriolis_matrix(P: PackedParameters, phi: np.ndarray, w: np.ndarray
     return C
 
 
+def _sum_over_legs(G: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``sum_i G_i^T B_i`` for G, B of shape (N, 3, 2, 3), as one (N, 3, 6) @ (N, 6, 3)
+    product (much faster in numpy than a sum of 2x3 products or an einsum)."""
+    n = len(G)
+    return np.swapaxes(G.reshape(n, 6, 3), 1, 2) @ B.reshape(n, 6, 3)
+
+
 def mass_matrix(P: PackedParameters, x: np.ndarray, legs: LegKinematics) -> np.ndarray:
     """Operational-space mass matrix ``M_x``, shape (N, 3, 3).
 
@@ -174,9 +184,7 @@ def mass_matrix(P: PackedParameters, x: np.ndarray, legs: LegKinematics) -> np.n
         ``M_x`` (kg, kg m, kg m^2).
     """
     Mi = leg_dynamics(P, legs).M
-    return platform_mass_matrix(P, x[:, 2]) + np.einsum(
-        "nlai,nlab,nlbj->nij", legs.G, Mi, legs.G
-    )
+    return platform_mass_matrix(P, x[:, 2]) + _sum_over_legs(legs.G, Mi @ legs.G)
 
 
 def coriolis_matrix(
@@ -200,9 +208,7 @@ def coriolis_matrix(
     """
     dyn = leg_dynamics(P, legs)
     inner = dyn.M @ legs.G_dot + dyn.C @ legs.G
-    return platform_coriolis_matrix(P, x[:, 2], xd[:, 2]) + np.einsum(
-        "nlai,nlaj->nij", legs.G, inner
-    )
+    return platform_coriolis_matrix(P, x[:, 2], xd[:, 2]) + _sum_over_legs(legs.G, inner)
 
 
 def joint_friction(P: PackedParameters, qd: np.ndarray) -> np.ndarray:

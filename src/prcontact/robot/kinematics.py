@@ -67,7 +67,7 @@ class JointAngles:
 
     @property
     def q(self) -> np.ndarray:
-        """All nine joint angles stacked per leg ``[qa_1, qp_1, qc_1, ..., qc_3]``, ``(..., 9)``."""
+        """All nine joint angles per leg ``[qa_1, qp_1, qc_1, ..., qc_3]``, ``(..., 9)``."""
         return np.stack([self.qa, self.qp, self.qc], axis=-1).reshape(*self.qa.shape[:-1], 9)
 
     @property
@@ -99,14 +99,18 @@ class SingularityMeasure:
 class LegKinematics:
     """Per-leg kinematic quantities for a batch of poses (internal building block).
 
-    Shapes: N poses, 3 legs. ``G`` maps ``xdot`` to ``[qa_i', qp_i']`` (N, 3, 2, 3);
-    ``G_dot`` is its time derivative (``None`` if no velocity was given); ``qd`` the leg
-    joint rates ``[qa', qp']`` (N, 3, 2).
+    Shapes: N poses, 3 legs. ``u1 = u(theta1)`` and ``u2 = u(theta2)`` are the unit vectors
+    along the active and the passive link, ``theta1 = psi + qa``, ``theta2 = theta1 + qp``
+    (N, 3, 2); ``rb`` is ``R(phi) b_i`` (N, 3, 2). ``G`` maps ``xdot``
+    to ``[qa_i', qp_i']`` (N, 3, 2, 3); ``G_dot`` is its time derivative (``None`` if no
+    velocity was given); ``qd`` the leg joint rates ``[qa', qp']`` (N, 3, 2).
     """
 
-    theta1: np.ndarray
-    theta2: np.ndarray
-    angles: JointAngles
+    u1: np.ndarray
+    u2: np.ndarray
+    qp: np.ndarray
+    cos_qp: np.ndarray
+    sin_qp: np.ndarray
     rb: np.ndarray
     G: np.ndarray
     qd: np.ndarray | None
@@ -199,44 +203,77 @@ def leg_kinematics(
             leg=leg,
             index=n if batch_shape else None,
         )
-    theta1 = np.arctan2(dy, dx) - np.arctan2(l2 * sin_qp, l1 + l2 * cos_qp)
-    theta2 = theta1 + qp
-    angles = JointAngles(
-        qa=wrap_angle(theta1 - L[:, PSI]), qp=qp, qc=wrap_angle(phi - theta2)
-    )
-
-    s1, c1, s2, c2 = np.sin(theta1), np.cos(theta1), np.sin(theta2), np.cos(theta2)
-    a1x, a1y = -l1 * s1, l1 * c1
-    a2x, a2y = -l2 * s2, l2 * c2
-    det = l1 * l2 * sin_qp
-    J_inv = np.stack(
-        [np.stack([a2y, -a2x], -1), np.stack([-(a1y + a2y), a1x + a2x], -1)], -2
-    ) / det[..., None, None]
-    one, zero = np.ones_like(rbx), np.zeros_like(rbx)
-    K = np.stack([np.stack([one, zero, -rby], -1), np.stack([zero, one, rbx], -1)], -2)
-    G = J_inv @ K
+    # theta1 = atan2(dy, dx) - atan2(k2, k1) with |(k1, k2)| = |(dx, dy)|, expanded with the
+    # angle-difference identities: no transcendental function is needed.
+    k1 = l1 + l2 * cos_qp
+    k2 = l2 * sin_qp
+    rho2 = dx * dx + dy * dy
+    c1 = (dx * k1 + dy * k2) / rho2
+    s1 = (dy * k1 - dx * k2) / rho2
+    c2 = c1 * cos_qp - s1 * sin_qp
+    s2 = s1 * cos_qp + c1 * sin_qp
+    u1 = np.stack([c1, s1], -1)
+    u2 = np.stack([c2, s2], -1)
+    # J_leg^-1 = [[a2y, -a2x], [-(a1y + a2y), a1x + a2x]] / det with a1 = l1 u'(theta1),
+    # a2 = l2 u'(theta2), det = l1 l2 sin qp; G = J_leg^-1 K, filled entry by entry
+    # (numpy's stack and tiny matmuls would cost more than the arithmetic).
+    inv_det = 1.0 / (l1 * l2 * sin_qp)
+    J_inv = np.empty((*rbx.shape, 2, 2))
+    J_inv[..., 0, 0] = l2 * c2 * inv_det
+    J_inv[..., 0, 1] = l2 * s2 * inv_det
+    J_inv[..., 1, 0] = -(l1 * c1 + l2 * c2) * inv_det
+    J_inv[..., 1, 1] = -(l1 * s1 + l2 * s2) * inv_det
+    G = np.empty((*rbx.shape, 2, 3))
+    G[..., :2] = J_inv
+    G[..., 2] = J_inv[..., 1] * rbx[..., None] - J_inv[..., 0] * rby[..., None]
     rb = np.stack([rbx, rby], -1)
     if xd is None:
-        return LegKinematics(theta1, theta2, angles, rb, G, None, None), batch_shape
+        return LegKinematics(u1, u2, qp, cos_qp, sin_qp, rb, G, None, None), batch_shape
 
     xdf, _ = _flatten(xd, "xd")
     if xdf.shape != xf.shape:
         raise ValueError(f"xd has shape {np.shape(xd)} but x has shape {np.shape(x)}")
-    qd = G @ xdf[:, None, :, None]
-    qd = qd[..., 0]
+    qd = np.einsum("nlaj,nj->nla", G, xdf)
     w = xdf[:, 2:3]
     th1d = qd[..., 0]
     th2d = qd[..., 0] + qd[..., 1]
-    b1x, b1y = -l1 * c1 * th1d, -l1 * s1 * th1d
-    b2x, b2y = -l2 * c2 * th2d, -l2 * s2 * th2d
-    J_leg_dot = np.stack(
-        [np.stack([b1x + b2x, b2x], -1), np.stack([b1y + b2y, b2y], -1)], -2
+    # T = K' - J_leg' G with J_leg' = [b1 + b2, b2], b1 = -l1 u(theta1) theta1',
+    # b2 = -l2 u(theta2) theta2', K' = [[0, 0, -w rbx], [0, 0, -w rby]]; G' = J_leg^-1 T
+    b1 = -l1 * th1d
+    b2 = -l2 * th2d
+    b2x, b2y = b2 * c2, b2 * s2
+    T = np.empty_like(G)
+    T[..., 0, :] = -((b1 * c1 + b2x)[..., None] * G[..., 0, :] + b2x[..., None] * G[..., 1, :])
+    T[..., 1, :] = -((b1 * s1 + b2y)[..., None] * G[..., 0, :] + b2y[..., None] * G[..., 1, :])
+    T[..., 0, 2] -= w * rbx
+    T[..., 1, 2] -= w * rby
+    G_dot = J_inv @ T
+    return LegKinematics(u1, u2, qp, cos_qp, sin_qp, rb, G, qd, G_dot), batch_shape
+
+
+def joint_angles(P: PackedParameters, legs: LegKinematics, x: np.ndarray) -> JointAngles:
+    """Joint angles of the legs, wrapped into ``[-pi, pi)`` (``qp`` as computed).
+
+    Parameters
+    ----------
+    P : PackedParameters
+        Packed robot parameters.
+    legs : LegKinematics
+        Leg kinematics of the poses.
+    x : numpy.ndarray
+        The poses, shape (N, 3).
+
+    Returns
+    -------
+    JointAngles
+        ``qa``, ``qp``, ``qc``, shape (N, 3) each.
+    """
+    theta1 = np.arctan2(legs.u1[..., 1], legs.u1[..., 0])
+    return JointAngles(
+        qa=wrap_angle(theta1 - P.legs[:, PSI]),
+        qp=legs.qp,
+        qc=wrap_angle(x[:, 2:3] - theta1 - legs.qp),
     )
-    K_dot = np.stack(
-        [np.stack([zero, zero, -w * rbx], -1), np.stack([zero, zero, -w * rby], -1)], -2
-    )
-    G_dot = J_inv @ (K_dot - J_leg_dot @ G)
-    return LegKinematics(theta1, theta2, angles, rb, G, qd, G_dot), batch_shape
 
 
 def stack_joint_jacobian(G: np.ndarray, derivative: bool = False) -> np.ndarray:
@@ -278,12 +315,12 @@ def singularity_measure(P: PackedParameters, legs: LegKinematics) -> Singularity
         Flattened to N poses.
     """
     L_ref = np.mean(np.hypot(P.legs[:, BPX], P.legs[:, BPY]))
-    u2x, u2y = np.cos(legs.theta2), np.sin(legs.theta2)
+    u2x, u2y = legs.u2[..., 0], legs.u2[..., 1]
     rbx, rby = legs.rb[..., 0], legs.rb[..., 1]
     A_n = np.stack([u2x, u2y, (u2y * rbx - u2x * rby) / L_ref], -1)
     return SingularityMeasure(
         platform=np.abs(np.linalg.det(A_n)),
-        legs=np.abs(np.prod(np.sin(legs.angles.qp), axis=-1)),
+        legs=np.abs(np.prod(legs.sin_qp, axis=-1)),
     )
 
 

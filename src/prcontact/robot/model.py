@@ -103,8 +103,8 @@ class RobotModel:
         SingularPoseError
             If a leg is stretched or folded.
         """
-        legs, _, _, batch = self._legs(x)
-        a = legs.angles
+        legs, xf, _, batch = self._legs(x)
+        a = kinematics.joint_angles(self.packed, legs, xf)
         return JointAngles(
             qa=a.qa.reshape(*batch, 3), qp=a.qp.reshape(*batch, 3), qc=a.qc.reshape(*batch, 3)
         )
@@ -516,7 +516,7 @@ class RobotModel:
         )
         return np.linalg.solve(M, rhs[..., None])[..., 0].reshape(*batch, 3)
 
-    def realtime(self):  # noqa: ANN201 - the import is deferred so numba loads on demand
+    def realtime(self):
         """The lean single-pose evaluator of the same model, for the 1 kHz loop.
 
         Returns

@@ -56,8 +56,9 @@ class ParameterErrors:
                 raise ConfigError(f"error bound {name} = {value!r} must be a finite number >= 0")
         for name in ("mass_relative", "inertia_relative", "viscous_relative", "coulomb_relative"):
             if getattr(self, name) >= 1.0:
-                raise ConfigError(f"error bound {name} must be < 1 (a relative error), got "
-                                 f"{getattr(self, name)}")
+                raise ConfigError(
+                    f"error bound {name} must be < 1 (a relative error), got {getattr(self, name)}"
+                )
 
 
 def perturb(params: RobotParameters, errors: ParameterErrors, seed: int) -> RobotParameters:

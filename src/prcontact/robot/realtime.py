@@ -410,8 +410,26 @@ def _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info):
 
 
 @njit(cache=True)
-def _terms_at_pose(L, Pf, l_ref, sing_tol, x, xd, ws, G, G_dot, qd, J_qa_x, J_x_qa, M_x, C_x,
-                   c_x, F_fr, measure, info):
+def _terms_at_pose(
+    L,
+    Pf,
+    l_ref,
+    sing_tol,
+    x,
+    xd,
+    ws,
+    G,
+    G_dot,
+    qd,
+    J_qa_x,
+    J_x_qa,
+    M_x,
+    C_x,
+    c_x,
+    F_fr,
+    measure,
+    info,
+):
     """Everything for a pose x and twist xd; returns a status."""
     if not (math.isfinite(xd[0]) and math.isfinite(xd[1]) and math.isfinite(xd[2])):
         return _NON_FINITE
@@ -424,8 +442,33 @@ def _terms_at_pose(L, Pf, l_ref, sing_tol, x, xd, ws, G, G_dot, qd, J_qa_x, J_x_
 
 
 @njit(cache=True)
-def _update(L, Pf, l_ref, sing_tol, max_it, tol, qa, qp, qad, use_encoders, x, xd, ws, G,
-            G_dot, qd, J_qa_x, J_x_qa, M_x, C_x, c_x, F_fr, measure, info, residual):
+def _update(
+    L,
+    Pf,
+    l_ref,
+    sing_tol,
+    max_it,
+    tol,
+    qa,
+    qp,
+    qad,
+    use_encoders,
+    x,
+    xd,
+    ws,
+    G,
+    G_dot,
+    qd,
+    J_qa_x,
+    J_x_qa,
+    M_x,
+    C_x,
+    c_x,
+    F_fr,
+    measure,
+    info,
+    residual,
+):
     """One tick from measurements: FK, twist x' = J_x,qa qa', then all model terms."""
     for i in range(3):
         if not (math.isfinite(qa[i]) and math.isfinite(qad[i])):
@@ -620,8 +663,9 @@ class RealtimeModel:
             ``OK``, ``UNREACHABLE``, ``LEG_SINGULAR`` or ``NON_FINITE_INPUT``.
         """
         self.x[:] = x
-        self.status = ModelStatus(_ik(self._L, self.x, self.singular_tolerance, self._ws,
-                                      self._info))
+        self.status = ModelStatus(
+            _ik(self._L, self.x, self.singular_tolerance, self._ws, self._info)
+        )
         return self.status
 
     def forward_kinematics(self, qa: np.ndarray, qp: np.ndarray | None = None) -> ModelStatus:
@@ -642,8 +686,15 @@ class RealtimeModel:
         if qp is not None:
             _start_from_encoders(self._L, qa, qp, self.x)
         self.status = ModelStatus(
-            _fk(self._L, qa, self.x, self.fk_max_iterations, self.fk_tolerance, self._info,
-                self._residual)
+            _fk(
+                self._L,
+                qa,
+                self.x,
+                self.fk_max_iterations,
+                self.fk_tolerance,
+                self._info,
+                self._residual,
+            )
         )
         return self.status
 
@@ -704,6 +755,4 @@ class RealtimeModel:
 @njit(cache=True)
 def _inverse_dynamics(M_x, c_x, F_fr, xdd, out):
     for j in range(3):
-        out[j] = (
-            M_x[j, 0] * xdd[0] + M_x[j, 1] * xdd[1] + M_x[j, 2] * xdd[2] + c_x[j] + F_fr[j]
-        )
+        out[j] = M_x[j, 0] * xdd[0] + M_x[j, 1] * xdd[1] + M_x[j, 2] * xdd[2] + c_x[j] + F_fr[j]

@@ -1,0 +1,5 @@
+import sys
+
+from prcontact.cli import main
+
+sys.exit(main())

@@ -1,0 +1,233 @@
+"""The ``prcontact`` command line.
+
+Every subcommand has ``--help``. A bad argument or a bad input file ends with a one-line
+``prcontact: error: ...`` on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from prcontact.errors import PrcontactError
+from prcontact.io import write_json
+from prcontact.robot import RobotModel, load_robot, load_robot_sets
+
+DEFAULT_ROBOT = Path("configs/imes_3rrr.toml")
+
+app = typer.Typer(
+    add_completion=False,
+    help="Safe physical human-robot collaboration with parallel robots (planar 3-RRR).",
+)
+robot_app = typer.Typer(add_completion=False, help="Inspect the robot model.")
+app.add_typer(robot_app, name="robot")
+
+
+def _show_help_without_subcommand(ctx: typer.Context) -> None:
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
+
+
+app.callback(invoke_without_command=True)(_show_help_without_subcommand)
+robot_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
+
+ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parameter file (TOML).")]
+SetOption = Annotated[
+    str, typer.Option("--set", "-s", help="Parameter set in the file: model or plant.")
+]
+
+
+def pose_summary(model: RobotModel, x: np.ndarray) -> dict:
+    """Joint angles, clamping angles, conditioning, ``J_x,qa`` and ``M_x`` at one pose.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The robot.
+    x : array_like
+        Platform pose ``[x, y, phi]`` (m, m, rad).
+
+    Returns
+    -------
+    dict
+        JSON-serialisable; angles in degrees (keys end in ``_deg``).
+    """
+    x = np.asarray(x, dtype=float)
+    angles = model.inverse_kinematics(x)
+    measure = model.singularity_measure(x)
+    return {
+        "x": [float(x[0]), float(x[1])],
+        "phi_deg": float(np.rad2deg(x[2])),
+        "qa_deg": np.rad2deg(angles.qa).tolist(),
+        "qp_deg": np.rad2deg(angles.qp).tolist(),
+        "qc_deg": np.rad2deg(angles.qc).tolist(),
+        "q_cl_deg": np.rad2deg(angles.q_cl).tolist(),
+        "singularity_measure": {
+            "platform": float(measure.platform),
+            "legs": float(measure.legs),
+        },
+        "J_x_qa": model.jacobian_x_qa(x).tolist(),
+        "M_x": model.mass_matrix(x).tolist(),
+    }
+
+
+def format_summary(summary: dict) -> str:
+    """Human-readable text of :func:`pose_summary`.
+
+    Parameters
+    ----------
+    summary : dict
+        Output of :func:`pose_summary`.
+
+    Returns
+    -------
+    str
+        Several lines of text.
+    """
+
+    def row(values: list[float], fmt: str = "10.4f") -> str:
+        return " ".join(f"{v:{fmt}}" for v in values)
+
+    s = summary
+    lines = [
+        f"pose        x = {s['x'][0]:.4f} m, y = {s['x'][1]:.4f} m, phi = {s['phi_deg']:.3f} deg",
+        f"qa  (deg) {row(s['qa_deg'])}",
+        f"qp  (deg) {row(s['qp_deg'])}",
+        f"qc  (deg) {row(s['qc_deg'])}",
+        f"q_cl(deg) {row(s['q_cl_deg'])}",
+        f"singularity measure: platform {s['singularity_measure']['platform']:.3f}, "
+        f"legs {s['singularity_measure']['legs']:.3f} (0 = singular)",
+        "J_x,qa (m/rad, rad/rad):",
+        *(f"          {row(r, '10.5f')}" for r in s["J_x_qa"]),
+        "M_x (kg, kg m, kg m^2):",
+        *(f"          {row(r, '10.5f')}" for r in s["M_x"]),
+    ]
+    return "\n".join(lines)
+
+
+@robot_app.command("pose")
+def robot_pose(
+    x: Annotated[float, typer.Argument(help="Platform x (m).")] = 0.0,
+    y: Annotated[float, typer.Argument(help="Platform y (m).")] = 0.0,
+    phi_deg: Annotated[float, typer.Argument(help="Platform angle phi (deg).")] = 0.0,
+    config: ConfigOption = DEFAULT_ROBOT,
+    set_name: SetOption = "model",
+    png: Annotated[
+        Path | None, typer.Option(help="Also draw the robot to this image (PNG or SVG).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+) -> None:
+    """Print joint angles, clamping angles, J_x,qa and M_x of the robot at one pose."""
+    model = RobotModel(load_robot(config, set_name))
+    pose = np.array([x, y, np.deg2rad(phi_deg)])
+    summary = pose_summary(model, pose)
+    typer.echo(json.dumps(summary, indent=2) if as_json else format_summary(summary))
+    if png is not None:
+        from prcontact.report.robot_figure import save_robot_figure
+
+        save_robot_figure(model, pose, png)
+        typer.echo(f"drawn to {png}", err=True)
+
+
+@robot_app.command("params")
+def robot_params(config: ConfigOption = DEFAULT_ROBOT, set_name: SetOption = "model") -> None:
+    """Print one parameter set of a robot file, as loaded (SI units, angles in degrees)."""
+    params = load_robot(config, set_name)
+    p = params.platform
+    typer.echo(f"{config} [{set_name}]")
+    typer.echo(f"platform  m = {p.mass:.5g} kg, com = {p.com} m, I = {p.inertia:.5g} kg m^2")
+    for i, leg in enumerate(params.legs):
+        typer.echo(
+            f"leg {i + 1}     B = ({leg.base[0]:.5f}, {leg.base[1]:.5f}) m, "
+            f"psi = {np.rad2deg(leg.psi):.4f} deg, l1 = {leg.l1:.5f} m, l2 = {leg.l2:.5f} m, "
+            f"b = ({leg.coupling[0]:.5f}, {leg.coupling[1]:.5f}) m, mode {leg.working_mode:+d}"
+        )
+        for name, body in (("active", leg.active), ("passive", leg.passive)):
+            typer.echo(
+                f"  {name:8s} m = {body.mass:.5g} kg, com = ({body.com[0]:.4f}, "
+                f"{body.com[1]:.4f}) m, I = {body.inertia:.5g} kg m^2"
+            )
+        for name, f in (
+            ("active", leg.friction_active),
+            ("passive", leg.friction_passive),
+            ("coupling", leg.friction_coupling),
+        ):
+            typer.echo(
+                f"  friction {name:8s} viscous {f.viscous:.5g} N m s/rad, coulomb "
+                f"{f.coulomb:.5g} N m"
+            )
+
+
+@app.command()
+def reproduce(
+    config: ConfigOption = DEFAULT_ROBOT,
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results"),
+) -> None:
+    """Run the main job on the default configuration.
+
+    So far: the robot model at its home pose (x = 0), for the model and the plant
+    parameter sets, printed and written to OUT/home_pose.json and drawn to
+    OUT/robot_home.png.
+    """
+    from prcontact.report.robot_figure import save_robot_figure
+
+    sets = load_robot_sets(config)
+    home = np.zeros(3)
+    results = {"config": str(config), "sets": {}}
+    for name, params in sets.items():
+        model = RobotModel(params)
+        summary = pose_summary(model, home)
+        results["sets"][name] = summary
+        typer.echo(f"--- {name} ---\n{format_summary(summary)}")
+    if "model" in sets and "plant" in sets:
+        M_model = np.array(results["sets"]["model"]["M_x"])
+        M_plant = np.array(results["sets"]["plant"]["M_x"])
+        error = float(np.abs(M_plant - M_model).max() / np.abs(M_model).max())
+        results["model_error_M_x_relative"] = error
+        typer.echo(f"model error at home: max |M_x,plant - M_x,model| / max |M_x| = {error:.2%}")
+    write_json(out / "home_pose.json", results)
+    first = next(iter(sets))
+    save_robot_figure(RobotModel(sets["model" if "model" in sets else first]), home,
+                      out / "robot_home.png")  # fmt: skip
+    typer.echo(f"wrote {out / 'home_pose.json'} and {out / 'robot_home.png'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; return the exit code (2 for bad arguments or bad input files).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit code.
+    """
+    command = typer.main.get_command(app)
+    try:
+        result = command.main(args=argv, prog_name="prcontact", standalone_mode=False)
+    except typer.TyperException as e:  # bad usage: unknown option, bad value, missing arg
+        message = e.format_message() if hasattr(e, "format_message") else str(e)
+        ctx = getattr(e, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        print(f"prcontact: error: {' '.join(message.split())}{hint}", file=sys.stderr)
+        return int(getattr(e, "exit_code", 2) or 2)
+    except PrcontactError as e:  # bad input: config file, unreachable pose, ...
+        print(f"prcontact: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("prcontact: interrupted", file=sys.stderr)
+        return 130
+    return result if isinstance(result, int) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
