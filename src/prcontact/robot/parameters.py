@@ -17,7 +17,7 @@ link from its proximal joint; for the platform, from ``P``) and may lie off the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -330,19 +330,3 @@ def pack(params: RobotParameters) -> PackedParameters:
     legs.setflags(write=False)
     platform.setflags(write=False)
     return PackedParameters(legs=legs, platform=platform)
-
-
-def field_names(cls: type) -> tuple[str, ...]:
-    """Names of a parameter dataclass's fields, in declaration order.
-
-    Parameters
-    ----------
-    cls : type
-        One of the parameter dataclasses.
-
-    Returns
-    -------
-    tuple of str
-        The field names.
-    """
-    return tuple(f.name for f in fields(cls))

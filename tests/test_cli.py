@@ -1,0 +1,76 @@
+"""The command line: help everywhere, one-line errors with exit code 2, the main job."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import IMES_TOML, ROOT
+from prcontact.cli import main
+
+COMMANDS = [[], ["robot"], ["robot", "pose"], ["robot", "params"], ["reproduce"]]
+
+
+@pytest.mark.parametrize("command", COMMANDS, ids=lambda c: " ".join(c) or "prcontact")
+def test_every_command_has_help(command, capsys):
+    assert main([*command, "--help"]) == 0
+    assert "Usage" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["robot", "pose", "--bogus"], "No such option: --bogus"),
+        (["robot", "pose", "abc"], "Invalid value for 'x'"),
+        (["robot", "pose", "--config", "missing.toml"], "missing.toml: no such file"),
+        (["robot", "pose", "2.0", "0", "0"], "out of reach of leg 1"),
+        (["robot", "params", "--set", "real"], "has no parameter set 'real'"),
+        (["nonsense"], "No such command"),
+    ],
+)
+def test_bad_input_gives_one_line_and_exit_code_2(args, message, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("prcontact: error: ")
+    assert message in err
+    assert err.count("\n") == 1
+    assert "Traceback" not in err
+
+
+def test_bad_config_file_names_the_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(IMES_TOML.read_text().replace("l2 = 0.62002", "l2 = 'long'"))
+    assert main(["robot", "pose", "--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "'model.legs[0].l2' must be a number" in err
+
+
+def test_pose_prints_the_check_values_as_json(capsys):
+    assert main(["robot", "pose", "--config", str(IMES_TOML), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert [round(q, 4) for q in summary["qa_deg"]] == [25.5184, 25.9632, 24.3787]
+    assert summary["M_x"][0][0] == pytest.approx(3.916, rel=0.005)
+
+
+def test_reproduce_writes_the_home_pose_and_a_figure(tmp_path, capsys):
+    assert main(["reproduce", "--config", str(IMES_TOML), "--out", str(tmp_path)]) == 0
+    results = json.loads((tmp_path / "home_pose.json").read_text())
+    assert set(results["sets"]) == {"model", "plant"}
+    assert 0.0 < results["model_error_M_x_relative"] < 0.2
+    png = (tmp_path / "robot_home.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
+
+
+def test_installed_entry_point_runs_as_a_program():
+    done = subprocess.run(
+        [sys.executable, "-m", "prcontact", "robot", "pose", "--bogus"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert done.returncode == 2
+    assert done.stderr.startswith("prcontact: error: No such option")
