@@ -47,15 +47,31 @@ def main() -> None:
     print(f"realtime model ready after {warm * 1e3:.0f} ms (compile or cache load)\n")
     print("single pose, compiled path (median per call):")
     n = 20_000
+    tau = np.empty(3)
     rows = [
         ("IK", lambda: rt.inverse_kinematics(x)),
         ("FK from passive encoders", lambda: rt.forward_kinematics(qa, qp)),
-        ("IK + Jacobians + M_x + C_x + c_x + F_fr,x at a pose", lambda: rt.update_pose(x, xd)),
-        ("tick: FK + Jacobians + M_x + C_x + c_x + F_fr,x", lambda: rt.update(qa, qad, qp)),
-        ("inverse dynamics F_m (terms of the tick)", lambda: rt.inverse_dynamics(xdd, F)),
+        ("IK + Jacobians (G, J_qa,x, J_x,qa, singularity)", lambda: rt.update_jacobians(x)),
+        ("IK + Jacobians + J-dots + M_x + C_x + c_x + F_fr,x", lambda: rt.update_pose(x, xd)),
+        (
+            "tick: FK + Jacobians + J-dots + M_x + C_x + c_x + F_fr,x",
+            lambda: rt.update(qa, qad, qp),
+        ),
+        ("inverse dynamics F_m (from the tick's terms)", lambda: rt.inverse_dynamics(xdd, F)),
+        ("tau_a = J_x,qa^T F_m", lambda: rt.actuator_torques(F, tau)),
+        ("forward dynamics x'' (from the tick's terms)", lambda: rt.forward_dynamics(tau, F, F)),
     ]
+    times = {}
     for name, fn in rows:
-        print(f"  {name:55s} {per_call(fn, n) * 1e6:8.2f} us")
+        times[name] = per_call(fn, n)
+        print(f"  {name:62s} {times[name] * 1e6:8.2f} us")
+    names = list(times)
+    print(
+        f"  {'  of which Jacobians alone (row 3 - row 1)':62s} "
+        f"{(times[names[2]] - times[names[0]]) * 1e6:8.2f} us"
+    )
+    print(f"  {'  of which J-dots + M_x + C_x + c_x + F_fr,x (row 4 - row 3)':62s} "
+          f"{(times[names[3]] - times[names[2]]) * 1e6:8.2f} us")  # fmt: skip
 
     print("\nsingle pose through the batched numpy path, for comparison:")
     rows = [
@@ -65,7 +81,7 @@ def main() -> None:
         ("inverse dynamics", lambda: model.inverse_dynamics(x, xd, xdd)),
     ]
     for name, fn in rows:
-        print(f"  {name:55s} {per_call(fn, 500) * 1e6:8.2f} us")
+        print(f"  {name:62s} {per_call(fn, 500) * 1e6:8.2f} us")
 
     rng = np.random.default_rng(0)
     N = args.n
@@ -83,7 +99,7 @@ def main() -> None:
         ("inverse dynamics F_m", lambda: model.inverse_dynamics(X, XD, XDD)),
     ]
     for name, fn in rows:
-        print(f"  {name:55s} {N / per_call(fn, 1, repeat=5):12.3g} /s")
+        print(f"  {name:62s} {N / per_call(fn, 1, repeat=5):12.3g} /s")
 
 
 if __name__ == "__main__":

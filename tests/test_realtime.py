@@ -39,9 +39,18 @@ def test_single_pose_path_equals_batched_path(model, realtime, x, xd):
     m = model.singularity_measure(x)
     close(realtime.measure, [m.platform, m.legs])
     xdd = np.array([0.3, -1.0, 2.0])
-    F = np.empty(3)
+    F_ext = np.array([5.0, -3.0, 0.4])
+    F, tau, F_back, xdd_back = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     realtime.inverse_dynamics(xdd, F)
     close(F, model.inverse_dynamics(x, xd, xdd))
+    realtime.actuator_torques(F, tau)
+    close(tau, model.actuator_torques(x, F))
+    realtime.platform_forces(tau, F_back)
+    close(F_back, F, 1e-10)
+    realtime.forward_dynamics(tau, F_ext, xdd_back)
+    close(xdd_back, model.forward_dynamics(x, xd, tau, F_ext), 1e-10)
+    assert realtime.update_jacobians(x) == ModelStatus.OK
+    close(realtime.J_x_qa, model.jacobian_x_qa(x))
 
 
 @given(x=poses, xd=twists, noise=st.floats(-2e-3, 2e-3))

@@ -710,6 +710,65 @@ class RealtimeModel:
         """
         _inverse_dynamics(self.M_x, self.c_x, self.F_fr_x, xdd, out)
 
+    def actuator_torques(self, F_m: np.ndarray, out: np.ndarray) -> None:
+        """``tau_a = J_x,qa^T F_m`` at the pose of the last update.
+
+        Parameters
+        ----------
+        F_m : numpy.ndarray
+            Platform wrench of the motors, (3,).
+        out : numpy.ndarray
+            Output buffer for ``tau_a`` (N m), (3,).
+        """
+        _transpose_times(self.J_x_qa, F_m, out)
+
+    def platform_forces(self, tau_a: np.ndarray, out: np.ndarray) -> None:
+        """``F_m = J_qa,x^T tau_a`` at the pose of the last update.
+
+        Parameters
+        ----------
+        tau_a : numpy.ndarray
+            Motor torques (N m), (3,).
+        out : numpy.ndarray
+            Output buffer for ``F_m``, (3,).
+        """
+        _transpose_times(self.J_qa_x, tau_a, out)
+
+    def forward_dynamics(self, tau_a: np.ndarray, F_ext: np.ndarray, out: np.ndarray) -> None:
+        """``x'' = M_x^-1 (J_qa,x^T tau_a + F_ext - c_x - F_fr,x)`` with the last update's terms.
+
+        Parameters
+        ----------
+        tau_a : numpy.ndarray
+            Motor torques (N m), (3,).
+        F_ext : numpy.ndarray
+            External wrench in platform coordinates, (3,).
+        out : numpy.ndarray
+            Output buffer for ``x''``, (3,).
+        """
+        _forward_dynamics(self.M_x, self.c_x, self.F_fr_x, self.J_qa_x, tau_a, F_ext, out)
+
+    def update_jacobians(self, x: np.ndarray) -> ModelStatus:
+        """IK, singularity measures, ``G``, ``J_qa,x`` and ``J_x,qa`` at a pose (no dynamics).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Platform pose, (3,) float64.
+
+        Returns
+        -------
+        ModelStatus
+            ``OK`` or the reason of failure.
+        """
+        self.x[:] = x
+        code = _pose_terms(
+            self._L, self._l_ref, self.singular_tolerance, self.x, self._ws, self.G,
+            self.J_qa_x, self.J_x_qa, self.measure, self._info,
+        )  # fmt: skip
+        self.status = ModelStatus(code)
+        return self.status
+
     def raise_for_status(self) -> None:
         """Raise the exception of the batched path for a failed last call.
 
@@ -756,3 +815,18 @@ class RealtimeModel:
 def _inverse_dynamics(M_x, c_x, F_fr, xdd, out):
     for j in range(3):
         out[j] = M_x[j, 0] * xdd[0] + M_x[j, 1] * xdd[1] + M_x[j, 2] * xdd[2] + c_x[j] + F_fr[j]
+
+
+@njit(cache=True)
+def _transpose_times(J, v, out):
+    for j in range(3):
+        out[j] = J[0, j] * v[0] + J[1, j] * v[1] + J[2, j] * v[2]
+
+
+@njit(cache=True)
+def _forward_dynamics(M_x, c_x, F_fr, J_qa_x, tau_a, F_ext, out):
+    rhs = np.empty(3)
+    for j in range(3):
+        F_m = J_qa_x[0, j] * tau_a[0] + J_qa_x[1, j] * tau_a[1] + J_qa_x[2, j] * tau_a[2]
+        rhs[j] = F_m + F_ext[j] - c_x[j] - F_fr[j]
+    _solve3(M_x, rhs, out)
