@@ -31,11 +31,8 @@ written out in full or derived from another set with bounded random errors::
 
 from __future__ import annotations
 
-import difflib
 import math
-import tomllib
 from pathlib import Path
-from typing import Any
 
 from prcontact.errors import ConfigError
 from prcontact.robot.parameters import (
@@ -45,105 +42,10 @@ from prcontact.robot.parameters import (
     RobotParameters,
 )
 from prcontact.robot.perturbation import ParameterErrors, perturb
+from prcontact.tomlio import Table, read_toml
 
 
-class _Table:
-    """A TOML table being read: every key must be used once, with the right type."""
-
-    def __init__(self, data: dict[str, Any], path: str, file: str) -> None:
-        self.data = data
-        self.path = path
-        self.file = file
-        self.used: set[str] = set()
-
-    def error(self, message: str) -> ConfigError:
-        return ConfigError(f"{self.file}: {message}")
-
-    def where(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def _get(self, key: str, required: bool) -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if required:
-                typo = difflib.get_close_matches(key, [k for k in self.data if k not in self.used])
-                hint = f"; is '{self.where(typo[0])}' a misspelling of it?" if typo else "; add it"
-                raise self.error(f"missing key '{self.where(key)}'{hint}")
-            return None
-        return self.data[key]
-
-    def number(self, key: str, default: float | None = None) -> float:
-        value = self._get(key, default is None)
-        if value is None:
-            return float(default)  # type: ignore[arg-type]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(
-                f"'{self.where(key)}' must be a number, got {value!r} ({type(value).__name__})"
-            )
-        if not math.isfinite(value):
-            raise self.error(f"'{self.where(key)}' must be finite, got {value!r}")
-        return float(value)
-
-    def integer(self, key: str, default: int | None = None) -> int:
-        value = self._get(key, default is None)
-        if value is None:
-            return int(default)  # type: ignore[arg-type]
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(
-                f"'{self.where(key)}' must be an integer, got {value!r} ({type(value).__name__})"
-            )
-        return value
-
-    def string(self, key: str) -> str:
-        value = self._get(key, True)
-        if not isinstance(value, str):
-            raise self.error(
-                f"'{self.where(key)}' must be a string, got {value!r} ({type(value).__name__})"
-            )
-        return value
-
-    def vector2(self, key: str) -> tuple[float, float]:
-        value = self._get(key, True)
-        ok = isinstance(value, list) and len(value) == 2
-        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-        if not ok or not all(math.isfinite(v) for v in value):
-            raise self.error(
-                f"'{self.where(key)}' must be a 2-vector of finite numbers [x, y], got {value!r}"
-            )
-        return (float(value[0]), float(value[1]))
-
-    def table(self, key: str, required: bool = True) -> _Table | None:
-        value = self._get(key, required)
-        if value is None:
-            return None
-        if not isinstance(value, dict):
-            raise self.error(f"'{self.where(key)}' must be a table, got {value!r}")
-        return _Table(value, self.where(key), self.file)
-
-    def tables(self, key: str) -> list[_Table]:
-        value = self._get(key, True)
-        if not (isinstance(value, list) and all(isinstance(v, dict) for v in value)):
-            raise self.error(f"'{self.where(key)}' must be an array of tables ([[{key}]])")
-        return [_Table(v, f"{self.where(key)}[{i}]", self.file) for i, v in enumerate(value)]
-
-    def build(self, cls: type, **kwargs: Any) -> Any:
-        """Construct a parameter dataclass, naming this table if a value is invalid."""
-        try:
-            return cls(**kwargs)
-        except ConfigError as e:
-            raise self.error(f"in [{self.path}]: {e}") from None
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            where = f"in [{self.path}]" if self.path else "at the top level"
-            raise self.error(
-                f"unknown key '{self.where(unknown[0])}' {where}; expected one of: "
-                f"{', '.join(sorted(self.used))}"
-            )
-
-
-def _body(t: _Table) -> BodyParameters:
+def _body(t: Table) -> BodyParameters:
     body = t.build(
         BodyParameters, mass=t.number("mass"), com=t.vector2("com"), inertia=t.number("inertia")
     )
@@ -151,7 +53,7 @@ def _body(t: _Table) -> BodyParameters:
     return body
 
 
-def _friction(t: _Table | None) -> JointFriction:
+def _friction(t: Table | None) -> JointFriction:
     if t is None:
         return JointFriction()
     f = t.build(JointFriction, viscous=t.number("viscous", 0.0), coulomb=t.number("coulomb", 0.0))
@@ -159,7 +61,7 @@ def _friction(t: _Table | None) -> JointFriction:
     return f
 
 
-def _leg(t: _Table) -> LegParameters:
+def _leg(t: Table) -> LegParameters:
     friction = t.table("friction", required=False)
     if friction is not None:
         f_active = _friction(friction.table("active", required=False))
@@ -186,7 +88,7 @@ def _leg(t: _Table) -> LegParameters:
     return leg
 
 
-def _full_set(t: _Table) -> RobotParameters:
+def _full_set(t: Table) -> RobotParameters:
     legs = t.tables("legs")
     if len(legs) != 3:
         raise t.error(f"'{t.where('legs')}' must list exactly 3 legs, got {len(legs)}")
@@ -200,7 +102,7 @@ def _full_set(t: _Table) -> RobotParameters:
     return params
 
 
-def _errors(t: _Table | None) -> ParameterErrors:
+def _errors(t: Table | None) -> ParameterErrors:
     if t is None:
         return ParameterErrors()
     errors = t.build(
@@ -217,18 +119,6 @@ def _errors(t: _Table | None) -> ParameterErrors:
     )
     t.finish()
     return errors
-
-
-def _read(path: Path) -> dict[str, Any]:
-    try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file; pass the path of a robot TOML file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory; pass the path of a robot TOML file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
 
 
 def load_robot_sets(path: str | Path) -> dict[str, RobotParameters]:
@@ -251,7 +141,7 @@ def load_robot_sets(path: str | Path) -> dict[str, RobotParameters]:
         message names the key and the file), or a set derived from an unknown set.
     """
     path = Path(path)
-    data = _read(path)
+    data = read_toml(path)
     if not data:
         raise ConfigError(f"{path}: holds no parameter set; add a [model] table")
     tables = {}
@@ -260,7 +150,7 @@ def load_robot_sets(path: str | Path) -> dict[str, RobotParameters]:
             raise ConfigError(
                 f"{path}: top-level key '{name}' must be a parameter-set table like [model]"
             )
-        tables[name] = _Table(value, name, str(path))
+        tables[name] = Table(value, name, str(path))
     sets: dict[str, RobotParameters] = {}
     pending = dict(tables)
     while pending:
