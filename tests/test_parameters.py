@@ -94,7 +94,7 @@ def test_symmetric_robot_matches_the_nominal_imes_robot():
             ("mass = 0.642", "mas = 0.642"),
             r"missing key 'model\.platform\.mass'; is 'model\.platform\.mas' a misspelling",
         ),
-        (("com = [0.0, 0.0]", "com = [0.0]"), r"'model\.platform\.com' must be a 2-vector"),
+        (("com = [0.0, 0.0]", "com = [0.0]"), r"'model\.platform\.com' must be a list of 2 finite numbers"),
         (("working_mode = 1", "working_mode = 2"), r"working_mode = 2 must be \+1"),
         (("coulomb = 0.56496", "coulomb = -1.0"), r"friction\.coulomb = -1\.0 must be >= 0"),
         (("viscous = 0.0016518", "visc = 0.0016518"), r"unknown key .*friction\.active\.visc'"),
