@@ -1,0 +1,1 @@
+"""The robot-side stack: impedance control, momentum observer, detection, reactions."""

@@ -1,0 +1,180 @@
+"""Configuration of the robot-side stack (ROBOT.md: control, observer, detection, reactions)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from prcontact.errors import ConfigError
+
+
+def _all_positive(owner: str, name: str, values: tuple[float, ...]) -> None:
+    if not all(math.isfinite(v) and v > 0.0 for v in values):
+        raise ConfigError(f"{owner}.{name} = {list(values)} must all be > 0")
+
+
+@dataclass(frozen=True)
+class ImpedanceConfig:
+    """Cartesian impedance controller with factorization damping design.
+
+    Parameters
+    ----------
+    stiffness : tuple of float
+        ``K_d`` diagonal (N/m, N/m, N m/rad); the seed uses 2 N/mm, 2 N/mm, 85 N m/rad.
+    damping_ratio : float
+        ``D_xi`` (times identity); 1 is critical damping.
+    """
+
+    stiffness: tuple[float, float, float] = (2000.0, 2000.0, 85.0)
+    damping_ratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        _all_positive("impedance", "stiffness", self.stiffness)
+        if not (math.isfinite(self.damping_ratio) and self.damping_ratio >= 0.0):
+            raise ConfigError("impedance.damping_ratio must be >= 0")
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Generalized-momentum observer in platform coordinates.
+
+    Parameters
+    ----------
+    gain : tuple of float
+        ``K_o`` diagonal (1/s): ``1 / 50 ms`` on every axis in the seed.
+    """
+
+    gain: tuple[float, float, float] = (20.0, 20.0, 20.0)
+
+    def __post_init__(self) -> None:
+        _all_positive("observer", "gain", self.gain)
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    """Contact detection on ``F_ext_hat``.
+
+    Parameters
+    ----------
+    threshold : tuple of float
+        ``eps``: a contact when any ``|F_ext_hat,i| > eps_i`` (N, N, N m).
+    hard_limit : tuple of float
+        Above any of these the stack switches straight to zero-g (N, N, N m).
+    """
+
+    threshold: tuple[float, float, float] = (10.0, 10.0, 1.0)
+    hard_limit: tuple[float, float, float] = (60.0, 60.0, 3.0)
+
+    def __post_init__(self) -> None:
+        _all_positive("detection", "threshold", self.threshold)
+        _all_positive("detection", "hard_limit", self.hard_limit)
+        if any(h <= t for h, t in zip(self.hard_limit, self.threshold, strict=True)):
+            raise ConfigError("detection.hard_limit must exceed detection.threshold on every axis")
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Limits of a jerk-limited point-to-point motion, per axis ``[x, y, phi]``.
+
+    Parameters
+    ----------
+    velocity : tuple of float
+        (m/s, m/s, rad/s).
+    acceleration : tuple of float
+        (m/s^2, m/s^2, rad/s^2).
+    jerk : tuple of float
+        (m/s^3, m/s^3, rad/s^3).
+    """
+
+    velocity: tuple[float, float, float] = (0.3, 0.3, 1.0)
+    acceleration: tuple[float, float, float] = (2.0, 2.0, 6.0)
+    jerk: tuple[float, float, float] = (40.0, 40.0, 120.0)
+
+    def __post_init__(self) -> None:
+        for name in ("velocity", "acceleration", "jerk"):
+            _all_positive("motion", name, getattr(self, name))
+
+
+def _retraction_limits() -> MotionLimits:
+    return MotionLimits(velocity=(0.3, 0.3, 1.0), acceleration=(5.0, 5.0, 10.0),
+                        jerk=(200.0, 200.0, 400.0))  # fmt: skip
+
+
+def _opening_limits() -> MotionLimits:
+    return MotionLimits(velocity=(0.3, 0.3, 1.5), acceleration=(5.0, 5.0, 20.0),
+                        jerk=(200.0, 200.0, 800.0))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ReactionConfig:
+    """Reactions (the seed's section 4; distances and speeds are assumptions of ROBOT.md).
+
+    Parameters
+    ----------
+    retraction_distance : float
+        ``d_react``: the platform translates this far along the estimated force (m).
+    retraction : MotionLimits
+        Limits of the retraction motion.
+    opening_angle_deg : float
+        ``phi_SO``: the platform rotation of a structure opening (deg).
+    opening : MotionLimits
+        Limits of the structure-opening motion.
+    zero_g_friction_compensation : bool
+        Whether the zero-g mode compensates the model's joint friction (else it commands
+        zero torque).
+    """
+
+    retraction_distance: float = 0.05
+    retraction: MotionLimits = field(default_factory=_retraction_limits)
+    opening_angle_deg: float = 10.0
+    opening: MotionLimits = field(default_factory=_opening_limits)
+    zero_g_friction_compensation: bool = True
+
+    def __post_init__(self) -> None:
+        if not (self.retraction_distance > 0.0 and 0.0 < self.opening_angle_deg < 90.0):
+            raise ConfigError(
+                "reactions.retraction_distance must be > 0 and reactions.opening_angle_deg "
+                "in (0, 90)"
+            )
+
+    @property
+    def opening_angle(self) -> float:
+        """``phi_SO`` (rad)."""
+        return math.radians(self.opening_angle_deg)
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    """The whole robot-side stack.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time (s); the robot runs at 1 kHz.
+    velocity_cutoff_hz : float or None
+        Cut-off of the first-order low-pass on the differentiated joint angles (Hz);
+        ``None`` uses the raw backward difference.
+    torque_limit : float
+        Saturation of the commanded motor torques (N m).
+    impedance, observer, detection, motion, reactions : dataclass
+        See the classes.
+    """
+
+    dt: float = 0.001
+    velocity_cutoff_hz: float | None = 30.0
+    torque_limit: float = 40.0
+    impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    detection: DetectionConfig = field(default_factory=DetectionConfig)
+    motion: MotionLimits = field(default_factory=MotionLimits)
+    reactions: ReactionConfig = field(default_factory=ReactionConfig)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.dt <= 0.01:
+            raise ConfigError(f"stack.dt = {self.dt} must be in (0, 0.01] s")
+        if self.velocity_cutoff_hz is not None and not (
+            0.0 < self.velocity_cutoff_hz < 0.5 / self.dt
+        ):
+            raise ConfigError("stack.velocity_cutoff_hz must be between 0 and the Nyquist rate")
+        if not self.torque_limit > 0.0:
+            raise ConfigError("stack.torque_limit must be > 0")

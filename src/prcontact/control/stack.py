@@ -1,0 +1,308 @@
+"""The robot-side stack: one object, stepped with one measurement per tick.
+
+It sees only what a real robot measures (time, active and passive encoder angles, motor
+torques) and keeps its own state: velocity filter, forward kinematics and model terms
+(on the ``model`` parameter set), momentum observer, contact detection, trajectory and
+reaction modes, impedance controller. It never reads simulation truth; the same object
+runs in the simulation loop, on a replayed log, or on a robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from prcontact.control.config import MotionLimits, StackConfig
+from prcontact.control.kernels import (
+    differentiate_lowpass,
+    exceeds,
+    impedance_force,
+    observer_step,
+    saturated_torques,
+)
+from prcontact.control.trajectory import PointToPoint
+from prcontact.robot.parameters import RobotParameters
+from prcontact.robot.realtime import ModelStatus, RealtimeModel
+
+
+class Action(IntEnum):
+    """What the robot does about a contact (also the decision of a reaction policy)."""
+
+    NONE = 0
+    RETRACTION = 1
+    STRUCTURE_OPENING = 2
+    ZERO_G = 3
+
+
+class Mode(IntEnum):
+    """The controller mode of the stack."""
+
+    MOVE = 0  # following a point-to-point trajectory, or holding its end
+    RETRACTION = 1
+    STRUCTURE_OPENING = 2
+    ZERO_G = 3
+
+
+class Reason(IntEnum):
+    """Why the stack is in its mode (for the log)."""
+
+    NOMINAL = 0
+    COMMANDED = 1
+    HARD_LIMIT = 2
+    MODEL_FAILURE = 3
+    NO_FORCE_DIRECTION = 4
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One tick of what a real robot measures.
+
+    Parameters
+    ----------
+    t : float
+        Time stamp (s).
+    qa : numpy.ndarray
+        Active joint angles from the motor encoders (rad), (3,).
+    qp : numpy.ndarray
+        Passive joint angles from the elbow encoders (rad), (3,).
+    tau_a : numpy.ndarray
+        Motor torques measured over the last sample, from the motor currents (N m), (3,).
+    """
+
+    t: float
+    qa: np.ndarray
+    qp: np.ndarray
+    tau_a: np.ndarray
+
+
+@dataclass
+class StackOutput:
+    """What the stack returns each tick. The arrays are the stack's own buffers: they are
+    overwritten by the next step, so copy what must be kept.
+
+    Attributes
+    ----------
+    tau_a : numpy.ndarray
+        Motor torque command (N m), (3,).
+    F_ext_hat : numpy.ndarray
+        Observer estimate of the external wrench in platform coordinates, (3,).
+    x_hat, xd_hat : numpy.ndarray
+        Pose from the forward kinematics and twist from the filtered encoder rates, (3,).
+    x_d : numpy.ndarray
+        Desired pose of the controller, (3,).
+    contact : bool
+        Some ``|F_ext_hat,i| > eps_i``.
+    hard_limit : bool
+        Some ``|F_ext_hat,i|`` above the hard limit.
+    mode : Mode
+        Controller mode.
+    chain : int
+        Chain (0-based) of a structure opening, -1 otherwise.
+    reason : Reason
+        Why the stack is in its mode.
+    model_status : ModelStatus
+        Outcome of the model evaluation of this tick.
+    """
+
+    tau_a: np.ndarray
+    F_ext_hat: np.ndarray
+    x_hat: np.ndarray
+    xd_hat: np.ndarray
+    x_d: np.ndarray
+    contact: bool = False
+    hard_limit: bool = False
+    mode: Mode = Mode.MOVE
+    chain: int = -1
+    reason: Reason = Reason.NOMINAL
+    model_status: ModelStatus = ModelStatus.OK
+
+
+class RobotStack:
+    """Filter, forward kinematics, observer, detection, trajectories, reactions, control.
+
+    Parameters
+    ----------
+    params : RobotParameters
+        The model the robot-side software uses (the ``model`` set, not the plant's).
+    config : StackConfig
+        Controller, observer, detection and reaction settings.
+    """
+
+    def __init__(self, params: RobotParameters, config: StackConfig) -> None:
+        self.params = params
+        self.config = config
+        self.model = RealtimeModel(params)
+        dt = config.dt
+        fc = config.velocity_cutoff_hz
+        self._alpha = 1.0 if fc is None else 1.0 - math.exp(-2.0 * math.pi * fc * dt)
+        self._K = np.array(config.impedance.stiffness, dtype=float)
+        self._k_o = np.array(config.observer.gain, dtype=float)
+        self._eps = np.array(config.detection.threshold, dtype=float)
+        self._hard = np.array(config.detection.hard_limit, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all state: the next step starts the filters and the observer afresh."""
+        self._first = True
+        self._qa_prev = np.zeros(3)
+        self._qa_dot = np.zeros(3)
+        self._integral = np.zeros(3)
+        self._beta = np.zeros(3)
+        self._xd_d = np.zeros(3)
+        self._xdd_d = np.zeros(3)
+        self._F_m = np.zeros(3)
+        self._trajectory: PointToPoint | None = None
+        self._t0 = 0.0
+        self._pending: tuple | None = None
+        self.output = StackOutput(
+            tau_a=np.zeros(3),
+            F_ext_hat=np.zeros(3),
+            x_hat=self.model.x,
+            xd_hat=self.model.xd,
+            x_d=np.zeros(3),
+        )
+
+    # --- commands (take effect at the next step) -----------------------------------------
+
+    def move_to(self, x_goal: np.ndarray, limits: MotionLimits | None = None) -> None:
+        """Start a jerk-limited point-to-point motion to ``x_goal`` at the next step.
+
+        It starts from the current desired state (or the measured pose before the first
+        motion), so the reference stays continuous.
+
+        Parameters
+        ----------
+        x_goal : array_like
+            Target pose ``[x, y, phi]``.
+        limits : MotionLimits, optional
+            Default: the stack's ``motion`` limits.
+        """
+        self._pending = ("move", np.array(x_goal, dtype=float), limits or self.config.motion)
+
+    def command(self, action: Action, chain: int = -1) -> None:
+        """Command a reaction at the next step.
+
+        Parameters
+        ----------
+        action : Action
+            ``RETRACTION`` (translate ``d_react`` along the estimated force),
+            ``STRUCTURE_OPENING`` (rotate the platform by ``phi_SO`` so that ``chain``'s
+            clamping angle opens), ``ZERO_G`` (no stiffness; friction compensation only),
+            or ``NONE`` (keep going).
+        chain : int
+            The clamped chain (0-based) for a structure opening.
+        """
+        if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
+            raise ValueError(f"a structure opening needs chain 0, 1 or 2, got {chain}")
+        if action != Action.NONE:
+            self._pending = ("react", Action(action), chain)
+
+    # --- the tick --------------------------------------------------------------------------
+
+    def step(self, m: Measurement) -> StackOutput:
+        """Process one measurement; return the torque command and the estimates.
+
+        Parameters
+        ----------
+        m : Measurement
+            This tick's measurement.
+
+        Returns
+        -------
+        StackOutput
+            The command and estimates (buffers overwritten by the next step).
+        """
+        out = self.output
+        cfg = self.config
+        if self._first:
+            self._qa_prev[:] = m.qa
+        differentiate_lowpass(m.qa, self._qa_prev, self._qa_dot, self._alpha, cfg.dt)
+        rt = self.model
+        out.model_status = rt.update(m.qa, self._qa_dot, m.qp)
+        if out.model_status != ModelStatus.OK:
+            # Fail safe: without a valid model no torque can be computed; zero-g (no torque).
+            self._enter_zero_g(Reason.MODEL_FAILURE)
+            out.tau_a[:] = 0.0
+            return out
+
+        observer_step(rt.M_x, rt.C_x, rt.F_fr_x, rt.J_qa_x, rt.xd, m.tau_a, self._k_o, cfg.dt,
+                      self._first, self._integral, self._beta, out.F_ext_hat)  # fmt: skip
+        F = out.F_ext_hat
+        out.contact = exceeds(F, self._eps)
+        out.hard_limit = exceeds(F, self._hard)
+        if self._first:
+            self._first = False
+            self._start_motion(rt.x, rt.x.copy(), cfg.motion, m.t, from_rest=True)
+        if out.hard_limit and out.mode != Mode.ZERO_G:
+            self._enter_zero_g(Reason.HARD_LIMIT)
+        if self._pending is not None:
+            if self._trajectory is not None:  # the desired state now, to plan a move from
+                self._trajectory.sample(m.t - self._t0, out.x_d, self._xd_d, self._xdd_d)
+            self._apply_pending(m.t)
+
+        if out.mode == Mode.ZERO_G:
+            if cfg.reactions.zero_g_friction_compensation:
+                self._F_m[:] = rt.F_fr_x
+            else:
+                self._F_m[:] = 0.0
+            out.x_d[:] = rt.x
+        else:
+            self._trajectory.sample(m.t - self._t0, out.x_d, self._xd_d, self._xdd_d)
+            impedance_force(rt.M_x, rt.c_x, rt.F_fr_x, rt.x, rt.xd, out.x_d, self._xd_d,
+                            self._xdd_d, self._K, cfg.impedance.damping_ratio, self._F_m)  # fmt: skip
+        saturated_torques(rt.J_x_qa, self._F_m, cfg.torque_limit, out.tau_a)
+        return out
+
+    # --- mode changes ----------------------------------------------------------------------
+
+    def _enter_zero_g(self, reason: Reason) -> None:
+        self.output.mode = Mode.ZERO_G
+        self.output.chain = -1
+        self.output.reason = reason
+        self._trajectory = None
+        self._pending = None
+
+    def _start_motion(self, x0, x_goal, limits, t, from_rest=False, mode=Mode.MOVE, chain=-1):
+        xd0 = None if from_rest else self.model.xd
+        self._trajectory = PointToPoint(x0, x_goal, limits, xd0=xd0)
+        self._t0 = t
+        self.output.mode = mode
+        self.output.chain = chain
+
+    def _apply_pending(self, t: float) -> None:
+        kind, what, extra = self._pending
+        self._pending = None
+        out = self.output
+        rt = self.model
+        if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
+            return  # the hard limit is latched: only reset() leaves it
+        if kind == "move":
+            x0 = out.x_d.copy() if self._trajectory is not None else rt.x.copy()
+            xd0 = self._xd_d.copy() if self._trajectory is not None else None
+            self._trajectory = PointToPoint(x0, what, extra, xd0=xd0, xdd0=self._xdd_d.copy())
+            self._t0 = t
+            out.mode, out.chain, out.reason = Mode.MOVE, -1, Reason.COMMANDED
+            return
+        reactions = self.config.reactions
+        out.reason = Reason.COMMANDED
+        if what == Action.ZERO_G:
+            self._enter_zero_g(Reason.COMMANDED)
+        elif what == Action.RETRACTION:
+            f = out.F_ext_hat[:2]
+            norm = math.hypot(f[0], f[1])
+            if norm < 1e-9:
+                self._enter_zero_g(Reason.NO_FORCE_DIRECTION)
+                return
+            goal = rt.x.copy()
+            goal[:2] += reactions.retraction_distance * f / norm
+            self._start_motion(rt.x.copy(), goal, reactions.retraction, t, mode=Mode.RETRACTION)
+        elif what == Action.STRUCTURE_OPENING:
+            # d qp_j / d phi > 0: rotating by +dphi would close chain j, so rotate the other way
+            dqp_dphi = rt.G[extra, 1, 2]
+            goal = rt.x.copy()
+            goal[2] -= reactions.opening_angle * math.copysign(1.0, dqp_dphi)
+            self._start_motion(rt.x.copy(), goal, reactions.opening, t,
+                               mode=Mode.STRUCTURE_OPENING, chain=extra)  # fmt: skip

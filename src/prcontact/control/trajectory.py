@@ -1,0 +1,84 @@
+"""Jerk-limited point-to-point trajectories in platform coordinates (Ruckig).
+
+Ruckig computes the time-optimal trajectory with bounded velocity, acceleration and jerk
+from any current state (also a moving one, as at the start of a reaction) to a target at
+rest, with all axes synchronised so that the path is a straight line where possible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+from prcontact.control.config import MotionLimits
+
+
+class PointToPoint:
+    """A jerk-limited motion from a start state to a target pose at rest.
+
+    Parameters
+    ----------
+    x0 : array_like
+        Start pose ``[x, y, phi]``.
+    x_goal : array_like
+        Target pose.
+    limits : MotionLimits
+        Velocity, acceleration and jerk bounds per axis.
+    xd0 : array_like, optional
+        Start twist (default at rest).
+    xdd0 : array_like, optional
+        Start acceleration (default zero).
+
+    Attributes
+    ----------
+    duration : float
+        Time to reach the target (s).
+    """
+
+    def __init__(
+        self,
+        x0: np.ndarray,
+        x_goal: np.ndarray,
+        limits: MotionLimits,
+        xd0: np.ndarray | None = None,
+        xdd0: np.ndarray | None = None,
+    ) -> None:
+        inp = InputParameter(3)
+        inp.current_position = list(map(float, x0))
+        inp.current_velocity = [0.0] * 3 if xd0 is None else list(map(float, xd0))
+        inp.current_acceleration = [0.0] * 3 if xdd0 is None else list(map(float, xdd0))
+        inp.target_position = list(map(float, x_goal))
+        inp.target_velocity = [0.0] * 3
+        inp.target_acceleration = [0.0] * 3
+        inp.max_velocity = list(limits.velocity)
+        inp.max_acceleration = list(limits.acceleration)
+        inp.max_jerk = list(limits.jerk)
+        # A start faster than the limits (a reaction from a fast motion) is braked first.
+        inp.synchronization = Synchronization.Phase
+        self._trajectory = Trajectory(3)
+        result = Ruckig(3).calculate(inp, self._trajectory)
+        if result not in (Result.Working, Result.Finished):
+            inp.synchronization = Synchronization.Time
+            result = Ruckig(3).calculate(inp, self._trajectory)
+        if result not in (Result.Working, Result.Finished):
+            raise ValueError(
+                f"no jerk-limited trajectory from {list(x0)} to {list(x_goal)} ({result}); "
+                "check that the limits are positive and the start state within them"
+            )
+        self.duration = float(self._trajectory.duration)
+        self.x_goal = np.array(x_goal, dtype=float)
+
+    def sample(self, t: float, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray) -> None:
+        """Write pose, twist and acceleration at time ``t`` after the start into the buffers.
+
+        Parameters
+        ----------
+        t : float
+            Time since the start (s); after ``duration`` the target at rest.
+        x, xd, xdd : numpy.ndarray
+            Output buffers, (3,).
+        """
+        p, v, a = self._trajectory.at_time(min(max(t, 0.0), self.duration))
+        x[:] = p
+        xd[:] = v
+        xdd[:] = a

@@ -1,0 +1,1 @@
+"""The simulated test bench: MuJoCo plant, sensors, human body parts, scenarios."""

@@ -1,0 +1,272 @@
+"""The closed loop: plant and robot-side stack, one measurement and one command per tick.
+
+:func:`run_scenario` builds the plant (``plant`` parameter set, body part placed from the
+planned motion) and the stack (``model`` parameter set), runs the loop and returns a
+:class:`ScenarioLog` of the measurements, the stack's outputs and the ground truth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from prcontact.control.config import ImpedanceConfig
+from prcontact.control.stack import Action, Measurement, RobotStack, StackOutput
+from prcontact.io import write_with
+from prcontact.robot.model import RobotModel
+from prcontact.robot.parameters import RobotParameters
+from prcontact.sim.config import BenchConfig
+from prcontact.sim.mjcf import HumanBody, robot_geoms
+from prcontact.sim.plant import Plant
+from prcontact.sim.scenario import Scenario, place_body_part
+
+AXES = ("x", "y", "phi")
+CHAINS = ("1", "2", "3")
+
+
+@dataclass
+class ScenarioLog:
+    """Everything recorded in one run, one row per 1 kHz tick.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        What was run.
+    human : HumanBody or None
+        The placed body part.
+    t_contact_planned : float
+        Planned contact time (s), NaN without contact.
+    columns : dict of str to numpy.ndarray
+        The per-tick signals (see :func:`log_columns`).
+    """
+
+    scenario: Scenario
+    human: HumanBody | None
+    t_contact_planned: float
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def frame(self) -> pd.DataFrame:
+        """The log as a table, one row per tick.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns as in :func:`log_columns`.
+        """
+        return pd.DataFrame(self.columns)
+
+    def write_parquet(self, path: str | Path) -> Path:
+        """Write the log atomically as Parquet, with the scenario in the file metadata.
+
+        Parameters
+        ----------
+        path : str or Path
+            Output file.
+
+        Returns
+        -------
+        Path
+            The written file.
+        """
+        frame = self.frame()
+        frame.attrs["scenario"] = repr(self.scenario)
+        return write_with(path, lambda tmp: frame.to_parquet(tmp, index=False))
+
+
+def log_columns() -> dict[str, str]:
+    """Names and meanings of the columns of a :class:`ScenarioLog`.
+
+    Returns
+    -------
+    dict of str to str
+        Column name to description (unit).
+    """
+    cols = {"t": "time (s)"}
+    for c in CHAINS:
+        cols[f"qa_{c}"] = f"measured active joint angle of chain {c} (rad)"
+        cols[f"qp_{c}"] = f"measured passive joint angle of chain {c} (rad)"
+        cols[f"tau_meas_{c}"] = f"measured motor torque of chain {c} (N m)"
+        cols[f"tau_cmd_{c}"] = f"commanded motor torque of chain {c} (N m)"
+    for a in AXES:
+        cols[f"x_hat_{a}"] = f"estimated pose, {a} (m or rad)"
+        cols[f"xd_hat_{a}"] = f"estimated twist, {a} (m/s or rad/s)"
+        cols[f"x_d_{a}"] = f"desired pose, {a} (m or rad)"
+        cols[f"F_ext_hat_{a}"] = f"observer estimate of F_ext, {a} (N or N m)"
+        cols[f"x_true_{a}"] = f"true pose, {a} (m or rad)"
+        cols[f"F_ext_true_{a}"] = f"true external wrench in platform coordinates, {a} (N or N m)"
+    cols.update(
+        contact_detected="stack: some |F_ext_hat_i| > eps_i",
+        hard_limit="stack: some |F_ext_hat_i| above the hard limit",
+        mode="stack controller mode (Mode)",
+        model_status="stack model status (ModelStatus)",
+        contact_force="truth: largest contact-point force on the body part (N)",
+        contact_force_total="truth: sum of contact-point forces on the body part (N)",
+        contact_points="truth: number of contact points",
+        contact_geom="truth: robot body at the largest point (index into robot_geoms, -1 none)",
+        contact_point_x="truth: x of the largest contact point (m)",
+        contact_point_y="truth: y of the largest contact point (m)",
+        iso_ratio="truth: contact_force / ISO/TS 15066 limit (transient for collisions, "
+        "quasi-static for clamping)",
+    )
+    return cols
+
+
+_INT_COLUMNS = {"contact_detected": bool, "hard_limit": bool, "mode": np.int8,
+                "model_status": np.int8, "contact_points": np.int16, "contact_geom": np.int8}
+# the float columns, in this order, are one row of the recorder's matrix
+_VECTORS = ("qa", "qp", "tau_meas", "tau_cmd", "x_hat", "xd_hat", "x_d", "F_ext_hat",
+            "x_true", "F_ext_true")  # fmt: skip
+
+
+@njit(cache=True)
+def _record_row(row, t, a, b, c, d, e, f, g, h, i, j):
+    row[0] = t
+    k = 1
+    for v in (a, b, c, d, e, f, g, h, i, j):
+        for n in range(3):
+            row[k] = v[n]
+            k += 1
+
+
+class _Recorder:
+    """Preallocated per-tick arrays, filled in place (one compiled call per tick)."""
+
+    def __init__(self, n: int) -> None:
+        names = list(log_columns())
+        suffix = {v: (CHAINS if v in ("qa", "qp", "tau_meas", "tau_cmd") else AXES)
+                  for v in _VECTORS}  # fmt: skip
+        self.float_names = ["t"] + [f"{v}_{s}" for v in _VECTORS for s in suffix[v]]
+        self.floats = np.zeros((n, len(self.float_names)))
+        self.contact_floats = {
+            name: np.zeros(n)
+            for name in names
+            if name not in self.float_names and name not in _INT_COLUMNS
+        }
+        self.ints = {name: np.zeros(n, dtype=kind) for name, kind in _INT_COLUMNS.items()}
+        self.ints["contact_geom"][:] = -1
+        self.names = names
+
+    def record(self, k: int, m: Measurement, out: StackOutput, plant: Plant, limit: float):
+        _record_row(self.floats[k], m.t, m.qa, m.qp, m.tau_a, out.tau_a, out.x_hat,
+                    out.xd_hat, out.x_d, out.F_ext_hat, plant.x_true, plant.F_ext_true)  # fmt: skip
+        ints = self.ints
+        ints["contact_detected"][k] = out.contact
+        ints["hard_limit"][k] = out.hard_limit
+        ints["mode"][k] = out.mode
+        ints["model_status"][k] = out.model_status
+        if plant.contacts and plant.contacts[0].n_points:
+            truth = plant.contacts[0]
+            c = self.contact_floats
+            c["contact_force"][k] = truth.force
+            c["contact_force_total"][k] = truth.total_force
+            c["contact_point_x"][k], c["contact_point_y"][k] = truth.point
+            c["iso_ratio"][k] = truth.force / limit
+            ints["contact_points"][k] = truth.n_points
+            ints["contact_geom"][k] = truth.robot_geom
+
+    def columns(self) -> dict[str, np.ndarray]:
+        cols = {name: self.floats[:, i] for i, name in enumerate(self.float_names)}
+        cols.update(self.contact_floats)
+        cols.update(self.ints)
+        return {name: cols[name] for name in self.names}
+
+
+Policy = Callable[[int, StackOutput, RobotStack], None]
+
+
+def react_on_detection(action: Action, chain: int = -1, delay: int = 0) -> Policy:
+    """A policy that commands one fixed reaction ``delay`` ticks after the first detection.
+
+    Parameters
+    ----------
+    action : Action
+        The reaction.
+    chain : int
+        Chain of a structure opening (0-based).
+    delay : int
+        Ticks between the detection and the command (a classifier's decision time).
+
+    Returns
+    -------
+    callable
+        ``policy(k, output, stack)``, called after every step.
+    """
+    state = {"detected": None}
+
+    def policy(k: int, out: StackOutput, stack: RobotStack) -> None:
+        if state["detected"] is None and out.contact:
+            state["detected"] = k
+        if state["detected"] is not None and k == state["detected"] + delay:
+            stack.command(action, chain)
+
+    return policy
+
+
+def run_scenario(
+    scenario: Scenario,
+    model_params: RobotParameters,
+    plant_params: RobotParameters,
+    bench: BenchConfig,
+    policy: Policy | None = None,
+) -> ScenarioLog:
+    """Simulate one scenario in closed loop.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Motion, stiffness, contact.
+    model_params : RobotParameters
+        What the stack uses (the ``model`` set).
+    plant_params : RobotParameters
+        What the simulated robot is (the ``plant`` set).
+    bench : BenchConfig
+        Sensors, drives, contacts, the stack's configuration.
+    policy : callable, optional
+        ``policy(k, output, stack)`` after each step, to command reactions.
+
+    Returns
+    -------
+    ScenarioLog
+        Per-tick measurements, stack outputs and truth.
+
+    Raises
+    ------
+    ScenarioError
+        If the contact cannot be placed.
+    PlantError
+        If the simulation leaves its valid range (naming the scenario).
+    """
+    plant_model = RobotModel(plant_params)
+    humans, t_c, limit = [], float("nan"), 1.0
+    if scenario.contact is not None:
+        human, t_c = place_body_part(scenario, plant_model, bench)
+        humans = [human]
+        spec = human.spec
+        limit = spec.transient_limit if scenario.contact.kind == "collision" else (
+            spec.quasi_static_limit
+        )
+    plant = Plant(plant_params, bench, humans, name=scenario.name, seed=scenario.seed)
+    impedance = replace(bench.stack.impedance, stiffness=tuple(scenario.stiffness))
+    stack_config = replace(bench.stack, impedance=ImpedanceConfig(impedance.stiffness,
+                                                                  impedance.damping_ratio))
+    stack = RobotStack(model_params, stack_config)
+    plant.reset(np.array(scenario.start))
+    stack.move_to(np.array(scenario.goal), scenario.motion_limits(stack_config.motion))
+    n = int(round(scenario.duration / stack_config.dt))
+    rec = _Recorder(n)
+    for k in range(n):
+        m = plant.measure()
+        out = stack.step(m)
+        if policy is not None:
+            policy(k, out, stack)
+        plant.apply(out.tau_a)
+        rec.record(k, m, out, plant, limit)
+    return ScenarioLog(scenario, humans[0] if humans else None, t_c, rec.columns())
+
+
+__all__ = ["ScenarioLog", "log_columns", "react_on_detection", "robot_geoms", "run_scenario"]

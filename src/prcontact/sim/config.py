@@ -1,0 +1,367 @@
+"""Configuration of the simulated test bench: sensors, drives, friction, human contacts.
+
+Defaults are the facts of ``../shared/design/ROBOT.md`` and ``PLANT.md`` where published,
+and stated assumptions elsewhere; ``configs/bench.toml`` writes them all out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from prcontact.control.config import StackConfig
+from prcontact.errors import ConfigError
+from prcontact.tomlio import Table, load_dataclass, read_toml
+
+
+def _positive(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if not (math.isfinite(value) and value > 0.0):
+            raise ConfigError(f"{owner}.{name} = {value!r} must be > 0")
+
+
+def _nonnegative(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ConfigError(f"{owner}.{name} = {value!r} must be >= 0")
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """Joint encoders: absolute, quantised to ``2 pi / 2^bits``.
+
+    Parameters
+    ----------
+    active_bits : int
+        Resolution of the active (motor) encoders. Direct drives carry fine encoders.
+    passive_bits : int
+        Resolution of the passive (elbow) encoders, coarser: they only give the start
+        pose of the forward kinematics.
+    """
+
+    active_bits: int = 20
+    passive_bits: int = 14
+
+    def __post_init__(self) -> None:
+        for name in ("active_bits", "passive_bits"):
+            if not 4 <= getattr(self, name) <= 32:
+                raise ConfigError(f"encoders.{name} must be between 4 and 32")
+
+    @property
+    def active_resolution(self) -> float:
+        """Active encoder step (rad)."""
+        return 2.0 * math.pi / 2**self.active_bits
+
+    @property
+    def passive_resolution(self) -> float:
+        """Passive encoder step (rad)."""
+        return 2.0 * math.pi / 2**self.passive_bits
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """Direct drives: torque by motor current, so the applied torque is not the measured one.
+
+    The real torque constant is identified only to about 6.1 N m/A with an RMSE of 1.1 N m
+    (ROBOT.md): the plant applies ``(1 + e_i) tau_cmd + cogging(qa)`` while the robot
+    measures ``tau_cmd + noise``.
+
+    Parameters
+    ----------
+    torque_constant_error : float
+        Bound of the relative torque-constant error ``e_i`` of each motor, drawn uniformly
+        in ``[-bound, bound]`` from the bench seed.
+    cogging_amplitude : float
+        Amplitude of the position-dependent torque ripple (N m), not in the model.
+    cogging_periods : int
+        Ripple periods per motor revolution.
+    torque_noise : float
+        Standard deviation of the white noise on the measured torque (N m).
+    torque_limit : float
+        Largest torque a motor delivers (N m); commands are saturated there.
+    """
+
+    torque_constant_error: float = 0.05
+    cogging_amplitude: float = 0.15
+    cogging_periods: int = 24
+    torque_noise: float = 0.1
+    torque_limit: float = 40.0
+
+    def __post_init__(self) -> None:
+        _nonnegative(
+            "drives",
+            torque_constant_error=self.torque_constant_error,
+            cogging_amplitude=self.cogging_amplitude,
+            torque_noise=self.torque_noise,
+        )
+        _positive("drives", torque_limit=self.torque_limit)
+        if self.torque_constant_error >= 0.5:
+            raise ConfigError("drives.torque_constant_error must be < 0.5 (a relative error)")
+
+
+@dataclass(frozen=True)
+class FrictionConfig:
+    """Friction of the plant's joints beyond the model's viscous + Coulomb law.
+
+    The plant's static friction is ``stiction_ratio`` times its Coulomb friction and
+    decays to the Coulomb level above the Stribeck speed (MuJoCo's ``frictionloss`` gives
+    the sticking; an applied term gives the decay).
+
+    Parameters
+    ----------
+    stiction_ratio : float
+        Static over Coulomb friction, >= 1.
+    stribeck_speed : float
+        Joint speed (rad/s) of the Stribeck decay.
+    """
+
+    stiction_ratio: float = 1.5
+    stribeck_speed: float = 0.02
+
+    def __post_init__(self) -> None:
+        _positive("friction", stribeck_speed=self.stribeck_speed)
+        if self.stiction_ratio < 1.0:
+            raise ConfigError(f"friction.stiction_ratio = {self.stiction_ratio} must be >= 1")
+
+
+@dataclass(frozen=True)
+class BodyPartSpec:
+    """A human body region (ISO/TS 15066:2016, Annex A) and its simulated shape.
+
+    Parameters
+    ----------
+    quasi_static_limit : float
+        Permissible quasi-static contact force (N).
+    transient_limit : float
+        Permissible transient contact force (N), twice the quasi-static one.
+    spring_constant : float
+        Effective spring constant (N/m).
+    effective_mass : float
+        Effective mass (kg).
+    radius : float
+        Radius of the capsule (axis along z) that represents it in the plane (m).
+    """
+
+    quasi_static_limit: float
+    transient_limit: float
+    spring_constant: float
+    effective_mass: float
+    radius: float
+
+    def __post_init__(self) -> None:
+        _positive(
+            "body_part",
+            quasi_static_limit=self.quasi_static_limit,
+            transient_limit=self.transient_limit,
+            spring_constant=self.spring_constant,
+            effective_mass=self.effective_mass,
+            radius=self.radius,
+        )
+
+
+def _hand() -> BodyPartSpec:
+    return BodyPartSpec(140.0, 280.0, 75e3, 0.6, 0.03)
+
+
+def _lower_arm() -> BodyPartSpec:
+    return BodyPartSpec(160.0, 320.0, 40e3, 2.0, 0.04)
+
+
+def _upper_arm() -> BodyPartSpec:
+    return BodyPartSpec(150.0, 300.0, 30e3, 3.0, 0.05)
+
+
+@dataclass(frozen=True)
+class BodyPartTable:
+    """The body regions available to scenarios (ISO/TS 15066 values as defaults).
+
+    Parameters
+    ----------
+    hand, lower_arm, upper_arm : BodyPartSpec
+        Hand / fingers, lower arm / wrist, upper arm / elbow.
+    """
+
+    hand: BodyPartSpec = field(default_factory=_hand)
+    lower_arm: BodyPartSpec = field(default_factory=_lower_arm)
+    upper_arm: BodyPartSpec = field(default_factory=_upper_arm)
+
+    def get(self, name: str) -> BodyPartSpec:
+        """The region called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            ``hand``, ``lower_arm`` or ``upper_arm``.
+
+        Returns
+        -------
+        BodyPartSpec
+            Its parameters.
+        """
+        if name not in ("hand", "lower_arm", "upper_arm"):
+            raise ConfigError(
+                f"unknown body part '{name}'; choose one of: hand, lower_arm, upper_arm"
+            )
+        return getattr(self, name)
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    """Contact law between a body part and the robot, and how body parts are held.
+
+    Parameters
+    ----------
+    impedance : float
+        MuJoCo constraint impedance ``d`` of the calibrated pairs (constant, 0 < d < 1).
+    tissue_damping_ratio : float
+        Damping of the tissue, as a ratio of critical damping of its spring constant with
+        its effective mass.
+    friction : float
+        Coulomb friction coefficient between skin and the robot's surface.
+    mount_stiffness : float
+        Spring (N/m) that holds a colliding body part at its place: soft, so the contact is
+        transient (the person gives way).
+    mount_damping_ratio : float
+        Damping of that mount, as a ratio of critical.
+    clamp_mount_stiffness : float
+        Spring (N/m) that holds a hand in a chain's clamping wedge: the arm behind it.
+    """
+
+    impedance: float = 0.3
+    tissue_damping_ratio: float = 0.3
+    friction: float = 0.5
+    mount_stiffness: float = 300.0
+    mount_damping_ratio: float = 1.0
+    clamp_mount_stiffness: float = 2000.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.impedance < 1.0:
+            raise ConfigError(f"contact.impedance = {self.impedance} must be in (0, 1)")
+        _nonnegative(
+            "contact",
+            tissue_damping_ratio=self.tissue_damping_ratio,
+            friction=self.friction,
+            mount_damping_ratio=self.mount_damping_ratio,
+        )
+        _positive(
+            "contact",
+            mount_stiffness=self.mount_stiffness,
+            clamp_mount_stiffness=self.clamp_mount_stiffness,
+        )
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    """Shapes of the robot's bodies for contacts (capsules in the plane).
+
+    Parameters
+    ----------
+    active_radius, passive_radius : float
+        Radii of the active and passive link capsules (m).
+    platform_radius : float
+        Radius of the platform disc (m).
+    elbow_limits_deg : tuple of float
+        Range of the passive (elbow) joints (deg), a hard stop on the robot.
+    """
+
+    active_radius: float = 0.025
+    passive_radius: float = 0.02
+    platform_radius: float = 0.13
+    elbow_limits_deg: tuple[float, float] = (20.0, 160.0)
+
+    def __post_init__(self) -> None:
+        _positive(
+            "geometry",
+            active_radius=self.active_radius,
+            passive_radius=self.passive_radius,
+            platform_radius=self.platform_radius,
+        )
+        lo, hi = self.elbow_limits_deg
+        if not 0.0 < lo < hi < 180.0:
+            raise ConfigError("geometry.elbow_limits_deg must satisfy 0 < low < high < 180")
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    """Limits that stop a run with an error instead of producing garbage.
+
+    Parameters
+    ----------
+    max_loop_gap : float
+        Largest allowed gap of a closed kinematic loop (m).
+    """
+
+    max_loop_gap: float = 1e-4
+
+    def __post_init__(self) -> None:
+        _positive("watchdog", max_loop_gap=self.max_loop_gap)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Everything the simulated bench needs besides the robot's parameter sets.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the bench's own random draws (torque-constant errors, sensor noise).
+    encoders, drives, friction, contact, geometry, watchdog : dataclass
+        See the classes.
+    body_parts : BodyPartTable
+        ISO/TS 15066 body regions.
+    stack : StackConfig
+        The robot-side stack's configuration (controller, observer, detection, reactions).
+    """
+
+    seed: int = 0
+    encoders: EncoderConfig = field(default_factory=EncoderConfig)
+    drives: DriveConfig = field(default_factory=DriveConfig)
+    friction: FrictionConfig = field(default_factory=FrictionConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
+    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    body_parts: BodyPartTable = field(default_factory=BodyPartTable)
+    stack: StackConfig = field(default_factory=StackConfig)
+
+    def ideal(self) -> BenchConfig:
+        """The same bench with perfect sensors and drives and no stiction (for tests).
+
+        Returns
+        -------
+        BenchConfig
+            Encoders of 32 bits, exact torques, no cogging, stiction ratio 1.
+        """
+        return BenchConfig(
+            seed=self.seed,
+            encoders=EncoderConfig(32, 32),
+            drives=DriveConfig(0.0, 0.0, self.drives.cogging_periods, 0.0, self.drives.torque_limit),
+            friction=FrictionConfig(1.0, self.friction.stribeck_speed),
+            contact=self.contact,
+            geometry=self.geometry,
+            watchdog=self.watchdog,
+            body_parts=self.body_parts,
+            stack=self.stack,
+        )
+
+
+def load_bench(path: str | Path) -> BenchConfig:
+    """Load a bench configuration from TOML; absent keys keep their defaults.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file, for example ``configs/bench.toml``.
+
+    Returns
+    -------
+    BenchConfig
+        The configuration.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown, missing or mistyped key (naming the key and the file).
+    """
+    path = Path(path)
+    return load_dataclass(BenchConfig, Table(read_toml(path), "", str(path)))

@@ -1,0 +1,311 @@
+"""One simulated run: a motion of the robot, a body part placed so the contact happens.
+
+A scenario is a point-to-point motion of the platform under impedance control and,
+optionally, one body part placed from the planned motion so that it is met by the chosen
+robot body (collision) or squeezed in the chosen chain's clamping wedge (clamping):
+
+- collision: the body part stands in the path of a point of the target link (at a
+  fraction ``s`` of its length) or of the platform's rim, touching it at the instant
+  ``t_contact`` of the planned motion, on the side the point moves to; it is mounted
+  softly, so it is pushed away (transient contact);
+- clamping: a hand sits in the wedge between the active and the passive link of the
+  chain, on the bisector, touching the links when the motion has closed the clamping
+  angle to its value at ``t_contact``; the arm behind it holds it with a stiffer mount,
+  so the closing links squeeze it (quasi-static).
+
+A kinematic sweep of the planned motion checks that no other robot body meets the body
+part first; a placement that cannot be made raises :class:`ScenarioError`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from prcontact.control.config import MotionLimits
+from prcontact.control.trajectory import PointToPoint
+from prcontact.errors import PrcontactError
+from prcontact.robot.model import RobotModel
+from prcontact.sim.config import BenchConfig
+from prcontact.sim.mjcf import HumanBody, robot_geoms
+
+CONTACT_KINDS = ("collision", "clamping")
+
+
+class ScenarioError(PrcontactError, ValueError):
+    """A scenario cannot be set up as asked (unreachable, or the contact cannot be placed)."""
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    """The contact a scenario provokes.
+
+    Parameters
+    ----------
+    kind : str
+        ``collision`` or ``clamping``.
+    body_part : str
+        ``hand``, ``lower_arm`` or ``upper_arm`` (clamping: a hand).
+    target : str
+        Collision: the robot body met, one of :func:`~prcontact.sim.mjcf.robot_geoms`
+        (``leg2_passive``, ``platform``, ...). Clamping: the chain, ``leg1`` ... ``leg3``.
+    s : float
+        Collision with a link: where along it, as a fraction of its length from its
+        proximal joint. Ignored otherwise.
+    t_contact : float
+        Fraction of the planned motion's duration at which the contact starts.
+    """
+
+    kind: str
+    body_part: str
+    target: str
+    s: float = 0.6
+    t_contact: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.kind not in CONTACT_KINDS:
+            raise ScenarioError(f"contact kind '{self.kind}' must be one of {CONTACT_KINDS}")
+        targets = robot_geoms() if self.kind == "collision" else ["leg1", "leg2", "leg3"]
+        if self.target not in targets:
+            raise ScenarioError(
+                f"contact target '{self.target}' of a {self.kind} must be one of {targets}"
+            )
+        if not (0.0 < self.s < 1.0 and 0.0 < self.t_contact < 1.0):
+            raise ScenarioError("contact s and t_contact must be in (0, 1)")
+
+    @property
+    def chain(self) -> int:
+        """The clamped chain (0-based), -1 for a collision."""
+        return int(self.target[3]) - 1 if self.kind == "clamping" else -1
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run: the motion, the controller stiffness and the contact.
+
+    Parameters
+    ----------
+    name : str
+        Unique name (it names the log and appears in errors).
+    start, goal : tuple of float
+        Start and target pose ``[x, y, phi]`` (m, m, rad).
+    speed : float
+        Largest translational speed of the motion (m/s).
+    stiffness : tuple of float
+        ``K_d`` diagonal for this run (N/m, N/m, N m/rad).
+    duration : float
+        Simulated time (s).
+    contact : ContactSpec or None
+        The provoked contact, or none (a contact-free run).
+    seed : int
+        Seed of the run's random draws (sensor noise, drive errors).
+    """
+
+    name: str
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    speed: float = 0.3
+    stiffness: tuple[float, float, float] = (2000.0, 2000.0, 85.0)
+    duration: float = 2.0
+    contact: ContactSpec | None = None
+    seed: int = 0
+
+    def motion_limits(self, base: MotionLimits) -> MotionLimits:
+        """The stack's motion limits with this scenario's translational speed.
+
+        Parameters
+        ----------
+        base : MotionLimits
+            The stack's defaults.
+
+        Returns
+        -------
+        MotionLimits
+            With ``velocity[:2] = speed``.
+        """
+        v = base.velocity
+        return MotionLimits((self.speed, self.speed, v[2]), base.acceleration, base.jerk)
+
+
+def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of each point (N, 2) from the segments a-b (N, 2)."""
+    ab = b - a
+    t = np.clip(np.sum((points - a) * ab, -1) / np.sum(ab * ab, -1), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=-1)
+
+
+def robot_clearance(
+    model: RobotModel, bench: BenchConfig, x: np.ndarray, point: np.ndarray, radius: float
+) -> np.ndarray:
+    """Gap between a disc of ``radius`` at ``point`` and each robot body, over poses.
+
+    Parameters
+    ----------
+    model : RobotModel
+        Geometry of the robot.
+    bench : BenchConfig
+        Radii of the robot's bodies.
+    x : numpy.ndarray
+        Poses, (N, 3).
+    point : numpy.ndarray
+        Centre of the body part (2,).
+    radius : float
+        Its radius (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 7): surface distance to each of :func:`robot_geoms` (negative: overlap).
+    """
+    geo = bench.geometry
+    angles = model.inverse_kinematics(x)
+    E = model.elbows(angles.qa)
+    C = model.coupling_points(x)
+    B = np.array([leg.base for leg in model.params.legs])
+    p = np.broadcast_to(point, (len(x), 2))
+    out = np.empty((len(x), 7))
+    for i in range(3):
+        out[:, 2 * i] = _segment_distance(p, np.broadcast_to(B[i], E[:, i].shape), E[:, i])
+        out[:, 2 * i] -= geo.active_radius + radius
+        out[:, 2 * i + 1] = _segment_distance(p, E[:, i], C[:, i]) - geo.passive_radius - radius
+    out[:, 6] = np.linalg.norm(p - x[:, :2], axis=-1) - geo.platform_radius - radius
+    return out
+
+
+def planned_motion(scenario: Scenario, bench: BenchConfig, n: int = 800) -> np.ndarray:
+    """Sample the reference motion of a scenario (what the robot will roughly follow).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    bench : BenchConfig
+        For the stack's motion limits.
+    n : int
+        Number of samples.
+
+    Returns
+    -------
+    numpy.ndarray
+        Rows ``[t, x, y, phi, x', y', phi']``, (n, 7).
+    """
+    limits = scenario.motion_limits(bench.stack.motion)
+    traj = PointToPoint(np.array(scenario.start), np.array(scenario.goal), limits)
+    out = np.empty((n, 7))
+    x, xd, xdd = np.empty(3), np.empty(3), np.empty(3)
+    for k, t in enumerate(np.linspace(0.0, traj.duration, n)):
+        traj.sample(t, x, xd, xdd)
+        out[k] = (t, *x, *xd)
+    return out
+
+
+def place_body_part(
+    scenario: Scenario, model: RobotModel, bench: BenchConfig
+) -> tuple[HumanBody, float]:
+    """Place the scenario's body part from its planned motion.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With a contact.
+    model : RobotModel
+        The plant's geometry (the bench places objects in the real world).
+    bench : BenchConfig
+        Body parts, radii, mounts.
+
+    Returns
+    -------
+    HumanBody
+        The placed body part.
+    float
+        Planned contact time (s after the motion starts).
+
+    Raises
+    ------
+    ScenarioError
+        If another robot body would meet the body part first, or the geometry fails.
+    """
+    spec = scenario.contact
+    if spec is None:
+        raise ScenarioError(f"scenario {scenario.name} has no contact to place")
+    part = bench.body_parts.get(spec.body_part)
+    path = planned_motion(scenario, bench)
+    k = int(round(spec.t_contact * (len(path) - 1)))
+    t_c = float(path[k, 0])
+    x_c, xd_c = path[k, 1:4], path[k, 4:7]
+    angles = model.inverse_kinematics(x_c)
+    E = model.elbows(angles.qa)
+    C = model.coupling_points(x_c)
+    geo = bench.geometry
+    if spec.kind == "collision":
+        target = robot_geoms().index(spec.target)
+        J = model.jacobian_q_x(x_c)
+        if spec.target == "platform":
+            v = xd_c[:2]
+            if np.linalg.norm(v) < 1e-6:
+                raise ScenarioError(f"scenario {scenario.name}: the platform does not move")
+            n = v / np.linalg.norm(v)
+            point = x_c[:2] + (geo.platform_radius + part.radius) * n
+        else:
+            leg, link = divmod(target, 2)
+            qd = J @ xd_c
+            qa_d, qp_d = qd[3 * leg], qd[3 * leg + 1]
+            B = np.array(model.params.legs[leg].base)
+            a, b = (B, E[leg]) if link == 0 else (E[leg], C[leg])
+            p = a + spec.s * (b - a)
+            axis = (b - a) / np.linalg.norm(b - a)
+            normal = np.array([-axis[1], axis[0]])
+            # velocity of the point: rotation of the link about its proximal joint (+ that
+            # joint's own motion for the passive link)
+            w = qa_d if link == 0 else qa_d + qp_d
+            v = w * np.array([-(p - a)[1], (p - a)[0]])
+            if link == 1:
+                r = E[leg] - B
+                v += qa_d * np.array([-r[1], r[0]])
+            vn = float(v @ normal)
+            if abs(vn) < 0.2 * max(np.linalg.norm(v), 1e-9) or np.linalg.norm(v) < 1e-4:
+                raise ScenarioError(
+                    f"scenario {scenario.name}: {spec.target} slides along itself at the "
+                    "contact instant; choose another instant, point or motion"
+                )
+            radius = geo.active_radius if link == 0 else geo.passive_radius
+            point = p + math.copysign(radius + part.radius, vn) * normal
+        stiffness = bench.contact.mount_stiffness
+    else:
+        target = 2 * spec.chain  # first geom of the chain, for the sweep check below
+        leg = spec.chain
+        B = np.array(model.params.legs[leg].base)
+        u_a = (B - E[leg]) / np.linalg.norm(B - E[leg])
+        u_p = (C[leg] - E[leg]) / np.linalg.norm(C[leg] - E[leg])
+        bisector = (u_a + u_p) / np.linalg.norm(u_a + u_p)
+        half = 0.5 * float(angles.q_cl[leg])
+        reach = max(geo.active_radius, geo.passive_radius) + part.radius
+        point = E[leg] + reach / math.sin(half) * bisector
+        stiffness = bench.contact.clamp_mount_stiffness
+    # no robot body may touch the body part before the planned contact instant
+    gaps = robot_clearance(model, bench, path[:k, 1:4], point, part.radius)
+    early = gaps < -1e-4
+    if early.any():
+        when, geom = np.argwhere(early)[0]
+        raise ScenarioError(
+            f"scenario {scenario.name}: {robot_geoms()[geom]} would meet the {spec.body_part} "
+            f"at t = {path[when, 0]:.3f} s, before the planned {spec.kind} at {t_c:.3f} s"
+        )
+    if spec.kind == "clamping":
+        late = robot_clearance(model, bench, path[k:, 1:4], point, part.radius)
+        if not (late[:, target] < 0).any() or not (late[:, target + 1] < 0).any():
+            raise ScenarioError(
+                f"scenario {scenario.name}: the motion does not close chain {leg + 1} on the "
+                "hand after the contact instant; move so that its clamping angle decreases"
+            )
+    human = HumanBody(
+        name=spec.body_part,
+        part=spec.body_part,
+        spec=part,
+        position=(float(point[0]), float(point[1])),
+        mount_stiffness=stiffness,
+        mount_damping_ratio=bench.contact.mount_damping_ratio,
+    )
+    return human, t_c
