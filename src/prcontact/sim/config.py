@@ -7,7 +7,7 @@ and stated assumptions elsewhere; ``configs/bench.toml`` writes them all out.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from prcontact.control.config import StackConfig
@@ -83,9 +83,9 @@ class DriveConfig:
     """
 
     torque_constant_error: float = 0.05
-    cogging_amplitude: float = 0.15
+    cogging_amplitude: float = 0.6
     cogging_periods: int = 24
-    torque_noise: float = 0.1
+    torque_noise: float = 0.5
     torque_limit: float = 40.0
 
     def __post_init__(self) -> None:
@@ -335,7 +335,9 @@ class BenchConfig:
         return BenchConfig(
             seed=self.seed,
             encoders=EncoderConfig(32, 32),
-            drives=DriveConfig(0.0, 0.0, self.drives.cogging_periods, 0.0, self.drives.torque_limit),
+            drives=replace(
+                self.drives, torque_constant_error=0.0, cogging_amplitude=0.0, torque_noise=0.0
+            ),
             friction=FrictionConfig(1.0, self.friction.stribeck_speed),
             contact=self.contact,
             geometry=self.geometry,
