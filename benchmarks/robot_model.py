@@ -42,8 +42,10 @@ def main() -> None:
     xdd = np.array([1.0, -0.5, 2.0])
     F = np.empty(3)
 
-    print(f"machine: {platform.machine()}, {platform.python_implementation()} "
-          f"{platform.python_version()}, numpy {np.__version__}")  # fmt: skip
+    print(
+        f"machine: {platform.machine()}, {platform.python_implementation()} "
+        f"{platform.python_version()}, numpy {np.__version__}"
+    )
     print(f"realtime model ready after {warm * 1e3:.0f} ms (compile or cache load)\n")
     print("single pose, compiled path (median per call):")
     n = 20_000
@@ -70,8 +72,10 @@ def main() -> None:
         f"  {'  of which Jacobians alone (row 3 - row 1)':62s} "
         f"{(times[names[2]] - times[names[0]]) * 1e6:8.2f} us"
     )
-    print(f"  {'  of which J-dots + M_x + C_x + c_x + F_fr,x (row 4 - row 3)':62s} "
-          f"{(times[names[3]] - times[names[2]]) * 1e6:8.2f} us")  # fmt: skip
+    print(
+        f"  {'  of which J-dots + M_x + C_x + c_x + F_fr,x (row 4 - row 3)':62s} "
+        f"{(times[names[3]] - times[names[2]]) * 1e6:8.2f} us"
+    )
 
     print("\nsingle pose through the batched numpy path, for comparison:")
     rows = [

@@ -124,8 +124,15 @@ def test_free_motion_without_friction_conserves_kinetic_energy(model, path):
 
     x0 = np.array([0.02, -0.03, 0.1])
     xd0 = np.array([0.12, 0.08, 0.6])
-    sol = solve_ivp(rhs, (0.0, 1.0), np.concatenate([x0, xd0]), method="DOP853",
-                    rtol=1e-11, atol=1e-13, dense_output=False)  # fmt: skip
+    sol = solve_ivp(
+        rhs,
+        (0.0, 1.0),
+        np.concatenate([x0, xd0]),
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-13,
+        dense_output=False,
+    )
     assert sol.success
     xs, xds = sol.y[:3].T, sol.y[3:].T
     assert np.linalg.norm(xs[-1, :2] - x0[:2]) > 0.05  # it really moved

@@ -38,8 +38,9 @@ def test_shipped_file_has_model_and_plant():
     np.testing.assert_allclose(r_b, [0.6877, 0.6922, 0.6666], atol=1e-7)
     for leg in model.legs:  # B_i = r_b [sin psi, -cos psi]
         r = math.hypot(*leg.base)
-        np.testing.assert_allclose(leg.base, [r * math.sin(leg.psi), -r * math.cos(leg.psi)],
-                                   atol=1e-7)  # fmt: skip
+        np.testing.assert_allclose(
+            leg.base, [r * math.sin(leg.psi), -r * math.cos(leg.psi)], atol=1e-7
+        )
     assert model.legs[1].friction_passive.coulomb == 0.0381
 
 
@@ -94,7 +95,10 @@ def test_symmetric_robot_matches_the_nominal_imes_robot():
             ("mass = 0.642", "mas = 0.642"),
             r"missing key 'model\.platform\.mass'; is 'model\.platform\.mas' a misspelling",
         ),
-        (("com = [0.0, 0.0]", "com = [0.0]"), r"'model\.platform\.com' must be a list of 2 finite numbers"),
+        (
+            ("com = [0.0, 0.0]", "com = [0.0]"),
+            r"'model\.platform\.com' must be a list of 2 finite numbers",
+        ),
         (("working_mode = 1", "working_mode = 2"), r"working_mode = 2 must be \+1"),
         (("coulomb = 0.56496", "coulomb = -1.0"), r"friction\.coulomb = -1\.0 must be >= 0"),
         (("viscous = 0.0016518", "visc = 0.0016518"), r"unknown key .*friction\.active\.visc'"),

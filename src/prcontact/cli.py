@@ -14,11 +14,13 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from prcontact.errors import PrcontactError
+from prcontact.errors import ConfigError, PrcontactError
 from prcontact.io import write_json
 from prcontact.robot import RobotModel, load_robot, load_robot_sets
 
 DEFAULT_ROBOT = Path("configs/imes_3rrr.toml")
+DEFAULT_BENCH = Path("configs/bench.toml")
+DEFAULT_SCENARIO = Path("configs/scenarios/platform_collision.toml")
 
 app = typer.Typer(
     add_completion=False,
@@ -164,6 +166,61 @@ def robot_params(config: ConfigOption = DEFAULT_ROBOT, set_name: SetOption = "mo
             )
 
 
+@app.command("simulate-one")
+def simulate_one(
+    scenario: Annotated[
+        Path, typer.Argument(help="Scenario file (TOML), see configs/scenarios/.")
+    ] = DEFAULT_SCENARIO,
+    robot: Annotated[Path, typer.Option(help="Robot file with model and plant sets.")] = (
+        DEFAULT_ROBOT
+    ),
+    bench: Annotated[Path, typer.Option(help="Bench and stack configuration.")] = DEFAULT_BENCH,
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/one"),
+    reaction: Annotated[
+        str | None,
+        typer.Option(
+            help="Override the file's reaction: none, retraction, structure_opening, zero_g."
+        ),
+    ] = None,
+    chain: Annotated[int, typer.Option(help="Chain (1-3) of a structure opening.")] = 1,
+    delay_ms: Annotated[float, typer.Option(help="Reaction delay after detection (ms).")] = 0.0,
+) -> None:
+    """Simulate one scenario; write its 1 kHz log (Parquet) and a figure (PNG)."""
+    from prcontact.report.scenario_figure import save_scenario_figure
+    from prcontact.sim.bench import policy_for, run_scenario, summarize
+    from prcontact.sim.config import load_bench
+    from prcontact.sim.scenario import ReactionSpec, load_scenario, parse_action
+
+    spec, reaction_spec = load_scenario(scenario)
+    if reaction is not None:
+        action = parse_action(reaction)
+        reaction_spec = ReactionSpec(action, chain - 1, delay_ms / 1e3)
+    bench_config = load_bench(bench)
+    sets = load_robot_sets(robot)
+    for name in ("model", "plant"):
+        if name not in sets:
+            raise ConfigError(f"{robot}: needs a '{name}' parameter set for the bench")
+    log = run_scenario(
+        spec,
+        sets["model"],
+        sets["plant"],
+        bench_config,
+        policy_for(reaction_spec, bench_config.stack.dt),
+    )
+    summary = summarize(log)
+    for key, value in summary.items():
+        typer.echo(f"{key:32s} {value}")
+    log_path = log.write_parquet(out / f"{spec.name}.parquet")
+    figure = save_scenario_figure(
+        log,
+        RobotModel(sets["plant"]),
+        out / f"{spec.name}.png",
+        bench_config.stack.detection.threshold,
+    )
+    write_json(out / f"{spec.name}.json", summary)
+    typer.echo(f"wrote {log_path}, {figure} and {out / (spec.name + '.json')}")
+
+
 @app.command()
 def reproduce(
     config: ConfigOption = DEFAULT_ROBOT,
@@ -193,8 +250,9 @@ def reproduce(
         typer.echo(f"model error at home: max |M_x,plant - M_x,model| / max |M_x| = {error:.2%}")
     write_json(out / "home_pose.json", results)
     first = next(iter(sets))
-    save_robot_figure(RobotModel(sets["model" if "model" in sets else first]), home,
-                      out / "robot_home.png")  # fmt: skip
+    save_robot_figure(
+        RobotModel(sets["model" if "model" in sets else first]), home, out / "robot_home.png"
+    )
     typer.echo(f"wrote {out / 'home_pose.json'} and {out / 'robot_home.png'}")
 
 

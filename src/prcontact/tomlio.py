@@ -326,8 +326,8 @@ def load_dataclass(factory: type, table: Table | None) -> Any:
     """Build a frozen dataclass from a table: each field is a key, defaults make keys optional.
 
     Supported field types: ``float``, ``int``, ``bool``, ``str``, ``tuple[float, ...]``
-    (its default fixes the length), ``float | None`` (absent means None), and nested
-    dataclasses (sub-tables).
+    (its default fixes the length), ``X | None`` (absent means the default), and nested
+    dataclasses (sub-tables; absent means the default).
 
     Parameters
     ----------
@@ -361,16 +361,15 @@ def load_dataclass(factory: type, table: Table | None) -> Any:
         else:
             default = None
         has_default = default is not None or f.default is None
-        if dataclasses.is_dataclass(kind):
-            values[f.name] = load_dataclass(kind, table.table(f.name, required=not has_default))
-            continue
-        if f.name not in table.data and has_default:
-            table.used.add(f.name)
-            continue
         optional = isinstance(kind, types.UnionType) and type(None) in typing.get_args(kind)
         if optional:
             kind = next(a for a in typing.get_args(kind) if a is not type(None))
-        if kind is float:
+        if f.name not in table.data and (has_default or optional):
+            table.used.add(f.name)
+            continue
+        if dataclasses.is_dataclass(kind):
+            values[f.name] = load_dataclass(kind, table.table(f.name))
+        elif kind is float:
             values[f.name] = table.number(f.name)
         elif kind is bool:
             values[f.name] = table.boolean(f.name)

@@ -96,13 +96,15 @@ class MotionLimits:
 
 
 def _retraction_limits() -> MotionLimits:
-    return MotionLimits(velocity=(0.3, 0.3, 1.0), acceleration=(5.0, 5.0, 10.0),
-                        jerk=(200.0, 200.0, 400.0))  # fmt: skip
+    return MotionLimits(
+        velocity=(0.3, 0.3, 1.0), acceleration=(5.0, 5.0, 10.0), jerk=(200.0, 200.0, 400.0)
+    )
 
 
 def _opening_limits() -> MotionLimits:
-    return MotionLimits(velocity=(0.3, 0.3, 1.5), acceleration=(5.0, 5.0, 20.0),
-                        jerk=(200.0, 200.0, 800.0))  # fmt: skip
+    return MotionLimits(
+        velocity=(0.3, 0.3, 1.5), acceleration=(5.0, 5.0, 20.0), jerk=(200.0, 200.0, 800.0)
+    )
 
 
 @dataclass(frozen=True)
@@ -120,8 +122,11 @@ class ReactionConfig:
     opening : MotionLimits
         Limits of the structure-opening motion.
     zero_g_friction_compensation : bool
-        Whether the zero-g mode compensates the model's joint friction (else it commands
-        zero torque).
+        Whether the zero-g mode compensates the model's joint friction.
+    zero_g_damping : tuple of float
+        Light viscous damping of the zero-g mode (N s/m, N s/m, N m s/rad), so that a robot
+        pushed away by a person (or compensated to near zero friction) comes to rest
+        instead of coasting into a singularity. Zero makes it a pure zero-g mode.
     """
 
     retraction_distance: float = 0.05
@@ -129,8 +134,11 @@ class ReactionConfig:
     opening_angle_deg: float = 10.0
     opening: MotionLimits = field(default_factory=_opening_limits)
     zero_g_friction_compensation: bool = True
+    zero_g_damping: tuple[float, float, float] = (20.0, 20.0, 0.5)
 
     def __post_init__(self) -> None:
+        if not all(math.isfinite(v) and v >= 0.0 for v in self.zero_g_damping):
+            raise ConfigError("reactions.zero_g_damping must be >= 0 on every axis")
         if not (self.retraction_distance > 0.0 and 0.0 < self.opening_angle_deg < 90.0):
             raise ConfigError(
                 "reactions.retraction_distance must be > 0 and reactions.opening_angle_deg "

@@ -142,6 +142,7 @@ class RobotStack:
         self._k_o = np.array(config.observer.gain, dtype=float)
         self._eps = np.array(config.detection.threshold, dtype=float)
         self._hard = np.array(config.detection.hard_limit, dtype=float)
+        self._zero_g_damping = np.array(config.reactions.zero_g_damping, dtype=float)
         self.reset()
 
     def reset(self) -> None:
@@ -190,8 +191,8 @@ class RobotStack:
         action : Action
             ``RETRACTION`` (translate ``d_react`` along the estimated force),
             ``STRUCTURE_OPENING`` (rotate the platform by ``phi_SO`` so that ``chain``'s
-            clamping angle opens), ``ZERO_G`` (no stiffness; friction compensation only),
-            or ``NONE`` (keep going).
+            clamping angle opens), ``ZERO_G`` (no stiffness: friction compensation and
+            light damping), or ``NONE`` (keep going).
         chain : int
             The clamped chain (0-based) for a structure opening.
         """
@@ -228,8 +229,20 @@ class RobotStack:
             out.tau_a[:] = 0.0
             return out
 
-        observer_step(rt.M_x, rt.C_x, rt.F_fr_x, rt.J_qa_x, rt.xd, m.tau_a, self._k_o, cfg.dt,
-                      self._first, self._integral, self._beta, out.F_ext_hat)  # fmt: skip
+        observer_step(
+            rt.M_x,
+            rt.C_x,
+            rt.F_fr_x,
+            rt.J_qa_x,
+            rt.xd,
+            m.tau_a,
+            self._k_o,
+            cfg.dt,
+            self._first,
+            self._integral,
+            self._beta,
+            out.F_ext_hat,
+        )
         F = out.F_ext_hat
         out.contact = exceeds(F, self._eps)
         out.hard_limit = exceeds(F, self._hard)
@@ -244,15 +257,26 @@ class RobotStack:
             self._apply_pending(m.t)
 
         if out.mode == Mode.ZERO_G:
+            np.multiply(self._zero_g_damping, rt.xd, out=self._F_m)
+            np.negative(self._F_m, out=self._F_m)
             if cfg.reactions.zero_g_friction_compensation:
-                self._F_m[:] = rt.F_fr_x
-            else:
-                self._F_m[:] = 0.0
+                self._F_m += rt.F_fr_x
             out.x_d[:] = rt.x
         else:
             self._trajectory.sample(m.t - self._t0, out.x_d, self._xd_d, self._xdd_d)
-            impedance_force(rt.M_x, rt.c_x, rt.F_fr_x, rt.x, rt.xd, out.x_d, self._xd_d,
-                            self._xdd_d, self._K, cfg.impedance.damping_ratio, self._F_m)  # fmt: skip
+            impedance_force(
+                rt.M_x,
+                rt.c_x,
+                rt.F_fr_x,
+                rt.x,
+                rt.xd,
+                out.x_d,
+                self._xd_d,
+                self._xdd_d,
+                self._K,
+                cfg.impedance.damping_ratio,
+                self._F_m,
+            )
         saturated_torques(rt.J_x_qa, self._F_m, cfg.torque_limit, out.tau_a)
         return out
 
@@ -304,5 +328,6 @@ class RobotStack:
             dqp_dphi = rt.G[extra, 1, 2]
             goal = rt.x.copy()
             goal[2] -= reactions.opening_angle * math.copysign(1.0, dqp_dphi)
-            self._start_motion(rt.x.copy(), goal, reactions.opening, t,
-                               mode=Mode.STRUCTURE_OPENING, chain=extra)  # fmt: skip
+            self._start_motion(
+                rt.x.copy(), goal, reactions.opening, t, mode=Mode.STRUCTURE_OPENING, chain=extra
+            )

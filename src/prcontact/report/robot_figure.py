@@ -45,8 +45,13 @@ def draw_robot(model: RobotModel, x: np.ndarray, ax: Axes | None = None) -> Axes
     for i, leg in enumerate(model.params.legs):
         B = np.array(leg.base)
         colour = CHAIN_COLOURS[i]
-        ax.plot(*np.array([B, E[i]]).T, color=colour, lw=6, solid_capstyle="round",
-                label=f"C{i + 1}: q_cl = {np.rad2deg(angles.q_cl[i]):.1f} deg")  # fmt: skip
+        ax.plot(
+            *np.array([B, E[i]]).T,
+            color=colour,
+            lw=6,
+            solid_capstyle="round",
+            label=f"C{i + 1}: q_cl = {np.rad2deg(angles.q_cl[i]):.1f} deg",
+        )
         ax.plot(*np.array([E[i], C[i]]).T, color=colour, lw=3, solid_capstyle="round")
         ax.plot(*B, "ks", ms=9)
         ax.plot(*E[i], "o", color="white", mec="k", ms=7)

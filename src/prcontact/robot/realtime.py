@@ -615,12 +615,32 @@ class RealtimeModel:
         """
         use_encoders = qp is not None
         code = _update(
-            self._L, self._Pf, self._l_ref, self.singular_tolerance, self.fk_max_iterations,
-            self.fk_tolerance, qa, qp if use_encoders else self._qp_unused, qa_dot,
-            use_encoders, self.x, self.xd, self._ws, self.G, self.G_dot, self.qd,
-            self.J_qa_x, self.J_x_qa, self.M_x, self.C_x, self.c_x, self.F_fr_x,
-            self.measure, self._info, self._residual,
-        )  # fmt: skip
+            self._L,
+            self._Pf,
+            self._l_ref,
+            self.singular_tolerance,
+            self.fk_max_iterations,
+            self.fk_tolerance,
+            qa,
+            qp if use_encoders else self._qp_unused,
+            qa_dot,
+            use_encoders,
+            self.x,
+            self.xd,
+            self._ws,
+            self.G,
+            self.G_dot,
+            self.qd,
+            self.J_qa_x,
+            self.J_x_qa,
+            self.M_x,
+            self.C_x,
+            self.c_x,
+            self.F_fr_x,
+            self.measure,
+            self._info,
+            self._residual,
+        )
         self.status = ModelStatus(code)
         return self.status
 
@@ -642,10 +662,25 @@ class RealtimeModel:
         self.x[:] = x
         self.xd[:] = xd
         code = _terms_at_pose(
-            self._L, self._Pf, self._l_ref, self.singular_tolerance, self.x, self.xd,
-            self._ws, self.G, self.G_dot, self.qd, self.J_qa_x, self.J_x_qa, self.M_x,
-            self.C_x, self.c_x, self.F_fr_x, self.measure, self._info,
-        )  # fmt: skip
+            self._L,
+            self._Pf,
+            self._l_ref,
+            self.singular_tolerance,
+            self.x,
+            self.xd,
+            self._ws,
+            self.G,
+            self.G_dot,
+            self.qd,
+            self.J_qa_x,
+            self.J_x_qa,
+            self.M_x,
+            self.C_x,
+            self.c_x,
+            self.F_fr_x,
+            self.measure,
+            self._info,
+        )
         self.status = ModelStatus(code)
         return self.status
 
@@ -763,9 +798,17 @@ class RealtimeModel:
         """
         self.x[:] = x
         code = _pose_terms(
-            self._L, self._l_ref, self.singular_tolerance, self.x, self._ws, self.G,
-            self.J_qa_x, self.J_x_qa, self.measure, self._info,
-        )  # fmt: skip
+            self._L,
+            self._l_ref,
+            self.singular_tolerance,
+            self.x,
+            self._ws,
+            self.G,
+            self.J_qa_x,
+            self.J_x_qa,
+            self.measure,
+            self._info,
+        )
         self.status = ModelStatus(code)
         return self.status
 

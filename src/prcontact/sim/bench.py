@@ -23,7 +23,7 @@ from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.mjcf import HumanBody, robot_geoms
 from prcontact.sim.plant import Plant
-from prcontact.sim.scenario import Scenario, place_body_part
+from prcontact.sim.scenario import ReactionSpec, Scenario, place_body_part
 
 AXES = ("x", "y", "phi")
 CHAINS = ("1", "2", "3")
@@ -116,11 +116,27 @@ def log_columns() -> dict[str, str]:
     return cols
 
 
-_INT_COLUMNS = {"contact_detected": bool, "hard_limit": bool, "mode": np.int8,
-                "model_status": np.int8, "contact_points": np.int16, "contact_geom": np.int8}
+_INT_COLUMNS = {
+    "contact_detected": bool,
+    "hard_limit": bool,
+    "mode": np.int8,
+    "model_status": np.int8,
+    "contact_points": np.int16,
+    "contact_geom": np.int8,
+}
 # the float columns, in this order, are one row of the recorder's matrix
-_VECTORS = ("qa", "qp", "tau_meas", "tau_cmd", "x_hat", "xd_hat", "x_d", "F_ext_hat",
-            "x_true", "F_ext_true")  # fmt: skip
+_VECTORS = (
+    "qa",
+    "qp",
+    "tau_meas",
+    "tau_cmd",
+    "x_hat",
+    "xd_hat",
+    "x_d",
+    "F_ext_hat",
+    "x_true",
+    "F_ext_true",
+)
 
 
 @njit(cache=True)
@@ -138,8 +154,9 @@ class _Recorder:
 
     def __init__(self, n: int) -> None:
         names = list(log_columns())
-        suffix = {v: (CHAINS if v in ("qa", "qp", "tau_meas", "tau_cmd") else AXES)
-                  for v in _VECTORS}  # fmt: skip
+        suffix = {
+            v: (CHAINS if v in ("qa", "qp", "tau_meas", "tau_cmd") else AXES) for v in _VECTORS
+        }
         self.float_names = ["t"] + [f"{v}_{s}" for v in _VECTORS for s in suffix[v]]
         self.floats = np.zeros((n, len(self.float_names)))
         self.contact_floats = {
@@ -152,8 +169,20 @@ class _Recorder:
         self.names = names
 
     def record(self, k: int, m: Measurement, out: StackOutput, plant: Plant, limit: float):
-        _record_row(self.floats[k], m.t, m.qa, m.qp, m.tau_a, out.tau_a, out.x_hat,
-                    out.xd_hat, out.x_d, out.F_ext_hat, plant.x_true, plant.F_ext_true)  # fmt: skip
+        _record_row(
+            self.floats[k],
+            m.t,
+            m.qa,
+            m.qp,
+            m.tau_a,
+            out.tau_a,
+            out.x_hat,
+            out.xd_hat,
+            out.x_d,
+            out.F_ext_hat,
+            plant.x_true,
+            plant.F_ext_true,
+        )
         ints = self.ints
         ints["contact_detected"][k] = out.contact
         ints["hard_limit"][k] = out.hard_limit
@@ -207,6 +236,67 @@ def react_on_detection(action: Action, chain: int = -1, delay: int = 0) -> Polic
     return policy
 
 
+def policy_for(reaction: ReactionSpec, dt: float) -> Policy | None:
+    """The policy of a fixed reaction spec (``None`` for ``Action.NONE``).
+
+    Parameters
+    ----------
+    reaction : ReactionSpec
+        The reaction.
+    dt : float
+        Sample time (s), to turn the delay into ticks.
+
+    Returns
+    -------
+    callable or None
+        See :func:`react_on_detection`.
+    """
+    if reaction.action == Action.NONE:
+        return None
+    return react_on_detection(reaction.action, reaction.chain, round(reaction.delay / dt))
+
+
+def summarize(log: ScenarioLog) -> dict:
+    """Headline figures of a run.
+
+    Parameters
+    ----------
+    log : ScenarioLog
+        The run.
+
+    Returns
+    -------
+    dict
+        First contact and detection times (s, NaN if none), peak contact-point force (N)
+        and its ratio to the ISO/TS 15066 limit, the contact's duration (s), the peak true
+        and estimated ``F_ext`` per axis, and the RMS observer error per axis over the
+        contact from 0.1 s after its start.
+    """
+    c = log.columns
+    t = c["t"]
+    touching = np.flatnonzero(c["contact_points"] > 0)
+    detected = np.flatnonzero(c["contact_detected"])
+    true = np.column_stack([c[f"F_ext_true_{a}"] for a in AXES])
+    est = np.column_stack([c[f"F_ext_hat_{a}"] for a in AXES])
+    settled = touching[t[touching] >= t[touching[0]] + 0.1] if len(touching) else touching
+    rms = (
+        np.sqrt(np.mean((est[settled] - true[settled]) ** 2, axis=0))
+        if len(settled)
+        else (np.full(3, np.nan))
+    )
+    return {
+        "scenario": log.scenario.name,
+        "first_contact_s": float(t[touching[0]]) if len(touching) else float("nan"),
+        "last_contact_s": float(t[touching[-1]]) if len(touching) else float("nan"),
+        "detection_s": float(t[detected[0]]) if len(detected) else float("nan"),
+        "peak_contact_force_N": float(c["contact_force"].max()),
+        "peak_iso_ratio": float(c["iso_ratio"].max()),
+        "peak_F_ext_true": np.abs(true).max(axis=0).tolist(),
+        "peak_F_ext_hat": np.abs(est).max(axis=0).tolist(),
+        "observer_error_rms_in_contact": rms.tolist(),
+    }
+
+
 def run_scenario(
     scenario: Scenario,
     model_params: RobotParameters,
@@ -247,17 +337,20 @@ def run_scenario(
         human, t_c = place_body_part(scenario, plant_model, bench)
         humans = [human]
         spec = human.spec
-        limit = spec.transient_limit if scenario.contact.kind == "collision" else (
-            spec.quasi_static_limit
+        limit = (
+            spec.transient_limit
+            if scenario.contact.kind == "collision"
+            else (spec.quasi_static_limit)
         )
     plant = Plant(plant_params, bench, humans, name=scenario.name, seed=scenario.seed)
     impedance = replace(bench.stack.impedance, stiffness=tuple(scenario.stiffness))
-    stack_config = replace(bench.stack, impedance=ImpedanceConfig(impedance.stiffness,
-                                                                  impedance.damping_ratio))
+    stack_config = replace(
+        bench.stack, impedance=ImpedanceConfig(impedance.stiffness, impedance.damping_ratio)
+    )
     stack = RobotStack(model_params, stack_config)
     plant.reset(np.array(scenario.start))
     stack.move_to(np.array(scenario.goal), scenario.motion_limits(stack_config.motion))
-    n = int(round(scenario.duration / stack_config.dt))
+    n = round(scenario.duration / stack_config.dt)
     rec = _Recorder(n)
     for k in range(n):
         m = plant.measure()
@@ -269,4 +362,12 @@ def run_scenario(
     return ScenarioLog(scenario, humans[0] if humans else None, t_c, rec.columns())
 
 
-__all__ = ["ScenarioLog", "log_columns", "react_on_detection", "robot_geoms", "run_scenario"]
+__all__ = [
+    "ScenarioLog",
+    "log_columns",
+    "policy_for",
+    "react_on_detection",
+    "robot_geoms",
+    "run_scenario",
+    "summarize",
+]

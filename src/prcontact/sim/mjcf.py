@@ -106,59 +106,110 @@ def _build_xml(
         n = i + 1
         qa0, qp0 = float(home.qa[i]), float(home.qp[i])
         active = ET.SubElement(
-            world, "body", name=f"leg{n}_active", pos=_fmt(*leg.base, 0.0),
+            world,
+            "body",
+            name=f"leg{n}_active",
+            pos=_fmt(*leg.base, 0.0),
             euler=_fmt(0.0, 0.0, leg.psi + qa0),
-        )  # fmt: skip
+        )
         ET.SubElement(
-            active, "joint", name=f"qa{n}", type="hinge", axis="0 0 1", ref=_fmt(qa0),
+            active,
+            "joint",
+            name=f"qa{n}",
+            type="hinge",
+            axis="0 0 1",
+            ref=_fmt(qa0),
             damping=_fmt(leg.friction_active.viscous),
             frictionloss=_fmt(stiction * leg.friction_active.coulomb),
-        )  # fmt: skip
+        )
         ET.SubElement(
-            active, "inertial", pos=_fmt(*leg.active.com, 0.0), mass=_fmt(leg.active.mass),
+            active,
+            "inertial",
+            pos=_fmt(*leg.active.com, 0.0),
+            mass=_fmt(leg.active.mass),
             diaginertia=_fmt(*(leg.active.inertia,) * 3),
-        )  # fmt: skip
+        )
         ET.SubElement(
-            active, "geom", name=f"leg{n}_active", type="capsule", size=_fmt(geo.active_radius),
-            fromto=_fmt(0, 0, 0, leg.l1, 0, 0), contype="0", conaffinity="0", mass="0",
+            active,
+            "geom",
+            name=f"leg{n}_active",
+            type="capsule",
+            size=_fmt(geo.active_radius),
+            fromto=_fmt(0, 0, 0, leg.l1, 0, 0),
+            contype="0",
+            conaffinity="0",
+            mass="0",
             rgba="0.3 0.4 0.8 1",
-        )  # fmt: skip
+        )
         passive = ET.SubElement(
-            active, "body", name=f"leg{n}_passive", pos=_fmt(leg.l1, 0.0, 0.0),
+            active,
+            "body",
+            name=f"leg{n}_passive",
+            pos=_fmt(leg.l1, 0.0, 0.0),
             euler=_fmt(0.0, 0.0, qp0),
-        )  # fmt: skip
+        )
         ET.SubElement(
-            passive, "joint", name=f"qp{n}", type="hinge", axis="0 0 1", ref=_fmt(qp0),
-            range=_fmt(lo, hi), damping=_fmt(leg.friction_passive.viscous),
+            passive,
+            "joint",
+            name=f"qp{n}",
+            type="hinge",
+            axis="0 0 1",
+            ref=_fmt(qp0),
+            range=_fmt(lo, hi),
+            damping=_fmt(leg.friction_passive.viscous),
             frictionloss=_fmt(stiction * leg.friction_passive.coulomb),
-        )  # fmt: skip
+        )
         ET.SubElement(
-            passive, "inertial", pos=_fmt(*leg.passive.com, 0.0), mass=_fmt(leg.passive.mass),
+            passive,
+            "inertial",
+            pos=_fmt(*leg.passive.com, 0.0),
+            mass=_fmt(leg.passive.mass),
             diaginertia=_fmt(*(leg.passive.inertia,) * 3),
-        )  # fmt: skip
+        )
         ET.SubElement(
-            passive, "geom", name=f"leg{n}_passive", type="capsule",
-            size=_fmt(geo.passive_radius), fromto=_fmt(0, 0, 0, leg.l2, 0, 0), contype="0",
-            conaffinity="0", mass="0", rgba="0.4 0.6 0.9 1",
-        )  # fmt: skip
+            passive,
+            "geom",
+            name=f"leg{n}_passive",
+            type="capsule",
+            size=_fmt(geo.passive_radius),
+            fromto=_fmt(0, 0, 0, leg.l2, 0, 0),
+            contype="0",
+            conaffinity="0",
+            mass="0",
+            rgba="0.4 0.6 0.9 1",
+        )
         ET.SubElement(passive, "site", name=f"tip{n}", pos=_fmt(leg.l2, 0.0, 0.0), size="0.005")
 
     platform = ET.SubElement(world, "body", name="platform", pos="0 0 0")
-    for name, kind, axis in (("px", "slide", "1 0 0"), ("py", "slide", "0 1 0"),
-                             ("pphi", "hinge", "0 0 1")):  # fmt: skip
+    for name, kind, axis in (
+        ("px", "slide", "1 0 0"),
+        ("py", "slide", "0 1 0"),
+        ("pphi", "hinge", "0 0 1"),
+    ):
         ET.SubElement(platform, "joint", name=name, type=kind, axis=axis)
     p = params.platform
     ET.SubElement(
-        platform, "inertial", pos=_fmt(*p.com, 0.0), mass=_fmt(p.mass),
+        platform,
+        "inertial",
+        pos=_fmt(*p.com, 0.0),
+        mass=_fmt(p.mass),
         diaginertia=_fmt(*(p.inertia,) * 3),
-    )  # fmt: skip
+    )
     ET.SubElement(
-        platform, "geom", name="platform", type="sphere", size=_fmt(geo.platform_radius),
-        contype="0", conaffinity="0", mass="0", rgba="0.6 0.6 0.6 0.8",
-    )  # fmt: skip
+        platform,
+        "geom",
+        name="platform",
+        type="sphere",
+        size=_fmt(geo.platform_radius),
+        contype="0",
+        conaffinity="0",
+        mass="0",
+        rgba="0.6 0.6 0.6 0.8",
+    )
     for i, leg in enumerate(params.legs):
-        ET.SubElement(platform, "site", name=f"cp{i + 1}", pos=_fmt(*leg.coupling, 0.0),
-                      size="0.005")  # fmt: skip
+        ET.SubElement(
+            platform, "site", name=f"cp{i + 1}", pos=_fmt(*leg.coupling, 0.0), size="0.005"
+        )
 
     for h in humans:
         m = h.spec.effective_mass
@@ -166,19 +217,37 @@ def _build_xml(
         damping = 2.0 * h.mount_damping_ratio * math.sqrt(h.mount_stiffness * m)
         for axis, name in (("1 0 0", "x"), ("0 1 0", "y")):
             ET.SubElement(
-                body, "joint", name=f"human_{h.name}_{name}", type="slide", axis=axis,
-                stiffness=_fmt(h.mount_stiffness), damping=_fmt(damping),
-            )  # fmt: skip
+                body,
+                "joint",
+                name=f"human_{h.name}_{name}",
+                type="slide",
+                axis=axis,
+                stiffness=_fmt(h.mount_stiffness),
+                damping=_fmt(damping),
+            )
         ET.SubElement(
-            body, "geom", name=f"human_{h.name}", type="capsule", size=_fmt(h.spec.radius),
-            fromto=_fmt(0, 0, -HUMAN_HALF_HEIGHT, 0, 0, HUMAN_HALF_HEIGHT), mass=_fmt(m),
-            contype="0", conaffinity="0", rgba="0.9 0.6 0.5 1",
-        )  # fmt: skip
+            body,
+            "geom",
+            name=f"human_{h.name}",
+            type="capsule",
+            size=_fmt(h.spec.radius),
+            fromto=_fmt(0, 0, -HUMAN_HALF_HEIGHT, 0, 0, HUMAN_HALF_HEIGHT),
+            mass=_fmt(m),
+            contype="0",
+            conaffinity="0",
+            rgba="0.9 0.6 0.5 1",
+        )
 
     equality = ET.SubElement(root, "equality")
     for i in range(3):
-        ET.SubElement(equality, "connect", site1=f"tip{i + 1}", site2=f"cp{i + 1}",
-                      solref=EQUALITY_SOLREF, solimp=EQUALITY_SOLIMP)  # fmt: skip
+        ET.SubElement(
+            equality,
+            "connect",
+            site1=f"tip{i + 1}",
+            site2=f"cp{i + 1}",
+            solref=EQUALITY_SOLREF,
+            solimp=EQUALITY_SOLIMP,
+        )
 
     contact = ET.SubElement(root, "contact")
     d = bench.contact.impedance
@@ -187,10 +256,15 @@ def _build_xml(
         for g in robot_geoms():
             k, b = pair_solref[(h.name, g)] if pair_solref else (-1.0, -1.0)
             ET.SubElement(
-                contact, "pair", geom1=f"human_{h.name}", geom2=g, condim="3",
-                friction=_fmt(mu, mu, 0.005, 0.0001, 0.0001), solref=_fmt(k, b),
+                contact,
+                "pair",
+                geom1=f"human_{h.name}",
+                geom2=g,
+                condim="3",
+                friction=_fmt(mu, mu, 0.005, 0.0001, 0.0001),
+                solref=_fmt(k, b),
                 solimp=_fmt(d, d, 0.001, 0.5, 2),
-            )  # fmt: skip
+            )
 
     actuator = ET.SubElement(root, "actuator")
     for i in range(3):

@@ -59,9 +59,22 @@ class ContactTruth:
 
 
 @njit(cache=True)
-def _drive_and_friction(tau_cmd, limit, kt_error, cog_amp, cog_n, cog_phase, qpos, qvel,
-                        stribeck_drop, stribeck_speed, noise, ctrl, qfrc_applied,
-                        tau_meas):  # fmt: skip
+def _drive_and_friction(
+    tau_cmd,
+    limit,
+    kt_error,
+    cog_amp,
+    cog_n,
+    cog_phase,
+    qpos,
+    qvel,
+    stribeck_drop,
+    stribeck_speed,
+    noise,
+    ctrl,
+    qfrc_applied,
+    tau_meas,
+):
     """Applied motor torques (with torque-constant error and cogging), the measured ones
     (command plus current-sensor noise), and the plant's Stribeck decay of static friction."""
     for i in range(3):
@@ -135,8 +148,9 @@ class Plant:
         rng = np.random.default_rng(bench.seed if seed is None else seed)
         self._rng = rng
         drives = bench.drives
-        self._kt_error = rng.uniform(-drives.torque_constant_error, drives.torque_constant_error,
-                                     3)  # fmt: skip
+        self._kt_error = rng.uniform(
+            -drives.torque_constant_error, drives.torque_constant_error, 3
+        )
         self._cog_phase = rng.uniform(0.0, 2.0 * math.pi, 3)
         drop = []
         for leg in params.legs:
@@ -167,6 +181,9 @@ class Plant:
         self.x_true = np.zeros(3)
         self.xd_true = np.zeros(3)
         self.F_ext_true = np.zeros(3)
+        self._F_contact = np.zeros(3)
+        self.external_wrench = np.zeros(3)
+        self._platform_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "platform")
         self.contacts = [ContactTruth() for _ in self.humans]
         self.t = 0.0
         self.loop_gap = 0.0
@@ -210,12 +227,26 @@ class Plant:
         m, d = self.model, self.data
         mujoco.mj_step1(m, d)
         enc = self.bench.encoders
-        _sense(d.qpos, d.qvel, d.site_xpos, self._tips, self._cps, enc.active_resolution,
-               enc.passive_resolution, self._elbow_range[0], self._elbow_range[1],
-               self._qa_meas, self._qp_meas, self.x_true, self.xd_true, self._status)  # fmt: skip
+        _sense(
+            d.qpos,
+            d.qvel,
+            d.site_xpos,
+            self._tips,
+            self._cps,
+            enc.active_resolution,
+            enc.passive_resolution,
+            self._elbow_range[0],
+            self._elbow_range[1],
+            self._qa_meas,
+            self._qp_meas,
+            self.x_true,
+            self.xd_true,
+            self._status,
+        )
         self._check_state()
-        return Measurement(self.t, self._qa_meas.copy(), self._qp_meas.copy(),
-                           self._tau_meas.copy())  # fmt: skip
+        return Measurement(
+            self.t, self._qa_meas.copy(), self._qp_meas.copy(), self._tau_meas.copy()
+        )
 
     def apply(self, tau_cmd: np.ndarray) -> None:
         """Finish the tick: drive the motors with ``tau_cmd``, integrate, record the truth.
@@ -236,20 +267,43 @@ class Plant:
             self._noise = self._rng.normal(0.0, drives.torque_noise, (1000, 3))
             self._noise_index = 0
         _drive_and_friction(
-            tau_cmd, drives.torque_limit, self._kt_error, drives.cogging_amplitude,
-            float(drives.cogging_periods), self._cog_phase, d.qpos, d.qvel,
-            self._stribeck_drop, self.bench.friction.stribeck_speed,
-            self._noise[self._noise_index], d.ctrl, d.qfrc_applied, self._tau_meas,
-        )  # fmt: skip
+            tau_cmd,
+            drives.torque_limit,
+            self._kt_error,
+            drives.cogging_amplitude,
+            float(drives.cogging_periods),
+            self._cog_phase,
+            d.qpos,
+            d.qvel,
+            self._stribeck_drop,
+            self.bench.friction.stribeck_speed,
+            self._noise[self._noise_index],
+            d.ctrl,
+            d.qfrc_applied,
+            self._tau_meas,
+        )
         self._noise_index += 1
+        wrench = self.external_wrench
+        if wrench.any():
+            # xfrc_applied acts at the body's centre of mass: move the wrench there from P
+            r = d.xipos[self._platform_body, :2] - self.x_true[:2]
+            d.xfrc_applied[self._platform_body, :2] = wrench[:2]
+            d.xfrc_applied[self._platform_body, 5] = wrench[2] - (
+                r[0] * wrench[1] - r[1] * wrench[0]
+            )
+        else:
+            d.xfrc_applied[self._platform_body] = 0.0
         mujoco.mj_step2(m, d)
         if d.ncon:
             self._record_contacts()
         elif self._had_contact:
             self._clear_contacts()
+        np.add(self._F_contact, wrench, out=self.F_ext_true)
         self.t += m.opt.timestep
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-            raise PlantError(f"scenario {self.name}: the simulation diverged at t = {self.t:.3f} s")
+            raise PlantError(
+                f"scenario {self.name}: the simulation diverged at t = {self.t:.3f} s"
+            )
 
     # --- truth and watchdogs -------------------------------------------------------------
 
@@ -257,9 +311,13 @@ class Plant:
         gap, leg = self._status
         self.loop_gap = gap
         if not gap <= self.bench.watchdog.max_loop_gap:
-            what = "the state became NaN" if math.isnan(gap) else (
-                f"a kinematic loop opened by {gap * 1e3:.3f} mm "
-                f"(> {self.bench.watchdog.max_loop_gap * 1e3:.3f} mm)"
+            what = (
+                "the state became NaN"
+                if math.isnan(gap)
+                else (
+                    f"a kinematic loop opened by {gap * 1e3:.3f} mm "
+                    f"(> {self.bench.watchdog.max_loop_gap * 1e3:.3f} mm)"
+                )
             )
             raise PlantError(f"scenario {self.name}: {what} at t = {self.t:.3f} s")
         if leg >= 0:
@@ -271,8 +329,18 @@ class Plant:
                 f"deg, range {lo:.0f}-{hi:.0f} deg) at t = {self.t:.3f} s"
             )
 
+    def set_external_wrench(self, F: np.ndarray) -> None:
+        """Apply a wrench at ``P`` from the next tick on (a test force, not a body part).
+
+        Parameters
+        ----------
+        F : array_like
+            ``[F_x, F_y, M_z]`` in platform coordinates (N, N, N m); it adds to ``F_ext``.
+        """
+        self.external_wrench[:] = F
+
     def _clear_contacts(self) -> None:
-        self.F_ext_true[:] = 0.0
+        self._F_contact[:] = 0.0
         for c in self.contacts:
             c.force = c.total_force = 0.0
             c.robot_geom = -1
@@ -301,7 +369,7 @@ class Plant:
             f_robot = sign * f_world
             mujoco.mj_jac(m, d, self._jacp, None, con.pos, m.geom_bodyid[robot])
             tau = self._jacp[:, :N_ROBOT_DOF].T @ f_robot
-            self.F_ext_true += self._G.T @ tau
+            self._F_contact += self._G.T @ tau
             magnitude = float(np.linalg.norm(f_world))
             truth = self.contacts[human]
             truth.total_force += magnitude

@@ -9,9 +9,11 @@ robot body (collision) or squeezed in the chosen chain's clamping wedge (clampin
   ``t_contact`` of the planned motion, on the side the point moves to; it is mounted
   softly, so it is pushed away (transient contact);
 - clamping: a hand sits in the wedge between the active and the passive link of the
-  chain, on the bisector, touching the links when the motion has closed the clamping
-  angle to its value at ``t_contact``; the arm behind it holds it with a stiffer mount,
-  so the closing links squeeze it (quasi-static).
+  chain, just off the active link, and the passive link meets it at ``t_contact``; the
+  arm behind it holds it with a stiffer mount, so the closing links squeeze it
+  (quasi-static). Motions that close a chain while its active joint stays put (see
+  :func:`closing_direction`) make the textbook case: the passive link folds onto a hand
+  resting at the active link.
 
 A kinematic sweep of the planned motion checks that no other robot body meets the body
 part first; a placement that cannot be made raises :class:`ScenarioError`.
@@ -21,17 +23,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from prcontact.control.config import MotionLimits
+from prcontact.control.stack import Action
 from prcontact.control.trajectory import PointToPoint
-from prcontact.errors import PrcontactError
+from prcontact.errors import ConfigError, PrcontactError
 from prcontact.robot.model import RobotModel
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.mjcf import HumanBody, robot_geoms
+from prcontact.tomlio import Table, read_toml
 
 CONTACT_KINDS = ("collision", "clamping")
+CLAMP_CLEARANCE = 0.002  # m between the hand and the active link when the passive link meets it
 
 
 class ScenarioError(PrcontactError, ValueError):
@@ -112,6 +118,16 @@ class Scenario:
     contact: ContactSpec | None = None
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        if not (0.0 < self.speed <= 1.0):
+            raise ScenarioError(
+                f"scenario {self.name}: speed = {self.speed} must be in (0, 1] m/s"
+            )
+        if not self.duration > 0.0:
+            raise ScenarioError(f"scenario {self.name}: duration must be > 0")
+        if not all(k > 0.0 for k in self.stiffness):
+            raise ScenarioError(f"scenario {self.name}: stiffness must be > 0 on every axis")
+
     def motion_limits(self, base: MotionLimits) -> MotionLimits:
         """The stack's motion limits with this scenario's translational speed.
 
@@ -127,6 +143,142 @@ class Scenario:
         """
         v = base.velocity
         return MotionLimits((self.speed, self.speed, v[2]), base.acceleration, base.jerk)
+
+
+@dataclass(frozen=True)
+class ReactionSpec:
+    """A fixed reaction commanded after the first detection (for single runs and tests).
+
+    Parameters
+    ----------
+    action : Action
+        The reaction, ``Action.NONE`` to keep going.
+    chain : int
+        Chain of a structure opening (0-based).
+    delay : float
+        Time from the detection to the command (s).
+    """
+
+    action: Action = Action.NONE
+    chain: int = -1
+    delay: float = 0.0
+
+
+ACTION_NAMES = {
+    "none": Action.NONE,
+    "retraction": Action.RETRACTION,
+    "structure_opening": Action.STRUCTURE_OPENING,
+    "zero_g": Action.ZERO_G,
+}
+
+
+def parse_action(name: str) -> Action:
+    """The :class:`Action` called ``name`` at the user interface.
+
+    Parameters
+    ----------
+    name : str
+        ``none``, ``retraction``, ``structure_opening`` or ``zero_g``.
+
+    Returns
+    -------
+    Action
+        The action.
+    """
+    if name not in ACTION_NAMES:
+        raise ConfigError(f"unknown reaction '{name}'; choose one of: {', '.join(ACTION_NAMES)}")
+    return ACTION_NAMES[name]
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, ReactionSpec]:
+    """Read one scenario (and an optional fixed reaction) from TOML.
+
+    The file has ``name``, ``start_xy``, ``start_phi_deg``, ``goal_xy``, ``goal_phi_deg``
+    and optionally ``speed``, ``stiffness``, ``duration``, ``seed``, a ``[contact]`` table
+    (``kind``, ``body_part``, ``target``, ``s``, ``t_contact``) and a ``[reaction]`` table
+    (``action``, ``chain`` counted from 1, ``delay_ms``); see ``configs/scenarios/``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    Scenario
+        The scenario.
+    ReactionSpec
+        The reaction after detection (``Action.NONE`` if the file has none).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown, missing or mistyped key, naming it and the file.
+    """
+    path = Path(path)
+    t = Table(read_toml(path), "", str(path))
+    default = Scenario("", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    sx, sy = t.vector2("start_xy")
+    gx, gy = t.vector2("goal_xy")
+    contact = None
+    ct = t.table("contact", required=False)
+    if ct is not None:
+        contact = ct.build(
+            ContactSpec,
+            kind=ct.string("kind"),
+            body_part=ct.string("body_part"),
+            target=ct.string("target"),
+            s=ct.number("s", 0.6),
+            t_contact=ct.number("t_contact", 0.5),
+        )
+        ct.finish()
+    reaction = ReactionSpec()
+    rt = t.table("reaction", required=False)
+    if rt is not None:
+        action = parse_action(rt.string("action"))
+        chain = rt.integer("chain", 0) - 1
+        if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
+            raise rt.error("'reaction.chain' must be 1, 2 or 3 for a structure opening")
+        reaction = ReactionSpec(action, chain, rt.number("delay_ms", 0.0) / 1e3)
+        rt.finish()
+    scenario = t.build(
+        Scenario,
+        name=t.string("name"),
+        start=(sx, sy, math.radians(t.number("start_phi_deg", 0.0))),
+        goal=(gx, gy, math.radians(t.number("goal_phi_deg", 0.0))),
+        speed=t.number("speed", default.speed),
+        stiffness=t.vector("stiffness", 3, default.stiffness),
+        duration=t.number("duration", default.duration),
+        contact=contact,
+        seed=t.integer("seed", default.seed),
+    )
+    t.finish()
+    return scenario, reaction
+
+
+def closing_direction(model: RobotModel, x: np.ndarray, chain: int) -> np.ndarray:
+    """Unit platform translation that closes ``chain``'s clamping angle with its active
+    joint (to first order) at rest.
+
+    Parameters
+    ----------
+    model : RobotModel
+        Geometry of the robot.
+    x : array_like
+        Pose.
+    chain : int
+        The chain (0-based).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``[dx, dy, 0]`` of unit length with ``d qa_chain = 0`` and ``d q_cl,chain < 0``.
+    """
+    J_qa = model.jacobian_qa_x(x)[chain, :2]
+    d = np.array([-J_qa[1], J_qa[0]]) / np.linalg.norm(J_qa)
+    if model.clamping_angle_gradient(x)[chain, :2] @ d > 0:
+        d = -d
+    return np.array([d[0], d[1], 0.0])
 
 
 def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -232,7 +384,7 @@ def place_body_part(
         raise ScenarioError(f"scenario {scenario.name} has no contact to place")
     part = bench.body_parts.get(spec.body_part)
     path = planned_motion(scenario, bench)
-    k = int(round(spec.t_contact * (len(path) - 1)))
+    k = round(spec.t_contact * (len(path) - 1))
     t_c = float(path[k, 0])
     x_c, xd_c = path[k, 1:4], path[k, 4:7]
     angles = model.inverse_kinematics(x_c)
@@ -279,10 +431,15 @@ def place_body_part(
         B = np.array(model.params.legs[leg].base)
         u_a = (B - E[leg]) / np.linalg.norm(B - E[leg])
         u_p = (C[leg] - E[leg]) / np.linalg.norm(C[leg] - E[leg])
-        bisector = (u_a + u_p) / np.linalg.norm(u_a + u_p)
-        half = 0.5 * float(angles.q_cl[leg])
-        reach = max(geo.active_radius, geo.passive_radius) + part.radius
-        point = E[leg] + reach / math.sin(half) * bisector
+        # inward normals of the two links, and the point at the wanted distances from both:
+        # CLAMP_CLEARANCE off the active link, touching the passive link at t_contact
+        n_a = u_p - (u_p @ u_a) * u_a
+        n_p = u_a - (u_a @ u_p) * u_p
+        normals = np.array([n_a / np.linalg.norm(n_a), n_p / np.linalg.norm(n_p)])
+        distances = np.array(
+            [geo.active_radius + part.radius + CLAMP_CLEARANCE, geo.passive_radius + part.radius]
+        )
+        point = E[leg] + np.linalg.solve(normals, distances)
         stiffness = bench.contact.clamp_mount_stiffness
     # no robot body may touch the body part before the planned contact instant
     gaps = robot_clearance(model, bench, path[:k, 1:4], point, part.radius)
