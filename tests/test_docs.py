@@ -10,6 +10,7 @@ import numpydoc.validate
 import pytest
 
 import prcontact
+from prcontact import cli
 
 # PR01 parameter not documented, PR02 unknown parameter documented, RT01 no Returns
 # section, GL08 no docstring, SS01 no summary. Extended summaries, See Also and Examples
@@ -37,6 +38,11 @@ def public_callables() -> list[str]:
 
 
 NAMES = public_callables()
+CLI_COMMANDS = {
+    command.callback
+    for typer_app in (cli.app, cli.robot_app)
+    for command in typer_app.registered_commands
+}
 
 
 def test_the_public_api_is_found():
@@ -53,10 +59,6 @@ def test_public_callable_is_documented(name):
     ]
     # CLI commands are documented by their --help text, and classes by their attributes
     obj = numpydoc.validate.Validator._load_obj(name)
-    if (
-        inspect.isclass(obj)
-        or name.startswith("prcontact.cli.robot_")
-        or name in {"prcontact.cli.reproduce"}
-    ):
+    if inspect.isclass(obj) or obj in CLI_COMMANDS:
         errors = [(c, t) for c, t in errors if c not in {"RT01", "PR01"}]
     assert not errors, f"{name}: {errors}"
