@@ -8,8 +8,9 @@ import sys
 
 import pytest
 
-from conftest import IMES_TOML, ROOT
 from prcontact.cli import main
+
+from conftest import IMES_TOML, ROOT
 
 COMMANDS = [[], ["robot"], ["robot", "pose"], ["robot", "params"], ["reproduce"]]
 

@@ -7,10 +7,11 @@ import pytest
 from hypothesis import given
 from scipy.integrate import solve_ivp
 
-from conftest import poses, twists
 from prcontact.robot import RobotModel, symmetric_robot
 from prcontact.robot.dynamics import leg_dynamics
 from prcontact.robot.kinematics import leg_kinematics
+
+from conftest import poses, twists
 
 H = 1e-6
 

@@ -10,9 +10,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
-from conftest import IMES_TOML, poses, twists
 from prcontact.errors import ForwardKinematicsError, SingularPoseError, UnreachablePoseError
 from prcontact.robot import RobotModel, load_robot, wrap_angle
+
+from conftest import IMES_TOML, poses, twists
 
 H = 1e-6  # central finite-difference step (m, rad)
 

@@ -26,10 +26,11 @@ import numpy as np
 import pytest
 from hypothesis import given
 
-from conftest import ROBOTS, poses, twists
 from prcontact.robot import RobotModel, RobotParameters
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.mjcf import build_model
+
+from conftest import ROBOTS, poses, twists
 
 RTOL = 1e-9  # the requirement, relative to the largest entry
 

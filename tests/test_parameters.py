@@ -9,7 +9,6 @@ import re
 import numpy as np
 import pytest
 
-from conftest import IMES_TOML
 from prcontact.errors import ConfigError
 from prcontact.robot import (
     BodyParameters,
@@ -19,6 +18,8 @@ from prcontact.robot import (
     perturb,
     symmetric_robot,
 )
+
+from conftest import IMES_TOML
 
 TEXT = IMES_TOML.read_text()
 

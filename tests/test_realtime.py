@@ -7,10 +7,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from conftest import poses, twists
 from prcontact.errors import ForwardKinematicsError, SingularPoseError, UnreachablePoseError
 from prcontact.robot import RobotModel
 from prcontact.robot.realtime import ModelStatus
+
+from conftest import poses, twists
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,273 @@
+"""The robot-side stack: observer dynamics, filter, trajectories, control, modes, fail-safe."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from prcontact.control.config import MotionLimits, ObserverConfig
+from prcontact.control.kernels import differentiate_lowpass
+from prcontact.control.stack import Action, Measurement, Mode, Reason, RobotStack
+from prcontact.control.trajectory import PointToPoint
+from prcontact.robot import RobotModel, load_robot
+from prcontact.sim.config import BenchConfig
+from prcontact.sim.plant import Plant
+
+from conftest import IMES_TOML
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "prcontact"
+
+
+@pytest.fixture(scope="module")
+def model_params():
+    return load_robot(IMES_TOML, "model")
+
+
+def closed_loop(plant, stack, n, on_tick=None):
+    """Run n ticks; return F_ext_hat, true F_ext and true pose per tick."""
+    F_hat, F_true, x = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    for k in range(n):
+        if on_tick is not None:
+            on_tick(k, plant, stack)
+        out = stack.step(plant.measure())
+        plant.apply(out.tau_a)
+        F_hat[k], F_true[k], x[k] = out.F_ext_hat, plant.F_ext_true, plant.x_true
+    return F_hat, F_true, x
+
+
+def step_response(params, stack_config, wrench, n=1200, k_step=300):
+    bench = BenchConfig().ideal()
+    plant = Plant(params, bench)
+    stack = RobotStack(params, stack_config)
+    plant.reset(np.array([0.05, -0.03, 0.1]))
+
+    def on_tick(k, plant, stack):
+        if k == k_step:
+            plant.set_external_wrench(wrench)
+
+    F_hat, F_true, _ = closed_loop(plant, stack, n, on_tick)
+    return F_hat[k_step:], F_true[k_step:]
+
+
+@pytest.mark.parametrize(
+    ("cutoff", "tolerance"), [(None, 0.05), (30.0, 0.08)], ids=["raw-difference", "30Hz-filter"]
+)
+def test_observer_step_response_is_first_order_with_the_configured_time_constant(
+    model_params, cutoff, tolerance
+):
+    # plant = model without friction (static friction is not observable), exact sensors.
+    # With exact sensors the velocity needs no filter: the observer alone is within 5 %;
+    # the 30 Hz filter's lag on the momentum shortens the rise by about 6 % (measured).
+    params = model_params.frictionless()
+    config = replace(BenchConfig().stack, velocity_cutoff_hz=cutoff)
+    tau = 1.0 / config.observer.gain[0]
+    for axis, wrench in enumerate(([20.0, 0.0, 0.0], [0.0, 20.0, 0.0], [0.0, 0.0, 1.5])):
+        F_hat, F_true = step_response(params, config, wrench)
+        y = F_hat[:, axis] / wrench[axis]
+        t = np.arange(len(y)) * config.dt
+        t63 = t[np.argmax(y >= 1.0 - math.exp(-1.0))]
+        assert t63 == pytest.approx(tau, rel=tolerance), f"axis {axis}: t63 = {t63}"
+        # the whole response is the first-order one, and it converges to the true value
+        assert np.sqrt(np.mean((y - (1.0 - np.exp(-t / tau))) ** 2)) < 0.02
+        np.testing.assert_allclose(F_hat[-1], F_true[-1], atol=0.01 * abs(wrench[axis]))
+
+
+def test_observer_gains_are_per_axis(model_params):
+    params = model_params.frictionless()
+    gains = (10.0, 20.0, 40.0)
+    config = replace(BenchConfig().stack, observer=ObserverConfig(gains), velocity_cutoff_hz=None)
+    F_hat, _ = step_response(params, config, [20.0, 20.0, 1.5])
+    t = np.arange(len(F_hat)) * config.dt
+    for axis, gain in enumerate(gains):
+        y = F_hat[:, axis] / [20.0, 20.0, 1.5][axis]
+        t63 = t[np.argmax(y >= 1.0 - math.exp(-1.0))]
+        assert t63 == pytest.approx(1.0 / gain, rel=0.06)
+
+
+def test_velocity_filter_has_its_cut_off_at_30_hz():
+    dt, fc = 1e-3, 30.0
+    alpha = 1.0 - math.exp(-2.0 * math.pi * fc * dt)
+    for f, expected in ((fc, 1 / math.sqrt(2)), (1.0, 1.0), (150.0, 0.2)):
+        t = np.arange(0, 2.0, dt)
+        q = np.sin(2 * np.pi * f * t)
+        q_prev, q_dot = np.zeros(3), np.zeros(3)
+        out = np.zeros(len(t))
+        for k in range(len(t)):
+            differentiate_lowpass(np.full(3, q[k]), q_prev, q_dot, alpha, dt)
+            out[k] = q_dot[0]
+        gain = np.abs(out[len(t) // 2 :]).max() / (2 * np.pi * f)
+        assert gain == pytest.approx(expected, rel=0.06 if f < 100 else 0.25), f
+
+
+@pytest.mark.parametrize("xd0", [None, [0.25, -0.1, 0.4]], ids=["from-rest", "moving"])
+def test_trajectories_are_jerk_limited_and_end_at_rest(xd0):
+    limits = MotionLimits((0.3, 0.3, 1.0), (2.0, 2.0, 6.0), (40.0, 40.0, 120.0))
+    x0, goal = np.array([0.0, 0.05, 0.1]), np.array([0.2, -0.1, -0.2])
+    traj = PointToPoint(x0, goal, limits, xd0=None if xd0 is None else np.array(xd0))
+    dt = 1e-3
+    t = np.arange(0.0, traj.duration + 0.05, dt)
+    x, xd, xdd = (np.zeros((len(t), 3)) for _ in range(3))
+    for k, tk in enumerate(t):
+        traj.sample(tk, x[k], xd[k], xdd[k])
+    np.testing.assert_allclose(x[0], x0, atol=1e-12)
+    np.testing.assert_allclose(x[-1], goal, atol=1e-9)
+    np.testing.assert_allclose(xd[-1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.gradient(x, dt, axis=0)[1:-1], xd[1:-1], atol=2e-3)
+    assert np.all(np.abs(xdd) <= np.array(limits.acceleration) * (1 + 1e-9))
+    jerk = np.abs(np.diff(xdd, axis=0)) / dt
+    assert np.all(jerk <= np.array(limits.jerk) * (1 + 1e-6))
+    if xd0 is None:
+        assert np.all(np.abs(xd) <= np.array(limits.velocity) * (1 + 1e-9))
+
+
+def test_factorization_damping_gives_a_critically_damped_response(model_params):
+    params = model_params.frictionless()
+    plant = Plant(params, BenchConfig().ideal())
+    stack = RobotStack(params, replace(BenchConfig().stack, velocity_cutoff_hz=None))
+    x0 = np.array([0.05, -0.03, 0.1])
+    plant.reset(x0)
+
+    def on_tick(k, plant, stack):
+        if k == 100:
+            plant.set_external_wrench([20.0, -10.0, 0.5])
+
+    _, _, x = closed_loop(plant, stack, 1500, on_tick)
+    dx = x - x0
+    steady = np.array([20.0 / 2000.0, -10.0 / 2000.0, 0.5 / 85.0])
+    # the static deflection is F / K_d, reached without overshoot
+    np.testing.assert_allclose(dx[-1], steady, rtol=0.03, atol=2e-5)
+    for axis in range(3):
+        assert np.abs(dx[:, axis]).max() <= abs(steady[axis]) * 1.03 + 2e-5
+
+
+def test_retraction_moves_along_the_estimated_force(model_params):
+    params = model_params.frictionless()
+    plant = Plant(params, BenchConfig().ideal())
+    stack = RobotStack(params, BenchConfig().stack)
+    x0 = np.array([0.0, 0.05, 0.0])
+    plant.reset(x0)
+    seen = {}
+
+    def on_tick(k, plant, stack):
+        if k == 100:
+            plant.set_external_wrench([12.0, 9.0, 0.0])
+        if stack.output.contact and "k" not in seen:
+            seen["k"], seen["F"] = k, stack.output.F_ext_hat[:2].copy()
+            plant.set_external_wrench([0.0, 0.0, 0.0])
+            stack.command(Action.RETRACTION)
+
+    _, _, x = closed_loop(plant, stack, 1200, on_tick)
+    assert stack.output.mode == Mode.RETRACTION
+    n_f = seen["F"] / np.linalg.norm(seen["F"])
+    moved = stack.output.x_d[:2] - x[seen["k"], :2]
+    np.testing.assert_allclose(moved, 0.05 * n_f, atol=1e-3)
+    np.testing.assert_allclose(x[-1, :2], stack.output.x_d[:2], atol=1e-3)
+
+
+@pytest.mark.parametrize("chain", [0, 1, 2])
+def test_structure_opening_opens_the_chain(model_params, chain):
+    # poses where the platform rotation acts on the chain's clamping angle (|dqp/dphi| ~ 0.14)
+    pose = {0: [0.052, 0.138, 0.435], 1: [0.126, 0.058, -0.425], 2: [-0.141, 0.038, -0.415]}
+    x0 = np.array(pose[chain])
+    plant = Plant(model_params, BenchConfig().ideal())
+    stack = RobotStack(model_params, BenchConfig().stack)
+    plant.reset(x0)
+    model = RobotModel(model_params)
+
+    def on_tick(k, plant, stack):
+        if k == 50:
+            stack.command(Action.STRUCTURE_OPENING, chain)
+
+    _, _, x = closed_loop(plant, stack, 1500, on_tick)
+    assert stack.output.mode == Mode.STRUCTURE_OPENING and stack.output.chain == chain
+    dphi = x[-1, 2] - x0[2]
+    assert abs(dphi) == pytest.approx(math.radians(10.0), abs=math.radians(0.5))
+    np.testing.assert_allclose(x[-1, :2], x0[:2], atol=1e-3)
+    opened = model.clamping_angles(x[-1])[chain] - model.clamping_angles(x0)[chain]
+    assert opened > math.radians(1.0)
+
+
+def test_hard_limit_latches_zero_g_until_reset(model_params):
+    plant = Plant(model_params, BenchConfig().ideal())
+    stack = RobotStack(model_params, BenchConfig().stack)
+    plant.reset(np.zeros(3))
+
+    def on_tick(k, plant, stack):
+        if k == 100:
+            plant.set_external_wrench([75.0, 0.0, 0.0])
+        if stack.output.hard_limit:  # a push that the person stops once the robot gives way
+            plant.set_external_wrench([0.0, 0.0, 0.0])
+        if k == 400:
+            stack.command(Action.RETRACTION)
+            stack.move_to(np.array([0.1, 0.0, 0.0]))
+
+    closed_loop(plant, stack, 600, on_tick)
+    out = stack.output
+    assert out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT
+    stack.reset()
+    out = stack.step(plant.measure())
+    assert out.mode == Mode.MOVE
+
+
+def test_model_failure_falls_back_to_zero_g_without_raising(model_params):
+    stack = RobotStack(model_params, BenchConfig().stack)
+    home = RobotModel(model_params).inverse_kinematics(np.zeros(3))
+    out = stack.step(Measurement(0.0, home.qa, home.qp, np.zeros(3)))
+    assert out.mode == Mode.MOVE
+    bad = home.qa.copy()
+    bad[1] = np.nan
+    out = stack.step(Measurement(0.001, bad, home.qp, np.zeros(3)))
+    assert out.mode == Mode.ZERO_G and out.reason == Reason.MODEL_FAILURE
+    np.testing.assert_array_equal(out.tau_a, 0.0)
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_the_stack_reads_no_simulation_truth(model_params):
+    # the robot side imports nothing of the simulator...
+    for package in ("control", "robot"):
+        for path in (SRC / package).rglob("*.py"):
+            bad = {n for n in _imports(path) if n.startswith(("prcontact.sim", "mujoco"))}
+            assert not bad, f"{path} imports {bad}"
+    # ...is stepped with exactly what a robot measures...
+    fields = [f.name for f in dataclasses.fields(Measurement)]
+    assert fields == ["t", "qa", "qp", "tau_a"]
+    # ...and its outputs are a function of the measurements alone: a replay through a
+    # fresh stack reproduces them bit for bit
+    plant = Plant(model_params, BenchConfig())
+    stack = RobotStack(model_params, BenchConfig().stack)
+    plant.reset(np.zeros(3))
+    stack.move_to(np.array([0.1, 0.05, 0.1]))
+    measurements, outputs = [], []
+    for k in range(400):
+        m = plant.measure()
+        out = stack.step(m)
+        if k == 200:
+            stack.command(Action.STRUCTURE_OPENING, 1)
+        plant.apply(out.tau_a)
+        measurements.append(m)
+        outputs.append(np.concatenate([out.tau_a, out.F_ext_hat, out.x_hat]))
+    replay = RobotStack(model_params, BenchConfig().stack)
+    replay.move_to(np.array([0.1, 0.05, 0.1]))
+    for k, m in enumerate(measurements):
+        out = replay.step(m)
+        if k == 200:
+            replay.command(Action.STRUCTURE_OPENING, 1)
+        np.testing.assert_array_equal(
+            np.concatenate([out.tau_a, out.F_ext_hat, out.x_hat]), outputs[k]
+        )
