@@ -29,6 +29,13 @@ ROBOT_GEOMS = robot_geoms()
 N_ROBOT_DOF = 9
 
 
+_BAD_STATE_WARNINGS = (
+    (mujoco.mjtWarning.mjWARN_BADQPOS, "bad joint position"),
+    (mujoco.mjtWarning.mjWARN_BADQVEL, "bad joint velocity"),
+    (mujoco.mjtWarning.mjWARN_BADQACC, "bad joint acceleration"),
+)
+
+
 class PlantError(PrcontactError):
     """The simulation left its valid range (loop gap, NaN, joint limit): the run is void."""
 
@@ -226,6 +233,7 @@ class Plant:
         """
         m, d = self.model, self.data
         mujoco.mj_step1(m, d)
+        self._check_warnings()
         enc = self.bench.encoders
         _sense(
             d.qpos,
@@ -259,10 +267,17 @@ class Plant:
         Raises
         ------
         PlantError
-            If the simulation diverged.
+            If the command is not finite or the simulation diverged.
         """
         m, d = self.model, self.data
         drives = self.bench.drives
+        if not (
+            math.isfinite(tau_cmd[0]) and math.isfinite(tau_cmd[1]) and math.isfinite(tau_cmd[2])
+        ):
+            raise PlantError(
+                f"scenario {self.name}: non-finite torque command {list(tau_cmd)} at "
+                f"t = {self.t:.3f} s"
+            )
         if self._noise_index == len(self._noise):
             self._noise = self._rng.normal(0.0, drives.torque_noise, (1000, 3))
             self._noise_index = 0
@@ -300,12 +315,20 @@ class Plant:
             self._clear_contacts()
         np.add(self._F_contact, wrench, out=self.F_ext_true)
         self.t += m.opt.timestep
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-            raise PlantError(
-                f"scenario {self.name}: the simulation diverged at t = {self.t:.3f} s"
-            )
+        self._check_warnings()
 
     # --- truth and watchdogs -------------------------------------------------------------
+
+    def _check_warnings(self) -> None:
+        # MuJoCo resets the state when it meets a bad position, velocity or acceleration,
+        # and only counts a warning: a run that went on from there would be garbage
+        warning = self.data.warning
+        for kind, what in _BAD_STATE_WARNINGS:
+            if warning[kind].number:
+                raise PlantError(
+                    f"scenario {self.name}: the state became NaN or diverged ({what}) at "
+                    f"t = {self.t:.3f} s"
+                )
 
     def _check_state(self) -> None:
         gap, leg = self._status

@@ -1,0 +1,263 @@
+"""The simulated bench: calibrated contacts, watchdogs, realistic observer error, the
+contacts and reactions the seed paper describes, and the single-run command."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pandas as pd
+import pytest
+
+from prcontact.cli import main
+from prcontact.control.stack import Action, RobotStack
+from prcontact.robot import RobotModel, load_robot
+from prcontact.sim.bench import log_columns, react_on_detection, run_scenario, summarize
+from prcontact.sim.config import BenchConfig, WatchdogConfig, load_bench
+from prcontact.sim.mjcf import HumanBody
+from prcontact.sim.plant import Plant, PlantError
+from prcontact.sim.scenario import (
+    ContactSpec,
+    Scenario,
+    ScenarioError,
+    closing_direction,
+    planned_motion,
+)
+
+from conftest import IMES_TOML, ROOT
+
+AXES = ("x", "y", "phi")
+
+
+@pytest.fixture(scope="module")
+def sets():
+    return load_robot(IMES_TOML, "model"), load_robot(IMES_TOML, "plant")
+
+
+def test_bench_file_states_the_defaults():
+    assert load_bench(ROOT / "configs" / "bench.toml") == BenchConfig()
+
+
+@pytest.mark.parametrize("part", ["hand", "lower_arm", "upper_arm"])
+def test_contact_pairs_have_the_iso_spring_constants(sets, part):
+    # a body part pressed against the platform (and the passive link of leg 1 beside it)
+    # by 40 N: every contact's static stiffness is the ISO/TS 15066 spring constant
+    _, plant_params = sets
+    bench = BenchConfig().ideal()
+    spec = bench.body_parts.get(part)
+    human = HumanBody(part, part, spec, (0.13 + spec.radius + 5e-4, 0.0), 300.0, 1.0)
+    plant = Plant(plant_params, bench, [human])
+    stack = RobotStack(plant_params, bench.stack)
+    plant.reset(np.zeros(3))
+    body = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, f"human_{part}")
+    for _ in range(2000):
+        plant.data.xfrc_applied[body, :3] = (-40.0, 0.0, 0.0)
+        plant.apply(stack.step(plant.measure()).tau_a)
+    d = plant.data
+    mujoco.mj_forward(plant.model, d)
+    assert d.ncon >= 1
+    force = np.zeros(6)
+    for i in range(d.ncon):
+        mujoco.mj_contactForce(plant.model, d, i, force)
+        stiffness = force[0] / -d.contact[i].dist
+        assert stiffness == pytest.approx(spec.spring_constant, rel=1e-3)
+
+
+def _free_runs(sets, bench):
+    model, plant = sets
+    motions = [
+        ((-0.2, -0.1, 0.0), (0.2, 0.1, 0.15)),
+        ((0.1, -0.25, -0.2), (-0.1, 0.25, 0.2)),
+        ((0.2, 0.2, 0.1), (-0.2, -0.1, -0.1)),
+    ]
+    frames = []
+    for i, (start, goal) in enumerate(motions):
+        scenario = Scenario(f"free{i}", start, goal, speed=0.3, duration=2.2, seed=i)
+        frames.append(run_scenario(scenario, model, plant, bench).frame())
+    return pd.concat(frames)
+
+
+def test_contact_free_motion_at_0_3_m_s_stays_below_the_detection_thresholds(sets):
+    bench = BenchConfig()
+    frame = _free_runs(sets, bench)
+    F = frame[[f"F_ext_hat_{a}" for a in AXES]].to_numpy()
+    eps = np.array(bench.stack.detection.threshold)
+    assert np.all(np.abs(F) < eps)
+    assert not frame.contact_detected.any()
+    # the model really is wrong, as on the real bench: F_ext_hat wanders by newtons
+    rms = np.sqrt(np.mean(F**2, axis=0))
+    print(f"contact-free F_ext_hat RMS per axis: {rms.round(3)} (N, N, N m)")
+    assert np.abs(F[:, :2]).max() > 2.0
+    assert np.all(rms[:2] > 0.5)
+
+
+def test_platform_contact_of_50_n_is_estimated_within_5_n(sets):
+    model, plant = sets
+    bench = BenchConfig()
+    # an upper arm braced against the platform (stiff mount): the platform presses on it
+    bench = replace(bench, contact=replace(bench.contact, mount_stiffness=20000.0))
+    scenario = Scenario(
+        "press",
+        (0.0, 0.0, 0.0),
+        (-0.15, 0.0, 0.0),
+        speed=0.05,
+        duration=5.0,
+        contact=ContactSpec("collision", "upper_arm", "platform"),
+        seed=3,
+    )
+    path = planned_motion(scenario, bench)
+    k = int(np.argmin(np.abs(np.abs(path[:, 1] + 0.15) - 0.03)))  # 30 mm before the goal
+    scenario = replace(scenario, contact=replace(scenario.contact, t_contact=k / (len(path) - 1)))
+    c = run_scenario(scenario, model, plant, bench).columns
+    touching = np.flatnonzero(c["contact_points"] > 0)
+    settled = touching[c["t"][touching] > c["t"][touching[0]] + 1.0]
+    assert 40.0 < abs(c["F_ext_true_x"][settled].mean()) < 60.0
+    error = np.column_stack([c[f"F_ext_hat_{a}"] - c[f"F_ext_true_{a}"] for a in AXES])
+    assert np.abs(error[settled, :2]).max() <= 5.0
+    assert np.abs(c["contact_force"][settled] - 50.0).max() < 10.0
+
+
+def _platform_collision(speed=0.4):
+    return Scenario(
+        "collision",
+        (0.0, 0.0, 0.0),
+        (-0.3, 0.0, 0.0),
+        speed=speed,
+        duration=1.0,
+        contact=ContactSpec("collision", "lower_arm", "platform", t_contact=0.4),
+        seed=1,
+    )
+
+
+def test_collision_is_transient_detected_and_retraction_lowers_the_force(sets):
+    model, plant = sets
+    bench = BenchConfig()
+    scenario = _platform_collision()
+    keep = run_scenario(scenario, model, plant, bench)
+    retract = run_scenario(scenario, model, plant, bench, react_on_detection(Action.RETRACTION))
+    s_keep, s_retract = summarize(keep), summarize(retract)
+    delay = s_keep["detection_s"] - s_keep["first_contact_s"]
+    release = s_retract["last_contact_s"] - s_retract["detection_s"]
+    print(
+        f"collision at 0.4 m/s: peak {s_keep['peak_contact_force_N']:.1f} N, detected "
+        f"{delay * 1e3:.0f} ms after the first contact, released {release * 1e3:.0f} ms "
+        "after detection"
+    )
+    assert keep.columns["contact_geom"][keep.columns["contact_points"] > 0][0] == 6  # platform
+    assert s_keep["first_contact_s"] == pytest.approx(keep.t_contact_planned, abs=0.01)
+    # a transient peak of the order the paper saw (<= 70 N at 0.37 m/s), far below the
+    # lower arm's transient limit
+    assert 40.0 < s_keep["peak_contact_force_N"] < 150.0
+    assert s_keep["detection_s"] - s_keep["first_contact_s"] < 0.05
+    # the retraction releases the arm quickly; without it the robot keeps pushing
+    assert s_retract["last_contact_s"] - s_retract["detection_s"] < 0.1
+    after = keep.columns["t"] > s_keep["detection_s"] + 0.15
+    assert keep.columns["contact_force"][after].max() > 5.0
+    assert retract.columns["contact_force"][after].max() == 0.0
+
+
+def _clamping(sets, chain=0):
+    _, plant = sets
+    poses = {0: (0.052, 0.138, 0.435), 1: (0.126, 0.058, -0.425), 2: (-0.141, 0.038, -0.415)}
+    x0 = np.array(poses[chain])
+    goal = x0 + 0.12 * closing_direction(RobotModel(plant), x0, chain)
+    return Scenario(
+        f"clamp{chain}",
+        tuple(x0),
+        tuple(goal),
+        speed=0.1,
+        duration=2.0,
+        seed=2,
+        contact=ContactSpec("clamping", "hand", f"leg{chain + 1}", t_contact=0.4),
+    )
+
+
+@pytest.mark.parametrize("chain", [0, 2])
+def test_clamping_builds_up_and_structure_opening_of_that_chain_relieves_it(sets, chain):
+    model, plant = sets
+    bench = BenchConfig()
+    scenario = _clamping(sets, chain)
+    keep = run_scenario(scenario, model, plant, bench)
+    opened = run_scenario(
+        scenario, model, plant, bench, react_on_detection(Action.STRUCTURE_OPENING, chain)
+    )
+    c = keep.columns
+    touching = np.flatnonzero(c["contact_points"] > 0)
+    detected = np.flatnonzero(c["contact_detected"])[0]
+    # quasi-static: the hand is squeezed between both links of the chain over hundreds
+    # of ms, the force rising at the pace of the motion
+    assert set(np.unique(c["contact_geom"][touching])) <= {2 * chain, 2 * chain + 1}
+    assert c["contact_points"].max() == 2
+    assert c["t"][detected] - c["t"][touching[0]] > 0.2
+    rise = np.diff(c["contact_force"][touching[0] : detected]) / 1e-3
+    assert np.percentile(np.abs(rise), 99) < 2000.0  # N/s; the collision rises at ~10^4 N/s
+    late = slice(detected + 300, detected + 500)
+    relieved = opened.columns["contact_force"][late].mean() / c["contact_force"][late].mean()
+    print(f"chain {chain + 1}: structure opening leaves {relieved:.0%} of the clamping force")
+    assert relieved < 0.9
+
+
+def test_watchdogs_stop_a_run_naming_the_scenario(sets):
+    model, plant = sets
+    scenario = Scenario("tight", (0.0, 0.0, 0.0), (0.1, 0.0, 0.0), duration=0.5)
+    strict = replace(BenchConfig(), watchdog=WatchdogConfig(max_loop_gap=1e-12))
+    with pytest.raises(PlantError, match=r"scenario tight: a kinematic loop opened"):
+        run_scenario(scenario, model, plant, strict)
+    stops = replace(
+        BenchConfig(), geometry=replace(BenchConfig().geometry, elbow_limits_deg=(20.0, 123.0))
+    )
+    with pytest.raises(PlantError, match=r"scenario tight: the elbow of leg \d hit its stop"):
+        run_scenario(scenario, model, plant, stops)
+    p = Plant(plant, BenchConfig(), name="nan")
+    p.reset(np.zeros(3))
+    p.measure()
+    with pytest.raises(PlantError, match="scenario nan: non-finite torque command"):
+        p.apply(np.array([np.nan, 0.0, 0.0]))
+    p.data.qpos[7] = np.nan
+    with pytest.raises(PlantError, match="scenario nan: the state became NaN"):
+        p.measure()
+
+
+def test_impossible_placements_are_refused(sets):
+    model, plant = sets
+    blocked = Scenario(
+        "blocked",
+        (0.0, 0.0, 0.0),
+        (0.2, 0.2, 0.0),
+        contact=ContactSpec("collision", "lower_arm", "platform"),
+    )
+    with pytest.raises(ScenarioError, match="would meet the lower_arm"):
+        run_scenario(blocked, model, plant, BenchConfig())
+    with pytest.raises(ScenarioError, match="must be one of"):
+        ContactSpec("clamping", "hand", "leg4")
+
+
+def test_simulate_one_writes_log_figure_and_summary(tmp_path, capsys):
+    out = tmp_path / "one"
+    assert (
+        main(
+            [
+                "simulate-one",
+                str(ROOT / "configs/scenarios/platform_collision.toml"),
+                "--robot",
+                str(IMES_TOML),
+                "--bench",
+                str(ROOT / "configs/bench.toml"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    frame = pd.read_parquet(out / "platform_collision.parquet")
+    assert list(frame.columns) == list(log_columns())
+    assert len(frame) == 1200 and frame.t.diff().dropna().round(6).eq(0.001).all()
+    png = (out / "platform_collision.png").read_bytes()
+    assert png[:4] == b"\x89PNG" and len(png) > 50_000
+    summary = json.loads((out / "platform_collision.json").read_text())
+    assert summary["peak_contact_force_N"] > 20.0
+    assert "peak_contact_force_N" in capsys.readouterr().out
+    # a bad reaction name is a one-line error
+    assert main(["simulate-one", "--reaction", "dance", "--out", str(out)]) == 2
