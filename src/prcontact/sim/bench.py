@@ -188,15 +188,14 @@ class _Recorder:
         ints["hard_limit"][k] = out.hard_limit
         ints["mode"][k] = out.mode
         ints["model_status"][k] = out.model_status
-        if plant.contacts and plant.contacts[0].n_points:
-            truth = plant.contacts[0]
+        if plant.humans and plant.contact_points[0]:
             c = self.contact_floats
-            c["contact_force"][k] = truth.force
-            c["contact_force_total"][k] = truth.total_force
-            c["contact_point_x"][k], c["contact_point_y"][k] = truth.point
-            c["iso_ratio"][k] = truth.force / limit
-            ints["contact_points"][k] = truth.n_points
-            ints["contact_geom"][k] = truth.robot_geom
+            c["contact_force"][k] = plant.contact_force[0]
+            c["contact_force_total"][k] = plant.contact_force_total[0]
+            c["contact_point_x"][k], c["contact_point_y"][k] = plant.contact_point[0]
+            c["iso_ratio"][k] = plant.contact_force[0] / limit
+            ints["contact_points"][k] = plant.contact_points[0]
+            ints["contact_geom"][k] = plant.contact_geom[0]
 
     def columns(self) -> dict[str, np.ndarray]:
         cols = {name: self.floats[:, i] for i, name in enumerate(self.float_names)}

@@ -10,7 +10,6 @@ the :class:`~prcontact.control.stack.Measurement`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -40,29 +39,33 @@ class PlantError(PrcontactError):
     """The simulation left its valid range (loop gap, NaN, joint limit): the run is void."""
 
 
-@dataclass
-class ContactTruth:
-    """Ground truth of one body part's contact with the robot over the last tick.
-
-    Attributes
-    ----------
-    force : float
-        Largest force at one contact point on the body part (N).
-    total_force : float
-        Sum of the force magnitudes over its contact points (N).
-    point : numpy.ndarray
-        Position of the largest contact point (m), (2,).
-    robot_geom : int
-        Index into :data:`ROBOT_GEOMS` of the robot body at that point, -1 without contact.
-    n_points : int
-        Number of contact points.
-    """
-
-    force: float = 0.0
-    total_force: float = 0.0
-    point: np.ndarray | None = None
-    robot_geom: int = -1
-    n_points: int = 0
+@njit(cache=True)
+def _contact_truth(efc_force, efc_type, address, geom, pos, human_of_geom, robot_of_geom,
+                   contact_type, masked, force, total, point, robot_geom, n_points):  # fmt: skip
+    """Per body part: largest and summed contact-point force, its point and robot body;
+    ``masked`` keeps only the human-robot contact rows of ``efc_force``."""
+    masked[:] = 0.0
+    force[:] = 0.0
+    total[:] = 0.0
+    robot_geom[:] = -1
+    n_points[:] = 0
+    for i in range(len(address)):
+        g0, g1 = geom[i, 0], geom[i, 1]
+        human = human_of_geom[g0] if human_of_geom[g0] >= 0 else human_of_geom[g1]
+        robot = robot_of_geom[g1] if human_of_geom[g0] >= 0 else robot_of_geom[g0]
+        a = address[i]
+        if human < 0 or robot < 0 or efc_type[a] != contact_type:
+            continue
+        f = math.sqrt(efc_force[a] ** 2 + efc_force[a + 1] ** 2 + efc_force[a + 2] ** 2)
+        for r in range(3):
+            masked[a + r] = efc_force[a + r]
+        total[human] += f
+        n_points[human] += 1
+        if f > force[human]:
+            force[human] = f
+            point[human, 0] = pos[i, 0]
+            point[human, 1] = pos[i, 1]
+            robot_geom[human] = robot
 
 
 @njit(cache=True)
@@ -164,12 +167,14 @@ class Plant:
             for f in (leg.friction_active, leg.friction_passive):
                 drop.append((bench.friction.stiction_ratio - 1.0) * f.coulomb)
         self._stribeck_drop = np.array(drop)
-        self._geom_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ROBOT_GEOMS]
-        self._robot_geom_index = {g: i for i, g in enumerate(self._geom_ids)}
-        self._human_geom_index = {
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"human_{h.name}"): k
-            for k, h in enumerate(self.humans)
-        }
+        # geom id -> index among the robot's bodies / among the body parts (-1: neither)
+        self._robot_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
+        for i, g in enumerate(ROBOT_GEOMS):
+            self._robot_of_geom[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)] = i
+        self._human_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
+        for k, h in enumerate(self.humans):
+            geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"human_{h.name}")
+            self._human_of_geom[geom] = k
         sites = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, j) for j in range(m.nsite)]
         self._tips = np.array([sites.index(f"tip{i}") for i in (1, 2, 3)])
         self._cps = np.array([sites.index(f"cp{i}") for i in (1, 2, 3)])
@@ -181,8 +186,7 @@ class Plant:
         self._noise = np.zeros((0, 3))
         self._noise_index = 0
         self._had_contact = False
-        self._jacp = np.zeros((3, m.nv))
-        self._force6 = np.zeros(6)
+        self._qfrc_contact = np.zeros(m.nv)
         self._G = np.zeros((N_ROBOT_DOF, 3))
         self._G[6:, :] = np.eye(3)
         self.x_true = np.zeros(3)
@@ -191,7 +195,12 @@ class Plant:
         self._F_contact = np.zeros(3)
         self.external_wrench = np.zeros(3)
         self._platform_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "platform")
-        self.contacts = [ContactTruth() for _ in self.humans]
+        nh = len(self.humans)
+        self.contact_force = np.zeros(nh)
+        self.contact_force_total = np.zeros(nh)
+        self.contact_point = np.zeros((nh, 2))
+        self.contact_geom = np.full(nh, -1, dtype=np.int64)
+        self.contact_points = np.zeros(nh, dtype=np.int64)
         self.t = 0.0
         self.loop_gap = 0.0
 
@@ -320,8 +329,11 @@ class Plant:
     # --- truth and watchdogs -------------------------------------------------------------
 
     def _check_warnings(self) -> None:
-        # MuJoCo resets the state when it meets a bad position, velocity or acceleration,
-        # and only counts a warning: a run that went on from there would be garbage
+        # MuJoCo resets the state (time included) when it meets a bad position, velocity
+        # or acceleration, and only counts a warning: a run that went on would be garbage.
+        # Comparing the clock is cheap; the warning counters are read only to say why.
+        if abs(self.data.time - self.t) < 1e-9 and self.t > 0.0:
+            return
         warning = self.data.warning
         for kind, what in _BAD_STATE_WARNINGS:
             if warning[kind].number:
@@ -364,40 +376,45 @@ class Plant:
 
     def _clear_contacts(self) -> None:
         self._F_contact[:] = 0.0
-        for c in self.contacts:
-            c.force = c.total_force = 0.0
-            c.robot_geom = -1
-            c.n_points = 0
+        self.contact_force[:] = 0.0
+        self.contact_force_total[:] = 0.0
+        self.contact_geom[:] = -1
+        self.contact_points[:] = 0
         self._had_contact = False
 
     def _record_contacts(self) -> None:
-        """Contact forces of the step just taken (MuJoCo keeps them of the pre-step state)."""
+        """Contact forces of the step just taken (MuJoCo keeps them of the pre-step state).
+
+        The force on the robot's joints is ``J_c^T f_c`` over the human-robot contact rows
+        of the constraint; in platform coordinates ``F_ext = G^T (J_c^T f_c)`` with ``G``
+        the map from the twist to the robot's nine joint rates (PLANT.md).
+        """
         m, d = self.model, self.data
-        self._clear_contacts()
+        contacts = d.contact
+        masked = np.zeros(d.nefc)
+        _contact_truth(
+            d.efc_force,
+            d.efc_type,
+            contacts.efc_address,
+            contacts.geom,
+            contacts.pos,
+            self._human_of_geom,
+            self._robot_of_geom,
+            int(mujoco.mjtConstraint.mjCNSTR_CONTACT_ELLIPTIC),
+            masked,
+            self.contact_force,
+            self.contact_force_total,
+            self.contact_point,
+            self.contact_geom,
+            self.contact_points,
+        )
         self._had_contact = True
+        if not self.contact_points.any():
+            self._F_contact[:] = 0.0
+            return
         rt = self._rt
         if rt.update_jacobians(self.x_true) != ModelStatus.OK:
             raise PlantError(f"scenario {self.name}: the plant pose {self.x_true} is singular")
         self._G[:6] = rt.G.reshape(6, 3)
-        for i in range(d.ncon):
-            con = d.contact[i]
-            g0, g1 = int(con.geom[0]), int(con.geom[1])
-            if g0 in self._human_geom_index:
-                human, robot, sign = self._human_geom_index[g0], g1, 1.0
-            else:
-                human, robot, sign = self._human_geom_index[g1], g0, -1.0
-            mujoco.mj_contactForce(m, d, i, self._force6)
-            # the force of geom 0 on geom 1, in the contact frame (rows: normal, tangents)
-            f_world = con.frame.reshape(3, 3).T @ self._force6[:3]
-            f_robot = sign * f_world
-            mujoco.mj_jac(m, d, self._jacp, None, con.pos, m.geom_bodyid[robot])
-            tau = self._jacp[:, :N_ROBOT_DOF].T @ f_robot
-            self._F_contact += self._G.T @ tau
-            magnitude = float(np.linalg.norm(f_world))
-            truth = self.contacts[human]
-            truth.total_force += magnitude
-            truth.n_points += 1
-            if magnitude > truth.force:
-                truth.force = magnitude
-                truth.point = con.pos[:2].copy()
-                truth.robot_geom = self._robot_geom_index[robot]
+        mujoco.mj_mulJacTVec(m, d, self._qfrc_contact, masked)
+        np.dot(self._G.T, self._qfrc_contact[:N_ROBOT_DOF], out=self._F_contact)
