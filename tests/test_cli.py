@@ -57,7 +57,25 @@ def test_pose_prints_the_check_values_as_json(capsys):
 
 
 def test_reproduce_writes_the_home_pose_and_a_figure(tmp_path, capsys):
-    assert main(["reproduce", "--config", str(IMES_TOML), "--out", str(tmp_path)]) == 0
+    args = [
+        "reproduce",
+        "--config",
+        str(IMES_TOML),
+        "--bench",
+        str(ROOT / "configs/bench.toml"),
+        "--scenarios",
+        str(ROOT / "configs/scenarios"),
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(args) == 0
+    for name in ("platform_collision", "clamping_chain1"):
+        assert (
+            json.loads((tmp_path / "scenarios" / f"{name}.json").read_text())[
+                "peak_contact_force_N"
+            ]
+            > 10.0
+        )
     results = json.loads((tmp_path / "home_pose.json").read_text())
     assert set(results["sets"]) == {"model", "plant"}
     assert 0.0 < results["model_error_M_x_relative"] < 0.2

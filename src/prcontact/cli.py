@@ -224,15 +224,24 @@ def simulate_one(
 @app.command()
 def reproduce(
     config: ConfigOption = DEFAULT_ROBOT,
+    bench: Annotated[Path, typer.Option(help="Bench and stack configuration.")] = DEFAULT_BENCH,
+    scenarios: Annotated[
+        Path, typer.Option(help="Directory of scenario files to run on the bench.")
+    ] = DEFAULT_SCENARIO.parent,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results"),
 ) -> None:
     """Run the main job on the default configuration.
 
-    So far: the robot model at its home pose (x = 0), for the model and the plant
-    parameter sets, printed and written to OUT/home_pose.json and drawn to
-    OUT/robot_home.png.
+    So far: the robot model at its home pose (x = 0) for the model and the plant
+    parameter sets, printed, written to OUT/home_pose.json and drawn to OUT/robot_home.png;
+    then the example scenarios of configs/scenarios/ on the simulated bench, each with its
+    log, figure and summary in OUT/scenarios/.
     """
     from prcontact.report.robot_figure import save_robot_figure
+    from prcontact.report.scenario_figure import save_scenario_figure
+    from prcontact.sim.bench import policy_for, run_scenario, summarize
+    from prcontact.sim.config import load_bench
+    from prcontact.sim.scenario import load_scenario
 
     sets = load_robot_sets(config)
     home = np.zeros(3)
@@ -250,10 +259,42 @@ def reproduce(
         typer.echo(f"model error at home: max |M_x,plant - M_x,model| / max |M_x| = {error:.2%}")
     write_json(out / "home_pose.json", results)
     first = next(iter(sets))
-    save_robot_figure(
-        RobotModel(sets["model" if "model" in sets else first]), home, out / "robot_home.png"
-    )
+    model_set = sets["model" if "model" in sets else first]
+    save_robot_figure(RobotModel(model_set), home, out / "robot_home.png")
     typer.echo(f"wrote {out / 'home_pose.json'} and {out / 'robot_home.png'}")
+
+    if not {"model", "plant"} <= set(sets):
+        typer.echo("no model and plant sets: the bench scenarios are skipped")
+        return
+    bench_config = load_bench(bench)
+    paths = sorted(scenarios.glob("*.toml"))
+    if not paths:
+        raise ConfigError(f"{scenarios}: holds no scenario files (*.toml)")
+    for path in paths:
+        scenario, reaction = load_scenario(path)
+        log = run_scenario(
+            scenario,
+            sets["model"],
+            sets["plant"],
+            bench_config,
+            policy_for(reaction, bench_config.stack.dt),
+        )
+        summary = summarize(log)
+        target = out / "scenarios"
+        log.write_parquet(target / f"{scenario.name}.parquet")
+        save_scenario_figure(
+            log,
+            RobotModel(sets["plant"]),
+            target / f"{scenario.name}.png",
+            bench_config.stack.detection.threshold,
+        )
+        write_json(target / f"{scenario.name}.json", summary)
+        typer.echo(
+            f"{scenario.name}: peak contact force {summary['peak_contact_force_N']:.1f} N "
+            f"({summary['peak_iso_ratio']:.0%} of the ISO/TS 15066 limit), detected "
+            f"{(summary['detection_s'] - summary['first_contact_s']) * 1e3:.0f} ms after the "
+            f"first contact; written to {target}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
