@@ -23,7 +23,7 @@ from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.mjcf import HumanBody, robot_geoms
 from prcontact.sim.plant import Plant
-from prcontact.sim.scenario import ReactionSpec, Scenario, place_body_part
+from prcontact.sim.scenario import CONTACT_KINDS, ReactionSpec, Scenario, place_body_part
 
 AXES = ("x", "y", "phi")
 CHAINS = ("1", "2", "3")
@@ -108,6 +108,8 @@ def log_columns() -> dict[str, str]:
         contact_force_total="truth: sum of contact-point forces on the body part (N)",
         contact_points="truth: number of contact points",
         contact_geom="truth: robot body at the largest point (index into robot_geoms, -1 none)",
+        contact_kind="truth: 0 no contact, 1 collision, 2 clamping (while touching)",
+        contact_chain="truth: clamped chain 0-2 while a clamping touches, else -1",
         contact_point_x="truth: x of the largest contact point (m)",
         contact_point_y="truth: y of the largest contact point (m)",
         iso_ratio="truth: contact_force / ISO/TS 15066 limit (transient for collisions, "
@@ -166,9 +168,19 @@ class _Recorder:
         }
         self.ints = {name: np.zeros(n, dtype=kind) for name, kind in _INT_COLUMNS.items()}
         self.ints["contact_geom"][:] = -1
+        self.ints["contact_chain"][:] = -1
         self.names = names
 
-    def record(self, k: int, m: Measurement, out: StackOutput, plant: Plant, limit: float):
+    def record(
+        self,
+        k: int,
+        m: Measurement,
+        out: StackOutput,
+        plant: Plant,
+        limit: float,
+        kind: int,
+        chain: int,
+    ):
         _record_row(
             self.floats[k],
             m.t,
@@ -196,6 +208,8 @@ class _Recorder:
             c["iso_ratio"][k] = plant.contact_force[0] / limit
             ints["contact_points"][k] = plant.contact_points[0]
             ints["contact_geom"][k] = plant.contact_geom[0]
+            ints["contact_kind"][k] = kind
+            ints["contact_chain"][k] = chain
 
     def columns(self) -> dict[str, np.ndarray]:
         cols = {name: self.floats[:, i] for i, name in enumerate(self.float_names)}
@@ -341,6 +355,8 @@ def run_scenario(
             if scenario.contact.kind == "collision"
             else (spec.quasi_static_limit)
         )
+    kind = 0 if scenario.contact is None else 1 + CONTACT_KINDS.index(scenario.contact.kind)
+    chain = -1 if scenario.contact is None else scenario.contact.chain
     plant = Plant(plant_params, bench, humans, name=scenario.name, seed=scenario.seed)
     impedance = replace(bench.stack.impedance, stiffness=tuple(scenario.stiffness))
     stack_config = replace(
@@ -357,7 +373,7 @@ def run_scenario(
         if policy is not None:
             policy(k, out, stack)
         plant.apply(out.tau_a)
-        rec.record(k, m, out, plant, limit)
+        rec.record(k, m, out, plant, limit, kind, chain)
     return ScenarioLog(scenario, humans[0] if humans else None, t_c, rec.columns())
 
 
