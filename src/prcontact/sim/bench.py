@@ -125,6 +125,8 @@ _INT_COLUMNS = {
     "model_status": np.int8,
     "contact_points": np.int16,
     "contact_geom": np.int8,
+    "contact_kind": np.int8,
+    "contact_chain": np.int8,
 }
 # the float columns, in this order, are one row of the recorder's matrix
 _VECTORS = (
