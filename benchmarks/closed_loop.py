@@ -25,18 +25,44 @@ def scenarios(plant_model: RobotModel) -> list[tuple[Scenario, object]]:
     x0 = np.array([0.052, 0.138, 0.435])
     clamp_goal = x0 + 0.12 * closing_direction(plant_model, x0, 0)
     return [
-        (Scenario("contact-free", (-0.2, -0.1, 0.0), (0.2, 0.1, 0.15), speed=0.3,
-                  duration=3.0), None),
-        (Scenario("collision", (0.0, 0.0, 0.0), (-0.3, 0.0, 0.0), speed=0.4, duration=3.0,
-                  contact=ContactSpec("collision", "lower_arm", "platform", t_contact=0.4)),
-         None),
-        (Scenario("collision + retraction", (0.0, 0.0, 0.0), (-0.3, 0.0, 0.0), speed=0.4,
-                  duration=3.0,
-                  contact=ContactSpec("collision", "lower_arm", "platform", t_contact=0.4)),
-         react_on_detection(Action.RETRACTION)),
-        (Scenario("clamping", tuple(x0), tuple(clamp_goal), speed=0.1, duration=3.0,
-                  contact=ContactSpec("clamping", "hand", "leg1", t_contact=0.4)), None),
-    ]  # fmt: skip
+        (
+            Scenario("contact-free", (-0.2, -0.1, 0.0), (0.2, 0.1, 0.15), speed=0.3, duration=3.0),
+            None,
+        ),
+        (
+            Scenario(
+                "collision",
+                (0.0, 0.0, 0.0),
+                (-0.3, 0.0, 0.0),
+                speed=0.4,
+                duration=3.0,
+                contact=ContactSpec("collision", "lower_arm", "platform", t_contact=0.4),
+            ),
+            None,
+        ),
+        (
+            Scenario(
+                "collision + retraction",
+                (0.0, 0.0, 0.0),
+                (-0.3, 0.0, 0.0),
+                speed=0.4,
+                duration=3.0,
+                contact=ContactSpec("collision", "lower_arm", "platform", t_contact=0.4),
+            ),
+            react_on_detection(Action.RETRACTION),
+        ),
+        (
+            Scenario(
+                "clamping",
+                tuple(x0),
+                tuple(clamp_goal),
+                speed=0.1,
+                duration=3.0,
+                contact=ContactSpec("clamping", "hand", "leg1", t_contact=0.4),
+            ),
+            None,
+        ),
+    ]
 
 
 def main() -> None:
@@ -55,8 +81,10 @@ def main() -> None:
             run_scenario(scenario, model, plant, bench, policy)
             best = min(best, time.perf_counter() - t0)
         ticks = round(scenario.duration / bench.stack.dt)
-        print(f"  {scenario.name:24s} {scenario.duration / best:6.1f}x real time "
-              f"({best / ticks * 1e6:5.1f} us per tick, setup and logging included)")  # fmt: skip
+        print(
+            f"  {scenario.name:24s} {scenario.duration / best:6.1f}x real time "
+            f"({best / ticks * 1e6:5.1f} us per tick, setup and logging included)"
+        )
 
     # one tick split into its parts (contact-free, after the motion has started)
     p = Plant(plant, bench)

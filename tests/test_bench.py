@@ -261,3 +261,25 @@ def test_simulate_one_writes_log_figure_and_summary(tmp_path, capsys):
     assert "peak_contact_force_N" in capsys.readouterr().out
     # a bad reaction name is a one-line error
     assert main(["simulate-one", "--reaction", "dance", "--out", str(out)]) == 2
+
+
+def test_a_forked_loop_continues_exactly_as_the_original(sets):
+    model, plant = sets
+    from prcontact.sim.bench import ClosedLoop
+
+    loop = ClosedLoop(_platform_collision(), model, plant, BenchConfig())
+    for _ in range(420):  # into the contact
+        loop.step()
+    assert loop.plant.contact_points[0] > 0
+    branch = loop.fork()
+    for _ in range(100):
+        a, b = loop.step(), branch.step()
+        np.testing.assert_array_equal(a.tau_a, b.tau_a)
+        np.testing.assert_array_equal(loop.plant.F_ext_true, branch.plant.F_ext_true)
+    # and the two are independent: a reaction in one leaves the other alone
+    branch.stack.command(Action.RETRACTION)
+    for _ in range(250):
+        loop.step()
+        branch.step()
+    assert branch.plant.contact_force[0] < loop.plant.contact_force[0]
+    assert loop.plant.contact_points[0] > 0

@@ -21,6 +21,7 @@ from prcontact.robot import RobotModel, load_robot, load_robot_sets
 DEFAULT_ROBOT = Path("configs/imes_3rrr.toml")
 DEFAULT_BENCH = Path("configs/bench.toml")
 DEFAULT_SCENARIO = Path("configs/scenarios/platform_collision.toml")
+DEFAULT_CAMPAIGN = Path("configs/campaign.toml")
 
 app = typer.Typer(
     add_completion=False,
@@ -28,6 +29,8 @@ app = typer.Typer(
 )
 robot_app = typer.Typer(add_completion=False, help="Inspect the robot model.")
 app.add_typer(robot_app, name="robot")
+dataset_app = typer.Typer(add_completion=False, help="Inspect a contact dataset.")
+app.add_typer(dataset_app, name="dataset")
 
 
 def _show_help_without_subcommand(ctx: typer.Context) -> None:
@@ -38,6 +41,7 @@ def _show_help_without_subcommand(ctx: typer.Context) -> None:
 
 app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 robot_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
+dataset_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 
 ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parameter file (TOML).")]
 SetOption = Annotated[
@@ -219,6 +223,57 @@ def simulate_one(
     )
     write_json(out / f"{spec.name}.json", summary)
     typer.echo(f"wrote {log_path}, {figure} and {out / (spec.name + '.json')}")
+
+
+@app.command()
+def simulate(
+    config: Annotated[Path, typer.Option("--config", "-c", help="Campaign file (TOML).")] = (
+        DEFAULT_CAMPAIGN
+    ),
+    out: Annotated[Path, typer.Option(help="Output directory (resumed if it exists).")] = Path(
+        "results/campaign"
+    ),
+    n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786.")
+    ] = None,
+    quick: Annotated[bool, typer.Option(help="First configuration, one repetition.")] = False,
+) -> None:
+    """Run a campaign of scenarios into a contact dataset (resumable, loss-free)."""
+    from prcontact.data.store import load_dataset
+    from prcontact.sim.runner import realism, run_campaign
+
+    if n_jobs == 0 or n_jobs < -1:
+        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
+    manifest = run_campaign(config, out, n_jobs=n_jobs, scheduler=scheduler, quick=quick)
+    timing = manifest["timing"]
+    tables = manifest["tables"]
+    data = load_dataset(out)
+    detected = int(data.events["n_detected_samples"].sum())
+    typer.echo(
+        f"{timing['runs_now']} runs simulated now, {timing['runs_before']} before, in "
+        f"{timing['seconds']:.1f} s; {tables['events']['rows']} events, "
+        f"{tables['samples']['rows']} samples ({detected} detected in contact), "
+        f"{tables['counterfactuals']['rows']} counterfactual outcomes in {out}"
+    )
+    typer.echo(json.dumps(realism(data.events, data.samples), indent=1))
+
+
+@dataset_app.command("summary")
+def dataset_summary(
+    directory: Annotated[Path, typer.Argument(help="Campaign output directory.")],
+    figure: Annotated[
+        Path | None, typer.Option(help="Figure file (default DIRECTORY/summary.png).")
+    ] = None,
+) -> None:
+    """Counts per configuration, case and class, and figures of the force distributions."""
+    from prcontact.data.store import load_dataset
+    from prcontact.report.dataset_figures import counts, save_summary_figure
+
+    data = load_dataset(directory)
+    typer.echo(counts(data).to_string())
+    path = save_summary_figure(data, figure or directory / "summary.png")
+    typer.echo(f"figure: {path}")
 
 
 @app.command()

@@ -230,6 +230,28 @@ class Table:
             )
         return tuple(float(v) for v in value)
 
+    def strings(self, key: str, default: tuple[str, ...] | None = None) -> tuple[str, ...]:
+        """A list of strings.
+
+        Parameters
+        ----------
+        key : str
+            The key.
+        default : tuple of str, optional
+            Value if the key is absent; without a default the key is required.
+
+        Returns
+        -------
+        tuple of str
+            The values.
+        """
+        value = self._get(key, default is None)
+        if value is None:
+            return tuple(default)  # type: ignore[arg-type]
+        if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+            raise self._type_error(key, "a list of strings", value)
+        return tuple(value)
+
     def vector2(self, key: str) -> tuple[float, float]:
         """A required 2-vector ``[x, y]``.
 
@@ -325,9 +347,10 @@ class Table:
 def load_dataclass(factory: type, table: Table | None) -> Any:
     """Build a frozen dataclass from a table: each field is a key, defaults make keys optional.
 
-    Supported field types: ``float``, ``int``, ``bool``, ``str``, ``tuple[float, ...]``
-    (its default fixes the length), ``X | None`` (absent means the default), and nested
-    dataclasses (sub-tables; absent means the default).
+    Supported field types: ``float``, ``int``, ``bool``, ``str``, fixed-length tuples of
+    numbers (``tuple[float, float]``), tuples of strings (``tuple[str, ...]``),
+    ``X | None`` (absent means the default), and nested dataclasses (sub-tables; absent
+    means the default).
 
     Parameters
     ----------
@@ -378,7 +401,13 @@ def load_dataclass(factory: type, table: Table | None) -> Any:
         elif kind is str:
             values[f.name] = table.string(f.name)
         elif typing.get_origin(kind) is tuple:
-            values[f.name] = table.vector(f.name, len(default))
+            args = typing.get_args(kind)
+            if args and args[0] is str:
+                values[f.name] = table.strings(f.name)
+            elif len(args) == 2 and args[1] is Ellipsis:
+                raise TypeError(f"load_dataclass: variable-length {kind} of {factory.__name__}")
+            else:
+                values[f.name] = table.vector(f.name, len(args))
         else:  # pragma: no cover - a programming error, not a user error
             raise TypeError(f"load_dataclass: unsupported field type {kind} of {factory.__name__}")
     table.finish()

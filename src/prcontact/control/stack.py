@@ -9,6 +9,7 @@ runs in the simulation loop, on a replayed log, or on a robot.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -165,6 +166,17 @@ class RobotStack:
             xd_hat=self.model.xd,
             x_d=np.zeros(3),
         )
+
+    def fork(self) -> RobotStack:
+        """An independent copy of the stack in its current state (filters, observer,
+        trajectory, mode), for running a what-if branch from this tick.
+
+        Returns
+        -------
+        RobotStack
+            Stepping it does not change this stack, and vice versa.
+        """
+        return copy.deepcopy(self, {id(self.params): self.params, id(self.config): self.config})
 
     # --- commands (take effect at the next step) -----------------------------------------
 

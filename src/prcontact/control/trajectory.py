@@ -68,6 +68,10 @@ class PointToPoint:
         self.duration = float(self._trajectory.duration)
         self.x_goal = np.array(x_goal, dtype=float)
 
+    def __deepcopy__(self, memo: dict) -> PointToPoint:
+        # immutable once computed (sampling reads it only): copies may share it
+        return self
+
     def sample(self, t: float, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray) -> None:
         """Write pose, twist and acceleration at time ``t`` after the start into the buffers.
 

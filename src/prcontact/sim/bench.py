@@ -7,6 +7,7 @@ planned motion) and the stack (``model`` parameter set), runs the loop and retur
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -15,13 +16,12 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from prcontact.control.config import ImpedanceConfig
 from prcontact.control.stack import Action, Measurement, RobotStack, StackOutput
 from prcontact.io import write_with
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
-from prcontact.sim.mjcf import HumanBody, robot_geoms
+from prcontact.sim.mjcf import HumanBody
 from prcontact.sim.plant import Plant
 from prcontact.sim.scenario import CONTACT_KINDS, ReactionSpec, Scenario, place_body_part
 
@@ -312,6 +312,99 @@ def summarize(log: ScenarioLog) -> dict:
     }
 
 
+class ClosedLoop:
+    """Plant and stack of one scenario, stepped one tick at a time; forkable.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Motion, stiffness, contact.
+    model_params : RobotParameters
+        What the stack uses (the ``model`` set).
+    plant_params : RobotParameters
+        What the simulated robot is (the ``plant`` set).
+    bench : BenchConfig
+        Sensors, drives, contacts, the stack's configuration.
+
+    Attributes
+    ----------
+    plant : Plant
+        The simulated robot with the placed body part.
+    stack : RobotStack
+        The robot-side software.
+    human : HumanBody or None
+        The placed body part.
+    t_contact_planned : float
+        Planned contact time (s), NaN without contact.
+    iso_limit : float
+        The body part's ISO/TS 15066 limit for this contact (transient for a collision,
+        quasi-static for a clamping), N; NaN without contact.
+    k : int
+        Ticks done.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        model_params: RobotParameters,
+        plant_params: RobotParameters,
+        bench: BenchConfig,
+    ) -> None:
+        self.scenario = scenario
+        self.human: HumanBody | None = None
+        self.t_contact_planned = float("nan")
+        self.iso_limit = float("nan")
+        humans = []
+        if scenario.contact is not None:
+            self.human, self.t_contact_planned = place_body_part(
+                scenario, RobotModel(plant_params), bench
+            )
+            humans = [self.human]
+            spec = self.human.spec
+            collision = scenario.contact.kind == "collision"
+            self.iso_limit = spec.transient_limit if collision else spec.quasi_static_limit
+        self.plant = Plant(plant_params, bench, humans, name=scenario.name, seed=scenario.seed)
+        stiffness = tuple(scenario.stiffness)
+        stack_config = replace(
+            bench.stack, impedance=replace(bench.stack.impedance, stiffness=stiffness)
+        )
+        self.stack = RobotStack(model_params, stack_config)
+        self.plant.reset(np.array(scenario.start))
+        self.stack.move_to(np.array(scenario.goal), scenario.motion_limits(stack_config.motion))
+        self.n = round(scenario.duration / stack_config.dt)
+        self.k = 0
+        self.measurement: Measurement | None = None
+        self.output: StackOutput | None = None
+
+    def step(self) -> StackOutput:
+        """One tick: measure, step the stack, drive the plant.
+
+        Returns
+        -------
+        StackOutput
+            The stack's output of this tick (its buffers).
+        """
+        self.measurement = self.plant.measure()
+        self.output = self.stack.step(self.measurement)
+        self.plant.apply(self.output.tau_a)
+        self.k += 1
+        return self.output
+
+    def fork(self) -> ClosedLoop:
+        """An independent copy at this tick (plant and stack), for a what-if branch.
+
+        Returns
+        -------
+        ClosedLoop
+            The copy; the scenario and the placed body part are shared.
+        """
+        other = copy.copy(self)
+        other.plant = self.plant.fork()
+        other.stack = self.stack.fork()
+        other.output = other.stack.output
+        return other
+
+
 def run_scenario(
     scenario: Scenario,
     model_params: RobotParameters,
@@ -346,45 +439,14 @@ def run_scenario(
     PlantError
         If the simulation leaves its valid range (naming the scenario).
     """
-    plant_model = RobotModel(plant_params)
-    humans, t_c, limit = [], float("nan"), 1.0
-    if scenario.contact is not None:
-        human, t_c = place_body_part(scenario, plant_model, bench)
-        humans = [human]
-        spec = human.spec
-        limit = (
-            spec.transient_limit
-            if scenario.contact.kind == "collision"
-            else (spec.quasi_static_limit)
-        )
+    loop = ClosedLoop(scenario, model_params, plant_params, bench)
     kind = 0 if scenario.contact is None else 1 + CONTACT_KINDS.index(scenario.contact.kind)
     chain = -1 if scenario.contact is None else scenario.contact.chain
-    plant = Plant(plant_params, bench, humans, name=scenario.name, seed=scenario.seed)
-    impedance = replace(bench.stack.impedance, stiffness=tuple(scenario.stiffness))
-    stack_config = replace(
-        bench.stack, impedance=ImpedanceConfig(impedance.stiffness, impedance.damping_ratio)
-    )
-    stack = RobotStack(model_params, stack_config)
-    plant.reset(np.array(scenario.start))
-    stack.move_to(np.array(scenario.goal), scenario.motion_limits(stack_config.motion))
-    n = round(scenario.duration / stack_config.dt)
-    rec = _Recorder(n)
-    for k in range(n):
-        m = plant.measure()
-        out = stack.step(m)
+    limit = loop.iso_limit if scenario.contact is not None else 1.0
+    rec = _Recorder(loop.n)
+    for k in range(loop.n):
+        out = loop.step()
         if policy is not None:
-            policy(k, out, stack)
-        plant.apply(out.tau_a)
-        rec.record(k, m, out, plant, limit, kind, chain)
-    return ScenarioLog(scenario, humans[0] if humans else None, t_c, rec.columns())
-
-
-__all__ = [
-    "ScenarioLog",
-    "log_columns",
-    "policy_for",
-    "react_on_detection",
-    "robot_geoms",
-    "run_scenario",
-    "summarize",
-]
+            policy(k, out, loop.stack)
+        rec.record(k, loop.measurement, out, loop.plant, limit, kind, chain)
+    return ScenarioLog(scenario, loop.human, loop.t_contact_planned, rec.columns())

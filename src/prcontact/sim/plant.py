@@ -9,6 +9,7 @@ the :class:`~prcontact.control.stack.Measurement`.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import mujoco
@@ -40,8 +41,22 @@ class PlantError(PrcontactError):
 
 
 @njit(cache=True)
-def _contact_truth(efc_force, efc_type, address, geom, pos, human_of_geom, robot_of_geom,
-                   contact_type, masked, force, total, point, robot_geom, n_points):  # fmt: skip
+def _contact_truth(
+    efc_force,
+    efc_type,
+    address,
+    geom,
+    pos,
+    human_of_geom,
+    robot_of_geom,
+    contact_type,
+    masked,
+    force,
+    total,
+    point,
+    robot_geom,
+    n_points,
+):
     """Per body part: largest and summed contact-point force, its point and robot body;
     ``masked`` keeps only the human-robot contact rows of ``efc_force``."""
     masked[:] = 0.0
@@ -224,6 +239,18 @@ class Plant:
         self._tau_meas[:] = 0.0
         self._clear_contacts()
         self.t = 0.0
+
+    def fork(self) -> Plant:
+        """An independent copy of the plant in its current state (MuJoCo data, drives,
+        noise generator, truth), sharing the compiled model, for a what-if branch.
+
+        Returns
+        -------
+        Plant
+            Stepping it does not change this plant, and vice versa.
+        """
+        shared = (self.model, self.params, self.bench, self.kinematics, self.humans)
+        return copy.deepcopy(self, {id(obj): obj for obj in shared})
 
     # --- one tick --------------------------------------------------------------------------
 

@@ -1,0 +1,1 @@
+"""The contact dataset: schema, campaign storage, validated loading."""

@@ -1,0 +1,235 @@
+"""The columns of the dataset's three tables, their types, and their validation.
+
+``samples``: one row per 1 kHz tick of a contact event, from ``pre_contact`` before the
+first contact until the contact ends (plus ``after_release``) or the recording window
+after detection closes. ``events``: one row per contact event. ``counterfactuals``: one
+row per event, decision instant after detection and reaction. The README lists every
+column with its meaning and unit; :func:`schema_table` prints them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from prcontact.errors import PrcontactError
+from prcontact.sim.bench import log_columns
+
+
+class DatasetError(PrcontactError, ValueError):
+    """A dataset file does not match the schema or its manifest."""
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column: name, kind and whether it may hold NaN.
+
+    Parameters
+    ----------
+    name : str
+        Column name.
+    kind : str
+        ``float``, ``int``, ``bool`` or ``str`` (stored as a Parquet dictionary column).
+    description : str
+        Meaning and unit.
+    nullable : bool
+        Whether NaN is allowed (floats only).
+    """
+
+    name: str
+    kind: str
+    description: str
+    nullable: bool = False
+
+
+_INT_LOG = {
+    "mode",
+    "model_status",
+    "contact_points",
+    "contact_geom",
+    "contact_kind",
+    "contact_chain",
+}
+_BOOL_LOG = {"contact_detected", "hard_limit"}
+
+
+def _log_kind(name: str) -> str:
+    if name in _BOOL_LOG:
+        return "bool"
+    return "int" if name in _INT_LOG else "float"
+
+
+SAMPLES = (
+    (Column("event_id", "int", "contact event (row of the events table)"),)
+    + tuple(Column(name, _log_kind(name), text) for name, text in log_columns().items())
+    + (
+        Column(
+            "t_since_detection",
+            "float",
+            "time since the event's detection (s); NaN if it was never detected",
+            nullable=True,
+        ),
+        Column("after_detection", "bool", "the tick is at or after the detection"),
+        Column("configuration", "str", "label: joint-angle configuration"),
+        Column("case", "str", "label: collision_<robot body> or clamping_<chain>"),
+        Column("contact_type", "str", "label: collision or clamping"),
+        Column("chain", "int", "label: clamped chain 0-2, -1 for a collision"),
+        Column("target", "str", "label: robot body met (collision) or chain (clamping)"),
+        Column("body_part", "str", "label: hand, lower_arm or upper_arm"),
+    )
+)
+
+EVENTS = (
+    Column("event_id", "int", "contact event id (the run's place in the catalogue)"),
+    Column("scenario", "str", "scenario name <configuration>__<case>__r<repetition>"),
+    Column("configuration", "str", "joint-angle configuration"),
+    Column("case", "str", "collision_<robot body> or clamping_<chain>"),
+    Column("repetition", "int", "repetition of the case"),
+    Column("seed", "int", "seed of the run"),
+    Column("contact_type", "str", "collision or clamping"),
+    Column("chain", "int", "clamped chain 0-2, -1 for a collision"),
+    Column("target", "str", "robot body met (collision) or chain (clamping)"),
+    Column("body_part", "str", "hand, lower_arm or upper_arm"),
+    Column("contact_point_s", "float", "collision with a link: fraction along it", nullable=True),
+    Column("speed", "float", "largest translational speed of the motion (m/s)"),
+    Column("stiffness", "float", "translational controller stiffness (N/m)"),
+    Column("direction_x", "float", "motion from start to goal, x (m)"),
+    Column("direction_y", "float", "motion from start to goal, y (m)"),
+    Column("t_contact_planned", "float", "planned contact time (s)", nullable=True),
+    Column("t_first_contact", "float", "first contact (s)", nullable=True),
+    Column("t_detection", "float", "detection by the stack (s); NaN if never", nullable=True),
+    Column("detected", "bool", "the stack detected the contact"),
+    Column("detection_delay", "float", "detection minus first contact (s)", nullable=True),
+    Column("t_contact_end", "float", "last tick in contact (s)", nullable=True),
+    Column("peak_contact_force", "float", "largest contact-point force (N)"),
+    Column(
+        "iso_limit",
+        "float",
+        "ISO/TS 15066 limit of the body part (N): transient "
+        "for collisions, quasi-static for clamping",
+    ),
+    Column("peak_iso_ratio", "float", "peak_contact_force / iso_limit"),
+    Column("hard_limit_reached", "bool", "the stack's hard limit switched to zero-g"),
+    Column("n_samples", "int", "rows in the samples table"),
+    Column("n_detected_samples", "int", "rows in contact with the detection flag set"),
+    Column(
+        "failure", "str", "empty, or why the watchdogs stopped the run (then it has no samples)"
+    ),
+)
+
+COUNTERFACTUALS = (
+    Column("event_id", "int", "contact event"),
+    Column("decision", "int", "index of the decision instant"),
+    Column("t_after_detection", "float", "decision instant after the detection (s)"),
+    Column("reaction", "str", "none, retraction, structure_opening_1..3 or zero_g"),
+    Column("force_at_decision", "float", "contact force at the decision instant (N)"),
+    Column("peak_force", "float", "largest contact force over the branch (N)"),
+    Column("final_force", "float", "contact force at the end of the branch (N)"),
+    Column(
+        "release_time",
+        "float",
+        "time until the contact ends (s); NaN if it does not within the branch",
+        nullable=True,
+    ),
+    Column("raised_force", "bool", "peak_force > force_at_decision + margin"),
+    Column("exceeds_iso_limit", "bool", "peak_force above the ISO/TS 15066 limit"),
+    Column("hard_limit", "bool", "the stack's hard limit triggered in the branch"),
+)
+
+TABLES = {"samples": SAMPLES, "events": EVENTS, "counterfactuals": COUNTERFACTUALS}
+
+
+def conform(frame: pd.DataFrame, table: str) -> pd.DataFrame:
+    """Order the columns as the schema and give them their storage types.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A table with (at least) the schema's columns.
+    table : str
+        ``samples``, ``events`` or ``counterfactuals``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Floats as float64, ints as int64, bools as bool, strings as categories.
+    """
+    out = {}
+    for col in TABLES[table]:
+        values = frame[col.name]
+        if col.kind == "str":
+            out[col.name] = values.astype(str).astype("category")
+        elif col.kind == "int":
+            out[col.name] = values.astype(np.int64)
+        elif col.kind == "bool":
+            out[col.name] = values.astype(bool)
+        else:
+            out[col.name] = values.astype(np.float64)
+    return pd.DataFrame(out)
+
+
+def validate(frame: pd.DataFrame, table: str, source: str) -> None:
+    """Check columns, types and NaNs of a loaded table.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The table.
+    table : str
+        Its schema's name.
+    source : str
+        The file, for the message.
+
+    Raises
+    ------
+    DatasetError
+        Naming the missing columns, the columns of a wrong type and the required columns
+        with NaN.
+    """
+    problems = []
+    missing = [c.name for c in TABLES[table] if c.name not in frame.columns]
+    if missing:
+        problems.append(f"missing columns {missing}")
+    wrong, nan = [], []
+    for col in TABLES[table]:
+        if col.name not in frame.columns:
+            continue
+        values = frame[col.name]
+        ok = {
+            "float": pd.api.types.is_float_dtype(values),
+            "int": pd.api.types.is_integer_dtype(values),
+            "bool": pd.api.types.is_bool_dtype(values),
+            "str": isinstance(values.dtype, pd.CategoricalDtype)
+            or pd.api.types.is_string_dtype(values)
+            or values.dtype == object,
+        }[col.kind]
+        if not ok:
+            wrong.append(f"{col.name} ({values.dtype}, expected {col.kind})")
+        elif col.kind in ("float", "str") and not col.nullable and values.isna().any():
+            nan.append(f"{col.name} ({int(values.isna().sum())} rows)")
+    if wrong:
+        problems.append(f"wrong types: {', '.join(wrong)}")
+    if nan:
+        problems.append(f"NaN in required columns: {', '.join(nan)}")
+    if problems:
+        raise DatasetError(f"{source}: {'; '.join(problems)}")
+
+
+def schema_table() -> str:
+    """The schema as Markdown tables (the README's).
+
+    Returns
+    -------
+    str
+        One table per dataset table.
+    """
+    parts = []
+    for name, columns in TABLES.items():
+        parts.append(f"`{name}.parquet`\n\n| column | type | meaning |\n|---|---|---|")
+        for c in columns:
+            kind = c.kind + (", may be NaN" if c.nullable else "")
+            parts.append(f"| `{c.name}` | {kind} | {c.description} |")
+        parts.append("")
+    return "\n".join(parts)

@@ -1,0 +1,339 @@
+"""A campaign's directory: finished runs written atomically, then the dataset and manifest.
+
+Layout of ``DIR``::
+
+    campaign.json           the campaign definition this directory belongs to
+    runs/<scenario>/        one finished run: samples.parquet, counterfactuals.parquet,
+                            event.json (the directory appears by an atomic rename)
+    samples.parquet         all samples, in catalogue order
+    events.parquet          all events
+    counterfactuals.parquet all counterfactual outcomes
+    manifest.json           campaign, seeds, package versions, row counts, SHA-256 of each
+                            table (written last)
+
+A killed campaign leaves only whole runs behind (and maybe a ``runs/.tmp-*`` directory,
+removed on the next start); re-running skips the finished runs and ends with the same
+tables, bit for bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+import pandas as pd
+
+from prcontact.data.schema import TABLES, DatasetError, conform, validate
+from prcontact.io import write_json, write_with
+
+FORMAT = "prcontact.dataset"
+VERSION = 1
+PACKAGES = ("prcontact", "numpy", "scipy", "numba", "mujoco", "ruckig", "pandas", "pyarrow")
+
+
+def sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that shape the data.
+
+    Returns
+    -------
+    dict of str to str
+        Package name to version (``"not installed"`` if missing).
+    """
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+class CampaignStore:
+    """The directory of one campaign.
+
+    Parameters
+    ----------
+    root : str or Path
+        The directory (created if needed).
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.runs = self.root / "runs"
+
+    def prepare(self, definition: dict) -> None:
+        """Bind the directory to a campaign definition, or check that it is bound to it.
+
+        Parameters
+        ----------
+        definition : dict
+            JSON-serialisable description of the campaign (its configuration, the robot
+            and bench files' hashes).
+
+        Raises
+        ------
+        DatasetError
+            If the directory holds a different campaign.
+        """
+        self.runs.mkdir(parents=True, exist_ok=True)
+        for stale in self.runs.glob(".tmp-*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        path = self.root / "campaign.json"
+        if path.exists():
+            existing = json.loads(path.read_text())
+            if existing != json.loads(json.dumps(definition)):
+                raise DatasetError(
+                    f"{self.root} holds another campaign (its campaign.json differs); use "
+                    "another --out directory or delete this one"
+                )
+        else:
+            write_json(path, definition)
+
+    def run_dir(self, scenario: str) -> Path:
+        """Directory of a finished run.
+
+        Parameters
+        ----------
+        scenario : str
+            Scenario name.
+
+        Returns
+        -------
+        Path
+            ``runs/<scenario>``.
+        """
+        return self.runs / scenario
+
+    def is_done(self, scenario: str) -> bool:
+        """Whether a run has been written.
+
+        Parameters
+        ----------
+        scenario : str
+            Scenario name.
+
+        Returns
+        -------
+        bool
+            True if its directory exists (it appears only complete).
+        """
+        return self.run_dir(scenario).is_dir()
+
+    def write_run(
+        self, scenario: str, samples: pd.DataFrame, event: dict, counterfactuals: pd.DataFrame
+    ) -> Path:
+        """Write one finished run atomically (temporary directory, then rename).
+
+        Parameters
+        ----------
+        scenario : str
+            Scenario name.
+        samples, counterfactuals : pandas.DataFrame
+            Its tables.
+        event : dict
+            Its event row.
+
+        Returns
+        -------
+        Path
+            The run's directory.
+        """
+        self.runs.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{scenario}-", dir=self.runs))
+        try:
+            conform(samples, "samples").to_parquet(tmp / "samples.parquet", index=False)
+            conform(counterfactuals, "counterfactuals").to_parquet(
+                tmp / "counterfactuals.parquet", index=False
+            )
+            (tmp / "event.json").write_text(json.dumps(event, default=_json_scalar) + "\n")
+            os.rename(tmp, self.run_dir(scenario))
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+        return self.run_dir(scenario)
+
+    def combine(self, scenarios: list[str], definition: dict) -> dict:
+        """Join the finished runs into the dataset tables and write the manifest last.
+
+        Parameters
+        ----------
+        scenarios : list of str
+            All runs of the campaign, in catalogue order; all must be finished.
+        definition : dict
+            The campaign definition (goes into the manifest).
+
+        Returns
+        -------
+        dict
+            The manifest.
+
+        Raises
+        ------
+        DatasetError
+            If a run is missing.
+        """
+        missing = [s for s in scenarios if not self.is_done(s)]
+        if missing:
+            raise DatasetError(
+                f"{self.root}: {len(missing)} runs are not finished: "
+                f"{missing[:5]}; run the campaign again to finish them"
+            )
+        samples, counterfactuals, events = [], [], []
+        for s in scenarios:
+            d = self.run_dir(s)
+            samples.append(pd.read_parquet(d / "samples.parquet"))
+            counterfactuals.append(pd.read_parquet(d / "counterfactuals.parquet"))
+            events.append(json.loads((d / "event.json").read_text()))
+        tables = {
+            "samples": _concat(samples, "samples"),
+            "events": conform(pd.DataFrame(events), "events"),
+            "counterfactuals": _concat(counterfactuals, "counterfactuals"),
+        }
+        files = {}
+        for name, frame in tables.items():
+            path = write_with(
+                self.root / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False)
+            )
+            files[name] = {"file": path.name, "rows": len(frame), "sha256": sha256(path)}
+        ev = tables["events"]
+        manifest = {
+            "format": FORMAT,
+            "version": VERSION,
+            "campaign": definition,
+            "seeds": dict(
+                zip(ev["scenario"].astype(str), ev["seed"].astype(int).tolist(), strict=True)
+            ),
+            "packages": package_versions(),
+            "tables": files,
+        }
+        write_json(self.root / "manifest.json", manifest)
+        return manifest
+
+
+def _concat(frames: list[pd.DataFrame], table: str) -> pd.DataFrame:
+    # categories differ between runs: join as strings, then make them categories again
+    joined = pd.concat(
+        [
+            f.astype({c: str for c in f.columns if isinstance(f[c].dtype, pd.CategoricalDtype)})
+            for f in frames
+        ],
+        ignore_index=True,
+    )
+    return conform(joined, table)
+
+
+def _json_scalar(value: object) -> object:
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A loaded, validated dataset.
+
+    Attributes
+    ----------
+    samples, events, counterfactuals : pandas.DataFrame
+        The tables.
+    manifest : dict
+        The manifest.
+    root : Path
+        Its directory.
+    """
+
+    samples: pd.DataFrame
+    events: pd.DataFrame
+    counterfactuals: pd.DataFrame
+    manifest: dict
+    root: Path
+
+
+def load_dataset(root: str | Path, verify_hashes: bool = True) -> Dataset:
+    """Load a dataset directory and check it against the schema and its manifest.
+
+    Parameters
+    ----------
+    root : str or Path
+        The campaign directory.
+    verify_hashes : bool
+        Check every table's SHA-256 against the manifest.
+
+    Returns
+    -------
+    Dataset
+        The tables and the manifest.
+
+    Raises
+    ------
+    DatasetError
+        For a missing manifest or table, a hash or row count that does not match the
+        manifest, missing columns, wrong types, NaN in required fields, or events and
+        samples that do not refer to each other.
+    """
+    root = Path(root)
+    path = root / "manifest.json"
+    if not path.is_file():
+        raise DatasetError(
+            f"{root}: no manifest.json; is this a campaign directory whose "
+            "run finished? (prcontact simulate --out DIR)"
+        )
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{path}: not valid JSON ({e})") from None
+    if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
+        raise DatasetError(f"{path}: not a {FORMAT} manifest of version {VERSION}")
+    tables = {}
+    for name in TABLES:
+        entry = manifest.get("tables", {}).get(name)
+        if entry is None:
+            raise DatasetError(f"{path}: lists no '{name}' table")
+        file = root / entry["file"]
+        if not file.is_file():
+            raise DatasetError(f"{file}: missing (the manifest lists it)")
+        if verify_hashes and sha256(file) != entry["sha256"]:
+            raise DatasetError(
+                f"{file}: its SHA-256 does not match the manifest; the file "
+                "was changed or the manifest belongs to other data"
+            )
+        frame = pd.read_parquet(file)
+        if len(frame) != entry["rows"]:
+            raise DatasetError(f"{file}: {len(frame)} rows, the manifest says {entry['rows']}")
+        validate(frame, name, str(file))
+        tables[name] = frame
+    ids = set(tables["events"]["event_id"])
+    for name in ("samples", "counterfactuals"):
+        unknown = set(tables[name]["event_id"]) - ids
+        if unknown:
+            raise DatasetError(
+                f"{root / (name + '.parquet')}: event ids {sorted(unknown)[:5]} "
+                "are not in the events table"
+            )
+    return Dataset(tables["samples"], tables["events"], tables["counterfactuals"], manifest, root)

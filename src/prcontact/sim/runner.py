@@ -1,0 +1,233 @@
+"""Running a campaign in parallel (joblib or a Dask cluster), resumably, into a dataset."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from prcontact.data.store import CampaignStore, sha256
+from prcontact.errors import ConfigError
+from prcontact.robot.config import load_robot_sets
+from prcontact.robot.parameters import RobotParameters
+from prcontact.sim.bench import run_scenario
+from prcontact.sim.campaign import CampaignConfig, Run, catalogue, load_campaign
+from prcontact.sim.config import BenchConfig, load_bench
+from prcontact.sim.episode import failed_event, run_event
+from prcontact.sim.plant import PlantError
+from prcontact.sim.scenario import Scenario
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignInputs:
+    """Everything a campaign needs, loaded and checked.
+
+    Attributes
+    ----------
+    config : CampaignConfig
+        The campaign (reduced if quick).
+    model, plant : RobotParameters
+        The stack's model and the plant.
+    bench : BenchConfig
+        Bench configuration.
+    definition : dict
+        What binds an output directory to this campaign (configuration and file hashes).
+    """
+
+    config: CampaignConfig
+    model: RobotParameters
+    plant: RobotParameters
+    bench: BenchConfig
+    definition: dict
+
+
+def load_inputs(path: str | Path, quick: bool = False) -> CampaignInputs:
+    """Load a campaign file and the robot and bench files it names.
+
+    Parameters
+    ----------
+    path : str or Path
+        Campaign file.
+    quick : bool
+        Reduce it to :meth:`CampaignConfig.quick`.
+
+    Returns
+    -------
+    CampaignInputs
+        The loaded inputs.
+
+    Raises
+    ------
+    ConfigError
+        For a bad file, or a robot file without ``model`` and ``plant`` sets.
+    """
+    path = Path(path)
+    config = load_campaign(path)
+    if quick:
+        config = config.quick()
+    robot_path = path.parent / config.robot
+    bench_path = path.parent / config.bench
+    sets = load_robot_sets(robot_path)
+    for name in ("model", "plant"):
+        if name not in sets:
+            raise ConfigError(f"{robot_path}: needs a '{name}' parameter set for a campaign")
+    bench = load_bench(bench_path)
+    definition = {
+        "campaign": json.loads(json.dumps(dataclasses.asdict(config))),
+        "robot_file_sha256": sha256(robot_path),
+        "bench_file_sha256": sha256(bench_path),
+    }
+    return CampaignInputs(config, sets["model"], sets["plant"], bench, definition)
+
+
+def _run_and_write(root: str, run: Run, model, plant, bench, config) -> dict:
+    try:
+        result = run_event(run, model, plant, bench, config)
+    except PlantError as e:  # the watchdogs stopped it: record why, keep the campaign going
+        result = failed_event(run, str(e))
+    CampaignStore(root).write_run(
+        run.scenario.name, result.samples, result.event, result.counterfactuals
+    )
+    return result.event
+
+
+def _warm_up(model: RobotParameters, plant: RobotParameters, bench: BenchConfig) -> None:
+    """Compile (or load from the on-disk cache) the kernels once before workers start."""
+    scenario = Scenario("warm-up", (0.0, 0.0, 0.0), (0.01, 0.0, 0.0), duration=0.01)
+    run_scenario(scenario, model, plant, bench)
+
+
+def run_campaign(
+    campaign_file: str | Path,
+    out: str | Path,
+    n_jobs: int = 1,
+    scheduler: str | None = None,
+    quick: bool = False,
+    progress: bool = True,
+    on_event: Callable[[dict], None] | None = None,
+) -> dict:
+    """Run every unfinished run of a campaign, then write the dataset and its manifest.
+
+    Parameters
+    ----------
+    campaign_file : str or Path
+        The campaign (``configs/campaign.toml``).
+    out : str or Path
+        Output directory; a directory of the same campaign is resumed.
+    n_jobs : int
+        Parallel worker processes (joblib); -1 for all cores.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``) to run on instead.
+    quick : bool
+        Run the quick campaign (first configuration, one repetition).
+    progress : bool
+        Show a progress bar (runs done, rate, time left).
+    on_event : callable, optional
+        Called with each finished run's event row.
+
+    Returns
+    -------
+    dict
+        The manifest, with ``"timing"`` (seconds, runs done now and before).
+    """
+    t0 = time.perf_counter()
+    inputs = load_inputs(campaign_file, quick)
+    store = CampaignStore(out)
+    store.prepare(inputs.definition)
+    runs = catalogue(inputs.config, inputs.plant, inputs.bench)
+    todo = [r for r in runs if not store.is_done(r.scenario.name)]
+    args = (inputs.model, inputs.plant, inputs.bench, inputs.config)
+    if todo:
+        _warm_up(inputs.model, inputs.plant, inputs.bench)
+    bar = tqdm(
+        total=len(runs),
+        initial=len(runs) - len(todo),
+        unit="run",
+        desc="campaign",
+        disable=not progress,
+    )
+    try:
+        for event in _execute(todo, str(store.root), args, n_jobs, scheduler):
+            bar.update(1)
+            if on_event is not None:
+                on_event(event)
+    finally:
+        bar.close()
+    manifest = store.combine([r.scenario.name for r in runs], inputs.definition)
+    manifest["timing"] = {
+        "seconds": time.perf_counter() - t0,
+        "runs_now": len(todo),
+        "runs_before": len(runs) - len(todo),
+    }
+    return manifest
+
+
+def _execute(
+    runs: list[Run], root: str, args: tuple, n_jobs: int, scheduler: str | None
+) -> Iterable[dict]:
+    if not runs:
+        return
+    if scheduler is not None:
+        yield from _execute_dask(runs, root, args, scheduler)
+        return
+    if n_jobs == 1:
+        for run in runs:
+            yield _run_and_write(root, run, *args)
+        return
+    parallel = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
+    yield from parallel(delayed(_run_and_write)(root, run, *args) for run in runs)
+
+
+def _execute_dask(runs: list[Run], root: str, args: tuple, scheduler: str) -> Iterable[dict]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise ConfigError(
+            "--scheduler needs dask.distributed: pip install 'prcontact[dask]'"
+        ) from None
+    with Client(scheduler) as client:
+        shared = client.scatter(list(args), broadcast=True)
+        futures = [client.submit(_run_and_write, root, run, *shared, pure=False) for run in runs]
+        for future in as_completed(futures):
+            yield future.result()
+
+
+def realism(events, samples) -> dict:
+    """Realism figures of a dataset: ``F_ext_hat`` per axis and class over detected
+    samples, and the peak contact force per body part against its ISO/TS 15066 limit.
+
+    Parameters
+    ----------
+    events, samples : pandas.DataFrame
+        The dataset's tables.
+
+    Returns
+    -------
+    dict
+        ``F_ext_hat`` mean and standard deviation per class and axis; per body part and
+        contact type the median and maximum peak force and the median ratio to the limit.
+    """
+    detected = samples[samples["contact_detected"] & (samples["contact_points"] > 0)]
+    figures = {"F_ext_hat": {}, "peak_force": {}}
+    for kind, group in detected.groupby("contact_type", observed=True):
+        F = group[["F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi"]].to_numpy()
+        figures["F_ext_hat"][str(kind)] = {
+            "mean": np.round(F.mean(axis=0), 3).tolist(),
+            "std": np.round(F.std(axis=0), 3).tolist(),
+            "samples": len(group),
+        }
+    for (part, kind), group in events.groupby(["body_part", "contact_type"], observed=True):
+        figures["peak_force"][f"{part} {kind}"] = {
+            "median_N": round(float(group["peak_contact_force"].median()), 1),
+            "max_N": round(float(group["peak_contact_force"].max()), 1),
+            "iso_limit_N": float(group["iso_limit"].iloc[0]),
+            "median_ratio": round(float(group["peak_iso_ratio"].median()), 3),
+            "events": len(group),
+        }
+    return figures

@@ -1,0 +1,286 @@
+"""Campaigns and the dataset: catalogue, events, counterfactuals, parallel and resumable
+runs (joblib, Dask), bit-identical data, validated loading."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from prcontact.cli import main
+from prcontact.data.schema import TABLES, DatasetError
+from prcontact.data.store import load_dataset
+from prcontact.errors import ConfigError
+from prcontact.robot import load_robot
+from prcontact.sim.campaign import (
+    CampaignConfig,
+    Counterfactuals,
+    Ranges,
+    catalogue,
+    load_campaign,
+)
+from prcontact.sim.config import BenchConfig
+from prcontact.sim.episode import run_event
+from prcontact.sim.runner import run_campaign
+
+from conftest import IMES_TOML, ROOT
+
+CONFIGS = ROOT / "configs"
+
+
+def tiny_campaign(tmp_path, name="tiny.toml", cases='["platform", "leg2_passive"]'):
+    """A campaign of three runs with short counterfactual branches, for the tests."""
+    path = tmp_path / name
+    path.write_text(f"""
+name = "tiny"
+seed = 7
+repetitions = 1
+robot = "{IMES_TOML}"
+bench = "{CONFIGS / "bench.toml"}"
+collisions = {cases}
+clampings = ["leg1"]
+[[configurations]]
+name = "centre"
+xy = [0.0, 0.0]
+[ranges]
+speed = [0.3, 0.4]
+[recording]
+window = 0.15
+[counterfactuals]
+step = 0.01
+horizon = 0.01
+duration = 0.05
+""")
+    return path
+
+
+@pytest.fixture(scope="module")
+def sets():
+    return load_robot(IMES_TOML, "model"), load_robot(IMES_TOML, "plant")
+
+
+def table_hashes(directory):
+    manifest = json.loads((directory / "manifest.json").read_text())
+    return {name: entry["sha256"] for name, entry in manifest["tables"].items()}
+
+
+def test_campaign_file_states_the_defaults():
+    assert load_campaign(CONFIGS / "campaign.toml") == CampaignConfig()
+
+
+def test_bad_campaign_keys_are_named(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("repetitons = 2\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: unknown key 'repetitons'"):
+        load_campaign(bad)
+    bad.write_text('collisions = ["leg4_active"]\n')
+    with pytest.raises(ConfigError, match=r"unknown robot body 'leg4_active'"):
+        load_campaign(bad)
+    bad.write_text('[[configurations]]\nname = "a"\nxy = [0.0]\n')
+    with pytest.raises(ConfigError, match=r"configurations\[0\]\.xy' must be a list of 2"):
+        load_campaign(bad)
+
+
+def test_catalogue_is_deterministic_and_draws_within_the_ranges(sets):
+    _, plant = sets
+    config = CampaignConfig(repetitions=2)
+    runs = catalogue(config, plant, BenchConfig())
+    again = catalogue(config, plant, BenchConfig())
+    assert [r.scenario for r in runs] == [r.scenario for r in again]
+    assert len(runs) == 3 * 10 * 2
+    assert len({r.scenario.name for r in runs}) == len(runs)
+    assert len({r.scenario.seed for r in runs}) == len(runs)
+    cases = {r.case for r in runs}
+    assert len(cases) == 10 and {"clamping_leg1", "collision_platform"} <= cases
+    for r in runs:
+        s = r.scenario
+        assert config.ranges.speed[0] <= s.speed <= config.ranges.speed[1]
+        assert config.ranges.stiffness[0] <= s.stiffness[0] <= config.ranges.stiffness[1]
+        if s.contact.kind == "collision":
+            assert s.contact.body_part in config.ranges.collision_body_parts
+        else:
+            assert s.contact.body_part == "hand"
+
+
+def test_a_run_gives_a_detected_event_with_labels_and_counterfactuals(sets):
+    model, plant = sets
+    config = CampaignConfig(
+        repetitions=1,
+        collisions=("platform",),
+        clampings=(),
+        ranges=Ranges(speed=(0.4, 0.4)),
+        counterfactuals=Counterfactuals(step=0.02, horizon=0.04, duration=0.15),
+    )
+    run = catalogue(config.quick(), plant, BenchConfig())[0]
+    result = run_event(run, model, plant, BenchConfig(), config)
+    e = result.event
+    assert e["detected"] and e["contact_type"] == "collision" and e["target"] == "platform"
+    assert 0.0 <= e["detection_delay"] < 0.05
+    s = result.samples
+    assert len(s) == e["n_samples"]
+    assert (s["configuration"] == "centre").all() and (s["chain"] == -1).all()
+    assert s["t"].iloc[0] == pytest.approx(e["t_first_contact"] - 0.2, abs=1e-9)
+    assert s["after_detection"].sum() > 0
+    cf = result.counterfactuals
+    assert len(cf) == 3 * 6  # decision instants x (none + 5 reactions)
+    first = cf[cf.decision == 0].set_index("reaction")
+    # a retraction frees the arm; going on keeps pushing it
+    assert first.loc["retraction", "release_time"] < 0.15
+    assert np.isnan(first.loc["none", "release_time"])
+    assert first.loc["none", "peak_force"] >= first.loc["retraction", "peak_force"]
+
+
+def test_campaign_is_resumable_after_a_kill_and_bit_identical(tmp_path):
+    campaign = tiny_campaign(tmp_path)
+    whole = tmp_path / "whole"
+    run_campaign(campaign, whole, n_jobs=1, progress=False)
+    # a second campaign, killed after its first finished run, then resumed
+    killed = tmp_path / "killed"
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "prcontact",
+            "simulate",
+            "--config",
+            str(campaign),
+            "--out",
+            str(killed),
+            "--n-jobs",
+            "1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.time() + 120
+    runs = killed / "runs"
+    while time.time() < deadline and process.poll() is None:
+        done = [p for p in runs.glob("*") if not p.name.startswith(".")] if runs.exists() else []
+        if len(done) >= 1:
+            break
+        time.sleep(0.05)
+    assert process.poll() is None, "the campaign ended before it could be killed"
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not (killed / "manifest.json").exists()
+    finished = [p for p in runs.glob("*") if not p.name.startswith(".")]
+    assert 1 <= len(finished) < 3
+    for run in finished:  # only whole runs are left behind
+        assert {f.name for f in run.iterdir()} == {
+            "samples.parquet",
+            "counterfactuals.parquet",
+            "event.json",
+        }
+    manifest = run_campaign(campaign, killed, n_jobs=2, progress=False)
+    assert manifest["timing"]["runs_before"] == len(finished)
+    assert table_hashes(killed) == table_hashes(whole)
+    # and the same seed gives the same data when run from scratch once more
+    again = tmp_path / "again"
+    run_campaign(campaign, again, n_jobs=1, progress=False)
+    assert table_hashes(again) == table_hashes(whole)
+
+
+def test_campaign_runs_on_a_dask_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    campaign = tiny_campaign(tmp_path)
+    local = tmp_path / "local"
+    run_campaign(campaign, local, n_jobs=1, progress=False)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        remote = tmp_path / "dask"
+        run_campaign(campaign, remote, scheduler=cluster.scheduler_address, progress=False)
+    assert table_hashes(remote) == table_hashes(local)
+
+
+def test_a_directory_of_another_campaign_is_refused(tmp_path):
+    out = tmp_path / "out"
+    run_campaign(tiny_campaign(tmp_path), out, progress=False)
+    other = tiny_campaign(tmp_path, "other.toml", cases='["platform"]')
+    with pytest.raises(DatasetError, match="holds another campaign"):
+        run_campaign(other, out, progress=False)
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("dataset")
+    out = tmp / "data"
+    run_campaign(tiny_campaign(tmp), out, progress=False)
+    return out
+
+
+def test_loader_reads_a_valid_dataset(dataset_dir):
+    data = load_dataset(dataset_dir)
+    assert len(data.events) == 3
+    assert set(data.samples["event_id"]) == set(data.events["event_id"])
+    for name, columns in TABLES.items():
+        assert list(getattr(data, name).columns) == [c.name for c in columns]
+    assert data.manifest["campaign"]["campaign"]["name"] == "tiny"
+    assert data.manifest["packages"]["mujoco"].startswith("4.")
+    assert set(data.counterfactuals["reaction"]) == {
+        "none",
+        "retraction",
+        "structure_opening_1",
+        "structure_opening_2",
+        "structure_opening_3",
+        "zero_g",
+    }
+
+
+def _copy(dataset_dir, tmp_path):
+    target = tmp_path / "copy"
+    target.mkdir()
+    for f in dataset_dir.glob("*.*"):
+        (target / f.name).write_bytes(f.read_bytes())
+    return target
+
+
+def _rewrite(path, frame):
+    frame.to_parquet(path, index=False)
+
+
+def test_loader_names_what_is_wrong(dataset_dir, tmp_path):
+    d = _copy(dataset_dir, tmp_path)
+    samples = pd.read_parquet(d / "samples.parquet")
+    tampered = samples.copy()
+    tampered.loc[0, "qa_1"] += 1e-6
+    _rewrite(d / "samples.parquet", tampered)
+    with pytest.raises(DatasetError, match="SHA-256 does not match the manifest"):
+        load_dataset(d)
+    _rewrite(d / "samples.parquet", samples.drop(columns=["F_ext_hat_x", "chain"]))
+    with pytest.raises(DatasetError, match=r"missing columns \['F_ext_hat_x', 'chain'\]"):
+        load_dataset(d, verify_hashes=False)
+    broken = samples.copy()
+    broken["qa_1"] = broken["qa_1"].astype(str)
+    broken.loc[3, "F_ext_hat_y"] = np.nan
+    _rewrite(d / "samples.parquet", broken)
+    with pytest.raises(
+        DatasetError,
+        match=r"wrong types: qa_1 .*NaN in required columns: "
+        r"F_ext_hat_y \(1 rows\)",
+    ):
+        load_dataset(d, verify_hashes=False)
+    (d / "manifest.json").unlink()
+    with pytest.raises(DatasetError, match=r"no manifest\.json"):
+        load_dataset(d)
+
+
+def test_dataset_summary_and_simulate_commands(dataset_dir, tmp_path, capsys):
+    assert (
+        main(["dataset", "summary", str(dataset_dir), "--figure", str(tmp_path / "summary.png")])
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "collision_platform" in out and "clamping_leg1" in out and "detected_samples" in out
+    assert (tmp_path / "summary.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["simulate", "--n-jobs", "0"]) == 2
+    assert "--n-jobs must be" in capsys.readouterr().err
+    assert main(["dataset", "summary", str(tmp_path / "nothing")]) == 2
