@@ -14,3 +14,9 @@ def test_readme_python_example_runs(monkeypatch):
     monkeypatch.chdir(ROOT)  # the example loads configs/imes_3rrr.toml relative to the project
     for block in blocks:
         exec(compile(block, "README.md", "exec"), {})
+
+
+def test_readme_documents_the_dataset_schema():
+    from prcontact.data.schema import schema_table
+
+    assert schema_table() in (ROOT / "README.md").read_text()

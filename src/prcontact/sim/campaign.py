@@ -128,7 +128,7 @@ class Recording:
     window: float = 0.5
     after_release: float = 0.05
     approach: float = 0.1
-    follow_through: float = 0.12
+    follow_through: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -199,7 +199,7 @@ class CampaignConfig:
 
     name: str = "default"
     seed: int = 2024
-    repetitions: int = 6
+    repetitions: int = 8
     robot: str = "imes_3rrr.toml"
     bench: str = "bench.toml"
     configurations: tuple[Configuration, ...] = field(default_factory=_default_configurations)
