@@ -81,3 +81,30 @@ poses = st.tuples(st.floats(0.0, 0.3), st.floats(-math.pi, math.pi), st.floats(-
     lambda t: np.array([t[0] * math.cos(t[1]), t[0] * math.sin(t[1]), math.radians(t[2])])
 )
 twists = st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-1.5, 1.5)).map(np.array)
+
+
+def tiny_campaign(tmp_path, name="tiny.toml", cases='["platform", "leg2_passive"]'):
+    """A campaign of three runs with short counterfactual branches, for the tests."""
+    path = tmp_path / name
+    bench = ROOT / "configs" / "bench.toml"
+    path.write_text(f"""
+name = "tiny"
+seed = 7
+repetitions = 1
+robot = "{IMES_TOML}"
+bench = "{bench}"
+collisions = {cases}
+clampings = ["leg1"]
+[[configurations]]
+name = "centre"
+xy = [0.0, 0.0]
+[ranges]
+speed = [0.3, 0.4]
+[recording]
+window = 0.15
+[counterfactuals]
+step = 0.01
+horizon = 0.01
+duration = 0.05
+""")
+    return path

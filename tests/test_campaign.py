@@ -30,35 +30,9 @@ from prcontact.sim.config import BenchConfig
 from prcontact.sim.episode import run_event
 from prcontact.sim.runner import run_campaign
 
-from conftest import IMES_TOML, ROOT
+from conftest import IMES_TOML, ROOT, tiny_campaign
 
 CONFIGS = ROOT / "configs"
-
-
-def tiny_campaign(tmp_path, name="tiny.toml", cases='["platform", "leg2_passive"]'):
-    """A campaign of three runs with short counterfactual branches, for the tests."""
-    path = tmp_path / name
-    path.write_text(f"""
-name = "tiny"
-seed = 7
-repetitions = 1
-robot = "{IMES_TOML}"
-bench = "{CONFIGS / "bench.toml"}"
-collisions = {cases}
-clampings = ["leg1"]
-[[configurations]]
-name = "centre"
-xy = [0.0, 0.0]
-[ranges]
-speed = [0.3, 0.4]
-[recording]
-window = 0.15
-[counterfactuals]
-step = 0.01
-horizon = 0.01
-duration = 0.05
-""")
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import pytest
 
 from prcontact.cli import main
 
-from conftest import IMES_TOML, ROOT
+from conftest import IMES_TOML, ROOT, tiny_campaign
 
 COMMANDS = [[], ["robot"], ["robot", "pose"], ["robot", "params"], ["reproduce"]]
 
@@ -65,10 +65,16 @@ def test_reproduce_writes_the_home_pose_and_a_figure(tmp_path, capsys):
         str(ROOT / "configs/bench.toml"),
         "--scenarios",
         str(ROOT / "configs/scenarios"),
+        "--campaign",
+        str(tiny_campaign(tmp_path)),
+        "--n-jobs",
+        "1",
         "--out",
         str(tmp_path),
     ]
     assert main(args) == 0
+    assert json.loads((tmp_path / "campaign" / "realism.json").read_text())["peak_force"]
+    assert (tmp_path / "campaign" / "summary.png").exists()
     for name in ("platform_collision", "clamping_chain1"):
         assert (
             json.loads((tmp_path / "scenarios" / f"{name}.json").read_text())[

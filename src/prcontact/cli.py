@@ -283,14 +283,19 @@ def reproduce(
     scenarios: Annotated[
         Path, typer.Option(help="Directory of scenario files to run on the bench.")
     ] = DEFAULT_SCENARIO.parent,
+    campaign: Annotated[Path, typer.Option(help="Campaign file (TOML).")] = DEFAULT_CAMPAIGN,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results"),
+    n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
+    quick: Annotated[bool, typer.Option(help="The quick campaign (smoke runs).")] = False,
 ) -> None:
     """Run the main job on the default configuration.
 
     So far: the robot model at its home pose (x = 0) for the model and the plant
     parameter sets, printed, written to OUT/home_pose.json and drawn to OUT/robot_home.png;
     then the example scenarios of configs/scenarios/ on the simulated bench, each with its
-    log, figure and summary in OUT/scenarios/.
+    log, figure and summary in OUT/scenarios/; then the campaign into the contact
+    dataset in OUT/campaign/ (resumed if interrupted), with its summary figure and
+    realism figures.
     """
     from prcontact.report.robot_figure import save_robot_figure
     from prcontact.report.scenario_figure import save_scenario_figure
@@ -350,6 +355,25 @@ def reproduce(
             f"{(summary['detection_s'] - summary['first_contact_s']) * 1e3:.0f} ms after the "
             f"first contact; written to {target}"
         )
+
+    from prcontact.data.store import load_dataset
+    from prcontact.report.dataset_figures import counts, save_summary_figure
+    from prcontact.sim.runner import realism, run_campaign
+
+    if n_jobs == 0 or n_jobs < -1:
+        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
+    manifest = run_campaign(campaign, out / "campaign", n_jobs=n_jobs, quick=quick)
+    data = load_dataset(out / "campaign")
+    typer.echo(counts(data).to_string())
+    save_summary_figure(data, out / "campaign" / "summary.png")
+    figures = realism(data.events, data.samples)
+    write_json(out / "campaign" / "realism.json", figures)
+    typer.echo(
+        f"campaign: {manifest['tables']['events']['rows']} events, "
+        f"{int(data.events['n_detected_samples'].sum())} detected samples in contact, "
+        f"{manifest['timing']['seconds']:.0f} s; summary.png and realism.json in "
+        f"{out / 'campaign'}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
