@@ -170,6 +170,33 @@ def robot_params(config: ConfigOption = DEFAULT_ROBOT, set_name: SetOption = "mo
             )
 
 
+def _simulate_and_write(scenario, reaction, sets: dict, bench_config, out: Path) -> dict:
+    """Run one scenario and write OUT/<name>.parquet, .png and .json; return its summary."""
+    from prcontact.report.scenario_figure import save_scenario_figure
+    from prcontact.sim.bench import policy_for, run_scenario, summarize
+
+    policy = policy_for(reaction, bench_config.stack.dt)
+    log = run_scenario(scenario, sets["model"], sets["plant"], bench_config, policy)
+    summary = summarize(log)
+    log.write_parquet(out / f"{scenario.name}.parquet")
+    save_scenario_figure(
+        log,
+        RobotModel(sets["plant"]),
+        out / f"{scenario.name}.png",
+        bench_config.stack.detection.threshold,
+    )
+    write_json(out / f"{scenario.name}.json", summary)
+    return summary
+
+
+def _bench_sets(robot: Path) -> dict:
+    sets = load_robot_sets(robot)
+    for name in ("model", "plant"):
+        if name not in sets:
+            raise ConfigError(f"{robot}: needs a '{name}' parameter set for the bench")
+    return sets
+
+
 @app.command("simulate-one")
 def simulate_one(
     scenario: Annotated[
@@ -190,39 +217,16 @@ def simulate_one(
     delay_ms: Annotated[float, typer.Option(help="Reaction delay after detection (ms).")] = 0.0,
 ) -> None:
     """Simulate one scenario; write its 1 kHz log (Parquet) and a figure (PNG)."""
-    from prcontact.report.scenario_figure import save_scenario_figure
-    from prcontact.sim.bench import policy_for, run_scenario, summarize
     from prcontact.sim.config import load_bench
     from prcontact.sim.scenario import ReactionSpec, load_scenario, parse_action
 
     spec, reaction_spec = load_scenario(scenario)
     if reaction is not None:
-        action = parse_action(reaction)
-        reaction_spec = ReactionSpec(action, chain - 1, delay_ms / 1e3)
-    bench_config = load_bench(bench)
-    sets = load_robot_sets(robot)
-    for name in ("model", "plant"):
-        if name not in sets:
-            raise ConfigError(f"{robot}: needs a '{name}' parameter set for the bench")
-    log = run_scenario(
-        spec,
-        sets["model"],
-        sets["plant"],
-        bench_config,
-        policy_for(reaction_spec, bench_config.stack.dt),
-    )
-    summary = summarize(log)
+        reaction_spec = ReactionSpec(parse_action(reaction), chain - 1, delay_ms / 1e3)
+    summary = _simulate_and_write(spec, reaction_spec, _bench_sets(robot), load_bench(bench), out)
     for key, value in summary.items():
         typer.echo(f"{key:32s} {value}")
-    log_path = log.write_parquet(out / f"{spec.name}.parquet")
-    figure = save_scenario_figure(
-        log,
-        RobotModel(sets["plant"]),
-        out / f"{spec.name}.png",
-        bench_config.stack.detection.threshold,
-    )
-    write_json(out / f"{spec.name}.json", summary)
-    typer.echo(f"wrote {log_path}, {figure} and {out / (spec.name + '.json')}")
+    typer.echo(f"wrote {spec.name}.parquet, .png and .json in {out}")
 
 
 @app.command()
@@ -298,8 +302,6 @@ def reproduce(
     realism figures.
     """
     from prcontact.report.robot_figure import save_robot_figure
-    from prcontact.report.scenario_figure import save_scenario_figure
-    from prcontact.sim.bench import policy_for, run_scenario, summarize
     from prcontact.sim.config import load_bench
     from prcontact.sim.scenario import load_scenario
 
@@ -330,25 +332,10 @@ def reproduce(
     paths = sorted(scenarios.glob("*.toml"))
     if not paths:
         raise ConfigError(f"{scenarios}: holds no scenario files (*.toml)")
+    target = out / "scenarios"
     for path in paths:
         scenario, reaction = load_scenario(path)
-        log = run_scenario(
-            scenario,
-            sets["model"],
-            sets["plant"],
-            bench_config,
-            policy_for(reaction, bench_config.stack.dt),
-        )
-        summary = summarize(log)
-        target = out / "scenarios"
-        log.write_parquet(target / f"{scenario.name}.parquet")
-        save_scenario_figure(
-            log,
-            RobotModel(sets["plant"]),
-            target / f"{scenario.name}.png",
-            bench_config.stack.detection.threshold,
-        )
-        write_json(target / f"{scenario.name}.json", summary)
+        summary = _simulate_and_write(scenario, reaction, sets, bench_config, target)
         typer.echo(
             f"{scenario.name}: peak contact force {summary['peak_contact_force_N']:.1f} N "
             f"({summary['peak_iso_ratio']:.0%} of the ISO/TS 15066 limit), detected "

@@ -153,8 +153,14 @@ def _record_row(row, t, a, b, c, d, e, f, g, h, i, j):
             k += 1
 
 
-class _Recorder:
-    """Preallocated per-tick arrays, filled in place (one compiled call per tick)."""
+class Recorder:
+    """Preallocated per-tick arrays of a :class:`ScenarioLog`, filled in place.
+
+    Parameters
+    ----------
+    n : int
+        Number of ticks.
+    """
 
     def __init__(self, n: int) -> None:
         names = list(log_columns())
@@ -182,7 +188,26 @@ class _Recorder:
         limit: float,
         kind: int,
         chain: int,
-    ):
+    ) -> None:
+        """Write tick ``k``: the measurement, the stack's output and the plant's truth.
+
+        Parameters
+        ----------
+        k : int
+            Tick.
+        m : Measurement
+            The tick's measurement.
+        out : StackOutput
+            The stack's output.
+        plant : Plant
+            The plant after the tick (its contact truth).
+        limit : float
+            ISO/TS 15066 limit of the body part (N), for ``iso_ratio``.
+        kind : int
+            1 collision, 2 clamping (logged while touching).
+        chain : int
+            Clamped chain (logged while touching), -1 otherwise.
+        """
         _record_row(
             self.floats[k],
             m.t,
@@ -214,6 +239,13 @@ class _Recorder:
             ints["contact_chain"][k] = chain
 
     def columns(self) -> dict[str, np.ndarray]:
+        """The recorded signals by column name, in :func:`log_columns` order.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            Views of the buffers.
+        """
         cols = {name: self.floats[:, i] for i, name in enumerate(self.float_names)}
         cols.update(self.contact_floats)
         cols.update(self.ints)
@@ -443,7 +475,7 @@ def run_scenario(
     kind = 0 if scenario.contact is None else 1 + CONTACT_KINDS.index(scenario.contact.kind)
     chain = -1 if scenario.contact is None else scenario.contact.chain
     limit = loop.iso_limit if scenario.contact is not None else 1.0
-    rec = _Recorder(loop.n)
+    rec = Recorder(loop.n)
     for k in range(loop.n):
         out = loop.step()
         if policy is not None:

@@ -9,7 +9,7 @@ import pandas as pd
 
 from prcontact.data.schema import COUNTERFACTUALS, EVENTS, SAMPLES
 from prcontact.robot.parameters import RobotParameters
-from prcontact.sim.bench import CHAINS, ClosedLoop, _Recorder
+from prcontact.sim.bench import ClosedLoop, Recorder
 from prcontact.sim.campaign import REACTIONS, CampaignConfig, Run
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.scenario import CONTACT_KINDS
@@ -97,7 +97,7 @@ def run_event(
     loop = ClosedLoop(scenario, model_params, plant_params, bench)
     dt = loop.stack.config.dt
     kind = 1 + CONTACT_KINDS.index(contact.kind)
-    rec = _Recorder(loop.n)
+    rec = Recorder(loop.n)
     offsets = np.round(cf_cfg.decision_offsets / dt).astype(int) if cf_cfg.enabled else []
     branch_ticks = round(cf_cfg.duration / dt)
     first_contact = detection = -1
@@ -263,4 +263,4 @@ def failed_event(run: Run, reason: str) -> EventResult:
     return EventResult(samples, event, pd.DataFrame(columns=COUNTERFACTUAL_COLUMNS))
 
 
-__all__ = ["CHAINS", "EventResult", "failed_event", "run_event"]
+__all__ = ["EventResult", "failed_event", "run_event"]
