@@ -1,0 +1,219 @@
+"""Training and evaluation on a dataset: model files, held-out predictions, safety sweeps.
+
+``train`` fits both classifiers on every configuration of a dataset and writes their
+model files. ``evaluate`` runs the leave-one-configuration-out evaluation, labels the
+misclassified samples by both definitions of danger, sweeps ``p_th`` and writes
+everything the report needs into one directory:
+
+    predictions.parquet  held-out predictions, one row per classified sample
+    sweep.parquet        ratios and rates over p_th (see prcontact.safety.sweep)
+    agreement.parquet    geometric rule vs simulated outcome
+    searches.parquet     grid-search results per held-out configuration
+    evaluation.json      accuracies, confusion matrices, timings, inputs
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from prcontact.data.store import load_dataset, package_versions
+from prcontact.io import write_json, write_with
+from prcontact.learn.evaluate import (
+    TrainingConfig,
+    classified_samples,
+    fit_models,
+    leave_one_configuration_out,
+)
+from prcontact.learn.model_file import save_model
+from prcontact.robot.parameters import RobotParameters
+from prcontact.safety.labels import danger_tables
+from prcontact.safety.sweep import agreement, decisions, sweep
+
+
+def _dataset_fingerprint(manifest: dict) -> dict:
+    return {name: entry["sha256"] for name, entry in manifest["tables"].items()}
+
+
+def train(
+    dataset_dir: str | Path,
+    robot: RobotParameters,
+    config: TrainingConfig,
+    out: str | Path,
+) -> dict:
+    """Fit both classifiers on every configuration and write their model files.
+
+    Parameters
+    ----------
+    dataset_dir : str or Path
+        A campaign directory.
+    robot : RobotParameters
+        The robot's model.
+    config : TrainingConfig
+        Grid and parallelism.
+    out : str or Path
+        Directory for ``contact_type.json`` and ``chain.json``.
+
+    Returns
+    -------
+    dict
+        Chosen hyper-parameters, cross-validated scores, seconds, files.
+    """
+    data = load_dataset(dataset_dir)
+    t0 = time.perf_counter()
+    train_set = classified_samples(data.samples).iloc[:: config.decimate]
+    contact, chain = fit_models(train_set, robot, config)
+    metadata = {
+        "dataset": str(dataset_dir),
+        "dataset_sha256": _dataset_fingerprint(data.manifest),
+        "training": dataclasses.asdict(config),
+        "packages": package_versions(),
+    }
+    out = Path(out)
+    files = {}
+    for kind, search in (("contact_type", contact), ("chain", chain)):
+        meta = dict(
+            metadata,
+            best_params=_jsonable(search.best_params_),
+            cv_balanced_accuracy=float(search.best_score_),
+        )
+        files[kind] = str(save_model(out / f"{kind}.json", search.best_estimator_, kind, meta))
+    return {
+        "contact_type": {
+            "params": _jsonable(contact.best_params_),
+            "cv_balanced_accuracy": float(contact.best_score_),
+        },
+        "chain": {
+            "params": _jsonable(chain.best_params_),
+            "cv_balanced_accuracy": float(chain.best_score_),
+        },
+        "seconds": time.perf_counter() - t0,
+        "files": files,
+    }
+
+
+def _jsonable(params: dict) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()}
+
+
+def accuracies(predictions: pd.DataFrame) -> dict:
+    """Row-normalised confusion matrices per held-out configuration and pooled.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions.
+
+    Returns
+    -------
+    dict
+        Per configuration (and ``all``): ``clamping`` and ``collision`` (fraction right),
+        ``balanced``, the contact-type confusion ``[[coll->coll, coll->clamp],
+        [clamp->coll, clamp->clamp]]``, the chain confusion over true clampings, and the
+        samples.
+    """
+    d = decisions(predictions)
+    out = {}
+    groups = [(str(c), g.index) for c, g in predictions.groupby("configuration")]
+    for name, index in [*groups, ("all", predictions.index)]:
+        p, dd = predictions.loc[index], d.loc[index]
+        clamp = (p["contact_type"] == "clamping").to_numpy()
+        pred = dd["predicted_clamping"].to_numpy()
+        confusion = [
+            [float(np.mean(~pred[~clamp])), float(np.mean(pred[~clamp]))],
+            [float(np.mean(~pred[clamp])), float(np.mean(pred[clamp]))],
+        ]
+        chain = p["chain"].to_numpy()[clamp]
+        chain_pred = dd["predicted_chain"].to_numpy()[clamp]
+        chain_confusion = [
+            [
+                float(np.mean(chain_pred[chain == j] == k)) if np.any(chain == j) else None
+                for k in range(3)
+            ]
+            for j in range(3)
+        ]
+        out[name] = {
+            "collision": confusion[0][0],
+            "clamping": confusion[1][1],
+            "balanced": 0.5 * (confusion[0][0] + confusion[1][1]),
+            "contact_type_confusion": confusion,
+            "chain_confusion": chain_confusion,
+            "samples": len(p),
+        }
+    return out
+
+
+def evaluate(
+    dataset_dir: str | Path,
+    robot: RobotParameters,
+    config: TrainingConfig,
+    out: str | Path,
+    retraction_distance: float,
+    opening_angle: float,
+    n_boot: int = 200,
+) -> dict:
+    """Leave-one-configuration-out evaluation, danger labels and ``p_th`` sweeps.
+
+    Parameters
+    ----------
+    dataset_dir : str or Path
+        A campaign directory.
+    robot : RobotParameters
+        The robot's model.
+    config : TrainingConfig
+        Grid and parallelism.
+    out : str or Path
+        Output directory (files listed in the module docstring).
+    retraction_distance : float
+        ``d_react`` of the stack (m), for the geometric rule.
+    opening_angle : float
+        ``phi_SO`` of the stack (rad).
+    n_boot : int
+        Bootstrap resamples of events.
+
+    Returns
+    -------
+    dict
+        The content of ``evaluation.json``.
+    """
+    data = load_dataset(dataset_dir)
+    out = Path(out)
+    t0 = time.perf_counter()
+    result = leave_one_configuration_out(data.samples, robot, config)
+    t_train = time.perf_counter() - t0
+    samples = classified_samples(data.samples)
+    danger = danger_tables(
+        samples, data.counterfactuals, robot, retraction_distance, opening_angle
+    )
+    table = sweep(result.predictions, danger, n_boot=n_boot)
+    agree = agreement(result.predictions, danger)
+    for name, frame in (
+        ("predictions", result.predictions),
+        ("sweep", table),
+        ("agreement", agree),
+        ("searches", result.searches),
+    ):
+        write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
+    summary = {
+        "dataset": str(dataset_dir),
+        "dataset_sha256": _dataset_fingerprint(data.manifest),
+        "training": dataclasses.asdict(config),
+        "reactions": {
+            "retraction_distance": retraction_distance,
+            "opening_angle_rad": opening_angle,
+        },
+        "accuracy": accuracies(result.predictions),
+        "seconds": {
+            "grid_searches": result.seconds,
+            "train_total": t_train,
+            "total": time.perf_counter() - t0,
+        },
+        "packages": package_versions(),
+    }
+    write_json(out / "evaluation.json", json.loads(json.dumps(summary)))
+    return summary

@@ -1,0 +1,1 @@
+"""Learning: features, the paper's classifiers, grouped grid search, model files."""

@@ -1,0 +1,276 @@
+"""Training with grouped grid search, and leave-one-configuration-out evaluation.
+
+Hyper-parameters are chosen on the training configurations only (grid search with one
+fold per training configuration, scored by balanced accuracy); the held-out
+configuration is predicted by the refitted best model. Samples of one event are never
+split: folds are whole configurations.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from dataclasses import dataclass, field
+
+import joblib
+import numpy as np
+import pandas as pd
+from sklearn.base import clone
+from sklearn.model_selection import GridSearchCV, GroupKFold, LeaveOneGroupOut
+from sklearn.pipeline import Pipeline
+
+from prcontact.learn.classifiers import (
+    chain_classifier,
+    contact_type_classifier,
+    paper_grid,
+    small_grid,
+)
+from prcontact.robot.parameters import RobotParameters
+
+GRIDS = {"small": small_grid, "paper": paper_grid}
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """How the classifiers are trained.
+
+    Parameters
+    ----------
+    grid : str
+        ``small`` (12 points, the default run) or ``paper`` (the seed's 200 points).
+    decimate : int
+        Train on every ``decimate``-th detected sample: 1 kHz samples of one contact are
+        nearly the same, so this loses little and saves the time of a factor ``decimate``.
+        Evaluation uses every sample.
+    random_state : int
+        Seed of the networks.
+    n_jobs : int
+        Parallel fits (joblib), -1 for all cores.
+    scheduler : str or None
+        Address of a Dask scheduler to run the grid searches on.
+    """
+
+    grid: str = "small"
+    decimate: int = 10
+    random_state: int = 0
+    n_jobs: int = -1
+    scheduler: str | None = None
+
+
+def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:
+    """The samples that enter classification: detected (``|F_ext_hat,i| > eps_i``) while
+    the contact lasts.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        The dataset's samples table.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Those rows (index kept).
+    """
+    return samples[samples["contact_detected"] & (samples["contact_points"] > 0)]
+
+
+@contextlib.contextmanager
+def _backend(scheduler: str | None):
+    if scheduler is None:
+        yield
+        return
+    from distributed import Client
+
+    with Client(scheduler), joblib.parallel_backend("dask"):
+        yield
+
+
+def grid_search(
+    pipeline: Pipeline,
+    X: pd.DataFrame,
+    y: np.ndarray,
+    groups: np.ndarray,
+    config: TrainingConfig,
+) -> GridSearchCV:
+    """Fit ``pipeline`` with the configured grid, one fold per group (configuration).
+
+    Parameters
+    ----------
+    pipeline : sklearn.pipeline.Pipeline
+        Unfitted pipeline from :mod:`prcontact.learn.classifiers`.
+    X : pandas.DataFrame
+        Training samples.
+    y : numpy.ndarray
+        Labels.
+    groups : numpy.ndarray
+        Configuration of each sample.
+    config : TrainingConfig
+        Grid, parallelism.
+
+    Returns
+    -------
+    sklearn.model_selection.GridSearchCV
+        Fitted; ``best_estimator_`` is refitted on all of ``X``.
+    """
+    search = GridSearchCV(
+        clone(pipeline),
+        GRIDS[config.grid](),
+        scoring="balanced_accuracy",
+        cv=LeaveOneGroupOut() if len(np.unique(groups)) > 1 else GroupKFold(2),
+        n_jobs=config.n_jobs,
+        refit=True,
+        error_score="raise",
+    )
+    if len(np.unique(groups)) == 1:  # one configuration: folds of whole events instead
+        groups = X["event_id"].to_numpy()
+    with _backend(config.scheduler):
+        search.fit(X, y, groups=groups)
+    return search
+
+
+@dataclass
+class Evaluation:
+    """Result of the leave-one-configuration-out evaluation.
+
+    Attributes
+    ----------
+    predictions : pandas.DataFrame
+        One row per classified sample of every held-out configuration: ``sample``
+        (index into the samples table), ``event_id``, ``configuration``,
+        ``t_since_detection``, the true ``contact_type`` and ``chain``, ``p_clamping``
+        and ``p_chain_0`` .. ``p_chain_2`` from the models that did not see it.
+    searches : pandas.DataFrame
+        Grid-search results: held-out configuration, model, parameters, mean fold score,
+        whether it was chosen.
+    seconds : dict
+        Wall time of the grid searches per held-out configuration.
+    """
+
+    predictions: pd.DataFrame
+    searches: pd.DataFrame
+    seconds: dict = field(default_factory=dict)
+
+
+def _search_table(search: GridSearchCV, held_out: str, model: str) -> pd.DataFrame:
+    r = search.cv_results_
+    return pd.DataFrame(
+        {
+            "held_out": held_out,
+            "model": model,
+            "alpha": [p["mlp__alpha"] for p in r["params"]],
+            "hidden": [str(p["mlp__hidden_layer_sizes"]) for p in r["params"]],
+            "mean_score": r["mean_test_score"],
+            "chosen": r["rank_test_score"] == 1,
+        }
+    )
+
+
+def fit_models(
+    train: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
+) -> tuple[GridSearchCV, GridSearchCV]:
+    """Grid-search both classifiers on training samples.
+
+    Parameters
+    ----------
+    train : pandas.DataFrame
+        Classified samples of the training configurations (already decimated).
+    robot : RobotParameters
+        The robot's model.
+    config : TrainingConfig
+        Training settings.
+
+    Returns
+    -------
+    tuple of GridSearchCV
+        Contact-type search, chain search (fitted on the clamping samples).
+    """
+    y = (train["contact_type"] == "clamping").to_numpy().astype(int)
+    groups = train["configuration"].astype(str).to_numpy()
+    contact = grid_search(
+        contact_type_classifier(random_state=config.random_state), train, y, groups, config
+    )
+    clamped = train[train["contact_type"] == "clamping"]
+    chain = grid_search(
+        chain_classifier(robot, random_state=config.random_state),
+        clamped,
+        clamped["chain"].to_numpy().astype(int),
+        clamped["configuration"].astype(str).to_numpy(),
+        config,
+    )
+    return contact, chain
+
+
+def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
+    """Probabilities of chains 0, 1, 2 (zero for a chain absent from the training data).
+
+    Parameters
+    ----------
+    model : sklearn.pipeline.Pipeline
+        A fitted chain classifier.
+    samples : pandas.DataFrame
+        Samples.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 3).
+    """
+    p = np.zeros((len(samples), 3))
+    p[:, model.classes_.astype(int)] = model.predict_proba(samples)
+    return p
+
+
+def leave_one_configuration_out(
+    samples: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
+) -> Evaluation:
+    """Train on all configurations but one and predict it, for each in turn.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        The dataset's samples table.
+    robot : RobotParameters
+        The robot's model.
+    config : TrainingConfig
+        Training settings.
+
+    Returns
+    -------
+    Evaluation
+        Held-out predictions, grid-search tables, timings.
+    """
+    data = classified_samples(samples)
+    configurations = sorted(data["configuration"].astype(str).unique())
+    if len(configurations) < 2:
+        raise ValueError(
+            "leave-one-configuration-out needs at least two configurations in the data, got "
+            f"{configurations}; run a campaign with more configurations (not --quick)"
+        )
+    predictions, searches, seconds = [], [], {}
+    for held_out in configurations:
+        t0 = time.perf_counter()
+        is_test = (data["configuration"] == held_out).to_numpy()
+        train = data[~is_test].iloc[:: config.decimate]
+        test = data[is_test]
+        contact, chain = fit_models(train, robot, config)
+        seconds[held_out] = time.perf_counter() - t0
+        p_chain = chain_probabilities(chain.best_estimator_, test)
+        predictions.append(
+            pd.DataFrame(
+                {
+                    "sample": test.index.to_numpy(),
+                    "event_id": test["event_id"].to_numpy(),
+                    "configuration": held_out,
+                    "t_since_detection": test["t_since_detection"].to_numpy(),
+                    "contact_type": test["contact_type"].astype(str).to_numpy(),
+                    "chain": test["chain"].to_numpy(),
+                    "p_clamping": contact.best_estimator_.predict_proba(test)[:, 1],
+                    **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
+                }
+            )
+        )
+        searches.append(_search_table(contact, held_out, "contact_type"))
+        searches.append(_search_table(chain, held_out, "chain"))
+    return Evaluation(
+        pd.concat(predictions, ignore_index=True), pd.concat(searches, ignore_index=True), seconds
+    )
