@@ -263,6 +263,99 @@ def simulate(
     typer.echo(json.dumps(realism(data.events, data.samples), indent=1))
 
 
+GridOption = Annotated[
+    str, typer.Option(help="Hyper-parameter grid: small (12 points) or paper (200 points).")
+]
+DataOption = Annotated[Path, typer.Option("--data", help="Campaign (dataset) directory.")]
+
+
+def _training(grid: str, n_jobs: int, scheduler: str | None):
+    from prcontact.learn.evaluate import GRIDS, TrainingConfig
+
+    if grid not in GRIDS:
+        raise ConfigError(f"unknown grid '{grid}'; choose one of: {', '.join(GRIDS)}")
+    if n_jobs == 0 or n_jobs < -1:
+        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
+    return TrainingConfig(grid=grid, n_jobs=n_jobs, scheduler=scheduler)
+
+
+@app.command()
+def train(
+    data: DataOption = Path("results/campaign"),
+    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
+        DEFAULT_ROBOT
+    ),
+    out: Annotated[Path, typer.Option(help="Directory for the model files.")] = Path(
+        "results/models"
+    ),
+    grid: GridOption = "small",
+    n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
+    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
+) -> None:
+    """Fit both classifiers on every configuration; write their model files (JSON)."""
+    from prcontact.evaluation import train as train_models
+
+    result = train_models(
+        data, load_robot(robot, "model"), _training(grid, n_jobs, scheduler), out
+    )
+    typer.echo(json.dumps(result, indent=1))
+
+
+@app.command()
+def evaluate(
+    data: DataOption = Path("results/campaign"),
+    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
+        DEFAULT_ROBOT
+    ),
+    bench: Annotated[Path, typer.Option(help="Bench file (the stack's reactions).")] = (
+        DEFAULT_BENCH
+    ),
+    out: Annotated[Path, typer.Option(help="Directory for the evaluation.")] = Path(
+        "results/evaluation"
+    ),
+    grid: GridOption = "small",
+    n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
+    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
+    n_boot: Annotated[int, typer.Option(help="Bootstrap resamples of events.")] = 200,
+) -> None:
+    """Leave one configuration out; label dangerous reactions; sweep p_th."""
+    from prcontact.evaluation import evaluate as run_evaluation
+    from prcontact.sim.config import load_bench
+
+    reactions = load_bench(bench).stack.reactions
+    summary = run_evaluation(
+        data,
+        load_robot(robot, "model"),
+        _training(grid, n_jobs, scheduler),
+        out,
+        reactions.retraction_distance,
+        reactions.opening_angle,
+        n_boot,
+    )
+    for name, acc in summary["accuracy"].items():
+        typer.echo(
+            f"held out {name:12s} clamping {acc['clamping']:.1%} collision "
+            f"{acc['collision']:.1%} (balanced {acc['balanced']:.1%}), "
+            f"{acc['samples']} samples"
+        )
+    typer.echo(f"evaluation in {out} ({summary['seconds']['total']:.0f} s)")
+
+
+@app.command()
+def report(
+    evaluation: Annotated[Path, typer.Option(help="Evaluation directory.")] = Path(
+        "results/evaluation"
+    ),
+    data: Annotated[Path | None, typer.Option(help="Campaign directory (for counts).")] = None,
+    out: Annotated[Path, typer.Option(help="Directory for the report.")] = Path("results/report"),
+) -> None:
+    """Figures and the report (Markdown and a self-contained HTML page)."""
+    from prcontact.report.document import write_report
+
+    files = write_report(evaluation, out, data)
+    typer.echo(f"report: {files.get('html', out / 'report.html')}")
+
+
 @dataset_app.command("summary")
 def dataset_summary(
     directory: Annotated[Path, typer.Argument(help="Campaign output directory.")],
@@ -291,6 +384,7 @@ def reproduce(
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results"),
     n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
     quick: Annotated[bool, typer.Option(help="The quick campaign (smoke runs).")] = False,
+    grid: GridOption = "small",
 ) -> None:
     """Run the main job on the default configuration.
 
@@ -299,7 +393,9 @@ def reproduce(
     then the example scenarios of configs/scenarios/ on the simulated bench, each with its
     log, figure and summary in OUT/scenarios/; then the campaign into the contact
     dataset in OUT/campaign/ (resumed if interrupted), with its summary figure and
-    realism figures.
+    realism figures; then the classifiers (OUT/models/), their leave-one-configuration-out
+    evaluation with the dangerous-reaction analysis (OUT/evaluation/) and the report
+    (OUT/report/report.html).
     """
     from prcontact.report.robot_figure import save_robot_figure
     from prcontact.sim.config import load_bench
@@ -361,6 +457,29 @@ def reproduce(
         f"{manifest['timing']['seconds']:.0f} s; summary.png and realism.json in "
         f"{out / 'campaign'}"
     )
+
+    from prcontact.evaluation import evaluate as run_evaluation
+    from prcontact.evaluation import train as train_models
+    from prcontact.report.document import write_report
+
+    training = _training(grid, n_jobs, None)
+    trained = train_models(out / "campaign", sets["model"], training, out / "models")
+    typer.echo(f"models: {trained['files']} ({trained['seconds']:.0f} s)")
+    reactions = bench_config.stack.reactions
+    summary = run_evaluation(
+        out / "campaign",
+        sets["model"],
+        training,
+        out / "evaluation",
+        reactions.retraction_distance,
+        reactions.opening_angle,
+    )
+    for name, acc in summary["accuracy"].items():
+        typer.echo(
+            f"held out {name:12s} clamping {acc['clamping']:.1%} collision {acc['collision']:.1%}"
+        )
+    files = write_report(out / "evaluation", out / "report", out / "campaign")
+    typer.echo(f"report: {files.get('html', out / 'report' / 'report.html')}")
 
 
 def main(argv: list[str] | None = None) -> int:

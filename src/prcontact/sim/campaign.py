@@ -232,14 +232,15 @@ class CampaignConfig:
             raise ConfigError("ranges.speed must satisfy 0 < low <= high <= 1 m/s")
 
     def quick(self) -> CampaignConfig:
-        """A small campaign for smoke runs: the first configuration, one repetition.
+        """A small campaign for smoke runs: the first two configurations, one repetition
+        (two, so that a classifier can still be tested on a configuration it did not see).
 
         Returns
         -------
         CampaignConfig
-            The same cases of the first configuration, once each.
+            The same cases of the first two configurations, once each.
         """
-        return replace(self, repetitions=1, configurations=self.configurations[:1])
+        return replace(self, repetitions=1, configurations=self.configurations[:2])
 
 
 @dataclass(frozen=True)

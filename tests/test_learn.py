@@ -1,0 +1,234 @@
+"""Classifiers, features, model files, danger labels and the p_th sweep."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from sklearn.base import clone
+from sklearn.model_selection import GridSearchCV
+
+from prcontact.learn.classifiers import chain_classifier, contact_type_classifier, paper_grid
+from prcontact.learn.evaluate import TrainingConfig, leave_one_configuration_out
+from prcontact.learn.features import line_of_action_distances
+from prcontact.learn.model_file import ModelFileError, load_model, save_model
+from prcontact.robot import RobotModel, load_robot
+from prcontact.safety.labels import geometric_danger, opening_rotations
+from prcontact.safety.sweep import P_TH, sweep
+
+from conftest import IMES_TOML
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot(IMES_TOML, "model")
+
+
+def synthetic_samples(n=600, seed=0, configurations=("a", "b")):
+    """Samples whose class is readable from F_ext_hat (clamping: M_z > 0)."""
+    rng = np.random.default_rng(seed)
+    clamping = rng.uniform(size=n) < 0.5
+    F = rng.normal(0.0, 12.0, (n, 3))
+    F[:, 2] = np.where(clamping, 1.5, -0.2) + rng.normal(0.0, 0.5, n)
+    chain = np.where(clamping, rng.integers(0, 3, n), -1)
+    return pd.DataFrame(
+        {
+            "F_ext_hat_x": F[:, 0],
+            "F_ext_hat_y": F[:, 1],
+            "F_ext_hat_phi": F[:, 2],
+            "x_hat_x": rng.uniform(-0.1, 0.1, n),
+            "x_hat_y": rng.uniform(-0.1, 0.1, n),
+            "x_hat_phi": rng.uniform(-0.2, 0.2, n),
+            "contact_type": np.where(clamping, "clamping", "collision"),
+            "chain": chain,
+            "configuration": rng.choice(configurations, n),
+            "event_id": rng.integers(0, 40, n),
+            "contact_detected": True,
+            "contact_points": 1,
+            "t_since_detection": 0.0,
+        }
+    )
+
+
+def test_pipelines_are_scikit_learn_estimators(robot):
+    X = synthetic_samples()
+    y = (X["contact_type"] == "clamping").to_numpy().astype(int)
+    pipe = contact_type_classifier(hidden=(5,), max_iter=100)
+    assert clone(pipe).get_params()["mlp__hidden_layer_sizes"] == (5,)
+    grid = {"mlp__alpha": [1e-4, 1e-2]}
+    search = GridSearchCV(pipe, grid, cv=2).fit(X, y)
+    assert search.best_estimator_.score(X, y) > 0.8
+    chain = clone(chain_classifier(robot, hidden=(5,), max_iter=100))
+    clamped = X[X["contact_type"] == "clamping"]
+    chain.fit(clamped, clamped["chain"])
+    assert chain.predict_proba(clamped).shape == (len(clamped), 3)
+    assert len(paper_grid()["mlp__alpha"]) * len(paper_grid()["mlp__hidden_layer_sizes"]) == 200
+
+
+def test_line_of_action_distances_are_those_of_the_force_line(robot):
+    model = RobotModel(robot)
+    rng = np.random.default_rng(3)
+    x = np.column_stack([rng.uniform(-0.1, 0.1, (50, 2)), rng.uniform(-0.3, 0.3, 50)])
+    C = model.coupling_points(x)
+    point = C[:, 0] + rng.uniform(-0.05, 0.05, (50, 2))  # where the force acts
+    f = rng.normal(0.0, 20.0, (50, 2))
+    r = point - x[:, :2]
+    M = r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]
+    d = line_of_action_distances(model, np.column_stack([f, M]), x)
+    u = f / np.linalg.norm(f, axis=1, keepdims=True)
+    for i in range(3):
+        v = C[:, i] - point
+        np.testing.assert_allclose(
+            d[:, i], np.abs(v[:, 0] * u[:, 1] - v[:, 1] * u[:, 0]), atol=1e-12
+        )
+
+
+def test_model_files_round_trip_and_refuse_tampering(tmp_path, robot):
+    X = synthetic_samples()
+    y = (X["contact_type"] == "clamping").to_numpy().astype(int)
+    pipe = contact_type_classifier(hidden=(7, 4), max_iter=150).fit(X, y)
+    path = save_model(tmp_path / "m.json", pipe, "contact_type", {"dataset": "synthetic"})
+    model = load_model(path)
+    np.testing.assert_allclose(
+        model.predict_proba_features(model.inputs(X)), pipe.predict_proba(X), atol=1e-12
+    )
+    assert model.metadata == {"dataset": "synthetic"}
+    clamped = X[X["contact_type"] == "clamping"]
+    chain = chain_classifier(robot, hidden=(6,), max_iter=150).fit(clamped, clamped["chain"])
+    chain_model = load_model(save_model(tmp_path / "c.json", chain, "chain", {}))
+    np.testing.assert_allclose(
+        chain_model.predict_proba_features(chain_model.inputs(clamped, robot)),
+        chain.predict_proba(clamped),
+        atol=1e-12,
+    )
+    document = json.loads(path.read_text())
+    document["payload"]["layers"][0]["weights"][0][0] += 0.1
+    edited = tmp_path / "edited.json"
+    edited.write_text(json.dumps(document))
+    with pytest.raises(ModelFileError, match="edited or damaged"):
+        load_model(edited)
+    foreign = tmp_path / "foreign.json"
+    foreign.write_text(json.dumps({"weights": [1, 2]}))
+    with pytest.raises(ModelFileError, match="not a prcontact model file"):
+        load_model(foreign)
+    (tmp_path / "pickle.json").write_bytes(b"\x80\x04\x95")
+    with pytest.raises(ModelFileError, match="not JSON"):
+        load_model(tmp_path / "pickle.json")
+
+
+def test_geometric_rule(robot):
+    model = RobotModel(robot)
+    x = np.array([0.05, -0.03, 0.2])
+    grad = model.passive_angle_gradient(x)
+    rows = []
+    for j in range(3):
+        for sign in (1.0, -1.0):  # a retraction along +dqp_j/dx closes chain j
+            F = sign * grad[j, :2] * 100.0
+            rows.append(
+                {
+                    "F_ext_hat_x": F[0],
+                    "F_ext_hat_y": F[1],
+                    "x_hat_x": x[0],
+                    "x_hat_y": x[1],
+                    "x_hat_phi": x[2],
+                    "x_true_x": x[0],
+                    "x_true_y": x[1],
+                    "x_true_phi": x[2],
+                    "F_ext_true_phi": 0.0,
+                    "contact_type": "clamping",
+                    "chain": j,
+                }
+            )
+    for M in (2.0, -2.0):
+        rows.append({**rows[0], "contact_type": "collision", "chain": -1, "F_ext_true_phi": M})
+    samples = pd.DataFrame(rows)
+    danger = geometric_danger(samples, model, 0.05, math.radians(10))
+    np.testing.assert_array_equal(danger["retraction"].to_numpy()[:6], [True, False] * 3)
+    assert not danger["retraction"].to_numpy()[6:].any()
+    dphi = opening_rotations(
+        model, samples[["x_hat_x", "x_hat_y", "x_hat_phi"]].to_numpy(), math.radians(10)
+    )
+    for k in range(3):
+        col = danger[f"structure_opening_{k + 1}"].to_numpy()
+        assert not col[2 * k : 2 * k + 2].any()  # opening the clamped chain itself: never
+        np.testing.assert_array_equal(col[6:], np.array([2.0, -2.0]) * dphi[6:, k] < 0)
+
+
+def test_sweep_counts_outcomes_exactly():
+    # four samples of four events: an FCA that would be dangerous (confidence 0.9), an FCA
+    # that would not (0.6), a correct collision (0.95), a correct clamping (0.55)
+    predictions = pd.DataFrame(
+        {
+            "sample": [0, 1, 2, 3],
+            "event_id": [0, 1, 2, 3],
+            "configuration": "a",
+            "t_since_detection": 0.0,
+            "contact_type": ["clamping", "clamping", "collision", "clamping"],
+            "chain": [0, 1, -1, 2],
+            "p_clamping": [0.1, 0.4, 0.05, 0.55],
+            "p_chain_0": [0.9, 0.1, 0.3, 0.1],
+            "p_chain_1": [0.05, 0.8, 0.3, 0.1],
+            "p_chain_2": [0.05, 0.1, 0.4, 0.8],
+        }
+    )
+    danger = pd.DataFrame(
+        {
+            "retraction": [True, False, False, False],
+            "structure_opening_1": False,
+            "structure_opening_2": False,
+            "structure_opening_3": False,
+        }
+    )
+    table = sweep(predictions, {"geometric": danger}, n_boot=20)
+    value = table[table.configuration == "all"].set_index(["p_th", "metric"])["value"]
+    assert value[(0.5, "FCA_DFCR")] == 0.5 and value[(0.5, "FCA_LDFCR")] == 0.5
+    assert value[(0.5, "R_danger")] == 0.25 and value[(0.5, "R_opt")] == 0.5
+    assert value[(0.7, "FCA_DFCR")] == 0.5 and value[(0.7, "FCA_SFR")] == 0.5
+    assert value[(0.7, "correct_clamping_SFR")] == 1.0 and value[(0.7, "R_fb")] == 0.5
+    assert value[(0.99, "R_fb")] == 1.0
+    assert sorted(table["p_th"].unique()) == list(P_TH)
+
+
+def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
+    samples = synthetic_samples(n=900, configurations=("a", "b", "c"))
+    config = TrainingConfig(decimate=1, n_jobs=1)
+    result = leave_one_configuration_out(samples, robot, config)
+    p = result.predictions
+    assert len(p) == len(samples) and set(p["configuration"]) == {"a", "b", "c"}
+    assert p["p_clamping"].between(0, 1).all()
+    np.testing.assert_allclose(p[["p_chain_0", "p_chain_1", "p_chain_2"]].sum(axis=1), 1.0)
+    # readable classes are read: well above chance on every unseen configuration
+    for _, g in p.groupby("configuration"):
+        right = (g["p_clamping"] > 0.5) == (g["contact_type"] == "clamping")
+        assert right.mean() > 0.85
+    chosen = result.searches[result.searches.chosen]
+    assert set(chosen["held_out"]) == {"a", "b", "c"}
+    danger = {
+        "geometric": pd.DataFrame(
+            False,
+            index=samples.index,
+            columns=[
+                "retraction",
+                "structure_opening_1",
+                "structure_opening_2",
+                "structure_opening_3",
+            ],
+        )
+    }
+    table = sweep(p, danger, n_boot=20)
+    pooled = table[table.configuration == "all"].pivot(
+        index="p_th", columns="metric", values="value"
+    )
+    # every sample gets exactly one outcome, and fallbacks only grow with p_th
+    total = pooled["R_danger"] + pooled["R_ldanger"] + pooled["R_opt"] + pooled["R_fb"]
+    np.testing.assert_allclose(total, 1.0)
+    assert np.all(np.diff(pooled["R_fb"].to_numpy()) >= 0)
+    worst = table[table.configuration == "worst"].pivot(
+        index="p_th", columns="metric", values="value"
+    )
+    assert np.all(worst["R_opt"] <= pooled["R_opt"] + 1e-12)
+    with pytest.raises(ValueError, match="at least two configurations"):
+        leave_one_configuration_out(samples.assign(configuration="a"), robot, config)
