@@ -10,7 +10,7 @@ import pytest
 
 from prcontact.cli import main
 
-from conftest import IMES_TOML, ROOT, tiny_campaign
+from conftest import IMES_TOML, ROOT
 
 COMMANDS = [[], ["robot"], ["robot", "pose"], ["robot", "params"], ["reproduce"]]
 
@@ -56,9 +56,12 @@ def test_pose_prints_the_check_values_as_json(capsys):
     assert summary["M_x"][0][0] == pytest.approx(3.916, rel=0.005)
 
 
-def test_reproduce_writes_the_home_pose_and_a_figure(tmp_path, capsys):
+def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys):
+    # what CI runs end to end: bench scenarios, quick campaign (2 configurations), training,
+    # leave-one-configuration-out evaluation, dangerous-reaction sweep, report
     args = [
         "reproduce",
+        "--quick",
         "--config",
         str(IMES_TOML),
         "--bench",
@@ -66,27 +69,26 @@ def test_reproduce_writes_the_home_pose_and_a_figure(tmp_path, capsys):
         "--scenarios",
         str(ROOT / "configs/scenarios"),
         "--campaign",
-        str(tiny_campaign(tmp_path)),
-        "--n-jobs",
-        "1",
+        str(ROOT / "configs/campaign.toml"),
         "--out",
         str(tmp_path),
     ]
     assert main(args) == 0
-    assert json.loads((tmp_path / "campaign" / "realism.json").read_text())["peak_force"]
-    assert (tmp_path / "campaign" / "summary.png").exists()
     for name in ("platform_collision", "clamping_chain1"):
-        assert (
-            json.loads((tmp_path / "scenarios" / f"{name}.json").read_text())[
-                "peak_contact_force_N"
-            ]
-            > 10.0
-        )
+        summary = json.loads((tmp_path / "scenarios" / f"{name}.json").read_text())
+        assert summary["peak_contact_force_N"] > 10.0
     results = json.loads((tmp_path / "home_pose.json").read_text())
     assert set(results["sets"]) == {"model", "plant"}
     assert 0.0 < results["model_error_M_x_relative"] < 0.2
     png = (tmp_path / "robot_home.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert json.loads((tmp_path / "campaign" / "realism.json").read_text())["peak_force"]
+    for kind in ("contact_type", "chain"):
+        assert json.loads((tmp_path / "models" / f"{kind}.json").read_text())["sha256"]
+    evaluation = json.loads((tmp_path / "evaluation" / "evaluation.json").read_text())
+    assert set(evaluation["accuracy"]) == {"centre", "right_ccw", "all"}
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert "data:image/png;base64" in html
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
 
 

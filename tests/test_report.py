@@ -1,0 +1,209 @@
+"""The evaluation report: figures, Markdown and self-contained HTML from a small evaluation."""
+
+from __future__ import annotations
+
+import json
+import re
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from prcontact.evaluation import accuracies
+from prcontact.report import document
+from prcontact.report.document import pct, sweep_value, write_report
+from prcontact.report.evaluation_figures import (
+    FIGURES,
+    reliability_table,
+    risk_coverage,
+    save_evaluation_figures,
+)
+from prcontact.safety.sweep import agreement, sweep
+
+CONFIGURATIONS = ("left", "right")
+# per configuration: (contact type, chain) of each event
+EVENTS = [("collision", -1)] * 3 + [("clamping", 0), ("clamping", 1), ("clamping", 2)]
+SAMPLES_PER_EVENT = 15
+
+
+def _predictions(rng: np.random.Generator) -> pd.DataFrame:
+    rows = []
+    event_id = 0
+    for config in CONFIGURATIONS:
+        for contact_type, chain in EVENTS:
+            clamp = contact_type == "clamping"
+            # a confident tendency per event, some events on the wrong side
+            centre = rng.uniform(0.55, 0.95) if clamp else rng.uniform(0.05, 0.45)
+            if rng.random() < 0.35:
+                centre = 1.0 - centre
+            for k in range(SAMPLES_PER_EVENT):
+                p = float(np.clip(centre + rng.normal(0.0, 0.08), 0.01, 0.99))
+                logits = rng.normal(0.0, 1.0, 3)
+                if clamp:
+                    logits[chain] += 2.0
+                chain_p = np.exp(logits) / np.exp(logits).sum()
+                rows.append(
+                    {
+                        "sample": 1000 + len(rows),
+                        "event_id": event_id,
+                        "configuration": config,
+                        "t_since_detection": 0.001 * k,
+                        "contact_type": contact_type,
+                        "chain": chain,
+                        "p_clamping": p,
+                        "p_chain_0": chain_p[0],
+                        "p_chain_1": chain_p[1],
+                        "p_chain_2": chain_p[2],
+                    }
+                )
+            event_id += 1
+    return pd.DataFrame(rows)
+
+
+def _danger(predictions: pd.DataFrame, rng: np.random.Generator) -> dict[str, pd.DataFrame]:
+    columns = ["retraction", "structure_opening_1", "structure_opening_2", "structure_opening_3"]
+    index = pd.Index(predictions["sample"].to_numpy(), name="sample")
+    return {
+        name: pd.DataFrame(rng.random((len(index), 4)) < share, index=index, columns=columns)
+        for name, share in (("geometric", 0.6), ("simulated", 0.3))
+    }
+
+
+@pytest.fixture(scope="module")
+def evaluation_dir(tmp_path_factory):
+    rng = np.random.default_rng(3)
+    root = tmp_path_factory.mktemp("evaluation")
+    predictions = _predictions(rng)
+    danger = _danger(predictions, rng)
+    tables = {
+        "predictions": predictions,
+        "sweep": sweep(predictions, danger, n_boot=20, seed=1),
+        "agreement": agreement(predictions, danger),
+        "searches": pd.DataFrame(
+            [
+                {
+                    "held_out": held_out,
+                    "model": model,
+                    "alpha": alpha,
+                    "hidden": hidden,
+                    "mean_score": 0.7 + 0.01 * i,
+                    "chosen": i == 3,
+                }
+                for held_out in CONFIGURATIONS
+                for model in ("contact_type", "chain")
+                for i, (alpha, hidden) in enumerate(
+                    (a, h) for a in (1e-4, 1.0) for h in ("(10,)", "(17, 17)")
+                )
+            ]
+        ),
+    }
+    for name, frame in tables.items():
+        frame.to_parquet(root / f"{name}.parquet", index=False)
+    summary = {
+        "dataset": "synthetic",
+        "dataset_sha256": {"samples": "ab" * 32, "events": "cd" * 32},
+        "training": {"grid": "small", "decimate": 1, "random_state": 0},
+        "reactions": {"retraction_distance": 0.05, "opening_angle_rad": 0.1745},
+        "accuracy": accuracies(predictions),
+        "seconds": {
+            "grid_searches": {c: 1.0 for c in CONFIGURATIONS},
+            "train_total": 2.0,
+            "total": 2.5,
+        },
+        "packages": {"prcontact": "0.1.0"},
+    }
+    (root / "evaluation.json").write_text(json.dumps(summary))
+    return root
+
+
+@pytest.fixture(scope="module")
+def report(evaluation_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    events = pd.DataFrame(
+        {
+            "configuration": ["left", "left", "right"],
+            "case": ["clamping_leg1", "collision_platform", "clamping_leg1"],
+            "contact_type": ["clamping", "collision", "clamping"],
+            "detected": [True, False, True],
+            "n_detected_samples": [15, 0, 15],
+        }
+    )
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(document, "load_dataset", lambda root: SimpleNamespace(events=events))
+        written = write_report(evaluation_dir, out, dataset_dir="synthetic-dataset")
+    return out, written
+
+
+def test_every_figure_is_written_as_png_and_svg(report):
+    out, written = report
+    stems = [n for n in FIGURES if n not in ("fig4_fca", "fig5_fcb", "fig6_correct")]
+    for definition in ("geometric", "simulated"):
+        stems += [f"{n}_{definition}" for n in ("fig4_fca", "fig5_fcb", "fig6_correct")]
+    for stem in stems:
+        for suffix in ("png", "svg"):
+            path = out / "figures" / f"{stem}.{suffix}"
+            assert path.is_file() and path.stat().st_size > 1000, path
+            assert written[f"figures/{stem}.{suffix}"] == path
+    assert (out / "figures" / "rates.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_html_is_self_contained(report):
+    out, written = report
+    text = written["report.html"].read_text()
+    assert written["report.html"] == out / "report.html"
+    assert text.count("data:image/png;base64,") >= 8
+    assert 'src="http' not in text and "<link" not in text and "<script" not in text
+    sources = re.findall(r'src="([^"]*)"', text)
+    assert sources and all(s.startswith("data:image/png;base64,") for s in sources)
+
+
+def test_markdown_has_the_paper_and_the_run(report, evaluation_dir):
+    out, _ = report
+    text = (out / "report.md").read_text()
+    table = pd.read_parquet(evaluation_dir / "sweep.parquet")
+    run = sweep_value(table, "geometric", "FCA_DFCR", 0.50)
+    assert np.isfinite(run)
+    # the row of the geometric table: paper 15.0 % at 50 %, this run's value with interval
+    row = next(
+        line
+        for line in text.splitlines()
+        if line.startswith("| clamping called collision (FCA): dangerous")
+    )
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[2] == "15.0 %"
+    assert cells[3].startswith(pct(run) + " (")
+    assert cells[4] == "13.0 %"
+    assert cells[6] == "3.0 %"
+    assert "| FCA: less dangerous reaction (LDFCR) |" in text and "| - |" in text
+    for heading in (
+        "## What went in",
+        "## Events in the dataset",
+        "## How often the classifiers are right",
+        "## What the grid search chose",
+        "## Clampings recognised but the wrong chain opened",
+        "## How often each outcome happens overall",
+        "## Do the geometric rule and the simulation agree?",
+    ):
+        assert heading in text
+    assert "80.1 %" in text and "91.8 %" in text  # the predecessor paper
+    assert "![" in text and "(figures/fig4_fca_geometric.png)" in text
+
+
+def test_unknown_figure_or_definition_is_refused(evaluation_dir, tmp_path):
+    with pytest.raises(ValueError, match="unknown figures"):
+        save_evaluation_figures(evaluation_dir, tmp_path, figures=["fig7"])
+    with pytest.raises(ValueError, match="no sweep"):
+        save_evaluation_figures(evaluation_dir, tmp_path, definition="imagined")
+
+
+def test_risk_coverage_and_reliability_by_hand():
+    coverage, risk, aurc = risk_coverage(
+        np.array([0.9, 0.8, 0.8, 0.6]), np.array([True, False, True, False])
+    )
+    np.testing.assert_allclose(coverage, [0.25, 0.75, 1.0])
+    np.testing.assert_allclose(risk, [0.0, 1 / 3, 0.5])
+    assert aurc == pytest.approx((1 * 0.0 + 2 * (1 / 3) + 1 * 0.5) / 4)
+    t = reliability_table(np.array([0.05, 0.07, 0.95, 0.5]), np.array([0, 1, 1, 1]), bins=2)
+    assert t["samples"].tolist() == [2, 2]
+    np.testing.assert_allclose(t["observed"], [0.5, 1.0])
