@@ -232,3 +232,29 @@ def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
     assert np.all(worst["R_opt"] <= pooled["R_opt"] + 1e-12)
     with pytest.raises(ValueError, match="at least two configurations"):
         leave_one_configuration_out(samples.assign(configuration="a"), robot, config)
+
+
+def test_grid_search_runs_on_a_dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    from prcontact.learn.evaluate import grid_search
+
+    X = synthetic_samples(n=400)
+    y = (X["contact_type"] == "clamping").to_numpy().astype(int)
+    groups = X["configuration"].to_numpy()
+    local = grid_search(
+        contact_type_classifier(max_iter=60), X, y, groups, TrainingConfig(n_jobs=1)
+    )
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        remote = grid_search(
+            contact_type_classifier(max_iter=60),
+            X,
+            y,
+            groups,
+            TrainingConfig(scheduler=cluster.scheduler_address),
+        )
+    assert remote.best_params_ == local.best_params_
+    np.testing.assert_allclose(
+        remote.cv_results_["mean_test_score"], local.cv_results_["mean_test_score"]
+    )
