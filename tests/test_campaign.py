@@ -111,6 +111,7 @@ def test_a_run_gives_a_detected_event_with_labels_and_counterfactuals(sets):
     assert first.loc["none", "peak_force"] >= first.loc["retraction", "peak_force"]
 
 
+@pytest.mark.slow
 def test_campaign_is_resumable_after_a_kill_and_bit_identical(tmp_path):
     campaign = tiny_campaign(tmp_path)
     whole = tmp_path / "whole"
@@ -162,6 +163,7 @@ def test_campaign_is_resumable_after_a_kill_and_bit_identical(tmp_path):
     assert table_hashes(again) == table_hashes(whole)
 
 
+@pytest.mark.slow
 def test_campaign_runs_on_a_dask_cluster(tmp_path):
     distributed = pytest.importorskip("distributed")
     campaign = tiny_campaign(tmp_path)

@@ -56,6 +56,7 @@ def test_pose_prints_the_check_values_as_json(capsys):
     assert summary["M_x"][0][0] == pytest.approx(3.916, rel=0.005)
 
 
+@pytest.mark.slow
 def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys):
     # what CI runs end to end: bench scenarios, quick campaign (2 configurations), training,
     # leave-one-configuration-out evaluation, dangerous-reaction sweep, report
