@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
+import pandas as pd
 import typer
 
 from prcontact.errors import ConfigError, PrcontactError
@@ -354,6 +355,30 @@ def report(
 
     files = write_report(evaluation, out, data)
     typer.echo(f"report: {files.get('html', out / 'report.html')}")
+
+
+@app.command()
+def compare(
+    evaluation: Annotated[Path, typer.Option(help="Evaluation directory.")] = Path(
+        "results/evaluation"
+    ),
+    out: Annotated[Path, typer.Option(help="Directory for the comparison.")] = Path(
+        "results/compare"
+    ),
+) -> None:
+    """Trade-off fronts of the decision policies; R_opt at R_danger <= 1 % and 0.1 %."""
+    from prcontact.compare import compare as run_compare
+
+    result = run_compare(evaluation, out)
+    table = pd.DataFrame(result["comparison"])
+    for definition, group in table.groupby("definition"):
+        typer.echo(f"--- {definition} danger: R_opt (%) at R_danger <= eps ---")
+        view = group[group["configuration"].isin(["all", "worst"])].pivot_table(
+            index="method", columns=["configuration", "eps"], values="R_opt"
+        )
+        typer.echo((100 * view).round(1).to_string())
+    typer.echo(f"temperature scaling self-check (largest front gap): {result['self_check']}")
+    typer.echo(f"written to {out}")
 
 
 @dataset_app.command("summary")

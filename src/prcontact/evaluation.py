@@ -6,6 +6,8 @@ misclassified samples by both definitions of danger, sweeps ``p_th`` and writes
 everything the report needs into one directory:
 
     predictions.parquet  held-out predictions, one row per classified sample
+    danger_geometric.parquet, danger_simulated.parquet
+                         whether each reaction would be dangerous, per sample
     sweep.parquet        ratios and rates over p_th (see prcontact.safety.sweep)
     agreement.parquet    geometric rule vs simulated outcome
     searches.parquet     grid-search results per held-out configuration
@@ -192,12 +194,16 @@ def evaluate(
     )
     table = sweep(result.predictions, danger, n_boot=n_boot)
     agree = agreement(result.predictions, danger)
-    for name, frame in (
+    tables = [
         ("predictions", result.predictions),
         ("sweep", table),
         ("agreement", agree),
         ("searches", result.searches),
-    ):
+    ]
+    tables += [
+        (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
+    ]
+    for name, frame in tables:
         write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
     summary = {
         "dataset": str(dataset_dir),

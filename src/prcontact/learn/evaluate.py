@@ -16,6 +16,8 @@ import joblib
 import numpy as np
 import pandas as pd
 from sklearn.base import clone
+from sklearn.calibration import CalibratedClassifierCV
+from sklearn.frozen import FrozenEstimator
 from sklearn.model_selection import GridSearchCV, GroupKFold, LeaveOneGroupOut
 from sklearn.pipeline import Pipeline
 
@@ -138,7 +140,8 @@ class Evaluation:
         One row per classified sample of every held-out configuration: ``sample``
         (index into the samples table), ``event_id``, ``configuration``,
         ``t_since_detection``, the true ``contact_type`` and ``chain``, ``p_clamping``
-        and ``p_chain_0`` .. ``p_chain_2`` from the models that did not see it.
+        (and ``p_clamping_temperature``, after temperature scaling) and ``p_chain_0`` ..
+        ``p_chain_2`` from the models that did not see it.
     searches : pandas.DataFrame
         Grid-search results: held-out configuration, model, parameters, mean fold score,
         whether it was chosen.
@@ -220,6 +223,35 @@ def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
     return p
 
 
+def temperature_scaled(
+    model: Pipeline, calibration: pd.DataFrame, samples: pd.DataFrame
+) -> np.ndarray:
+    """``p(clamping)`` of a fitted contact-type model after temperature scaling.
+
+    scikit-learn's ``CalibratedClassifierCV(method="temperature")`` on the frozen model,
+    fitted on ``calibration``.
+
+    Parameters
+    ----------
+    model : sklearn.pipeline.Pipeline
+        A fitted contact-type classifier.
+    calibration : pandas.DataFrame
+        Samples to fit the temperature on (not the model's training samples).
+    samples : pandas.DataFrame
+        Samples to predict.
+
+    Returns
+    -------
+    numpy.ndarray
+        Calibrated probabilities of clamping, (N,).
+    """
+    y = (calibration["contact_type"] == "clamping").to_numpy().astype(int)
+    if len(np.unique(y)) < 2:  # nothing to calibrate against: keep the raw probabilities
+        return model.predict_proba(samples)[:, 1]
+    calibrated = CalibratedClassifierCV(FrozenEstimator(model), method="temperature")
+    return calibrated.fit(calibration, y).predict_proba(samples)[:, 1]
+
+
 def leave_one_configuration_out(
     samples: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
 ) -> Evaluation:
@@ -255,6 +287,10 @@ def leave_one_configuration_out(
         contact, chain = fit_models(train, robot, config)
         seconds[held_out] = time.perf_counter() - t0
         p_chain = chain_probabilities(chain.best_estimator_, test)
+        # temperature scaling on the training configurations' samples the fit left out
+        # (every decimate-th sample trained; the others calibrate)
+        calibration = data[~is_test].drop(index=train.index)
+        p_temperature = temperature_scaled(contact.best_estimator_, calibration, test)
         predictions.append(
             pd.DataFrame(
                 {
@@ -265,6 +301,7 @@ def leave_one_configuration_out(
                     "contact_type": test["contact_type"].astype(str).to_numpy(),
                     "chain": test["chain"].to_numpy(),
                     "p_clamping": contact.best_estimator_.predict_proba(test)[:, 1],
+                    "p_clamping_temperature": p_temperature,
                     **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
                 }
             )

@@ -1,0 +1,250 @@
+"""Decision policies and their trade-off fronts: optimal reactions against dangerous ones.
+
+A policy decides, per classified sample, to react (retraction for a predicted
+collision, structure opening of the most probable chain for a predicted clamping) or to
+fall back to zero-g. What a reaction does to a sample is fixed by the classifiers'
+predictions and the danger labels (:mod:`prcontact.safety.labels`): *optimal* (right
+class and chain), *dangerous* or *less dangerous*. A policy family only chooses which
+samples react; each parameter value gives a point (``R_danger``, ``R_opt``), and the
+non-dominated points are its front. ``../shared/design/EVALUATION.md`` explains why
+temperature scaling alone leaves a binary front unchanged (a self-check below), and what
+can move it:
+
+- ``baseline``: the paper's single threshold, react if ``max(p, 1 - p) > p_th``;
+- ``temperature``: the same on temperature-scaled probabilities (same front);
+- ``class_wise``: a low and a high threshold on ``p(clamping)``: a collision below
+  ``t_low``, a clamping above ``t_high``, the fallback between.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from prcontact.safety.sweep import decisions
+
+THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999, 0.9999]]))
+OUTCOMES = ("optimal", "dangerous", "less_dangerous")
+
+
+def reaction_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> pd.DataFrame:
+    """What reacting would do to each sample: optimal, dangerous or less dangerous.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions (``sample`` indexes ``danger``).
+    danger : pandas.DataFrame
+        A danger table (columns ``retraction``, ``structure_opening_1`` .. ``_3``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Boolean ``optimal``, ``dangerous``, ``less_dangerous`` (one true per row) and
+        the ``configuration``, in the order of ``predictions``.
+    """
+    predictions = predictions.reset_index(drop=True)
+    d = decisions(predictions)
+    table = danger.loc[predictions["sample"].to_numpy()].reset_index(drop=True)
+    chosen = table.to_numpy()[np.arange(len(d)), table.columns.get_indexer(d["reaction"])]
+    optimal = d["group"].isin(["correct_collision", "correct_clamping"]).to_numpy()
+    dangerous = ~optimal & chosen.astype(bool)
+    return pd.DataFrame(
+        {
+            "optimal": optimal,
+            "dangerous": dangerous,
+            "less_dangerous": ~optimal & ~dangerous,
+            "configuration": predictions["configuration"].astype(str).to_numpy(),
+        }
+    )
+
+
+def _side_rates(p: np.ndarray, outcome: np.ndarray, thresholds: np.ndarray, upper: bool):
+    """Count of each outcome among samples with p > t (upper) or p < 1 - t (lower), per t."""
+    cols = []
+    for t in thresholds:
+        mask = p > t if upper else p < 1.0 - t
+        cols.append(outcome[mask].sum(axis=0))
+    return np.array(cols, dtype=float)  # (T, 3)
+
+
+def policy_points(
+    predictions: pd.DataFrame,
+    danger: pd.DataFrame,
+    probability: str = "p_clamping",
+    thresholds: np.ndarray = THRESHOLDS,
+) -> pd.DataFrame:
+    """Every operating point of the three policy families, per configuration and pooled.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions.
+    danger : pandas.DataFrame
+        A danger table.
+    probability : str
+        Column with ``p(clamping)`` for ``baseline`` and ``class_wise``.
+    thresholds : numpy.ndarray
+        Threshold values in [0.5, 1).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``method``, ``configuration`` (names, ``all``, ``worst``), ``t_low``, ``t_high``
+        (baseline: ``t_low = 1 - t_high = 1 - p_th``), ``R_opt``, ``R_danger``,
+        ``R_ldanger``, ``R_fb``. For ``worst``, each parameter's worst value across the
+        configurations (largest danger, smallest optimal share).
+    """
+    outcomes = reaction_outcomes(predictions, danger)
+    preds = predictions.reset_index(drop=True)
+    groups = {
+        c: outcomes["configuration"].to_numpy() == c
+        for c in sorted(outcomes["configuration"].unique())
+    }
+    groups["all"] = np.ones(len(outcomes), bool)
+    methods = {"baseline": probability}
+    if "p_clamping_temperature" in preds:
+        methods["temperature"] = "p_clamping_temperature"
+    frames = []
+    for config, mask in groups.items():
+        o = outcomes.loc[mask, list(OUTCOMES)].to_numpy().astype(float)
+        n = max(int(mask.sum()), 1)
+        for method, column in methods.items():
+            p = preds.loc[mask, column].to_numpy()
+            counts = _side_rates(p, o, thresholds, True) + _side_rates(p, o, thresholds, False)
+            frames.append(_points(method, config, 1.0 - thresholds, thresholds, counts, n))
+        p = preds.loc[mask, probability].to_numpy()
+        high = _side_rates(p, o, thresholds, True)  # clamping decisions, by t_high
+        low = _side_rates(p, o, thresholds, False)  # collision decisions, by 1 - t_low
+        counts = (low[:, None, :] + high[None, :, :]).reshape(-1, 3)
+        t_low = np.repeat(1.0 - thresholds, len(thresholds))
+        t_high = np.tile(thresholds, len(thresholds))
+        frames.append(_points("class_wise", config, t_low, t_high, counts, n))
+    table = pd.concat(frames, ignore_index=True)
+    per_config = table[table["configuration"] != "all"]
+    worst = per_config.groupby(["method", "t_low", "t_high"], as_index=False).agg(
+        R_opt=("R_opt", "min"),
+        R_danger=("R_danger", "max"),
+        R_ldanger=("R_ldanger", "max"),
+        R_fb=("R_fb", "max"),
+    )
+    worst["configuration"] = "worst"
+    return pd.concat([table, worst[table.columns]], ignore_index=True)
+
+
+def _points(method, config, t_low, t_high, counts, n) -> pd.DataFrame:
+    acted = counts.sum(axis=1)
+    return pd.DataFrame(
+        {
+            "method": method,
+            "configuration": config,
+            "t_low": t_low,
+            "t_high": t_high,
+            "R_opt": counts[:, 0] / n,
+            "R_danger": counts[:, 1] / n,
+            "R_ldanger": counts[:, 2] / n,
+            "R_fb": 1.0 - acted / n,
+        }
+    )
+
+
+def front(points: pd.DataFrame) -> pd.DataFrame:
+    """The non-dominated points: no other point has less danger and more optimal reactions.
+
+    Parameters
+    ----------
+    points : pandas.DataFrame
+        With ``R_danger`` and ``R_opt``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The front, by increasing ``R_danger``.
+    """
+    ordered = points.sort_values(["R_danger", "R_opt"], ascending=[True, False])
+    opt = ordered["R_opt"].to_numpy()
+    best_before = np.concatenate([[-np.inf], np.maximum.accumulate(opt)[:-1]])
+    return ordered[opt > best_before]
+
+
+def exact_threshold_front(confidence: np.ndarray, outcomes: pd.DataFrame) -> np.ndarray:
+    """The front of a single-threshold policy over every threshold (not a grid).
+
+    Reacting on the samples above a threshold is reacting on the ``k`` most confident
+    ones; every distinct confidence value gives a point. A strictly increasing transform
+    of the confidence (temperature scaling) keeps the order and so the front.
+
+    Parameters
+    ----------
+    confidence : numpy.ndarray
+        ``max(p, 1 - p)`` per sample.
+    outcomes : pandas.DataFrame
+        From :func:`reaction_outcomes`.
+
+    Returns
+    -------
+    numpy.ndarray
+        (K, 2) points ``[R_danger, R_opt]`` of the front.
+    """
+    order = np.argsort(-confidence, kind="stable")
+    c = confidence[order]
+    o = outcomes[["optimal", "dangerous"]].to_numpy(dtype=float)[order]
+    cum = np.vstack([np.zeros(2), np.cumsum(o, axis=0)]) / len(c)
+    # only cut between distinct values: ties react together
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(c) != 0) + 1, [len(c)]])
+    points = pd.DataFrame({"R_danger": cum[cuts, 1], "R_opt": cum[cuts, 0]})
+    return front(points)[["R_danger", "R_opt"]].to_numpy()
+
+
+def best_at(points: pd.DataFrame, eps: float) -> pd.Series | None:
+    """The point with the most optimal reactions among those with ``R_danger <= eps``.
+
+    Parameters
+    ----------
+    points : pandas.DataFrame
+        Operating points.
+    eps : float
+        Largest acceptable ``R_danger``.
+
+    Returns
+    -------
+    pandas.Series or None
+        That point, or None if no point is safe enough.
+    """
+    safe = points[points["R_danger"] <= eps]
+    return None if safe.empty else safe.loc[safe["R_opt"].idxmax()]
+
+
+def comparison(points: pd.DataFrame, eps: tuple[float, ...] = (0.01, 0.001)) -> pd.DataFrame:
+    """``R_opt`` at ``R_danger <= eps`` per method and configuration.
+
+    Parameters
+    ----------
+    points : pandas.DataFrame
+        From :func:`policy_points` (for one danger definition).
+    eps : tuple of float
+        Danger budgets.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``method``, ``configuration``, ``eps``, ``R_opt``, ``R_danger``, ``t_low``,
+        ``t_high`` (NaN where no point meets the budget). These are the best points in
+        hindsight on the held-out data: the fronts, not tuned operating points.
+    """
+    rows = []
+    for (method, config), group in points.groupby(["method", "configuration"]):
+        for e in eps:
+            best = best_at(group, e)
+            rows.append(
+                {
+                    "method": method,
+                    "configuration": config,
+                    "eps": e,
+                    "R_opt": np.nan if best is None else best["R_opt"],
+                    "R_danger": np.nan if best is None else best["R_danger"],
+                    "t_low": np.nan if best is None else best["t_low"],
+                    "t_high": np.nan if best is None else best["t_high"],
+                }
+            )
+    return pd.DataFrame(rows)

@@ -1,0 +1,150 @@
+"""Decision policies: fronts, the temperature-scaling self-check, class-wise thresholds."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.special import expit
+
+from prcontact.compare import compare, temperature_self_check
+from prcontact.safety.policies import (
+    THRESHOLDS,
+    best_at,
+    exact_threshold_front,
+    front,
+    policy_points,
+    reaction_outcomes,
+)
+
+
+def synthetic(n=3000, seed=0):
+    """Held-out predictions of two configurations and a danger table."""
+    rng = np.random.default_rng(seed)
+    clamping = rng.uniform(size=n) < 0.4
+    z = np.where(clamping, 1.0, -1.2) + rng.normal(0, 1.5, n)  # logit of p(clamping)
+    chain = np.where(clamping, rng.integers(0, 3, n), -1)
+    p_chain = rng.dirichlet([1, 1, 1], n)
+    p_chain[clamping, chain[clamping]] += 1.0
+    p_chain /= p_chain.sum(axis=1, keepdims=True)
+    configuration = np.where(rng.uniform(size=n) < 0.5, "a", "b")
+    temperature = np.where(configuration == "a", 1.7, 0.6)  # a different one per config
+    predictions = pd.DataFrame(
+        {
+            "sample": np.arange(n),
+            "event_id": rng.integers(0, 60, n),
+            "configuration": configuration,
+            "t_since_detection": 0.0,
+            "contact_type": np.where(clamping, "clamping", "collision"),
+            "chain": chain,
+            "p_clamping": expit(z),
+            "p_clamping_temperature": expit(z / temperature),
+            **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
+        }
+    )
+    danger = pd.DataFrame(
+        rng.uniform(size=(n, 4)) < 0.5,
+        columns=[
+            "retraction",
+            "structure_opening_1",
+            "structure_opening_2",
+            "structure_opening_3",
+        ],
+    )
+    return predictions, danger
+
+
+def test_every_sample_gets_one_outcome_at_every_operating_point():
+    predictions, danger = synthetic()
+    points = policy_points(predictions, danger)
+    total = points[["R_opt", "R_danger", "R_ldanger", "R_fb"]].sum(axis=1)
+    np.testing.assert_allclose(total[points.configuration != "worst"], 1.0)
+    baseline = points[(points.method == "baseline") & (points.configuration == "all")]
+    assert len(baseline) == len(THRESHOLDS)
+    assert np.all(np.diff(baseline.sort_values("t_high")["R_fb"].to_numpy()) >= 0)
+
+
+def test_temperature_scaling_keeps_every_configurations_front():
+    predictions, danger = synthetic()
+    check = temperature_self_check(predictions, danger)
+    assert set(check) == {"a", "b"}
+    for config in check.values():
+        assert config["max_gap"] < 1e-12
+    # while a reordering of the confidences would move it
+    shuffled = predictions.assign(
+        p_clamping_temperature=np.random.default_rng(1).permutation(
+            predictions["p_clamping"].to_numpy()
+        )
+    )
+    assert max(c["max_gap"] for c in temperature_self_check(shuffled, danger).values()) > 1e-3
+
+
+def test_class_wise_thresholds_never_do_worse_than_one_threshold():
+    predictions, danger = synthetic()
+    points = policy_points(predictions, danger)
+    for config in ("a", "b", "all"):
+        sel = points[points.configuration == config]
+        baseline = front(sel[sel.method == "baseline"])
+        class_wise = sel[sel.method == "class_wise"]
+        for _, point in baseline.iterrows():  # the family contains the single threshold
+            better = class_wise[
+                (class_wise.R_danger <= point.R_danger + 1e-12)
+                & (class_wise.R_opt >= point.R_opt - 1e-12)
+            ]
+            assert not better.empty
+
+
+def test_front_and_budget():
+    points = pd.DataFrame(
+        {
+            "R_danger": [0.0, 0.01, 0.01, 0.02, 0.005],
+            "R_opt": [0.1, 0.3, 0.2, 0.25, 0.05],
+            "t_low": 0.0,
+            "t_high": 1.0,
+        }
+    )
+    f = front(points)
+    assert f["R_danger"].tolist() == [0.0, 0.01] and f["R_opt"].tolist() == [0.1, 0.3]
+    assert best_at(points, 0.01)["R_opt"] == 0.3
+    assert best_at(points, 0.001)["R_opt"] == 0.1
+    assert best_at(points.iloc[1:4], 0.001) is None
+    outcomes = pd.DataFrame(
+        {
+            "optimal": [True, False, True],
+            "dangerous": [False, True, False],
+            "less_dangerous": False,
+            "configuration": "a",
+        }
+    )
+    exact = exact_threshold_front(np.array([0.9, 0.8, 0.7]), outcomes)
+    np.testing.assert_allclose(exact, [[0.0, 1 / 3], [1 / 3, 2 / 3]])
+
+
+def test_compare_writes_fronts_and_budgets(tmp_path):
+    predictions, danger = synthetic()
+    evaluation = tmp_path / "evaluation"
+    evaluation.mkdir()
+    predictions.to_parquet(evaluation / "predictions.parquet")
+    for name in ("geometric", "simulated"):
+        danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
+    result = compare(evaluation, tmp_path / "out")
+    table = pd.read_parquet(tmp_path / "out" / "comparison.parquet")
+    assert set(table["method"]) == {"baseline", "temperature", "class_wise"}
+    assert set(table["eps"]) == {0.01, 0.001}
+    assert (tmp_path / "out" / "fronts.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "out" / "fronts.svg").exists()
+    check = json.loads((tmp_path / "out" / "self_check.json").read_text())
+    assert check["geometric"]["a"]["max_gap"] < 1e-12
+    assert result["comparison"]
+    with pytest.raises(Exception, match="run prcontact evaluate"):
+        compare(tmp_path / "nothing", tmp_path / "out2")
+
+
+def test_reaction_outcomes_follow_the_decision():
+    predictions, danger = synthetic(n=200)
+    o = reaction_outcomes(predictions, danger)
+    assert (o[["optimal", "dangerous", "less_dangerous"]].sum(axis=1) == 1).all()
+    right_class = (predictions["p_clamping"] > 0.5) == (predictions["contact_type"] == "clamping")
+    assert not (o["optimal"] & ~right_class).any()
