@@ -88,6 +88,10 @@ def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys):
         assert json.loads((tmp_path / "models" / f"{kind}.json").read_text())["sha256"]
     evaluation = json.loads((tmp_path / "evaluation" / "evaluation.json").read_text())
     assert set(evaluation["accuracy"]) == {"centre", "right_ccw", "all"}
+    assert (tmp_path / "compare" / "fronts.png").exists()
+    assert (tmp_path / "compare" / "comparison.parquet").exists()
+    # tuning on training configurations needs two of them per held-out one: not in --quick
+    assert not (tmp_path / "compare" / "tuned.parquet").exists()
     html = (tmp_path / "report" / "report.html").read_text()
     assert "data:image/png;base64" in html
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left

@@ -148,3 +148,31 @@ def test_reaction_outcomes_follow_the_decision():
     assert (o[["optimal", "dangerous", "less_dangerous"]].sum(axis=1) == 1).all()
     right_class = (predictions["p_clamping"] > 0.5) == (predictions["contact_type"] == "clamping")
     assert not (o["optimal"] & ~right_class).any()
+
+
+def test_tuned_operating_points_are_chosen_on_training_configurations_only():
+    from prcontact.safety.policies import tuned_operating_points
+
+    predictions, danger = synthetic(n=4000, seed=2)
+    # inner predictions: the same kind of data, but not the held-out samples themselves
+    inner_a, _ = synthetic(n=4000, seed=3)
+    inner = pd.concat(
+        [
+            inner_a.assign(configuration="b", outer="a"),
+            inner_a.assign(configuration="a", outer="b"),
+        ],
+        ignore_index=True,
+    )
+    inner["sample"] = np.arange(len(inner)) % len(danger)
+    table = tuned_operating_points(inner, predictions, danger)
+    assert set(table["configuration"]) == {"a", "b", "all", "worst"}
+    assert set(table["method"]) == {"baseline", "class_wise"}
+    per_config = table[table["configuration"].isin(["a", "b"])]
+    # a tighter budget never reacts more
+    for _, group in per_config.groupby(["method", "configuration"]):
+        by_eps = group.set_index("eps")
+        assert by_eps.loc[0.001, "R_opt"] <= by_eps.loc[0.01, "R_opt"] + 1e-12
+    worst = table[table["configuration"] == "worst"].set_index(["method", "eps"])
+    pooled = table[table["configuration"] == "all"].set_index(["method", "eps"])
+    assert (worst["R_danger"] >= pooled["R_danger"] - 1e-12).all()
+    assert (worst["held"] == (per_config.groupby(["method", "eps"])["held"].all())).all()

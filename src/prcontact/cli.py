@@ -377,7 +377,18 @@ def compare(
             index="method", columns=["configuration", "eps"], values="R_opt"
         )
         typer.echo((100 * view).round(1).to_string())
-    typer.echo(f"temperature scaling self-check (largest front gap): {result['self_check']}")
+    if result["tuned"]:
+        tuned = pd.DataFrame(result["tuned"])
+        for definition, group in tuned.groupby("definition"):
+            typer.echo(f"--- {definition} danger: tuned on the training configurations ---")
+            view = group[group["configuration"].isin(["all", "worst"])]
+            typer.echo(
+                view[["method", "eps", "configuration", "R_opt", "R_danger", "held"]].to_string(
+                    index=False
+                )
+            )
+    gaps = {d: max(c["max_gap"] for c in v.values()) for d, v in result["self_check"].items()}
+    typer.echo(f"temperature scaling self-check, largest front gap: {gaps}")
     typer.echo(f"written to {out}")
 
 
@@ -419,8 +430,9 @@ def reproduce(
     log, figure and summary in OUT/scenarios/; then the campaign into the contact
     dataset in OUT/campaign/ (resumed if interrupted), with its summary figure and
     realism figures; then the classifiers (OUT/models/), their leave-one-configuration-out
-    evaluation with the dangerous-reaction analysis (OUT/evaluation/) and the report
-    (OUT/report/report.html).
+    evaluation with the dangerous-reaction analysis (OUT/evaluation/), the report
+    (OUT/report/report.html) and the trade-off fronts of the decision policies
+    (OUT/compare/).
     """
     from prcontact.report.robot_figure import save_robot_figure
     from prcontact.sim.config import load_bench
@@ -505,6 +517,18 @@ def reproduce(
         )
     files = write_report(out / "evaluation", out / "report", out / "campaign")
     typer.echo(f"report: {files.get('html', out / 'report' / 'report.html')}")
+
+    from prcontact.compare import compare as run_compare
+
+    compared = run_compare(out / "evaluation", out / "compare")
+    table = pd.DataFrame(compared["comparison"])
+    pooled = table[(table["configuration"] == "all") & (table["eps"] == 0.01)]
+    for _, row in pooled.iterrows():
+        typer.echo(
+            f"{row['definition']:9s} {row['method']:11s} R_opt at R_danger <= 1 %: "
+            f"{row['R_opt']:.1%} (best in hindsight, pooled)"
+        )
+    typer.echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
 
 
 def main(argv: list[str] | None = None) -> int:

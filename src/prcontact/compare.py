@@ -7,6 +7,8 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
                         configuration (names, all, worst)
     comparison.parquet  R_opt at R_danger <= 1 % and <= 0.1 % per family and
                         configuration (best points in hindsight: the fronts)
+    tuned.parquet       operating points chosen on the training configurations only,
+                        scored on the held-out one (did the budget hold?)
     self_check.json     temperature scaling keeps each configuration's front (max gap)
     fronts.png, .svg    R_opt against R_danger of every family, pooled and worst
 """
@@ -32,6 +34,7 @@ from prcontact.safety.policies import (
     front,
     policy_points,
     reaction_outcomes,
+    tuned_operating_points,
 )
 
 DEFINITIONS = ("geometric", "simulated")
@@ -94,11 +97,13 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
     Returns
     -------
     dict
-        ``comparison`` (records), ``self_check`` and the file names.
+        ``comparison`` and ``tuned`` (records), ``self_check`` and the file names.
     """
     evaluation_dir, out = Path(evaluation_dir), Path(out)
     predictions = _read(evaluation_dir, "predictions")
-    points, tables, checks = [], [], {}
+    inner_path = evaluation_dir / "inner_predictions.parquet"
+    inner = pd.read_parquet(inner_path) if inner_path.is_file() else None
+    points, tables, checks, tuned = [], [], {}, []
     for definition in DEFINITIONS:
         danger = _read(evaluation_dir, f"danger_{definition}").set_index("sample")
         p = policy_points(predictions, danger)
@@ -109,14 +114,22 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
         tables.append(c)
         if "p_clamping_temperature" in predictions:
             checks[definition] = temperature_self_check(predictions, danger)
+        if inner is not None:
+            t = tuned_operating_points(inner, predictions, danger)
+            t.insert(0, "definition", definition)
+            tuned.append(t)
     points = pd.concat(points, ignore_index=True)
     table = pd.concat(tables, ignore_index=True)
-    for name, frame in (("points", points), ("comparison", table)):
+    frames = [("points", points), ("comparison", table)]
+    if tuned:
+        frames.append(("tuned", pd.concat(tuned, ignore_index=True)))
+    for name, frame in frames:
         write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
     write_json(out / "self_check.json", checks)
     figures = save_front_figure(points, out / "fronts")
     return {
         "comparison": json.loads(table.to_json(orient="records")),
+        "tuned": json.loads(frames[-1][1].to_json(orient="records")) if tuned else [],
         "self_check": checks,
         "figures": [str(f) for f in figures],
     }

@@ -6,6 +6,8 @@ misclassified samples by both definitions of danger, sweeps ``p_th`` and writes
 everything the report needs into one directory:
 
     predictions.parquet  held-out predictions, one row per classified sample
+    inner_predictions.parquet
+                         out-of-fold predictions inside the training configurations
     danger_geometric.parquet, danger_simulated.parquet
                          whether each reaction would be dangerous, per sample
     sweep.parquet        ratios and rates over p_th (see prcontact.safety.sweep)
@@ -203,6 +205,8 @@ def evaluate(
     tables += [
         (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
     ]
+    if result.inner_predictions is not None:
+        tables.append(("inner_predictions", result.inner_predictions))
     for name, frame in tables:
         write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
     summary = {

@@ -147,11 +147,16 @@ class Evaluation:
         whether it was chosen.
     seconds : dict
         Wall time of the grid searches per held-out configuration.
+    inner_predictions : pandas.DataFrame or None
+        For each held-out configuration (``outer``), predictions of each training
+        configuration by models fitted on the other training configurations only, with
+        the hyper-parameters chosen for ``outer``: data to tune decision policies on.
     """
 
     predictions: pd.DataFrame
     searches: pd.DataFrame
     seconds: dict = field(default_factory=dict)
+    inner_predictions: pd.DataFrame | None = None
 
 
 def _search_table(search: GridSearchCV, held_out: str, model: str) -> pd.DataFrame:
@@ -278,7 +283,7 @@ def leave_one_configuration_out(
             "leave-one-configuration-out needs at least two configurations in the data, got "
             f"{configurations}; run a campaign with more configurations (not --quick)"
         )
-    predictions, searches, seconds = [], [], {}
+    predictions, searches, seconds, inner_predictions = [], [], {}, []
     for held_out in configurations:
         t0 = time.perf_counter()
         is_test = (data["configuration"] == held_out).to_numpy()
@@ -286,28 +291,55 @@ def leave_one_configuration_out(
         test = data[is_test]
         contact, chain = fit_models(train, robot, config)
         seconds[held_out] = time.perf_counter() - t0
-        p_chain = chain_probabilities(chain.best_estimator_, test)
         # temperature scaling on the training configurations' samples the fit left out
         # (every decimate-th sample trained; the others calibrate)
         calibration = data[~is_test].drop(index=train.index)
         p_temperature = temperature_scaled(contact.best_estimator_, calibration, test)
         predictions.append(
-            pd.DataFrame(
-                {
-                    "sample": test.index.to_numpy(),
-                    "event_id": test["event_id"].to_numpy(),
-                    "configuration": held_out,
-                    "t_since_detection": test["t_since_detection"].to_numpy(),
-                    "contact_type": test["contact_type"].astype(str).to_numpy(),
-                    "chain": test["chain"].to_numpy(),
-                    "p_clamping": contact.best_estimator_.predict_proba(test)[:, 1],
-                    "p_clamping_temperature": p_temperature,
-                    **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
-                }
-            )
+            _prediction_table(
+                test, held_out, contact.best_estimator_, chain.best_estimator_
+            ).assign(p_clamping_temperature=p_temperature)
         )
+        # out-of-fold predictions inside the training configurations, with the chosen
+        # hyper-parameters, for tuning decision policies without the held-out data
+        for inner in sorted(train["configuration"].astype(str).unique()):
+            fit_on = train[train["configuration"] != inner]
+            if fit_on.empty or fit_on["contact_type"].nunique() < 2:
+                continue
+            y = (fit_on["contact_type"] == "clamping").to_numpy().astype(int)
+            inner_contact = clone(contact.best_estimator_).fit(fit_on, y)
+            clamped = fit_on[fit_on["contact_type"] == "clamping"]
+            inner_chain = clone(chain.best_estimator_).fit(clamped, clamped["chain"].astype(int))
+            held_in = data[(data["configuration"] == inner).to_numpy()]
+            inner_predictions.append(
+                _prediction_table(held_in, inner, inner_contact, inner_chain).assign(
+                    outer=held_out
+                )
+            )
         searches.append(_search_table(contact, held_out, "contact_type"))
         searches.append(_search_table(chain, held_out, "chain"))
+    inner = pd.concat(inner_predictions, ignore_index=True) if inner_predictions else None
     return Evaluation(
-        pd.concat(predictions, ignore_index=True), pd.concat(searches, ignore_index=True), seconds
+        pd.concat(predictions, ignore_index=True),
+        pd.concat(searches, ignore_index=True),
+        seconds,
+        inner,
+    )
+
+
+def _prediction_table(
+    samples: pd.DataFrame, configuration: str, contact: Pipeline, chain: Pipeline
+) -> pd.DataFrame:
+    p_chain = chain_probabilities(chain, samples)
+    return pd.DataFrame(
+        {
+            "sample": samples.index.to_numpy(),
+            "event_id": samples["event_id"].to_numpy(),
+            "configuration": configuration,
+            "t_since_detection": samples["t_since_detection"].to_numpy(),
+            "contact_type": samples["contact_type"].astype(str).to_numpy(),
+            "chain": samples["chain"].to_numpy(),
+            "p_clamping": contact.predict_proba(samples)[:, 1],
+            **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
+        }
     )

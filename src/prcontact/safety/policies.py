@@ -248,3 +248,105 @@ def comparison(points: pd.DataFrame, eps: tuple[float, ...] = (0.01, 0.001)) -> 
                 }
             )
     return pd.DataFrame(rows)
+
+
+def tuned_operating_points(
+    inner_predictions: pd.DataFrame,
+    predictions: pd.DataFrame,
+    danger: pd.DataFrame,
+    eps: tuple[float, ...] = (0.01, 0.001),
+    methods: tuple[str, ...] = ("baseline", "class_wise"),
+) -> pd.DataFrame:
+    """Operating points chosen on the training configurations, scored on the held-out one.
+
+    For each held-out configuration, each family's parameters are chosen on the
+    out-of-fold predictions of its training configurations: the most optimal reactions
+    with ``R_danger <= eps`` in the worst training configuration. Those parameters are
+    then applied to the held-out configuration; ``held`` says whether its ``R_danger``
+    stayed within ``eps``.
+
+    Parameters
+    ----------
+    inner_predictions : pandas.DataFrame
+        Out-of-fold predictions inside the training configurations, with ``outer``.
+    predictions : pandas.DataFrame
+        Held-out predictions.
+    danger : pandas.DataFrame
+        A danger table covering both.
+    eps : tuple of float
+        Danger budgets.
+    methods : tuple of str
+        Families to tune.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``method``, ``eps``, ``configuration`` (the held-out one, ``all``, ``worst``),
+        ``t_low``, ``t_high``, ``R_opt``, ``R_danger``, ``samples``, ``held``.
+    """
+    rows = []
+    for outer, inner in inner_predictions.groupby("outer"):
+        chosen_on = policy_points(inner.drop(columns="outer"), danger)
+        chosen_on = chosen_on[chosen_on["configuration"] == "worst"]
+        held_out = predictions[predictions["configuration"] == outer]
+        scored = policy_points(held_out, danger)
+        scored = scored[scored["configuration"] == "all"]
+        for method in methods:
+            for e in eps:
+                best = best_at(chosen_on[chosen_on["method"] == method], e)
+                if best is None:  # nothing safe enough in training: always fall back
+                    t_low, t_high = 0.0, 1.0
+                    R_opt, R_danger = 0.0, 0.0
+                else:
+                    t_low, t_high = best["t_low"], best["t_high"]
+                    hit = scored[
+                        (scored["method"] == method)
+                        & np.isclose(scored["t_low"], t_low)
+                        & np.isclose(scored["t_high"], t_high)
+                    ].iloc[0]
+                    R_opt, R_danger = hit["R_opt"], hit["R_danger"]
+                rows.append(
+                    {
+                        "method": method,
+                        "eps": e,
+                        "configuration": str(outer),
+                        "t_low": t_low,
+                        "t_high": t_high,
+                        "R_opt": R_opt,
+                        "R_danger": R_danger,
+                        "samples": len(held_out),
+                        "held": R_danger <= e,
+                    }
+                )
+    table = pd.DataFrame(rows)
+    summary = []
+    for (method, e), group in table.groupby(["method", "eps"]):
+        w = group["samples"].to_numpy(dtype=float)
+        pooled_danger = float(np.average(group["R_danger"], weights=w))
+        summary.append(
+            {
+                "method": method,
+                "eps": e,
+                "configuration": "all",
+                "t_low": np.nan,
+                "t_high": np.nan,
+                "R_opt": float(np.average(group["R_opt"], weights=w)),
+                "R_danger": pooled_danger,
+                "samples": int(w.sum()),
+                "held": pooled_danger <= e,
+            }
+        )
+        summary.append(
+            {
+                "method": method,
+                "eps": e,
+                "configuration": "worst",
+                "t_low": np.nan,
+                "t_high": np.nan,
+                "R_opt": float(group["R_opt"].min()),
+                "R_danger": float(group["R_danger"].max()),
+                "samples": int(w.sum()),
+                "held": bool(group["held"].all()),
+            }
+        )
+    return pd.concat([table, pd.DataFrame(summary)], ignore_index=True)
