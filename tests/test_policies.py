@@ -131,7 +131,13 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
     result = compare(evaluation, tmp_path / "out")
     table = pd.read_parquet(tmp_path / "out" / "comparison.parquet")
-    assert set(table["method"]) == {"baseline", "temperature", "class_wise"}
+    assert set(table["method"]) == {
+        "baseline",
+        "temperature",
+        "class_wise",
+        "temporal",
+        "temporal_class_wise",
+    }
     assert set(table["eps"]) == {0.01, 0.001}
     assert (tmp_path / "out" / "fronts.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "out" / "fronts.svg").exists()
@@ -140,6 +146,21 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     assert result["comparison"]
     with pytest.raises(Exception, match="run prcontact evaluate"):
         compare(tmp_path / "nothing", tmp_path / "out2")
+
+
+def test_temporal_evidence_is_causal_and_accumulates():
+    from prcontact.safety.policies import temporal_evidence
+
+    predictions = pd.DataFrame(
+        {
+            "event_id": [0, 0, 0, 1, 1],
+            "t_since_detection": [0.002, 0.0, 0.001, 0.0, 0.001],
+            "p_clamping": [expit(3.0), expit(-1.0), expit(1.0), 0.5, 0.5],
+        }
+    )
+    p = temporal_evidence(predictions)
+    # event 0 in time order: z = -1, 1, 3 -> running means -1, 0, 1
+    np.testing.assert_allclose(p, [expit(1.0), expit(-1.0), expit(0.0), 0.5, 0.5])
 
 
 def test_reaction_outcomes_follow_the_decision():
@@ -166,7 +187,7 @@ def test_tuned_operating_points_are_chosen_on_training_configurations_only():
     inner["sample"] = np.arange(len(inner)) % len(danger)
     table = tuned_operating_points(inner, predictions, danger)
     assert set(table["configuration"]) == {"a", "b", "all", "worst"}
-    assert set(table["method"]) == {"baseline", "class_wise"}
+    assert set(table["method"]) == {"baseline", "class_wise", "temporal", "temporal_class_wise"}
     per_config = table[table["configuration"].isin(["a", "b"])]
     # a tighter budget never reacts more
     for _, group in per_config.groupby(["method", "configuration"]):

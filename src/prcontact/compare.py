@@ -42,6 +42,8 @@ STYLES = {
     "baseline": ("k", "paper: single p_th"),
     "temperature": ("tab:gray", "temperature scaled, single p_th"),
     "class_wise": ("tab:red", "class-wise thresholds"),
+    "temporal": ("tab:cyan", "evidence since detection, single p_th"),
+    "temporal_class_wise": ("tab:blue", "evidence since detection, class-wise"),
 }
 
 
@@ -168,7 +170,7 @@ def save_front_figure(points: pd.DataFrame, stem: Path) -> list[Path]:
                     where="post",
                     color=colour,
                     label=label,
-                    lw=1.8 if method == "class_wise" else 1.2,
+                    lw=1.8 if method.endswith("class_wise") else 1.2,
                 )
             for eps in (0.1, 1.0):
                 ax.axvline(eps, color="0.6", ls=":", lw=0.8)

@@ -13,7 +13,9 @@ can move it:
 - ``baseline``: the paper's single threshold, react if ``max(p, 1 - p) > p_th``;
 - ``temperature``: the same on temperature-scaled probabilities (same front);
 - ``class_wise``: a low and a high threshold on ``p(clamping)``: a collision below
-  ``t_low``, a clamping above ``t_high``, the fallback between.
+  ``t_low``, a clamping above ``t_high``, the fallback between;
+- ``temporal`` and ``temporal_class_wise``: the same two families on the evidence of
+  the event so far (:func:`temporal_evidence`) instead of the current sample alone.
 """
 
 from __future__ import annotations
@@ -27,7 +29,9 @@ THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999
 OUTCOMES = ("optimal", "dangerous", "less_dangerous")
 
 
-def reaction_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> pd.DataFrame:
+def reaction_outcomes(
+    predictions: pd.DataFrame, danger: pd.DataFrame, probability: str = "p_clamping"
+) -> pd.DataFrame:
     """What reacting would do to each sample: optimal, dangerous or less dangerous.
 
     Parameters
@@ -36,6 +40,8 @@ def reaction_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> pd.Dat
         Held-out predictions (``sample`` indexes ``danger``).
     danger : pandas.DataFrame
         A danger table (columns ``retraction``, ``structure_opening_1`` .. ``_3``).
+    probability : str
+        The column holding ``p(clamping)`` that decides the class.
 
     Returns
     -------
@@ -44,7 +50,7 @@ def reaction_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> pd.Dat
         the ``configuration``, in the order of ``predictions``.
     """
     predictions = predictions.reset_index(drop=True)
-    d = decisions(predictions)
+    d = decisions(predictions, probability)
     table = danger.loc[predictions["sample"].to_numpy()].reset_index(drop=True)
     chosen = table.to_numpy()[np.arange(len(d)), table.columns.get_indexer(d["reaction"])]
     optimal = d["group"].isin(["correct_collision", "correct_clamping"]).to_numpy()
@@ -57,6 +63,40 @@ def reaction_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> pd.Dat
             "configuration": predictions["configuration"].astype(str).to_numpy(),
         }
     )
+
+
+def temporal_evidence(predictions: pd.DataFrame, probability: str = "p_clamping") -> np.ndarray:
+    """``p(clamping)`` from all the evidence of the event so far (causal).
+
+    The running mean of the logits of the event's samples from its detection up to and
+    including each sample: what the robot knows at that tick, independent samples adding
+    up as log-odds do (here averaged, so the scale stays that of one sample).
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Predictions with ``event_id``, ``t_since_detection`` and the probability column.
+    probability : str
+        The column holding ``p(clamping)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The accumulated probability, in the order of ``predictions``.
+    """
+    p = np.clip(predictions[probability].to_numpy(), 1e-12, 1.0 - 1e-12)
+    frame = pd.DataFrame(
+        {
+            "event": predictions["event_id"].to_numpy(),
+            "t": predictions["t_since_detection"].to_numpy(),
+            "z": np.log(p / (1.0 - p)),
+        }
+    )
+    frame = frame.sort_values(["event", "t"], kind="stable")
+    running = frame.groupby("event")["z"].cumsum() / (frame.groupby("event").cumcount() + 1)
+    out = np.empty(len(frame))
+    out[frame.index.to_numpy()] = 1.0 / (1.0 + np.exp(-running.to_numpy()))
+    return out
 
 
 def _side_rates(p: np.ndarray, outcome: np.ndarray, thresholds: np.ndarray, upper: bool):
@@ -95,31 +135,40 @@ def policy_points(
         ``R_ldanger``, ``R_fb``. For ``worst``, each parameter's worst value across the
         configurations (largest danger, smallest optimal share).
     """
-    outcomes = reaction_outcomes(predictions, danger)
     preds = predictions.reset_index(drop=True)
-    groups = {
-        c: outcomes["configuration"].to_numpy() == c
-        for c in sorted(outcomes["configuration"].unique())
-    }
-    groups["all"] = np.ones(len(outcomes), bool)
-    methods = {"baseline": probability}
+    if "p_clamping_temporal" not in preds:
+        preds = preds.assign(p_clamping_temporal=temporal_evidence(preds, probability))
+    # (method, probability column, family)
+    specs = [
+        ("baseline", probability, "single"),
+        ("class_wise", probability, "two"),
+        ("temporal", "p_clamping_temporal", "single"),
+        ("temporal_class_wise", "p_clamping_temporal", "two"),
+    ]
     if "p_clamping_temperature" in preds:
-        methods["temperature"] = "p_clamping_temperature"
+        specs.insert(1, ("temperature", "p_clamping_temperature", "single"))
+    configurations = preds["configuration"].astype(str).to_numpy()
+    groups = {c: configurations == c for c in sorted(set(configurations))}
+    groups["all"] = np.ones(len(preds), bool)
+    outcomes = {
+        column: reaction_outcomes(preds, danger, column)[list(OUTCOMES)].to_numpy()
+        for column in {spec[1] for spec in specs}
+    }
     frames = []
     for config, mask in groups.items():
-        o = outcomes.loc[mask, list(OUTCOMES)].to_numpy().astype(float)
         n = max(int(mask.sum()), 1)
-        for method, column in methods.items():
+        for method, column, family in specs:
+            o = outcomes[column][mask].astype(float)
             p = preds.loc[mask, column].to_numpy()
-            counts = _side_rates(p, o, thresholds, True) + _side_rates(p, o, thresholds, False)
-            frames.append(_points(method, config, 1.0 - thresholds, thresholds, counts, n))
-        p = preds.loc[mask, probability].to_numpy()
-        high = _side_rates(p, o, thresholds, True)  # clamping decisions, by t_high
-        low = _side_rates(p, o, thresholds, False)  # collision decisions, by 1 - t_low
-        counts = (low[:, None, :] + high[None, :, :]).reshape(-1, 3)
-        t_low = np.repeat(1.0 - thresholds, len(thresholds))
-        t_high = np.tile(thresholds, len(thresholds))
-        frames.append(_points("class_wise", config, t_low, t_high, counts, n))
+            high = _side_rates(p, o, thresholds, True)  # clamping decisions, by t_high
+            low = _side_rates(p, o, thresholds, False)  # collision decisions, by 1 - t_low
+            if family == "single":
+                frames.append(_points(method, config, 1.0 - thresholds, thresholds, high + low, n))
+                continue
+            counts = (low[:, None, :] + high[None, :, :]).reshape(-1, 3)
+            t_low = np.repeat(1.0 - thresholds, len(thresholds))
+            t_high = np.tile(thresholds, len(thresholds))
+            frames.append(_points(method, config, t_low, t_high, counts, n))
     table = pd.concat(frames, ignore_index=True)
     per_config = table[table["configuration"] != "all"]
     worst = per_config.groupby(["method", "t_low", "t_high"], as_index=False).agg(
@@ -255,7 +304,7 @@ def tuned_operating_points(
     predictions: pd.DataFrame,
     danger: pd.DataFrame,
     eps: tuple[float, ...] = (0.01, 0.001),
-    methods: tuple[str, ...] = ("baseline", "class_wise"),
+    methods: tuple[str, ...] = ("baseline", "class_wise", "temporal", "temporal_class_wise"),
 ) -> pd.DataFrame:
     """Operating points chosen on the training configurations, scored on the held-out one.
 

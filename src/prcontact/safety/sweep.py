@@ -44,13 +44,15 @@ RATES = ("R_danger", "R_ldanger", "R_opt", "R_fb")
 WORST = {"R_danger": "max", "R_ldanger": "max", "R_fb": "max", "R_opt": "min"}
 
 
-def decisions(predictions: pd.DataFrame) -> pd.DataFrame:
+def decisions(predictions: pd.DataFrame, probability: str = "p_clamping") -> pd.DataFrame:
     """Predicted class and chain, the confidence, and what kind of (mis)classification.
 
     Parameters
     ----------
     predictions : pandas.DataFrame
         From :func:`prcontact.learn.evaluate.leave_one_configuration_out`.
+    probability : str
+        The column holding ``p(clamping)``.
 
     Returns
     -------
@@ -60,7 +62,7 @@ def decisions(predictions: pd.DataFrame) -> pd.DataFrame:
         the wrong chain), ``FCA``, ``FCB``; and ``reaction``, the column of the danger
         tables that the decision would execute.
     """
-    p = predictions["p_clamping"].to_numpy()
+    p = predictions[probability].to_numpy()
     pred_clamp = p > 0.5
     chain_pred = predictions[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
     true_clamp = (predictions["contact_type"] == "clamping").to_numpy()
