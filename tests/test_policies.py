@@ -197,3 +197,27 @@ def test_tuned_operating_points_are_chosen_on_training_configurations_only():
     pooled = table[table["configuration"] == "all"].set_index(["method", "eps"])
     assert (worst["R_danger"] >= pooled["R_danger"] - 1e-12).all()
     assert (worst["held"] == (per_config.groupby(["method", "eps"])["held"].all())).all()
+
+
+def test_ensemble_families_and_the_disagreement_gate():
+    predictions, danger = synthetic(n=2000, seed=5)
+    rng = np.random.default_rng(6)
+    predictions["p_clamping_ensemble"] = predictions["p_clamping"]
+    predictions["ensemble_std"] = rng.uniform(0.0, 0.2, len(predictions))
+    points = policy_points(predictions, danger)
+    methods = set(points["method"])
+    assert {
+        "ensemble",
+        "ensemble_class_wise",
+        "ensemble_disagreement",
+        "ensemble_temporal_class_wise",
+    } <= methods
+    gated = points[(points.method == "ensemble_disagreement") & (points.configuration == "all")]
+    plain = points[(points.method == "ensemble") & (points.configuration == "all")]
+    # without a limit on disagreement the gate is the plain ensemble; a limit only adds
+    # fallbacks
+    open_gate = gated[np.isinf(gated["max_std"])].sort_values("t_high")
+    np.testing.assert_allclose(open_gate["R_opt"], plain.sort_values("t_high")["R_opt"])
+    for level, group in gated.groupby("max_std"):
+        merged = group.merge(open_gate, on="t_high", suffixes=("", "_open"))
+        assert (merged["R_fb"] >= merged["R_fb_open"] - 1e-12).all(), level

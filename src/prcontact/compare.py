@@ -44,6 +44,13 @@ STYLES = {
     "class_wise": ("tab:red", "class-wise thresholds"),
     "temporal": ("tab:cyan", "evidence since detection, single p_th"),
     "temporal_class_wise": ("tab:blue", "evidence since detection, class-wise"),
+    "ensemble": ("tab:olive", "deep ensemble, single p_th"),
+    "ensemble_class_wise": ("tab:green", "deep ensemble, class-wise"),
+    "ensemble_disagreement": ("tab:purple", "deep ensemble, p_th + disagreement"),
+    "ensemble_temporal_class_wise": (
+        "tab:orange",
+        "ensemble evidence since detection, class-wise",
+    ),
 }
 
 

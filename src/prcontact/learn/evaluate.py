@@ -50,6 +50,9 @@ class TrainingConfig:
         Parallel fits (joblib), -1 for all cores.
     scheduler : str or None
         Address of a Dask scheduler to run the grid searches on.
+    ensemble_members : int
+        Members of the deep ensemble of contact-type networks (the chosen architecture,
+        each with its own seed and a bootstrap sample of the training events); 0 for none.
     """
 
     grid: str = "small"
@@ -57,6 +60,7 @@ class TrainingConfig:
     random_state: int = 0
     n_jobs: int = -1
     scheduler: str | None = None
+    ensemble_members: int = 5
 
 
 def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:
@@ -228,6 +232,49 @@ def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
     return p
 
 
+def ensemble_probabilities(
+    model: Pipeline, train: pd.DataFrame, samples: pd.DataFrame, config: TrainingConfig
+) -> np.ndarray:
+    """``p(clamping)`` of each member of a deep ensemble of the chosen architecture.
+
+    Member ``m`` has its own initial weights (seed ``random_state + 1 + m``) and is fitted
+    on a bootstrap sample of the training events (whole events, never single samples).
+
+    Parameters
+    ----------
+    model : sklearn.pipeline.Pipeline
+        The chosen contact-type classifier (its hyper-parameters are kept).
+    train : pandas.DataFrame
+        Training samples.
+    samples : pandas.DataFrame
+        Samples to predict.
+    config : TrainingConfig
+        ``ensemble_members`` and ``random_state``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, members).
+    """
+    rng = np.random.default_rng(config.random_state)
+    events = train["event_id"].to_numpy()
+    unique = np.unique(events)
+    out = np.empty((len(samples), config.ensemble_members))
+    for m in range(config.ensemble_members):
+        y = np.zeros(1)
+        while len(np.unique(y)) < 2:  # a bootstrap sample needs both classes
+            drawn = rng.choice(unique, size=len(unique), replace=True)
+            counts = pd.Series(drawn).value_counts()
+            rows = np.concatenate(
+                [np.flatnonzero(events == e).repeat(c) for e, c in counts.items()]
+            )
+            boot = train.iloc[rows]
+            y = (boot["contact_type"] == "clamping").to_numpy().astype(int)
+        member = clone(model).set_params(mlp__random_state=config.random_state + 1 + m)
+        out[:, m] = member.fit(boot, y).predict_proba(samples)[:, 1]
+    return out
+
+
 def temperature_scaled(
     model: Pipeline, calibration: pd.DataFrame, samples: pd.DataFrame
 ) -> np.ndarray:
@@ -295,11 +342,13 @@ def leave_one_configuration_out(
         # (every decimate-th sample trained; the others calibrate)
         calibration = data[~is_test].drop(index=train.index)
         p_temperature = temperature_scaled(contact.best_estimator_, calibration, test)
-        predictions.append(
-            _prediction_table(
-                test, held_out, contact.best_estimator_, chain.best_estimator_
-            ).assign(p_clamping_temperature=p_temperature)
-        )
+        table = _prediction_table(test, held_out, contact.best_estimator_, chain.best_estimator_)
+        table["p_clamping_temperature"] = p_temperature
+        if config.ensemble_members:
+            members = ensemble_probabilities(contact.best_estimator_, train, test, config)
+            table["p_clamping_ensemble"] = members.mean(axis=1)
+            table["ensemble_std"] = members.std(axis=1)
+        predictions.append(table)
         # out-of-fold predictions inside the training configurations, with the chosen
         # hyper-parameters, for tuning decision policies without the held-out data
         for inner in sorted(train["configuration"].astype(str).unique()):

@@ -15,7 +15,11 @@ can move it:
 - ``class_wise``: a low and a high threshold on ``p(clamping)``: a collision below
   ``t_low``, a clamping above ``t_high``, the fallback between;
 - ``temporal`` and ``temporal_class_wise``: the same two families on the evidence of
-  the event so far (:func:`temporal_evidence`) instead of the current sample alone.
+  the event so far (:func:`temporal_evidence`) instead of the current sample alone;
+- ``ensemble``, ``ensemble_class_wise``: on the mean probability of a deep ensemble;
+  ``ensemble_disagreement``: a single threshold on it, and the fallback also where the
+  members' standard deviation exceeds ``max_std``; ``ensemble_temporal_class_wise``:
+  class-wise thresholds on the ensemble's evidence since detection.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import pandas as pd
 
 from prcontact.safety.sweep import decisions
 
+DISAGREEMENT_QUANTILES = (0.5, 0.75, 0.9, 0.95, 0.99)
 THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999, 0.9999]]))
 OUTCOMES = ("optimal", "dangerous", "less_dangerous")
 
@@ -147,6 +152,18 @@ def policy_points(
     ]
     if "p_clamping_temperature" in preds:
         specs.insert(1, ("temperature", "p_clamping_temperature", "single"))
+    if "p_clamping_ensemble" in preds:
+        specs += [
+            ("ensemble", "p_clamping_ensemble", "single"),
+            ("ensemble_class_wise", "p_clamping_ensemble", "two"),
+            ("ensemble_disagreement", "p_clamping_ensemble", "gated"),
+        ]
+        specs.append(("ensemble_temporal_class_wise", "p_clamping_ensemble_temporal", "two"))
+        preds = preds.assign(
+            p_clamping_ensemble_temporal=temporal_evidence(preds, "p_clamping_ensemble")
+        )
+        std = preds["ensemble_std"].to_numpy()
+        levels = np.unique(np.concatenate([np.quantile(std, DISAGREEMENT_QUANTILES), [np.inf]]))
     configurations = preds["configuration"].astype(str).to_numpy()
     groups = {c: configurations == c for c in sorted(set(configurations))}
     groups["all"] = np.ones(len(preds), bool)
@@ -165,13 +182,26 @@ def policy_points(
             if family == "single":
                 frames.append(_points(method, config, 1.0 - thresholds, thresholds, high + low, n))
                 continue
+            if family == "gated":  # also fall back when the members disagree
+                std_here = std[mask]
+                for level in levels:
+                    keep = std_here <= level
+                    counts = _side_rates(p[keep], o[keep], thresholds, True) + _side_rates(
+                        p[keep], o[keep], thresholds, False
+                    )
+                    frames.append(
+                        _points(
+                            method, config, 1.0 - thresholds, thresholds, counts, n, max_std=level
+                        )
+                    )
+                continue
             counts = (low[:, None, :] + high[None, :, :]).reshape(-1, 3)
             t_low = np.repeat(1.0 - thresholds, len(thresholds))
             t_high = np.tile(thresholds, len(thresholds))
             frames.append(_points(method, config, t_low, t_high, counts, n))
     table = pd.concat(frames, ignore_index=True)
     per_config = table[table["configuration"] != "all"]
-    worst = per_config.groupby(["method", "t_low", "t_high"], as_index=False).agg(
+    worst = per_config.groupby(["method", "t_low", "t_high", "max_std"], as_index=False).agg(
         R_opt=("R_opt", "min"),
         R_danger=("R_danger", "max"),
         R_ldanger=("R_ldanger", "max"),
@@ -181,7 +211,7 @@ def policy_points(
     return pd.concat([table, worst[table.columns]], ignore_index=True)
 
 
-def _points(method, config, t_low, t_high, counts, n) -> pd.DataFrame:
+def _points(method, config, t_low, t_high, counts, n, max_std=np.inf) -> pd.DataFrame:
     acted = counts.sum(axis=1)
     return pd.DataFrame(
         {
@@ -189,6 +219,7 @@ def _points(method, config, t_low, t_high, counts, n) -> pd.DataFrame:
             "configuration": config,
             "t_low": t_low,
             "t_high": t_high,
+            "max_std": max_std,
             "R_opt": counts[:, 0] / n,
             "R_danger": counts[:, 1] / n,
             "R_ldanger": counts[:, 2] / n,
