@@ -216,8 +216,29 @@ def test_ensemble_families_and_the_disagreement_gate():
     plain = points[(points.method == "ensemble") & (points.configuration == "all")]
     # without a limit on disagreement the gate is the plain ensemble; a limit only adds
     # fallbacks
-    open_gate = gated[np.isinf(gated["max_std"])].sort_values("t_high")
+    open_gate = gated[np.isinf(gated["gate_level"])].sort_values("t_high")
     np.testing.assert_allclose(open_gate["R_opt"], plain.sort_values("t_high")["R_opt"])
-    for level, group in gated.groupby("max_std"):
+    for level, group in gated.groupby("gate_level"):
         merged = group.merge(open_gate, on="t_high", suffixes=("", "_open"))
         assert (merged["R_fb"] >= merged["R_fb_open"] - 1e-12).all(), level
+
+
+def test_unfamiliar_inputs_score_high_and_the_gate_only_adds_fallbacks():
+    from prcontact.learn.evaluate import unfamiliarity
+
+    rng = np.random.default_rng(8)
+    train = pd.DataFrame(
+        rng.normal(0.0, 1.0, (2000, 3)), columns=["F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi"]
+    )
+    typical = pd.DataFrame(np.zeros((1, 3)), columns=train.columns)
+    strange = pd.DataFrame([[8.0, -8.0, 8.0]], columns=train.columns)
+    assert unfamiliarity(train, typical)[0] < 0.1
+    assert unfamiliarity(train, strange)[0] == 1.0
+    predictions, danger = synthetic(n=2000, seed=9)
+    predictions["unfamiliarity"] = rng.uniform(size=len(predictions))
+    points = policy_points(predictions, danger)
+    gate = points[(points.method == "familiarity_gate") & (points.configuration == "all")]
+    base = points[(points.method == "baseline") & (points.configuration == "all")]
+    open_gate = gate[gate.gate_level == 1.0].sort_values("t_high")
+    np.testing.assert_allclose(open_gate["R_opt"], base.sort_values("t_high")["R_opt"])
+    assert (gate.groupby("gate_level")["R_fb"].min().diff().dropna() <= 1e-12).all()

@@ -47,6 +47,7 @@ STYLES = {
     "ensemble": ("tab:olive", "deep ensemble, single p_th"),
     "ensemble_class_wise": ("tab:green", "deep ensemble, class-wise"),
     "ensemble_disagreement": ("tab:purple", "deep ensemble, p_th + disagreement"),
+    "familiarity_gate": ("tab:brown", "p_th + unfamiliar-input gate"),
     "ensemble_temporal_class_wise": (
         "tab:orange",
         "ensemble evidence since detection, class-wise",

@@ -18,8 +18,10 @@ import pandas as pd
 from sklearn.base import clone
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.frozen import FrozenEstimator
+from sklearn.mixture import GaussianMixture
 from sklearn.model_selection import GridSearchCV, GroupKFold, LeaveOneGroupOut
 from sklearn.pipeline import Pipeline
+from sklearn.preprocessing import StandardScaler
 
 from prcontact.learn.classifiers import (
     chain_classifier,
@@ -27,6 +29,7 @@ from prcontact.learn.classifiers import (
     paper_grid,
     small_grid,
 )
+from prcontact.learn.features import ContactTypeFeatures
 from prcontact.robot.parameters import RobotParameters
 
 GRIDS = {"small": small_grid, "paper": paper_grid}
@@ -275,6 +278,37 @@ def ensemble_probabilities(
     return out
 
 
+def unfamiliarity(train: pd.DataFrame, samples: pd.DataFrame, random_state: int = 0) -> np.ndarray:
+    """How unlike the training data each sample's ``F_ext_hat`` is, in [0, 1].
+
+    A Gaussian mixture (8 full-covariance components) on the standardised features of
+    the training samples gives a density; a sample's unfamiliarity is the share of
+    training samples with a higher density (1: less typical than any of them).
+
+    Parameters
+    ----------
+    train : pandas.DataFrame
+        Training samples.
+    samples : pandas.DataFrame
+        Samples to score.
+    random_state : int
+        Seed of the mixture's initialisation.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,).
+    """
+    features = ContactTypeFeatures()
+    scaler = StandardScaler().fit(features.transform(train))
+    X_train = scaler.transform(features.transform(train))
+    mixture = GaussianMixture(8, covariance_type="full", random_state=random_state)
+    mixture.fit(X_train)
+    reference = np.sort(mixture.score_samples(X_train))
+    scores = mixture.score_samples(scaler.transform(features.transform(samples)))
+    return 1.0 - np.searchsorted(reference, scores, side="right") / len(reference)
+
+
 def temperature_scaled(
     model: Pipeline, calibration: pd.DataFrame, samples: pd.DataFrame
 ) -> np.ndarray:
@@ -344,6 +378,7 @@ def leave_one_configuration_out(
         p_temperature = temperature_scaled(contact.best_estimator_, calibration, test)
         table = _prediction_table(test, held_out, contact.best_estimator_, chain.best_estimator_)
         table["p_clamping_temperature"] = p_temperature
+        table["unfamiliarity"] = unfamiliarity(train, test, config.random_state)
         if config.ensemble_members:
             members = ensemble_probabilities(contact.best_estimator_, train, test, config)
             table["p_clamping_ensemble"] = members.mean(axis=1)

@@ -18,8 +18,11 @@ can move it:
   the event so far (:func:`temporal_evidence`) instead of the current sample alone;
 - ``ensemble``, ``ensemble_class_wise``: on the mean probability of a deep ensemble;
   ``ensemble_disagreement``: a single threshold on it, and the fallback also where the
-  members' standard deviation exceeds ``max_std``; ``ensemble_temporal_class_wise``:
-  class-wise thresholds on the ensemble's evidence since detection.
+  members' standard deviation exceeds ``gate_level``; ``ensemble_temporal_class_wise``:
+  class-wise thresholds on the ensemble's evidence since detection;
+- ``familiarity_gate``: a single threshold, and the fallback for inputs unlike the
+  training data: ``unfamiliarity`` (the share of training samples with a higher
+  density under a Gaussian mixture of the standardised features) above ``gate_level``.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ import pandas as pd
 from prcontact.safety.sweep import decisions
 
 DISAGREEMENT_QUANTILES = (0.5, 0.75, 0.9, 0.95, 0.99)
+# react only on samples at most this unfamiliar (share of training samples more typical)
+UNFAMILIARITY_LEVELS = (0.5, 0.75, 0.9, 0.95, 0.99, 1.0)
 THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999, 0.9999]]))
 OUTCOMES = ("optimal", "dangerous", "less_dangerous")
 
@@ -152,18 +157,26 @@ def policy_points(
     ]
     if "p_clamping_temperature" in preds:
         specs.insert(1, ("temperature", "p_clamping_temperature", "single"))
+    gates = {}  # method -> (values, levels): react only where values <= level
     if "p_clamping_ensemble" in preds:
         specs += [
             ("ensemble", "p_clamping_ensemble", "single"),
             ("ensemble_class_wise", "p_clamping_ensemble", "two"),
             ("ensemble_disagreement", "p_clamping_ensemble", "gated"),
+            ("ensemble_temporal_class_wise", "p_clamping_ensemble_temporal", "two"),
         ]
-        specs.append(("ensemble_temporal_class_wise", "p_clamping_ensemble_temporal", "two"))
         preds = preds.assign(
             p_clamping_ensemble_temporal=temporal_evidence(preds, "p_clamping_ensemble")
         )
         std = preds["ensemble_std"].to_numpy()
-        levels = np.unique(np.concatenate([np.quantile(std, DISAGREEMENT_QUANTILES), [np.inf]]))
+        levels = np.quantile(std, DISAGREEMENT_QUANTILES)
+        gates["ensemble_disagreement"] = (std, np.unique(np.append(levels, np.inf)))
+    if "unfamiliarity" in preds:
+        specs.append(("familiarity_gate", probability, "gated"))
+        gates["familiarity_gate"] = (
+            preds["unfamiliarity"].to_numpy(),
+            np.array(UNFAMILIARITY_LEVELS),
+        )
     configurations = preds["configuration"].astype(str).to_numpy()
     groups = {c: configurations == c for c in sorted(set(configurations))}
     groups["all"] = np.ones(len(preds), bool)
@@ -182,16 +195,23 @@ def policy_points(
             if family == "single":
                 frames.append(_points(method, config, 1.0 - thresholds, thresholds, high + low, n))
                 continue
-            if family == "gated":  # also fall back when the members disagree
-                std_here = std[mask]
+            if family == "gated":  # a single threshold, and the fallback past the gate
+                values, levels = gates[method]
+                here = values[mask]
                 for level in levels:
-                    keep = std_here <= level
+                    keep = here <= level
                     counts = _side_rates(p[keep], o[keep], thresholds, True) + _side_rates(
                         p[keep], o[keep], thresholds, False
                     )
                     frames.append(
                         _points(
-                            method, config, 1.0 - thresholds, thresholds, counts, n, max_std=level
+                            method,
+                            config,
+                            1.0 - thresholds,
+                            thresholds,
+                            counts,
+                            n,
+                            gate_level=level,
                         )
                     )
                 continue
@@ -201,7 +221,7 @@ def policy_points(
             frames.append(_points(method, config, t_low, t_high, counts, n))
     table = pd.concat(frames, ignore_index=True)
     per_config = table[table["configuration"] != "all"]
-    worst = per_config.groupby(["method", "t_low", "t_high", "max_std"], as_index=False).agg(
+    worst = per_config.groupby(["method", "t_low", "t_high", "gate_level"], as_index=False).agg(
         R_opt=("R_opt", "min"),
         R_danger=("R_danger", "max"),
         R_ldanger=("R_ldanger", "max"),
@@ -211,7 +231,7 @@ def policy_points(
     return pd.concat([table, worst[table.columns]], ignore_index=True)
 
 
-def _points(method, config, t_low, t_high, counts, n, max_std=np.inf) -> pd.DataFrame:
+def _points(method, config, t_low, t_high, counts, n, gate_level=np.inf) -> pd.DataFrame:
     acted = counts.sum(axis=1)
     return pd.DataFrame(
         {
@@ -219,7 +239,7 @@ def _points(method, config, t_low, t_high, counts, n, max_std=np.inf) -> pd.Data
             "configuration": config,
             "t_low": t_low,
             "t_high": t_high,
-            "max_std": max_std,
+            "gate_level": gate_level,
             "R_opt": counts[:, 0] / n,
             "R_danger": counts[:, 1] / n,
             "R_ldanger": counts[:, 2] / n,
