@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from prcontact.robot.model import RobotModel
-from prcontact.robot.parameters import RobotParameters
+from prcontact.robot.parameters import BodyParameters, RobotParameters
 from prcontact.sim.config import BenchConfig, BodyPartSpec
 
 EQUALITY_SOLREF = "0.002 1"
@@ -78,6 +78,49 @@ def _fmt(*values: float) -> str:
     return " ".join(f"{v:.17g}" for v in values)
 
 
+def _inertial(body: ET.Element, params: BodyParameters) -> None:
+    # planar motion: only the inertia about z acts; x and y repeat it to keep it valid
+    ET.SubElement(
+        body,
+        "inertial",
+        pos=_fmt(*params.com, 0.0),
+        mass=_fmt(params.mass),
+        diaginertia=_fmt(*(params.inertia,) * 3),
+    )
+
+
+def _link(
+    parent: ET.Element,
+    name: str,
+    pos: tuple[float, float],
+    angle: float,
+    params: BodyParameters,
+    length: float,
+    radius: float,
+    rgba: str,
+    joint: dict,
+) -> ET.Element:
+    """A link body rotated to its home angle, its hinge, inertia and contact capsule."""
+    body = ET.SubElement(
+        parent, "body", name=name, pos=_fmt(*pos, 0.0), euler=_fmt(0.0, 0.0, angle)
+    )
+    ET.SubElement(body, "joint", type="hinge", axis="0 0 1", **joint)
+    _inertial(body, params)
+    ET.SubElement(
+        body,
+        "geom",
+        name=name,
+        type="capsule",
+        size=_fmt(radius),
+        fromto=_fmt(0, 0, 0, length, 0, 0),
+        contype="0",
+        conaffinity="0",
+        mass="0",
+        rgba=rgba,
+    )
+    return body
+
+
 def _build_xml(
     params: RobotParameters,
     bench: BenchConfig,
@@ -105,78 +148,38 @@ def _build_xml(
     for i, leg in enumerate(params.legs):
         n = i + 1
         qa0, qp0 = float(home.qa[i]), float(home.qp[i])
-        active = ET.SubElement(
+        active = _link(
             world,
-            "body",
-            name=f"leg{n}_active",
-            pos=_fmt(*leg.base, 0.0),
-            euler=_fmt(0.0, 0.0, leg.psi + qa0),
+            f"leg{n}_active",
+            leg.base,
+            leg.psi + qa0,
+            leg.active,
+            leg.l1,
+            geo.active_radius,
+            "0.3 0.4 0.8 1",
+            joint={
+                "name": f"qa{n}",
+                "ref": _fmt(qa0),
+                "damping": _fmt(leg.friction_active.viscous),
+                "frictionloss": _fmt(stiction * leg.friction_active.coulomb),
+            },
         )
-        ET.SubElement(
+        passive = _link(
             active,
-            "joint",
-            name=f"qa{n}",
-            type="hinge",
-            axis="0 0 1",
-            ref=_fmt(qa0),
-            damping=_fmt(leg.friction_active.viscous),
-            frictionloss=_fmt(stiction * leg.friction_active.coulomb),
-        )
-        ET.SubElement(
-            active,
-            "inertial",
-            pos=_fmt(*leg.active.com, 0.0),
-            mass=_fmt(leg.active.mass),
-            diaginertia=_fmt(*(leg.active.inertia,) * 3),
-        )
-        ET.SubElement(
-            active,
-            "geom",
-            name=f"leg{n}_active",
-            type="capsule",
-            size=_fmt(geo.active_radius),
-            fromto=_fmt(0, 0, 0, leg.l1, 0, 0),
-            contype="0",
-            conaffinity="0",
-            mass="0",
-            rgba="0.3 0.4 0.8 1",
-        )
-        passive = ET.SubElement(
-            active,
-            "body",
-            name=f"leg{n}_passive",
-            pos=_fmt(leg.l1, 0.0, 0.0),
-            euler=_fmt(0.0, 0.0, qp0),
-        )
-        ET.SubElement(
-            passive,
-            "joint",
-            name=f"qp{n}",
-            type="hinge",
-            axis="0 0 1",
-            ref=_fmt(qp0),
-            range=_fmt(lo, hi),
-            damping=_fmt(leg.friction_passive.viscous),
-            frictionloss=_fmt(stiction * leg.friction_passive.coulomb),
-        )
-        ET.SubElement(
-            passive,
-            "inertial",
-            pos=_fmt(*leg.passive.com, 0.0),
-            mass=_fmt(leg.passive.mass),
-            diaginertia=_fmt(*(leg.passive.inertia,) * 3),
-        )
-        ET.SubElement(
-            passive,
-            "geom",
-            name=f"leg{n}_passive",
-            type="capsule",
-            size=_fmt(geo.passive_radius),
-            fromto=_fmt(0, 0, 0, leg.l2, 0, 0),
-            contype="0",
-            conaffinity="0",
-            mass="0",
-            rgba="0.4 0.6 0.9 1",
+            f"leg{n}_passive",
+            (leg.l1, 0.0),
+            qp0,
+            leg.passive,
+            leg.l2,
+            geo.passive_radius,
+            "0.4 0.6 0.9 1",
+            joint={
+                "name": f"qp{n}",
+                "ref": _fmt(qp0),
+                "range": _fmt(lo, hi),
+                "damping": _fmt(leg.friction_passive.viscous),
+                "frictionloss": _fmt(stiction * leg.friction_passive.coulomb),
+            },
         )
         ET.SubElement(passive, "site", name=f"tip{n}", pos=_fmt(leg.l2, 0.0, 0.0), size="0.005")
 
@@ -187,14 +190,7 @@ def _build_xml(
         ("pphi", "hinge", "0 0 1"),
     ):
         ET.SubElement(platform, "joint", name=name, type=kind, axis=axis)
-    p = params.platform
-    ET.SubElement(
-        platform,
-        "inertial",
-        pos=_fmt(*p.com, 0.0),
-        mass=_fmt(p.mass),
-        diaginertia=_fmt(*(p.inertia,) * 3),
-    )
+    _inertial(platform, params.platform)
     ET.SubElement(
         platform,
         "geom",
