@@ -94,6 +94,7 @@ def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys):
     assert not (tmp_path / "compare" / "tuned.parquet").exists()
     html = (tmp_path / "report" / "report.html").read_text()
     assert "data:image/png;base64" in html
+    assert "Beyond the paper: other decision policies" in html
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
 
 

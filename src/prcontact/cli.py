@@ -348,13 +348,16 @@ def report(
         "results/evaluation"
     ),
     data: Annotated[Path | None, typer.Option(help="Campaign directory (for counts).")] = None,
+    compared: Annotated[
+        Path | None, typer.Option("--compare", help="Output of prcontact compare.")
+    ] = None,
     out: Annotated[Path, typer.Option(help="Directory for the report.")] = Path("results/report"),
 ) -> None:
     """Figures and the report (Markdown and a self-contained HTML page)."""
     from prcontact.report.document import write_report
 
-    files = write_report(evaluation, out, data)
-    typer.echo(f"report: {files.get('html', out / 'report.html')}")
+    files = write_report(evaluation, out, data, compared)
+    typer.echo(f"report: {out / 'report.html'} ({len(files)} files)")
 
 
 @app.command()
@@ -515,9 +518,6 @@ def reproduce(
         typer.echo(
             f"held out {name:12s} clamping {acc['clamping']:.1%} collision {acc['collision']:.1%}"
         )
-    files = write_report(out / "evaluation", out / "report", out / "campaign")
-    typer.echo(f"report: {files.get('html', out / 'report' / 'report.html')}")
-
     from prcontact.compare import compare as run_compare
 
     compared = run_compare(out / "evaluation", out / "compare")
@@ -529,6 +529,8 @@ def reproduce(
             f"{row['R_opt']:.1%} (best in hindsight, pooled)"
         )
     typer.echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
+    files = write_report(out / "evaluation", out / "report", out / "campaign", out / "compare")
+    typer.echo(f"report: {out / 'report' / 'report.html'} ({len(files)} files)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.data.store import load_dataset
-from prcontact.io import write_text
+from prcontact.io import write_text, write_with
 from prcontact.report.evaluation_figures import (
     DEFINITION_FIGURES,
     PAPER_CHAIN_DIAGONAL,
@@ -509,6 +510,87 @@ def _summary(ev: Evaluation) -> list[_Block]:
     return [_Block("h2", "In short"), *(_Block("p", line) for line in lines)]
 
 
+def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
+    """Beyond the paper: the decision policies of ``prcontact compare``."""
+    table = pd.read_parquet(compare_dir / "comparison.parquet")
+    blocks = [
+        _Block("h2", "Beyond the paper: other decision policies"),
+        _Block(
+            "p",
+            "Optimal reactions (R_opt) that each policy family keeps while its dangerous "
+            "reactions (R_danger) stay within a budget, best over its parameters on the "
+            "held-out configurations (the fronts, in hindsight); pooled and in the worst "
+            "configuration.",
+        ),
+    ]
+    header = ("policy", "pooled, <= 1 %", "pooled, <= 0.1 %", "worst, <= 1 %", "worst, <= 0.1 %")
+    for definition in DEFINITIONS:
+        sel = table[table["definition"] == definition]
+        if sel.empty:
+            continue
+        rows = []
+        for method, group in sel.groupby("method"):
+            value = group.set_index(["configuration", "eps"])["R_opt"]
+            rows.append(
+                (
+                    str(method),
+                    *(
+                        pct(value.get((c, e), float("nan")))
+                        for c in ("all", "worst")
+                        for e in (0.01, 0.001)
+                    ),
+                )
+            )
+        blocks.append(_Block("p", f"By the {definition} definition of danger:"))
+        blocks.append(_Block("table", header=header, rows=tuple(rows)))
+    tuned_path = compare_dir / "tuned.parquet"
+    if tuned_path.is_file():
+        tuned = pd.read_parquet(tuned_path)
+        tuned = tuned[tuned["configuration"].isin(["all", "worst"])]
+        rows = tuple(
+            (
+                str(r["definition"]),
+                str(r["method"]),
+                pct(r["eps"], 1),
+                str(r["configuration"]),
+                pct(r["R_opt"]),
+                pct(r["R_danger"]),
+                "yes" if r["held"] else "no",
+            )
+            for _, r in tuned.iterrows()
+        )
+        blocks.append(
+            _Block(
+                "p",
+                "Chosen on the training configurations only and applied to the held-out one "
+                "(the honest operating points): did the danger budget hold?",
+            )
+        )
+        blocks.append(
+            _Block(
+                "table",
+                header=(
+                    "danger",
+                    "policy",
+                    "budget",
+                    "configuration",
+                    "R_opt",
+                    "R_danger",
+                    "held",
+                ),
+                rows=rows,
+            )
+        )
+    fronts = compare_dir / "fronts.png"
+    if fronts.is_file():
+        target = figure_dir / "fronts.png"
+        write_with(target, lambda tmp: shutil.copyfile(fronts, tmp))
+        blocks.append(
+            _Block("figure", text="Trade-off fronts of the decision policies.", path=target)
+        )
+    return blocks
+
+
 def _figure(figures: dict[str, list[Path]], stem: str, caption: str) -> list[_Block]:
     png = [p for p in figures.get(stem, []) if p.suffix == ".png"]
     return [_Block("figure", text=caption, path=png[0])] if png else []
@@ -583,6 +665,7 @@ def write_report(
     evaluation_dir: str | Path,
     out_dir: str | Path,
     dataset_dir: str | Path | None = None,
+    compare_dir: str | Path | None = None,
 ) -> dict[str, Path]:
     """Write the evaluation report (Markdown and self-contained HTML) and its figures.
 
@@ -595,6 +678,9 @@ def write_report(
     dataset_dir : str or Path, optional
         The dataset the evaluation ran on; if given, the report lists its events per
         configuration and case.
+    compare_dir : str or Path, optional
+        Output of ``prcontact compare``; if given, the report compares the decision
+        policies beyond the paper's.
 
     Returns
     -------
@@ -638,6 +724,8 @@ def write_report(
     blocks += _wrong_chain(ev)
     blocks += _rates(ev, figures)
     blocks += _agreement(ev)
+    if compare_dir is not None and (Path(compare_dir) / "comparison.parquet").is_file():
+        blocks += _policies(Path(compare_dir), figure_dir)
     written: dict[str, Path] = {
         "report.md": write_text(out / "report.md", _markdown(blocks, out)),
         "report.html": write_text(out / "report.html", _html(blocks, title)),
