@@ -199,7 +199,8 @@ def test_clamping_builds_up_and_structure_opening_of_that_chain_relieves_it(sets
     assert relieved < 0.9
 
 
-def test_watchdogs_stop_a_run_naming_the_scenario(sets):
+def test_watchdogs_stop_a_run_naming_the_scenario(sets, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its MUJOCO_LOG.TXT warning here
     model, plant = sets
     scenario = Scenario("tight", (0.0, 0.0, 0.0), (0.1, 0.0, 0.0), duration=0.5)
     strict = replace(BenchConfig(), watchdog=WatchdogConfig(max_loop_gap=1e-12))

@@ -46,6 +46,8 @@ def synthetic_samples(n=600, seed=0, configurations=("a", "b")):
             "chain": chain,
             "configuration": rng.choice(configurations, n),
             "event_id": rng.integers(0, 40, n),
+            "t": np.arange(n) * 1e-3,
+            **{f"qp_{i}": rng.uniform(1.9, 2.3, n) for i in (1, 2, 3)},
             "contact_detected": True,
             "contact_points": 1,
             "t_since_detection": 0.0,

@@ -138,7 +138,9 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
         "temporal",
         "temporal_class_wise",
     }
-    assert set(table["eps"]) == {0.01, 0.001}
+    assert set(table["eps"]) == {0.01, 0.005, 0.001}
+    # without inner predictions nothing is tuned or certified
+    assert not (tmp_path / "out" / "certified.parquet").exists()
     assert (tmp_path / "out" / "fronts.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "out" / "fronts.svg").exists()
     check = json.loads((tmp_path / "out" / "self_check.json").read_text())
@@ -188,6 +190,7 @@ def test_tuned_operating_points_are_chosen_on_training_configurations_only():
     table = tuned_operating_points(inner, predictions, danger)
     assert set(table["configuration"]) == {"a", "b", "all", "worst"}
     assert set(table["method"]) == {"baseline", "class_wise", "temporal", "temporal_class_wise"}
+    assert set(table["eps"]) == {0.01, 0.005, 0.001}
     per_config = table[table["configuration"].isin(["a", "b"])]
     # a tighter budget never reacts more
     for _, group in per_config.groupby(["method", "configuration"]):
@@ -196,7 +199,8 @@ def test_tuned_operating_points_are_chosen_on_training_configurations_only():
     worst = table[table["configuration"] == "worst"].set_index(["method", "eps"])
     pooled = table[table["configuration"] == "all"].set_index(["method", "eps"])
     assert (worst["R_danger"] >= pooled["R_danger"] - 1e-12).all()
-    assert (worst["held"] == (per_config.groupby(["method", "eps"])["held"].all())).all()
+    held_everywhere = per_config.groupby(["method", "eps"])["held"].all()
+    assert (worst["held"].sort_index() == held_everywhere.sort_index()).all()
 
 
 def test_ensemble_families_and_the_disagreement_gate():
@@ -242,3 +246,46 @@ def test_unfamiliar_inputs_score_high_and_the_gate_only_adds_fallbacks():
     open_gate = gate[gate.gate_level == 1.0].sort_values("t_high")
     np.testing.assert_allclose(open_gate["R_opt"], base.sort_values("t_high")["R_opt"])
     assert (gate.groupby("gate_level")["R_fb"].min().diff().dropna() <= 1e-12).all()
+
+
+def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
+    predictions, danger = synthetic(n=3000, seed=11)
+    inner_a, _ = synthetic(n=3000, seed=12)
+    inner = pd.concat(
+        [
+            inner_a.assign(configuration="b", outer="a"),
+            inner_a.assign(configuration="a", outer="b"),
+        ],
+        ignore_index=True,
+    )
+    inner["sample"] = np.arange(len(inner)) % len(danger)
+    evaluation = tmp_path / "evaluation"
+    evaluation.mkdir()
+    predictions.to_parquet(evaluation / "predictions.parquet")
+    inner.to_parquet(evaluation / "inner_predictions.parquet")
+    for name in ("geometric", "simulated"):
+        danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
+    result = compare(evaluation, tmp_path / "out")
+    out = tmp_path / "out"
+    certified = pd.read_parquet(out / "certified.parquet")
+    assert {"class_wise", "temporal_class_wise"} <= set(certified["method"])
+    assert set(certified["configuration"]) == {"a", "b", "all", "worst"}
+    # an uncertified point always falls back
+    never = certified[~certified["certified"] & certified["configuration"].isin(["a", "b"])]
+    assert (never["R_fb"] == 1.0).all()
+    sequential = pd.read_parquet(out / "sequential.parquet")
+    assert (sequential["latency_max"].dropna() <= 0.1 + 1e-12).all()
+    np.testing.assert_allclose(
+        sequential[["E_opt", "E_danger", "E_ldanger", "E_fb"]].sum(axis=1), 1.0
+    )
+    ratios = pd.read_parquet(out / "ratios.parquet")
+    assert ratios["method"].iloc[0] == "baseline" and len(ratios) == 2 * 6
+    # the baseline at p_th = 0.5 never falls back
+    assert ratios.loc[0, "FCA_SFR"] == 0.0
+    conformal = pd.read_parquet(out / "points.parquet")
+    assert "conformal" in set(conformal["method"])
+    assert result["best"]["geometric"] in set(table_methods(out))
+
+
+def table_methods(out):
+    return pd.read_parquet(out / "comparison.parquet")["method"].unique()

@@ -369,27 +369,39 @@ def compare(
         "results/compare"
     ),
 ) -> None:
-    """Trade-off fronts of the decision policies; R_opt at R_danger <= 1 % and 0.1 %."""
+    """Trade-off fronts of every decision policy, tuned and certified operating points."""
     from prcontact.compare import compare as run_compare
 
     result = run_compare(evaluation, out)
     table = pd.DataFrame(result["comparison"])
     for definition, group in table.groupby("definition"):
-        typer.echo(f"--- {definition} danger: R_opt (%) at R_danger <= eps ---")
+        typer.echo(f"--- {definition} danger: R_opt (%) at R_danger <= eps, in hindsight ---")
         view = group[group["configuration"].isin(["all", "worst"])].pivot_table(
             index="method", columns=["configuration", "eps"], values="R_opt"
         )
         typer.echo((100 * view).round(1).to_string())
-    if result["tuned"]:
-        tuned = pd.DataFrame(result["tuned"])
-        for definition, group in tuned.groupby("definition"):
-            typer.echo(f"--- {definition} danger: tuned on the training configurations ---")
-            view = group[group["configuration"].isin(["all", "worst"])]
+    for name, title in (
+        ("tuned", "tuned on the training configurations"),
+        ("certified", "certified (Learn-then-Test)"),
+    ):
+        if not result[name]:
+            continue
+        frame = pd.DataFrame(result[name])
+        frame = frame[frame["configuration"].isin(["all", "worst"]) & (frame["eps"] == 0.005)]
+        for definition, group in frame.groupby("definition"):
+            typer.echo(f"--- {definition} danger: {title}, R_danger <= 0.5 % ---")
             typer.echo(
-                view[["method", "eps", "configuration", "R_opt", "R_danger", "held"]].to_string(
+                group[["method", "configuration", "R_opt", "R_danger", "held"]].to_string(
                     index=False
                 )
             )
+    if result["ladder"]:
+        typer.echo("--- what each ingredient buys: worst configuration, R_danger <= 0.5 % ---")
+        typer.echo(
+            pd.DataFrame(result["ladder"])[
+                ["definition", "adds", "hindsight_R_opt", "hindsight_R_kept", "tuned_R_danger"]
+            ].to_string(index=False)
+        )
     gaps = {d: max(c["max_gap"] for c in v.values()) for d, v in result["self_check"].items()}
     typer.echo(f"temperature scaling self-check, largest front gap: {gaps}")
     typer.echo(f"written to {out}")
@@ -521,12 +533,11 @@ def reproduce(
     from prcontact.compare import compare as run_compare
 
     compared = run_compare(out / "evaluation", out / "compare")
-    table = pd.DataFrame(compared["comparison"])
-    pooled = table[(table["configuration"] == "all") & (table["eps"] == 0.01)]
-    for _, row in pooled.iterrows():
+    for row in compared["ladder"]:
         typer.echo(
-            f"{row['definition']:9s} {row['method']:11s} R_opt at R_danger <= 1 %: "
-            f"{row['R_opt']:.1%} (best in hindsight, pooled)"
+            f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "
+            f"R_opt {row['hindsight_R_opt']:.1%} in hindsight; tuned: R_opt "
+            f"{row['tuned_R_opt']:.1%}, R_danger {row['tuned_R_danger']:.2%}"
         )
     typer.echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
     files = write_report(out / "evaluation", out / "report", out / "campaign", out / "compare")

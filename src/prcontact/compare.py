@@ -5,17 +5,26 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
     points.parquet      every operating point of every policy family
                         (prcontact.safety.policies), per danger definition and
                         configuration (names, all, worst)
-    comparison.parquet  R_opt at R_danger <= 1 % and <= 0.1 % per family and
+    comparison.parquet  R_opt at R_danger <= 1 %, 0.5 % and 0.1 % per family and
                         configuration (best points in hindsight: the fronts)
     tuned.parquet       operating points chosen on the training configurations only,
                         scored on the held-out one (did the budget hold?)
+    certified.parquet   Learn-then-Test operating points (prcontact.safety.certify),
+                        certified on the training configurations: did the bound hold?
+    sequential.parquet  the tuned points as one decision per contact within the
+                        deadline: outcomes per contact and the decision latency
+    ratios.parquet      the paper's ratios (DFCR, LDFCR, SFR per group) of the baseline
+                        at p_th = 0.5 / 0.75 / 0.99 and of the best tuned method
+    ladder.parquet      what each ingredient buys: R_opt at R_danger <= 0.5 % in the
+                        worst configuration, tuned and in hindsight, step by step
     self_check.json     temperature scaling keeps each configuration's front (max gap)
-    fronts.png, .svg    R_opt against R_danger of every family, pooled and worst
+    fronts.png, .svg    R_opt against R_danger of the families, pooled and worst
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -28,30 +37,56 @@ import pandas as pd
 
 from prcontact.data.schema import DatasetError
 from prcontact.io import write_json, write_with
+from prcontact.safety.certify import add_conformal_p_values, certified_points
+from prcontact.safety.decision import ThresholdPolicy
 from prcontact.safety.policies import (
+    DEADLINE,
     comparison,
     exact_threshold_front,
     front,
+    is_threshold_family,
+    paper_ratios,
     policy_points,
     reaction_outcomes,
+    sequential_summary,
+    threshold_policy,
     tuned_operating_points,
 )
 
+# the budget of the issue's target, on R_danger
+TARGET_EPS = 0.005
+# one ingredient at a time, from the paper to everything (method, what it adds)
+LADDER = (
+    ("baseline", "the paper: one p_th on F_ext_hat"),
+    ("class_wise", "+ class-wise thresholds"),
+    ("ensemble_class_wise", "+ deep ensemble"),
+    ("time_course_ensemble_class_wise", "+ time-course features"),
+    ("time_course_ensemble_temporal_class_wise", "+ evidence since detection"),
+)
+# conformal p-values: column prefix -> probability column they calibrate
+CONFORMAL_SOURCES = {
+    "conformal": "p_clamping",
+    "time_course_ensemble_conformal": "p_clamping_time_course_ensemble",
+}
 DEFINITIONS = ("geometric", "simulated")
+# the families drawn in the figure (all are in the tables)
 STYLES = {
-    "baseline": ("k", "paper: single p_th"),
-    "temperature": ("tab:gray", "temperature scaled, single p_th"),
-    "class_wise": ("tab:red", "class-wise thresholds"),
-    "temporal": ("tab:cyan", "evidence since detection, single p_th"),
-    "temporal_class_wise": ("tab:blue", "evidence since detection, class-wise"),
-    "ensemble": ("tab:olive", "deep ensemble, single p_th"),
-    "ensemble_class_wise": ("tab:green", "deep ensemble, class-wise"),
-    "ensemble_disagreement": ("tab:purple", "deep ensemble, p_th + disagreement"),
-    "familiarity_gate": ("tab:brown", "p_th + unfamiliar-input gate"),
-    "ensemble_temporal_class_wise": (
+    "baseline": ("k", "-", "paper: single p_th"),
+    "temperature": ("tab:gray", ":", "temperature scaled, single p_th"),
+    "class_wise": ("tab:red", "-", "class-wise thresholds"),
+    "temporal_class_wise": ("tab:pink", "-", "class-wise on the evidence since detection"),
+    "ensemble_class_wise": ("tab:olive", "-", "deep ensemble, class-wise"),
+    "ensemble_disagreement": ("tab:purple", "--", "deep ensemble, p_th + disagreement"),
+    "familiarity_gate": ("tab:brown", "--", "p_th + unfamiliar-input gate"),
+    "conformal": ("tab:cyan", "--", "class-conditional conformal sets"),
+    "time_course_class_wise": ("tab:blue", "-", "time course, class-wise"),
+    "time_course_ensemble_class_wise": ("tab:green", "-", "time course + ensemble, class-wise"),
+    "time_course_ensemble_temporal_class_wise": (
         "tab:orange",
-        "ensemble evidence since detection, class-wise",
+        "-",
+        "time course + ensemble, class-wise on the evidence",
     ),
+    "time_course_ensemble_conformal": ("tab:green", "--", "time course + ensemble, conformal"),
 }
 
 
@@ -107,42 +142,179 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
     Returns
     -------
     dict
-        ``comparison`` and ``tuned`` (records), ``self_check`` and the file names.
+        ``comparison``, ``tuned``, ``certified``, ``ladder`` (records), ``self_check``,
+        ``best`` (the best tuned method at the target budget) and the figure files.
     """
     evaluation_dir, out = Path(evaluation_dir), Path(out)
     predictions = _read(evaluation_dir, "predictions")
     inner_path = evaluation_dir / "inner_predictions.parquet"
     inner = pd.read_parquet(inner_path) if inner_path.is_file() else None
-    points, tables, checks, tuned = [], [], {}, []
+    if inner is not None:
+        sources = {k: v for k, v in CONFORMAL_SOURCES.items() if v in inner and v in predictions}
+        predictions = add_conformal_p_values(predictions, inner, sources)
+    frames = {name: [] for name in ("points", "comparison", "tuned", "certified")}
+    frames.update(sequential=[], ratios=[], ladder=[])
+    checks = {}
     for definition in DEFINITIONS:
         danger = _read(evaluation_dir, f"danger_{definition}").set_index("sample")
-        p = policy_points(predictions, danger)
-        p.insert(0, "definition", definition)
-        points.append(p)
-        c = comparison(p.drop(columns="definition"))
-        c.insert(0, "definition", definition)
-        tables.append(c)
+        points = policy_points(predictions, danger)
+        table = comparison(points)
+        found = {"points": points, "comparison": table}
         if "p_clamping_temperature" in predictions:
             checks[definition] = temperature_self_check(predictions, danger)
         if inner is not None:
-            t = tuned_operating_points(inner, predictions, danger)
-            t.insert(0, "definition", definition)
-            tuned.append(t)
-    points = pd.concat(points, ignore_index=True)
-    table = pd.concat(tables, ignore_index=True)
-    frames = [("points", points), ("comparison", table)]
-    if tuned:
-        frames.append(("tuned", pd.concat(tuned, ignore_index=True)))
-    for name, frame in frames:
+            tuned = tuned_operating_points(inner, predictions, danger)
+            class_wise = [m for m in tuned["method"].unique() if m.endswith("class_wise")]
+            methods = {
+                m: (threshold_policy(m).probability, threshold_policy(m).evidence)
+                for m in class_wise
+            }
+            found["tuned"] = tuned
+            found["certified"] = certified_points(inner, predictions, danger, methods)
+            found["sequential"] = _sequential(tuned, predictions, danger)
+            found["ratios"] = _ratios(predictions, danger, tuned, _best(table))
+            found["ladder"] = _ladder(table, tuned)
+        for name, frame in found.items():
+            frame.insert(0, "definition", definition)
+            frames[name].append(frame)
+    tables = {k: pd.concat(v, ignore_index=True) for k, v in frames.items() if v}
+    for name, frame in tables.items():
         write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
     write_json(out / "self_check.json", checks)
-    figures = save_front_figure(points, out / "fronts")
+    figures = save_front_figure(tables["points"], out / "fronts")
+
+    def records(name):
+        return json.loads(tables[name].to_json(orient="records")) if name in tables else []
+
     return {
-        "comparison": json.loads(table.to_json(orient="records")),
-        "tuned": json.loads(frames[-1][1].to_json(orient="records")) if tuned else [],
+        "comparison": records("comparison"),
+        "tuned": records("tuned"),
+        "certified": records("certified"),
+        "ladder": records("ladder"),
+        "best": {d: _best(g) for d, g in tables["comparison"].groupby("definition")},
         "self_check": checks,
         "figures": [str(f) for f in figures],
     }
+
+
+def _best(table: pd.DataFrame, eps: float = TARGET_EPS) -> str:
+    """The threshold family with the most optimal reactions in the worst configuration at
+    the budget, on its front (ties: the pooled share)."""
+    at = table[np.isclose(table["eps"], eps) & table["method"].map(is_threshold_family)]
+    wide = at.pivot_table(index="method", columns="configuration", values="R_opt")
+    return str(wide.sort_values(["worst", "all"], ascending=False).index[0])
+
+
+def _per_configuration(tuned: pd.DataFrame):
+    """(method, eps, configuration, ThresholdPolicy) of each tuned held-out point."""
+    rows = tuned[~tuned["configuration"].isin(["all", "worst"])]
+    for _, row in rows.iterrows():
+        policy = replace(threshold_policy(row["method"]), t_low=row["t_low"], t_high=row["t_high"])
+        yield row["method"], row["eps"], row["configuration"], policy
+
+
+def _sequential(
+    tuned: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
+) -> pd.DataFrame:
+    """The tuned points as sequential decisions (first reaction within DEADLINE)."""
+    rows = []
+    for method, eps, config, policy in _per_configuration(tuned):
+        held_out = predictions[predictions["configuration"] == config]
+        summary = sequential_summary(policy, held_out, danger, DEADLINE)
+        rows.append({"method": method, "eps": eps, "configuration": config, **summary})
+    table = pd.DataFrame(rows)
+    rates = ["E_opt", "E_danger", "E_ldanger", "E_fb"]
+    pooled = []
+    for (method, eps), group in table.groupby(["method", "eps"], sort=False):
+        w = group["events"].to_numpy(dtype=float)
+        pooled.append(
+            {
+                "method": method,
+                "eps": eps,
+                "configuration": "all",
+                "events": int(w.sum()),
+                **{c: float(np.average(group[c], weights=w)) for c in rates},
+                # the latencies of the configurations' reacted contacts, at worst
+                "latency_p50": float(group["latency_p50"].max()),
+                "latency_p95": float(group["latency_p95"].max()),
+                "latency_max": float(group["latency_max"].max()),
+            }
+        )
+    return pd.concat([table, pd.DataFrame(pooled)], ignore_index=True).assign(deadline=DEADLINE)
+
+
+def _ratios(
+    predictions: pd.DataFrame, danger: pd.DataFrame, tuned: pd.DataFrame, best: str
+) -> pd.DataFrame:
+    """The paper's ratios, pooled over the held-out configurations: the baseline at the
+    paper's p_th values, and the best tuned method at each budget."""
+    rows = []
+    for p_th in (0.5, 0.75, 0.99):
+        ratios = paper_ratios(ThresholdPolicy(1.0 - p_th, p_th), predictions, danger)
+        rows.append({"method": "baseline", "operating_point": f"p_th = {p_th}", **ratios})
+    for eps in sorted(tuned["eps"].unique(), reverse=True):
+        per_config = [
+            (policy, predictions[predictions["configuration"] == config])
+            for method, e, config, policy in _per_configuration(tuned)
+            if method == best and e == eps
+        ]
+        rows.append(
+            {
+                "method": best,
+                "operating_point": f"tuned for R_danger <= {eps:.1%}",
+                **_pooled_ratios(per_config, danger),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _pooled_ratios(per_config, danger) -> dict:
+    """Ratios of several (policy, samples) pairs, weighted by each group's size."""
+    found = [paper_ratios(policy, samples, danger) for policy, samples in per_config]
+    out = {}
+    for key in found[0] if found else []:
+        if key.endswith("_n"):
+            out[key] = int(sum(r[key] for r in found))
+            continue
+        group = key.rsplit("_", 1)[0]
+        weights = [r[f"{group}_n"] for r in found]
+        values = [r[key] if w else 0.0 for r, w in zip(found, weights, strict=True)]
+        out[key] = float(np.average(values, weights=weights)) if sum(weights) else np.nan
+    return out
+
+
+def _ladder(table: pd.DataFrame, tuned: pd.DataFrame) -> pd.DataFrame:
+    """R_opt and R_kept at the target budget in the worst configuration, one ingredient
+    at a time: in hindsight (the front) and tuned on the training configurations."""
+    rows = []
+    for step, (method, adds) in enumerate(LADDER):
+        hindsight = table[
+            (table["method"] == method)
+            & (table["configuration"] == "worst")
+            & np.isclose(table["eps"], TARGET_EPS)
+        ]
+        chosen = tuned[
+            (tuned["method"] == method)
+            & (tuned["configuration"] == "worst")
+            & np.isclose(tuned["eps"], TARGET_EPS)
+        ]
+        if hindsight.empty or chosen.empty:
+            continue
+        rows.append(
+            {
+                "step": step,
+                "method": method,
+                "adds": adds,
+                "eps": TARGET_EPS,
+                "hindsight_R_opt": float(hindsight["R_opt"].iloc[0]),
+                "hindsight_R_kept": float(hindsight["R_kept"].iloc[0]),
+                "tuned_R_opt": float(chosen["R_opt"].iloc[0]),
+                "tuned_R_kept": float(chosen["R_kept"].iloc[0]),
+                "tuned_R_danger": float(chosen["R_danger"].iloc[0]),
+                "tuned_held": bool(chosen["held"].iloc[0]),
+            }
+        )
+    return pd.DataFrame(rows)
 
 
 def save_front_figure(points: pd.DataFrame, stem: Path) -> list[Path]:
@@ -161,14 +333,14 @@ def save_front_figure(points: pd.DataFrame, stem: Path) -> list[Path]:
     list of Path
         The written files.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(12, 9), sharey=True)
+    fig, axes = plt.subplots(2, 2, figsize=(12, 10.5), sharey=True)
     for col, definition in enumerate(DEFINITIONS):
         for row, config in enumerate(("all", "worst")):
             ax = axes[row, col]
             sel = points[
                 (points["definition"] == definition) & (points["configuration"] == config)
             ]
-            for method, (colour, label) in STYLES.items():
+            for method, (colour, style, label) in STYLES.items():
                 f = front(sel[sel["method"] == method])
                 if f.empty:
                     continue
@@ -177,10 +349,11 @@ def save_front_figure(points: pd.DataFrame, stem: Path) -> list[Path]:
                     100 * f["R_opt"],
                     where="post",
                     color=colour,
+                    ls=style,
                     label=label,
-                    lw=1.8 if method.endswith("class_wise") else 1.2,
+                    lw=1.8 if method.startswith("time_course") else 1.2,
                 )
-            for eps in (0.1, 1.0):
+            for eps in (0.1, 0.5, 1.0):
                 ax.axvline(eps, color="0.6", ls=":", lw=0.8)
             ax.set_xscale("symlog", linthresh=0.1)
             ax.set_xlim(0, 100 * max(sel["R_danger"].max(), 0.01) * 1.05)
@@ -189,11 +362,12 @@ def save_front_figure(points: pd.DataFrame, stem: Path) -> list[Path]:
             )
             ax.set_xlabel("R_danger: dangerous reactions among all samples (%)")
             ax.grid(alpha=0.3)
-        axes[0, col].legend(fontsize=8, loc="lower right")
     for row in range(2):
         axes[row, 0].set_ylabel("R_opt: optimal reactions among all samples (%)")
-    fig.suptitle("Trade-off fronts on the held-out configurations (dotted: 0.1 % and 1 %)")
-    fig.tight_layout()
+    fig.suptitle("Trade-off fronts on the held-out configurations (dotted: 0.1 %, 0.5 % and 1 %)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     files = []
     try:
         for suffix in (".png", ".svg"):

@@ -34,6 +34,7 @@ from prcontact.learn.evaluate import (
     fit_models,
     leave_one_configuration_out,
 )
+from prcontact.learn.features import add_time_course
 from prcontact.learn.model_file import save_model
 from prcontact.robot.parameters import RobotParameters
 from prcontact.safety.labels import danger_tables
@@ -61,7 +62,8 @@ def train(
     config : TrainingConfig
         Grid and parallelism.
     out : str or Path
-        Directory for ``contact_type.json`` and ``chain.json``.
+        Directory for ``contact_type.json`` (the paper's inputs),
+        ``contact_type_time_course.json`` (with the time course) and ``chain.json``.
 
     Returns
     -------
@@ -70,8 +72,9 @@ def train(
     """
     data = load_dataset(dataset_dir)
     t0 = time.perf_counter()
-    train_set = classified_samples(data.samples).iloc[:: config.decimate]
+    train_set = classified_samples(add_time_course(data.samples)).iloc[:: config.decimate]
     contact, chain = fit_models(train_set, robot, config)
+    contact_time_course, _ = fit_models(train_set, robot, config, time_course=True)
     metadata = {
         "dataset": str(dataset_dir),
         "dataset_sha256": _dataset_fingerprint(data.manifest),
@@ -80,25 +83,25 @@ def train(
     }
     out = Path(out)
     files = {}
-    for kind, search in (("contact_type", contact), ("chain", chain)):
+    searches = {
+        "contact_type": contact,
+        "contact_type_time_course": contact_time_course,
+        "chain": chain,
+    }
+    summary = {}
+    for name, search in searches.items():
         meta = dict(
             metadata,
             best_params=_jsonable(search.best_params_),
             cv_balanced_accuracy=float(search.best_score_),
         )
-        files[kind] = str(save_model(out / f"{kind}.json", search.best_estimator_, kind, meta))
-    return {
-        "contact_type": {
-            "params": _jsonable(contact.best_params_),
-            "cv_balanced_accuracy": float(contact.best_score_),
-        },
-        "chain": {
-            "params": _jsonable(chain.best_params_),
-            "cv_balanced_accuracy": float(chain.best_score_),
-        },
-        "seconds": time.perf_counter() - t0,
-        "files": files,
-    }
+        kind = "chain" if name == "chain" else "contact_type"
+        files[name] = str(save_model(out / f"{name}.json", search.best_estimator_, kind, meta))
+        summary[name] = {
+            "params": _jsonable(search.best_params_),
+            "cv_balanced_accuracy": float(search.best_score_),
+        }
+    return {**summary, "seconds": time.perf_counter() - t0, "files": files}
 
 
 def _jsonable(params: dict) -> dict:

@@ -11,7 +11,7 @@ from sklearn.neural_network import MLPClassifier
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
-from prcontact.learn.features import ChainFeatures, ContactTypeFeatures
+from prcontact.learn.features import ChainFeatures, ContactTypeFeatures, TimeCourseFeatures
 from prcontact.robot.parameters import RobotParameters
 
 # The paper's grid: L2 weight x 1-5 hidden layers x neurons per layer.
@@ -66,8 +66,10 @@ def contact_type_classifier(
     alpha: float = 1e-3,
     random_state: int = 0,
     max_iter: int = 300,
+    time_course: bool = False,
 ) -> Pipeline:
-    """Collision (0) vs clamping (1) from ``F_ext_hat``.
+    """Collision (0) vs clamping (1) from ``F_ext_hat`` (the paper), or from ``F_ext_hat``
+    and the rates of its time course (:class:`~prcontact.learn.features.TimeCourseFeatures`).
 
     Parameters
     ----------
@@ -79,6 +81,8 @@ def contact_type_classifier(
         Seed of the initial weights and of the early-stopping split.
     max_iter : int
         Most Adam epochs.
+    time_course : bool
+        Use the time-course features instead of the paper's three inputs.
 
     Returns
     -------
@@ -87,7 +91,7 @@ def contact_type_classifier(
     """
     return Pipeline(
         [
-            ("features", ContactTypeFeatures()),
+            ("features", TimeCourseFeatures() if time_course else ContactTypeFeatures()),
             ("scaler", StandardScaler()),
             ("mlp", _mlp(hidden, alpha, random_state, max_iter)),
         ]

@@ -29,7 +29,7 @@ from prcontact.learn.classifiers import (
     paper_grid,
     small_grid,
 )
-from prcontact.learn.features import ContactTypeFeatures
+from prcontact.learn.features import ContactTypeFeatures, add_time_course
 from prcontact.robot.parameters import RobotParameters
 
 GRIDS = {"small": small_grid, "paper": paper_grid}
@@ -147,8 +147,10 @@ class Evaluation:
         One row per classified sample of every held-out configuration: ``sample``
         (index into the samples table), ``event_id``, ``configuration``,
         ``t_since_detection``, the true ``contact_type`` and ``chain``, ``p_clamping``
-        (and ``p_clamping_temperature``, after temperature scaling) and ``p_chain_0`` ..
-        ``p_chain_2`` from the models that did not see it.
+        (and ``p_clamping_temperature``, after temperature scaling), the time-course
+        network's ``p_clamping_time_course``, the deep ensembles' columns, the
+        ``unfamiliarity`` and ``p_chain_0`` .. ``p_chain_2``, from models that did not
+        see the configuration.
     searches : pandas.DataFrame
         Grid-search results: held-out configuration, model, parameters, mean fold score,
         whether it was chosen.
@@ -157,7 +159,8 @@ class Evaluation:
     inner_predictions : pandas.DataFrame or None
         For each held-out configuration (``outer``), predictions of each training
         configuration by models fitted on the other training configurations only, with
-        the hyper-parameters chosen for ``outer``: data to tune decision policies on.
+        the hyper-parameters chosen for ``outer`` (both networks and their ensembles):
+        data to tune and certify decision policies on.
     """
 
     predictions: pd.DataFrame
@@ -181,29 +184,28 @@ def _search_table(search: GridSearchCV, held_out: str, model: str) -> pd.DataFra
 
 
 def fit_models(
-    train: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
+    train: pd.DataFrame, robot: RobotParameters, config: TrainingConfig, time_course: bool = False
 ) -> tuple[GridSearchCV, GridSearchCV]:
     """Grid-search both classifiers on training samples.
 
     Parameters
     ----------
     train : pandas.DataFrame
-        Classified samples of the training configurations (already decimated).
+        Classified samples of the training configurations (already decimated; with the
+        rates of :func:`~prcontact.learn.features.add_time_course` for ``time_course``).
     robot : RobotParameters
         The robot's model.
     config : TrainingConfig
         Training settings.
+    time_course : bool
+        Give the contact-type network the time-course features.
 
     Returns
     -------
     tuple of GridSearchCV
         Contact-type search, chain search (fitted on the clamping samples).
     """
-    y = (train["contact_type"] == "clamping").to_numpy().astype(int)
-    groups = train["configuration"].astype(str).to_numpy()
-    contact = grid_search(
-        contact_type_classifier(random_state=config.random_state), train, y, groups, config
-    )
+    contact = _contact_search(train, config, time_course)
     clamped = train[train["contact_type"] == "clamping"]
     chain = grid_search(
         chain_classifier(robot, random_state=config.random_state),
@@ -213,6 +215,20 @@ def fit_models(
         config,
     )
     return contact, chain
+
+
+def _is_clamping(samples: pd.DataFrame) -> np.ndarray:
+    return (samples["contact_type"] == "clamping").to_numpy().astype(int)
+
+
+def _contact_search(train: pd.DataFrame, config: TrainingConfig, time_course: bool):
+    return grid_search(
+        contact_type_classifier(random_state=config.random_state, time_course=time_course),
+        train,
+        _is_clamping(train),
+        train["configuration"].astype(str).to_numpy(),
+        config,
+    )
 
 
 def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
@@ -242,6 +258,7 @@ def ensemble_probabilities(
 
     Member ``m`` has its own initial weights (seed ``random_state + 1 + m``) and is fitted
     on a bootstrap sample of the training events (whole events, never single samples).
+    Members are fitted in parallel (``n_jobs``); the draws do not depend on it.
 
     Parameters
     ----------
@@ -252,7 +269,7 @@ def ensemble_probabilities(
     samples : pandas.DataFrame
         Samples to predict.
     config : TrainingConfig
-        ``ensemble_members`` and ``random_state``.
+        ``ensemble_members``, ``random_state`` and ``n_jobs``.
 
     Returns
     -------
@@ -262,8 +279,8 @@ def ensemble_probabilities(
     rng = np.random.default_rng(config.random_state)
     events = train["event_id"].to_numpy()
     unique = np.unique(events)
-    out = np.empty((len(samples), config.ensemble_members))
-    for m in range(config.ensemble_members):
+    draws = []
+    for _ in range(config.ensemble_members):
         y = np.zeros(1)
         while len(np.unique(y)) < 2:  # a bootstrap sample needs both classes
             drawn = rng.choice(unique, size=len(unique), replace=True)
@@ -271,11 +288,18 @@ def ensemble_probabilities(
             rows = np.concatenate(
                 [np.flatnonzero(events == e).repeat(c) for e, c in counts.items()]
             )
-            boot = train.iloc[rows]
-            y = (boot["contact_type"] == "clamping").to_numpy().astype(int)
-        member = clone(model).set_params(mlp__random_state=config.random_state + 1 + m)
-        out[:, m] = member.fit(boot, y).predict_proba(samples)[:, 1]
-    return out
+            y = _is_clamping(train.iloc[rows])
+        draws.append(rows)
+    members = joblib.Parallel(n_jobs=config.n_jobs)(
+        joblib.delayed(_fit_member)(model, train.iloc[rows], samples, config.random_state + 1 + m)
+        for m, rows in enumerate(draws)
+    )
+    return np.column_stack(members)
+
+
+def _fit_member(model: Pipeline, train: pd.DataFrame, samples: pd.DataFrame, seed: int):
+    member = clone(model).set_params(mlp__random_state=seed)
+    return member.fit(train, _is_clamping(train)).predict_proba(samples)[:, 1]
 
 
 def unfamiliarity(train: pd.DataFrame, samples: pd.DataFrame, random_state: int = 0) -> np.ndarray:
@@ -338,15 +362,25 @@ def temperature_scaled(
     return calibrated.fit(calibration, y).predict_proba(samples)[:, 1]
 
 
+# prediction-column suffix -> contact-type network with the time-course features
+CONTACT_MODELS = {"": False, "_time_course": True}
+
+
 def leave_one_configuration_out(
     samples: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
 ) -> Evaluation:
     """Train on all configurations but one and predict it, for each in turn.
 
+    Two contact-type networks are evaluated side by side: the paper's (``F_ext_hat``
+    only: ``p_clamping``) and one with the contact's time course
+    (``p_clamping_time_course``); each with its deep ensemble (``..._ensemble`` and the
+    members' standard deviation ``ensemble_std``, ``ensemble_time_course_std``).
+
     Parameters
     ----------
     samples : pandas.DataFrame
-        The dataset's samples table.
+        The dataset's samples table (whole event logs: the time-course features reach
+        back before the detection).
     robot : RobotParameters
         The robot's model.
     config : TrainingConfig
@@ -357,7 +391,7 @@ def leave_one_configuration_out(
     Evaluation
         Held-out predictions, grid-search tables, timings.
     """
-    data = classified_samples(samples)
+    data = classified_samples(add_time_course(samples))
     configurations = sorted(data["configuration"].astype(str).unique())
     if len(configurations) < 2:
         raise ValueError(
@@ -371,18 +405,21 @@ def leave_one_configuration_out(
         train = data[~is_test].iloc[:: config.decimate]
         test = data[is_test]
         contact, chain = fit_models(train, robot, config)
+        chosen = {"": contact.best_estimator_}
+        for suffix, time_course in CONTACT_MODELS.items():
+            if time_course:
+                search = _contact_search(train, config, time_course)
+                chosen[suffix] = search.best_estimator_
+                searches.append(_search_table(search, held_out, f"contact_type{suffix}"))
+        table = _prediction_table(test, held_out, chosen, chain.best_estimator_, train, config)
         seconds[held_out] = time.perf_counter() - t0
         # temperature scaling on the training configurations' samples the fit left out
         # (every decimate-th sample trained; the others calibrate)
         calibration = data[~is_test].drop(index=train.index)
-        p_temperature = temperature_scaled(contact.best_estimator_, calibration, test)
-        table = _prediction_table(test, held_out, contact.best_estimator_, chain.best_estimator_)
-        table["p_clamping_temperature"] = p_temperature
+        table["p_clamping_temperature"] = temperature_scaled(
+            contact.best_estimator_, calibration, test
+        )
         table["unfamiliarity"] = unfamiliarity(train, test, config.random_state)
-        if config.ensemble_members:
-            members = ensemble_probabilities(contact.best_estimator_, train, test, config)
-            table["p_clamping_ensemble"] = members.mean(axis=1)
-            table["ensemble_std"] = members.std(axis=1)
         predictions.append(table)
         # out-of-fold predictions inside the training configurations, with the chosen
         # hyper-parameters, for tuning decision policies without the held-out data
@@ -390,15 +427,16 @@ def leave_one_configuration_out(
             fit_on = train[train["configuration"] != inner]
             if fit_on.empty or fit_on["contact_type"].nunique() < 2:
                 continue
-            y = (fit_on["contact_type"] == "clamping").to_numpy().astype(int)
-            inner_contact = clone(contact.best_estimator_).fit(fit_on, y)
+            inner_models = {
+                k: clone(m).fit(fit_on, _is_clamping(fit_on)) for k, m in chosen.items()
+            }
             clamped = fit_on[fit_on["contact_type"] == "clamping"]
             inner_chain = clone(chain.best_estimator_).fit(clamped, clamped["chain"].astype(int))
             held_in = data[(data["configuration"] == inner).to_numpy()]
             inner_predictions.append(
-                _prediction_table(held_in, inner, inner_contact, inner_chain).assign(
-                    outer=held_out
-                )
+                _prediction_table(
+                    held_in, inner, inner_models, inner_chain, fit_on, config
+                ).assign(outer=held_out)
             )
         searches.append(_search_table(contact, held_out, "contact_type"))
         searches.append(_search_table(chain, held_out, "chain"))
@@ -412,10 +450,17 @@ def leave_one_configuration_out(
 
 
 def _prediction_table(
-    samples: pd.DataFrame, configuration: str, contact: Pipeline, chain: Pipeline
+    samples: pd.DataFrame,
+    configuration: str,
+    contact: dict[str, Pipeline],
+    chain: Pipeline,
+    train: pd.DataFrame,
+    config: TrainingConfig,
 ) -> pd.DataFrame:
+    """Predictions of ``samples`` by fitted models, and by deep ensembles fitted on
+    ``train`` with each contact-type model's hyper-parameters."""
     p_chain = chain_probabilities(chain, samples)
-    return pd.DataFrame(
+    table = pd.DataFrame(
         {
             "sample": samples.index.to_numpy(),
             "event_id": samples["event_id"].to_numpy(),
@@ -423,7 +468,13 @@ def _prediction_table(
             "t_since_detection": samples["t_since_detection"].to_numpy(),
             "contact_type": samples["contact_type"].astype(str).to_numpy(),
             "chain": samples["chain"].to_numpy(),
-            "p_clamping": contact.predict_proba(samples)[:, 1],
             **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
         }
     )
+    for suffix, model in contact.items():
+        table[f"p_clamping{suffix}"] = model.predict_proba(samples)[:, 1]
+        if config.ensemble_members:
+            members = ensemble_probabilities(model, train, samples, config)
+            table[f"p_clamping{suffix}_ensemble"] = members.mean(axis=1)
+            table[f"ensemble{suffix}_std"] = members.std(axis=1)
+    return table

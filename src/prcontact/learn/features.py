@@ -1,9 +1,12 @@
-"""Features of a contact that the robot can compute: ``F_ext_hat`` and its line of action.
+"""Features of a contact that the robot can compute: ``F_ext_hat``, its line of action,
+and the contact's time course.
 
-Both transformers take a table (pandas DataFrame) of samples with the stack's outputs
+The transformers take a table (pandas DataFrame) of samples with the stack's outputs
 (``F_ext_hat_x``, ``F_ext_hat_y``, ``F_ext_hat_phi``, ``x_hat_x``, ``x_hat_y``,
 ``x_hat_phi``) and return a float array, so they sit at the front of a scikit-learn
-pipeline and clone, grid-search and cross-validate like any other step.
+pipeline and clone, grid-search and cross-validate like any other step. The time-course
+features need the rates of :func:`add_time_course`, computed on whole event logs first
+(their window reaches back before the detection).
 """
 
 from __future__ import annotations
@@ -17,6 +20,58 @@ from prcontact.robot.parameters import RobotParameters
 
 F_EXT_HAT = ("F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi")
 X_HAT = ("x_hat_x", "x_hat_y", "x_hat_phi")
+Q_P = ("qp_1", "qp_2", "qp_3")
+# 50 ms: long enough to average the observer's noise (its own time constant is 50 ms),
+# short enough to reach back only to the contact's start at detection. Measured
+# leave-one-configuration-out on the default campaign (balanced accuracy, mean over
+# held-out configurations): 75.6 % without rates, 85.6 / 85.5 / 84.0 % with 30 / 50 /
+# 100 ms windows.
+TIME_COURSE_WINDOW = 0.05
+RATES = tuple(f"d{c}_dt" for c in (*F_EXT_HAT, *Q_P))
+
+
+def add_time_course(samples: pd.DataFrame, window: float = TIME_COURSE_WINDOW) -> pd.DataFrame:
+    """Add the rates of ``F_ext_hat`` and of the passive (clamping) angles over a window.
+
+    Per event and causally: ``(v(t) - v(t - window)) / window`` for each of ``F_ext_hat``
+    and the measured passive joint angles ``qp`` (the angle between the two links of a
+    chain, which closes on a clamped body part). Early in a log, where the window would
+    reach before its first sample, the rate is taken from that first sample (zero at it).
+    The 1 kHz monitor computes the same from a ring buffer.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        Whole event logs: ``event_id``, ``t``, ``F_ext_hat_*`` and ``qp_*``, at a constant
+        sample time within each event.
+    window : float
+        Window length (s), > 0.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``samples`` (same index and order) with the columns of :data:`RATES` added.
+    """
+    if not window > 0:
+        raise ValueError(f"the time-course window must be > 0 s, got {window}")
+    missing = [c for c in ("event_id", "t", *F_EXT_HAT, *Q_P) if c not in samples]
+    if missing:
+        raise ValueError(f"time-course features need the columns {missing}")
+    ordered = samples.sort_values(["event_id", "t"], kind="stable")
+    groups = ordered.groupby("event_id", sort=False)
+    dt = groups["t"].diff().median()
+    lag = max(round(window / dt), 1) if np.isfinite(dt) and dt > 0 else 1
+    rates = {}
+    for column in (*F_EXT_HAT, *Q_P):
+        v = ordered[column]
+        before = groups[column].shift(lag).fillna(groups[column].transform("first"))
+        t_before = groups["t"].shift(lag).fillna(groups["t"].transform("first"))
+        span = (ordered["t"] - t_before).to_numpy()
+        rates[f"d{column}_dt"] = np.divide(
+            (v - before).to_numpy(), span, out=np.zeros(len(v)), where=span > 0
+        )
+    added = pd.DataFrame(rates, index=ordered.index).loc[samples.index]
+    return pd.concat([samples, added], axis=1)
 
 
 def line_of_action_distances(
@@ -165,3 +220,67 @@ class ChainFeatures(TransformerMixin, BaseEstimator):
             The six names.
         """
         return np.array([*F_EXT_HAT, "d_1", "d_2", "d_3"], dtype=object)
+
+
+class TimeCourseFeatures(TransformerMixin, BaseEstimator):
+    """The contact-type input with the contact's time course: ``F_ext_hat``, its rates and
+    the rates of the passive (clamping) angles over the last :data:`TIME_COURSE_WINDOW`.
+
+    A clamping closes the angle of one chain while the force grows slowly; a collision
+    pushes the whole robot and its force jumps. The rates come from
+    :func:`add_time_course`.
+    """
+
+    def fit(self, X: pd.DataFrame, y: object = None) -> TimeCourseFeatures:
+        """Check the rates are there.
+
+        Parameters
+        ----------
+        X : pandas.DataFrame
+            Samples.
+        y : object
+            Ignored.
+
+        Returns
+        -------
+        TimeCourseFeatures
+            self.
+        """
+        self.transform(X.iloc[:1])
+        return self
+
+    def transform(self, X: pd.DataFrame) -> np.ndarray:
+        """``[F_x, F_y, M_z, dF_x/dt, dF_y/dt, dM_z/dt, dqp_1/dt, dqp_2/dt, dqp_3/dt]``.
+
+        Parameters
+        ----------
+        X : pandas.DataFrame
+            Samples with the columns of :func:`add_time_course`.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, 9).
+        """
+        missing = [c for c in RATES if c not in X]
+        if missing:
+            raise ValueError(
+                f"time-course features need the rates {missing}: pass the event logs "
+                "through prcontact.learn.features.add_time_course first"
+            )
+        return X[list(self.get_feature_names_out())].to_numpy(dtype=float)
+
+    def get_feature_names_out(self, input_features: object = None) -> np.ndarray:
+        """Names of the output features.
+
+        Parameters
+        ----------
+        input_features : object
+            Ignored.
+
+        Returns
+        -------
+        numpy.ndarray
+            The nine names.
+        """
+        return np.array([*F_EXT_HAT, *RATES], dtype=object)

@@ -22,13 +22,18 @@ from sklearn.pipeline import Pipeline
 
 from prcontact.errors import PrcontactError
 from prcontact.io import write_text
-from prcontact.learn.features import ChainFeatures, ContactTypeFeatures
+from prcontact.learn.features import ChainFeatures, ContactTypeFeatures, TimeCourseFeatures
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 
 FORMAT = "prcontact.model"
 VERSION = 1
 KINDS = ("contact_type", "chain")
+# the inputs a contact-type model may have: the paper's, or with the time course
+_CONTACT_FEATURES = {
+    "paper": list(ContactTypeFeatures().get_feature_names_out()),
+    "time_course": list(TimeCourseFeatures().get_feature_names_out()),
+}
 
 
 class ModelFileError(PrcontactError, ValueError):
@@ -131,7 +136,8 @@ class ExportedModel:
         Parameters
         ----------
         samples : pandas.DataFrame
-            Samples with ``F_ext_hat_*`` (and ``x_hat_*`` for the chain model).
+            Samples with ``F_ext_hat_*`` (and ``x_hat_*`` for the chain model, the rates
+            of :func:`~prcontact.learn.features.add_time_course` for a time-course model).
         robot : RobotParameters, optional
             Needed for the chain model's distances.
 
@@ -141,7 +147,10 @@ class ExportedModel:
             (N, n_features).
         """
         if self.kind == "contact_type":
-            return ContactTypeFeatures().transform(samples)
+            time_course = self.features == _CONTACT_FEATURES["time_course"]
+            return (TimeCourseFeatures() if time_course else ContactTypeFeatures()).transform(
+                samples
+            )
         if robot is None:
             raise ValueError("the chain model needs the robot's parameters for its features")
         features = ChainFeatures(robot)
@@ -232,6 +241,8 @@ def load_model(path: str | Path) -> ExportedModel:
         raise ModelFileError(f"{path}: does not match the model schema ({e})") from None
     n_in = len(model.features)
     ok = model.kind in KINDS and payload["hidden_activation"] == "tanh"
+    if model.kind == "contact_type":
+        ok = ok and model.features in _CONTACT_FEATURES.values()
     ok = ok and model.output in ("logistic", "softmax") and model.mean.shape == (n_in,)
     ok = ok and all(W.ndim == 2 for W in weights) and weights[0].shape[0] == n_in
     ok = ok and all(a.shape[1] == b.shape[0] for a, b in itertools.pairwise(weights))

@@ -22,20 +22,45 @@ can move it:
   class-wise thresholds on the ensemble's evidence since detection;
 - ``familiarity_gate``: a single threshold, and the fallback for inputs unlike the
   training data: ``unfamiliarity`` (the share of training samples with a higher
-  density under a Gaussian mixture of the standardised features) above ``gate_level``.
+  density under a Gaussian mixture of the standardised features) above ``gate_level``;
+- ``time_course``, ``time_course_ensemble`` and their ``_class_wise`` and
+  ``_temporal_class_wise`` variants: the same on the network that also sees the rates
+  of ``F_ext_hat`` and of the clamping angles
+  (:class:`~prcontact.learn.features.TimeCourseFeatures`);
+- ``conformal``, ``time_course_ensemble_conformal`` (where the p-values of
+  :mod:`prcontact.safety.certify` are present): class-conditional conformal sets over a
+  grid of miscoverage levels, ``t_low`` holding the collision's and ``t_high`` the
+  clamping's.
+
+:mod:`prcontact.safety.decision` holds the same policies as objects with
+``predict_action``, for one operating point at a time.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 
+from prcontact.safety.decision import (
+    SequentialPolicy,
+    ThresholdPolicy,
+    outcome_rates,
+    temporal_evidence,
+)
 from prcontact.safety.sweep import decisions
 
+# budgets on R_danger that the comparison reports (0.5 %: the issue's target)
+BUDGETS = (0.01, 0.005, 0.001)
 DISAGREEMENT_QUANTILES = (0.5, 0.75, 0.9, 0.95, 0.99)
 # react only on samples at most this unfamiliar (share of training samples more typical)
 UNFAMILIARITY_LEVELS = (0.5, 0.75, 0.9, 0.95, 0.99, 1.0)
-THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999, 0.9999]]))
+# miscoverage levels of the conformal family (per class)
+CONFORMAL_LEVELS = (0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7)
+# 1.0 never reacts: every family holds the always-fallback point, so a budget always has
+# an answer
+THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999, 0.9999, 1.0]]))
 OUTCOMES = ("optimal", "dangerous", "less_dangerous")
 
 
@@ -75,47 +100,16 @@ def reaction_outcomes(
     )
 
 
-def temporal_evidence(predictions: pd.DataFrame, probability: str = "p_clamping") -> np.ndarray:
-    """``p(clamping)`` from all the evidence of the event so far (causal).
-
-    The running mean of the logits of the event's samples from its detection up to and
-    including each sample: what the robot knows at that tick, independent samples adding
-    up as log-odds do (here averaged, so the scale stays that of one sample).
-
-    Parameters
-    ----------
-    predictions : pandas.DataFrame
-        Predictions with ``event_id``, ``t_since_detection`` and the probability column.
-    probability : str
-        The column holding ``p(clamping)``.
-
-    Returns
-    -------
-    numpy.ndarray
-        The accumulated probability, in the order of ``predictions``.
-    """
-    p = np.clip(predictions[probability].to_numpy(), 1e-12, 1.0 - 1e-12)
-    frame = pd.DataFrame(
-        {
-            "event": predictions["event_id"].to_numpy(),
-            "t": predictions["t_since_detection"].to_numpy(),
-            "z": np.log(p / (1.0 - p)),
-        }
-    )
-    frame = frame.sort_values(["event", "t"], kind="stable")
-    running = frame.groupby("event")["z"].cumsum() / (frame.groupby("event").cumcount() + 1)
-    out = np.empty(len(frame))
-    out[frame.index.to_numpy()] = 1.0 / (1.0 + np.exp(-running.to_numpy()))
-    return out
-
-
 def _side_rates(p: np.ndarray, outcome: np.ndarray, thresholds: np.ndarray, upper: bool):
-    """Count of each outcome among samples with p > t (upper) or p < 1 - t (lower), per t."""
-    cols = []
-    for t in thresholds:
-        mask = p > t if upper else p < 1.0 - t
-        cols.append(outcome[mask].sum(axis=0))
-    return np.array(cols, dtype=float)  # (T, 3)
+    """Count of each outcome among samples with p > t (upper) or p < 1 - t (lower), per t
+    (by cumulative sums over the sorted probabilities; NaN never reacts)."""
+    finite = np.isfinite(p)
+    order = np.argsort(p[finite], kind="stable")
+    ps = p[finite][order]
+    cum = np.vstack([np.zeros((1, outcome.shape[1])), np.cumsum(outcome[finite][order], axis=0)])
+    if upper:
+        return cum[-1] - cum[np.searchsorted(ps, thresholds, side="right")]  # (T, 3)
+    return cum[np.searchsorted(ps, 1.0 - thresholds, side="left")]
 
 
 def policy_points(
@@ -141,33 +135,37 @@ def policy_points(
     -------
     pandas.DataFrame
         ``method``, ``configuration`` (names, ``all``, ``worst``), ``t_low``, ``t_high``
-        (baseline: ``t_low = 1 - t_high = 1 - p_th``), ``R_opt``, ``R_danger``,
-        ``R_ldanger``, ``R_fb``. For ``worst``, each parameter's worst value across the
-        configurations (largest danger, smallest optimal share).
+        (baseline: ``t_low = 1 - t_high = 1 - p_th``), ``gate_level``, ``R_opt``,
+        ``R_danger``, ``R_ldanger``, ``R_fb`` and ``R_kept`` (the share of the samples the
+        method classifies right that keep their optimal reaction). For ``worst``, each
+        parameter's worst value across the configurations (largest danger, smallest
+        optimal share).
     """
     preds = predictions.reset_index(drop=True)
-    if "p_clamping_temporal" not in preds:
-        preds = preds.assign(p_clamping_temporal=temporal_evidence(preds, probability))
-    # (method, probability column, family)
+    # (method, probability column, family); the paper's source is ``probability``
     specs = [
         ("baseline", probability, "single"),
         ("class_wise", probability, "two"),
-        ("temporal", "p_clamping_temporal", "single"),
-        ("temporal_class_wise", "p_clamping_temporal", "two"),
+        ("temporal", f"{probability}_temporal", "single"),
+        ("temporal_class_wise", f"{probability}_temporal", "two"),
     ]
+    evidence = {f"{probability}_temporal": probability}
     if "p_clamping_temperature" in preds:
         specs.insert(1, ("temperature", "p_clamping_temperature", "single"))
+    for source in ("ensemble", "time_course", "time_course_ensemble"):
+        column = f"p_clamping_{source}"
+        if column not in preds:
+            continue
+        specs += [
+            (source, column, "single"),
+            (f"{source}_class_wise", column, "two"),
+            (f"{source}_temporal_class_wise", f"{column}_temporal", "two"),
+        ]
+        evidence[f"{column}_temporal"] = column
+    preds = preds.assign(**{k: temporal_evidence(preds, v) for k, v in evidence.items()})
     gates = {}  # method -> (values, levels): react only where values <= level
     if "p_clamping_ensemble" in preds:
-        specs += [
-            ("ensemble", "p_clamping_ensemble", "single"),
-            ("ensemble_class_wise", "p_clamping_ensemble", "two"),
-            ("ensemble_disagreement", "p_clamping_ensemble", "gated"),
-            ("ensemble_temporal_class_wise", "p_clamping_ensemble_temporal", "two"),
-        ]
-        preds = preds.assign(
-            p_clamping_ensemble_temporal=temporal_evidence(preds, "p_clamping_ensemble")
-        )
+        specs.append(("ensemble_disagreement", "p_clamping_ensemble", "gated"))
         std = preds["ensemble_std"].to_numpy()
         levels = np.quantile(std, DISAGREEMENT_QUANTILES)
         gates["ensemble_disagreement"] = (std, np.unique(np.append(levels, np.inf)))
@@ -177,6 +175,9 @@ def policy_points(
             preds["unfamiliarity"].to_numpy(),
             np.array(UNFAMILIARITY_LEVELS),
         )
+    conformal = sorted(
+        c.removesuffix("_p_clamping") for c in preds if c.endswith("conformal_p_clamping")
+    )
     configurations = preds["configuration"].astype(str).to_numpy()
     groups = {c: configurations == c for c in sorted(set(configurations))}
     groups["all"] = np.ones(len(preds), bool)
@@ -189,11 +190,14 @@ def policy_points(
         n = max(int(mask.sum()), 1)
         for method, column, family in specs:
             o = outcomes[column][mask].astype(float)
+            available = o[:, 0].sum() / n  # the samples this column classifies right
             p = preds.loc[mask, column].to_numpy()
             high = _side_rates(p, o, thresholds, True)  # clamping decisions, by t_high
             low = _side_rates(p, o, thresholds, False)  # collision decisions, by 1 - t_low
             if family == "single":
-                frames.append(_points(method, config, 1.0 - thresholds, thresholds, high + low, n))
+                frames.append(
+                    _points(method, config, 1.0 - thresholds, thresholds, high + low, n, available)
+                )
                 continue
             if family == "gated":  # a single threshold, and the fallback past the gate
                 values, levels = gates[method]
@@ -211,6 +215,7 @@ def policy_points(
                             thresholds,
                             counts,
                             n,
+                            available,
                             gate_level=level,
                         )
                     )
@@ -218,7 +223,9 @@ def policy_points(
             counts = (low[:, None, :] + high[None, :, :]).reshape(-1, 3)
             t_low = np.repeat(1.0 - thresholds, len(thresholds))
             t_high = np.tile(thresholds, len(thresholds))
-            frames.append(_points(method, config, t_low, t_high, counts, n))
+            frames.append(_points(method, config, t_low, t_high, counts, n, available))
+        for prefix in conformal:
+            frames.append(_conformal_points(prefix, config, preds[mask], danger, n))
     table = pd.concat(frames, ignore_index=True)
     per_config = table[table["configuration"] != "all"]
     worst = per_config.groupby(["method", "t_low", "t_high", "gate_level"], as_index=False).agg(
@@ -226,12 +233,66 @@ def policy_points(
         R_danger=("R_danger", "max"),
         R_ldanger=("R_ldanger", "max"),
         R_fb=("R_fb", "max"),
+        R_kept=("R_kept", "min"),
     )
     worst["configuration"] = "worst"
     return pd.concat([table, worst[table.columns]], ignore_index=True)
 
 
-def _points(method, config, t_low, t_high, counts, n, gate_level=np.inf) -> pd.DataFrame:
+def class_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> np.ndarray:
+    """What reacting as a collision and as a clamping would do to each sample.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions (``sample`` indexes ``danger``).
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 2, 3) booleans: [retraction, structure opening of the most probable chain] x
+        [optimal, dangerous, less dangerous].
+    """
+    table = danger.loc[predictions["sample"].to_numpy()]
+    clamping = (predictions["contact_type"] == "clamping").to_numpy()
+    chain = predictions[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
+    opening = table[["structure_opening_1", "structure_opening_2", "structure_opening_3"]]
+    optimal = np.column_stack([~clamping, clamping & (chain == predictions["chain"].to_numpy())])
+    risky = np.column_stack(
+        [table["retraction"].to_numpy(), opening.to_numpy()[np.arange(len(table)), chain]]
+    ).astype(bool)
+    dangerous = ~optimal & risky
+    return np.stack([optimal, dangerous, ~optimal & ~dangerous], axis=2)
+
+
+def _conformal_points(prefix, config, preds, danger, n) -> pd.DataFrame:
+    """The conformal family over a grid of class-wise levels; ``t_low`` holds the
+    collision level and ``t_high`` the clamping level."""
+    outcome = class_outcomes(preds, danger).astype(float)
+    p_coll = preds[f"{prefix}_p_collision"].to_numpy()
+    p_clamp = preds[f"{prefix}_p_clamping"].to_numpy()
+    rows = []
+    for e_coll in CONFORMAL_LEVELS:
+        for e_clamp in CONFORMAL_LEVELS:
+            in_coll, in_clamp = p_coll >= e_coll, p_clamp >= e_clamp
+            counts = outcome[in_coll & ~in_clamp, 0].sum(axis=0) + outcome[
+                in_clamp & ~in_coll, 1
+            ].sum(axis=0)
+            rows.append((e_coll, e_clamp, counts))
+    counts = np.array([r[2] for r in rows]).reshape(-1, 3)
+    likelier = (p_clamp > p_coll).astype(int)
+    available = outcome[np.arange(len(preds)), likelier, 0].sum() / n
+    levels = np.array([r[:2] for r in rows])
+    return _points(prefix, config, levels[:, 0], levels[:, 1], counts, n, available)
+
+
+def _points(
+    method, config, t_low, t_high, counts, n, available, gate_level=np.inf
+) -> pd.DataFrame:
+    """Rates of a family's points; ``R_kept``: the optimal reactions kept, as a share of
+    the samples that the method's classification gets right (``available``)."""
     acted = counts.sum(axis=1)
     return pd.DataFrame(
         {
@@ -244,6 +305,7 @@ def _points(method, config, t_low, t_high, counts, n, gate_level=np.inf) -> pd.D
             "R_danger": counts[:, 1] / n,
             "R_ldanger": counts[:, 2] / n,
             "R_fb": 1.0 - acted / n,
+            "R_kept": counts[:, 0] / n / available if available > 0 else 0.0,
         }
     )
 
@@ -315,7 +377,7 @@ def best_at(points: pd.DataFrame, eps: float) -> pd.Series | None:
     return None if safe.empty else safe.loc[safe["R_opt"].idxmax()]
 
 
-def comparison(points: pd.DataFrame, eps: tuple[float, ...] = (0.01, 0.001)) -> pd.DataFrame:
+def comparison(points: pd.DataFrame, eps: tuple[float, ...] = BUDGETS) -> pd.DataFrame:
     """``R_opt`` at ``R_danger <= eps`` per method and configuration.
 
     Parameters
@@ -328,9 +390,10 @@ def comparison(points: pd.DataFrame, eps: tuple[float, ...] = (0.01, 0.001)) -> 
     Returns
     -------
     pandas.DataFrame
-        ``method``, ``configuration``, ``eps``, ``R_opt``, ``R_danger``, ``t_low``,
-        ``t_high`` (NaN where no point meets the budget). These are the best points in
-        hindsight on the held-out data: the fronts, not tuned operating points.
+        ``method``, ``configuration``, ``eps``, ``R_opt``, ``R_danger``, ``R_kept``,
+        ``t_low``, ``t_high``, ``gate_level`` (NaN where no point meets the budget).
+        These are the best points in hindsight on the held-out data: the fronts, not
+        tuned operating points.
     """
     rows = []
     for (method, config), group in points.groupby(["method", "configuration"]):
@@ -343,26 +406,143 @@ def comparison(points: pd.DataFrame, eps: tuple[float, ...] = (0.01, 0.001)) -> 
                     "eps": e,
                     "R_opt": np.nan if best is None else best["R_opt"],
                     "R_danger": np.nan if best is None else best["R_danger"],
+                    "R_kept": np.nan if best is None else best["R_kept"],
                     "t_low": np.nan if best is None else best["t_low"],
                     "t_high": np.nan if best is None else best["t_high"],
+                    "gate_level": np.nan if best is None else best["gate_level"],
                 }
             )
     return pd.DataFrame(rows)
+
+
+def threshold_policy(method: str, probability: str = "p_clamping") -> ThresholdPolicy:
+    """The :class:`ThresholdPolicy` of a threshold family's name, at neutral thresholds.
+
+    Parameters
+    ----------
+    method : str
+        ``baseline``, ``class_wise``, ``temporal``, ``temporal_class_wise``, or one of
+        the sources ``ensemble``, ``time_course``, ``time_course_ensemble`` alone or with
+        ``_class_wise`` or ``_temporal_class_wise``.
+    probability : str
+        The paper source's column.
+
+    Returns
+    -------
+    ThresholdPolicy
+        With ``t_low = t_high = 0.5``; ``dataclasses.replace`` sets the thresholds.
+    """
+    evidence = "temporal" in method
+    source = method.removesuffix("_class_wise").removesuffix("_temporal")
+    if source in ("baseline", "class_wise", "temporal"):
+        column = probability
+    elif source in ("ensemble", "time_course", "time_course_ensemble"):
+        column = f"p_clamping_{source}"
+    else:
+        raise ValueError(f"{method!r} is not a threshold family")
+    return ThresholdPolicy(0.5, 0.5, column, evidence)
+
+
+def kept_share(policy: ThresholdPolicy, X: pd.DataFrame, rates: dict, danger) -> float:
+    """``R_opt`` as a share of the samples the policy's classification gets right.
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The policy (its column and evidence choose the class).
+    X : pandas.DataFrame
+        The samples it decided on.
+    rates : dict
+        Its :func:`~prcontact.safety.decision.outcome_rates`.
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    float
+        ``R_kept`` in [0, 1].
+    """
+    score = temporal_evidence(X, policy.probability) if policy.evidence else X[policy.probability]
+    optimal = reaction_outcomes(X.assign(_score=np.asarray(score)), danger, "_score")["optimal"]
+    available = float(optimal.mean()) if len(optimal) else 0.0
+    return rates["R_opt"] / available if available > 0 else 0.0
+
+
+def score_operating_point(
+    policy: ThresholdPolicy, X: pd.DataFrame, danger: pd.DataFrame
+) -> dict[str, float]:
+    """Rates of one operating point on samples, through the policy's ``predict_action``.
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The operating point.
+    X : pandas.DataFrame
+        Predictions.
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    dict
+        ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``, ``R_kept``.
+    """
+    rates = outcome_rates(policy.predict_action(X), X, danger)
+    return {**rates, "R_kept": kept_share(policy, X, rates, danger)}
+
+
+def summarise_operating_points(table: pd.DataFrame) -> pd.DataFrame:
+    """Add the pooled (``all``) and ``worst`` rows to per-configuration operating points.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per ``method``, ``eps`` and held-out configuration, with the rates,
+        ``samples`` and ``held``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``table`` and, per method and budget, ``all`` (sample-weighted rates; ``held`` if
+        the pooled danger is within ``eps``) and ``worst`` (the smallest ``R_opt`` and
+        ``R_kept``, the largest other rates; ``held`` if it held everywhere).
+    """
+    rates = [c for c in ("R_opt", "R_danger", "R_ldanger", "R_fb", "R_kept") if c in table]
+    summary = []
+    for (method, e), group in table.groupby(["method", "eps"], sort=False):
+        w = group["samples"].to_numpy(dtype=float)
+        base = {c: group[c].iloc[0] for c in table.columns if c not in rates}
+        base.update(method=method, eps=e, t_low=np.nan, t_high=np.nan, samples=int(w.sum()))
+        for flag in ("certified",):
+            if flag in group:
+                base[flag] = bool(group[flag].all())
+        if "calibration_samples" in group:
+            base["calibration_samples"] = int(group["calibration_samples"].sum())
+        pooled = {c: float(np.average(group[c], weights=w)) for c in rates}
+        summary.append({**base, "configuration": "all", **pooled, "held": pooled["R_danger"] <= e})
+        worst = {
+            c: float(group[c].min() if c in ("R_opt", "R_kept") else group[c].max()) for c in rates
+        }
+        summary.append(
+            {**base, "configuration": "worst", **worst, "held": bool(group["held"].all())}
+        )
+    return pd.concat([table, pd.DataFrame(summary, columns=table.columns)], ignore_index=True)
 
 
 def tuned_operating_points(
     inner_predictions: pd.DataFrame,
     predictions: pd.DataFrame,
     danger: pd.DataFrame,
-    eps: tuple[float, ...] = (0.01, 0.001),
-    methods: tuple[str, ...] = ("baseline", "class_wise", "temporal", "temporal_class_wise"),
+    eps: tuple[float, ...] = BUDGETS,
+    methods: tuple[str, ...] | None = None,
 ) -> pd.DataFrame:
     """Operating points chosen on the training configurations, scored on the held-out one.
 
     For each held-out configuration, each family's parameters are chosen on the
     out-of-fold predictions of its training configurations: the most optimal reactions
     with ``R_danger <= eps`` in the worst training configuration. Those parameters are
-    then applied to the held-out configuration; ``held`` says whether its ``R_danger``
+    then applied to the held-out configuration through
+    :meth:`ThresholdPolicy.predict_action`; ``held`` says whether its ``R_danger``
     stayed within ``eps``.
 
     Parameters
@@ -375,36 +555,30 @@ def tuned_operating_points(
         A danger table covering both.
     eps : tuple of float
         Danger budgets.
-    methods : tuple of str
-        Families to tune.
+    methods : tuple of str, optional
+        Threshold families to tune (:func:`threshold_policy`); by default every one the
+        inner predictions have.
 
     Returns
     -------
     pandas.DataFrame
         ``method``, ``eps``, ``configuration`` (the held-out one, ``all``, ``worst``),
-        ``t_low``, ``t_high``, ``R_opt``, ``R_danger``, ``samples``, ``held``.
+        ``t_low``, ``t_high``, ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``,
+        ``R_kept``, ``samples``, ``held``.
     """
     rows = []
     for outer, inner in inner_predictions.groupby("outer"):
         chosen_on = policy_points(inner.drop(columns="outer"), danger)
         chosen_on = chosen_on[chosen_on["configuration"] == "worst"]
         held_out = predictions[predictions["configuration"] == outer]
-        scored = policy_points(held_out, danger)
-        scored = scored[scored["configuration"] == "all"]
-        for method in methods:
+        found = [m for m in chosen_on["method"].unique() if is_threshold_family(m)]
+        for method in methods or found:
             for e in eps:
                 best = best_at(chosen_on[chosen_on["method"] == method], e)
-                if best is None:  # nothing safe enough in training: always fall back
-                    t_low, t_high = 0.0, 1.0
-                    R_opt, R_danger = 0.0, 0.0
-                else:
-                    t_low, t_high = best["t_low"], best["t_high"]
-                    hit = scored[
-                        (scored["method"] == method)
-                        & np.isclose(scored["t_low"], t_low)
-                        & np.isclose(scored["t_high"], t_high)
-                    ].iloc[0]
-                    R_opt, R_danger = hit["R_opt"], hit["R_danger"]
+                # nothing safe enough in training: always fall back
+                t_low, t_high = (0.0, 1.0) if best is None else (best["t_low"], best["t_high"])
+                policy = replace(threshold_policy(method), t_low=t_low, t_high=t_high)
+                rates = score_operating_point(policy, held_out, danger)
                 rows.append(
                     {
                         "method": method,
@@ -412,41 +586,115 @@ def tuned_operating_points(
                         "configuration": str(outer),
                         "t_low": t_low,
                         "t_high": t_high,
-                        "R_opt": R_opt,
-                        "R_danger": R_danger,
+                        **rates,
                         "samples": len(held_out),
-                        "held": R_danger <= e,
+                        "held": rates["R_danger"] <= e,
                     }
                 )
-    table = pd.DataFrame(rows)
-    summary = []
-    for (method, e), group in table.groupby(["method", "eps"]):
-        w = group["samples"].to_numpy(dtype=float)
-        pooled_danger = float(np.average(group["R_danger"], weights=w))
-        summary.append(
-            {
-                "method": method,
-                "eps": e,
-                "configuration": "all",
-                "t_low": np.nan,
-                "t_high": np.nan,
-                "R_opt": float(np.average(group["R_opt"], weights=w)),
-                "R_danger": pooled_danger,
-                "samples": int(w.sum()),
-                "held": pooled_danger <= e,
-            }
-        )
-        summary.append(
-            {
-                "method": method,
-                "eps": e,
-                "configuration": "worst",
-                "t_low": np.nan,
-                "t_high": np.nan,
-                "R_opt": float(group["R_opt"].min()),
-                "R_danger": float(group["R_danger"].max()),
-                "samples": int(w.sum()),
-                "held": bool(group["held"].all()),
-            }
-        )
-    return pd.concat([table, pd.DataFrame(summary)], ignore_index=True)
+    return summarise_operating_points(pd.DataFrame(rows))
+
+
+def is_threshold_family(method: str) -> bool:
+    """Whether ``method`` names a family of :func:`threshold_policy`.
+
+    Parameters
+    ----------
+    method : str
+        A method name.
+
+    Returns
+    -------
+    bool
+        True for the threshold families.
+    """
+    try:
+        threshold_policy(method)
+    except ValueError:
+        return False
+    return True
+
+
+# The longest wait for evidence after detection. Measured on the default campaign: with
+# the robot going on, no clamping reached its ISO/TS 15066 quasi-static limit within
+# 100 ms of detection (largest 86 % of it; median 35 %), while within 200 ms one did
+# (103 %); and the counterfactual reactions of the dataset start at most 100 ms after
+# detection, so later reactions have no simulated outcome to be scored by.
+DEADLINE = 0.1
+
+
+def sequential_summary(
+    policy: ThresholdPolicy, predictions: pd.DataFrame, danger: pd.DataFrame, deadline: float
+) -> dict[str, float]:
+    """One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`):
+    what it does to the contacts, and how long it waits.
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The per-sample operating point.
+    predictions : pandas.DataFrame
+        Predictions of whole contacts.
+    danger : pandas.DataFrame
+        A danger table.
+    deadline : float
+        Longest wait (s).
+
+    Returns
+    -------
+    dict
+        ``events``; ``E_opt``, ``E_danger``, ``E_ldanger``, ``E_fb`` (shares of the
+        contacts); ``latency_p50``, ``latency_p95``, ``latency_max`` (s, over the
+        contacts it reacted to; NaN if none).
+    """
+    decided = SequentialPolicy(policy, deadline).predict_action(predictions)
+    rates = outcome_rates(decided, predictions, danger)
+    reacted = decided.loc[decided["action"] != "fallback", "waited"].to_numpy()
+    latency = np.percentile(reacted, [50, 95, 100]) if len(reacted) else np.full(3, np.nan)
+    return {
+        "events": len(decided),
+        **{k.replace("R_", "E_"): v for k, v in rates.items()},
+        "latency_p50": float(latency[0]),
+        "latency_p95": float(latency[1]),
+        "latency_max": float(latency[2]),
+    }
+
+
+def paper_ratios(
+    policy: ThresholdPolicy, predictions: pd.DataFrame, danger: pd.DataFrame
+) -> dict[str, float]:
+    """The paper's ratios at one operating point: per group of (mis)classification, the
+    shares of dangerous (DFCR) and less dangerous (LDFCR) reactions and of fallbacks (SFR).
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The operating point (its column and evidence choose the class and the group).
+    predictions : pandas.DataFrame
+        Predictions.
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    dict
+        ``{group}_{ratio}`` for the groups ``FCA``, ``FCB``, ``WC``, ``correct_clamping``,
+        ``correct_collision`` (NaN for an empty group), and ``{group}_n``, its samples.
+    """
+    X = predictions.reset_index(drop=True)
+    score = temporal_evidence(X, policy.probability) if policy.evidence else X[policy.probability]
+    X = X.assign(_score=np.asarray(score))
+    group = decisions(X, "_score")["group"].to_numpy()
+    outcome = reaction_outcomes(X, danger, "_score")
+    fallback = (policy.predict_action(X)["action"] == "fallback").to_numpy()
+    out = {}
+    for name in ("FCA", "FCB", "WC", "correct_clamping", "correct_collision"):
+        here = group == name
+        n = int(here.sum())
+        out[f"{name}_n"] = n
+        for ratio, hit in (
+            ("DFCR", outcome["dangerous"].to_numpy() & ~fallback),
+            ("LDFCR", outcome["less_dangerous"].to_numpy() & ~fallback),
+            ("SFR", fallback),
+        ):
+            out[f"{name}_{ratio}"] = float(hit[here].mean()) if n else np.nan
+    return out

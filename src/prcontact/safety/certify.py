@@ -1,0 +1,243 @@
+"""Distribution-free guarantees: class-conditional conformal p-values and Learn-then-Test
+risk control of the dangerous-reaction rate.
+
+Both calibrate on the out-of-fold predictions of the *training* configurations
+(``inner_predictions``: each predicted by models that did not see it), so that the
+calibration data carry the shift of an unseen configuration, and both are then scored
+on the held-out configuration, which they never saw.
+
+Their guarantees assume the calibration and test samples exchangeable. Two things break
+that here, and the held-out score says by how much: samples of one contact are strongly
+dependent (1 kHz), which overstates the effective sample size; and a new configuration is
+a shift, not a fresh draw. ``held`` in :func:`certified_points` reports whether the
+bound held on the unseen configuration.
+
+- Conformal (crepes): a Mondrian conformal classifier per class on the hinge score
+  ``1 - p(true class)``; a class's p-value is the share of its calibration samples at
+  least as nonconforming. Read by :class:`prcontact.safety.decision.ConformalPolicy`.
+- Learn-then-Test (MAPIE's ``BinaryClassificationController``): over a grid of class-wise
+  thresholds ``(t_low, t_high)``, the points whose ``R_danger`` is certified at most
+  ``eps`` with confidence ``1 - delta`` (Hoeffding-Bentkus p-values, Bonferroni-Holm
+  over the grid); among them the one with the most optimal reactions in calibration.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+from crepes import ConformalClassifier
+from mapie.risk_control import BinaryClassificationController, BinaryRisk
+
+from prcontact.safety.decision import ThresholdPolicy, temporal_evidence
+from prcontact.safety.policies import (
+    BUDGETS,
+    reaction_outcomes,
+    score_operating_point,
+    summarise_operating_points,
+)
+
+# thresholds of the Learn-then-Test grid on each side (12 x 12 = 144 hypotheses: a finer
+# grid pays for itself in the Bonferroni-Holm correction)
+LTT_THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999, 0.9999)
+# calibrate on every tenth sample of a contact (10 ms apart), the training grain
+CALIBRATION_STRIDE = 10
+
+
+def conformal_p_values(
+    calibration: pd.DataFrame, samples: pd.DataFrame, probability: str
+) -> np.ndarray:
+    """Class-conditional conformal p-values of collision and clamping.
+
+    Parameters
+    ----------
+    calibration : pandas.DataFrame
+        Predictions not used for training, with the true ``contact_type``.
+    samples : pandas.DataFrame
+        Predictions to compute p-values for.
+    probability : str
+        The column holding ``p(clamping)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 2): the p-values of collision (0) and clamping (1).
+    """
+    p_cal = calibration[probability].to_numpy(dtype=float)
+    y_cal = (calibration["contact_type"] == "clamping").to_numpy().astype(int)
+    if len(np.unique(y_cal)) < 2:
+        raise ValueError("conformal calibration needs samples of both contact types")
+    alphas_cal = np.where(y_cal == 1, 1.0 - p_cal, p_cal)  # hinge: 1 - p(true class)
+    p = samples[probability].to_numpy(dtype=float)
+    alphas = np.column_stack([p, 1.0 - p])
+    classifier = ConformalClassifier().fit(alphas_cal, bins=y_cal)
+    return np.column_stack(
+        [classifier.predict_p(alphas, np.full(len(p), c), smoothing=False)[:, c] for c in (0, 1)]
+    )
+
+
+def add_conformal_p_values(
+    predictions: pd.DataFrame,
+    inner_predictions: pd.DataFrame,
+    sources: dict[str, str],
+) -> pd.DataFrame:
+    """Conformal p-value columns for each held-out configuration, calibrated on the
+    out-of-fold predictions of its training configurations.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions.
+    inner_predictions : pandas.DataFrame
+        Out-of-fold predictions of the training configurations, with ``outer``.
+    sources : dict of str to str
+        Column prefix -> probability column, for example ``{"conformal": "p_clamping"}``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``predictions`` with ``{prefix}_p_collision`` and ``{prefix}_p_clamping``.
+    """
+    out = predictions.copy()
+    for prefix, probability in sources.items():
+        values = np.full((len(out), 2), np.nan)
+        for outer, calibration in inner_predictions.groupby("outer"):
+            rows = (out["configuration"] == outer).to_numpy()
+            values[rows] = conformal_p_values(calibration, out[rows], probability)
+        out[f"{prefix}_p_collision"] = values[:, 0]
+        out[f"{prefix}_p_clamping"] = values[:, 1]
+    return out
+
+
+def _risks():
+    everyone = lambda y_true, y_pred: np.ones(len(y_true), bool)  # noqa: E731
+    danger = BinaryRisk(
+        risk_occurrence=lambda y_true, y_pred: (y_pred == 1) & (y_true == 1),
+        risk_condition=everyone,
+        higher_is_better=False,
+    )
+    optimal = BinaryRisk(
+        risk_occurrence=lambda y_true, y_pred: (y_pred == 1) & (y_true == 2),
+        risk_condition=everyone,
+        higher_is_better=True,
+    )
+    return danger, optimal
+
+
+def certify(
+    calibration: pd.DataFrame, danger: pd.DataFrame, score: str, eps: float, delta: float
+) -> tuple[float, float] | None:
+    """The class-wise thresholds whose ``R_danger <= eps`` is certified on ``calibration``.
+
+    Parameters
+    ----------
+    calibration : pandas.DataFrame
+        Predictions not used for training, one decision instant per row.
+    danger : pandas.DataFrame
+        A danger table.
+    score : str
+        The column the thresholds apply to (``p(clamping)``, or the evidence since
+        detection); it also chooses the class of the reaction.
+    eps : float
+        The danger budget.
+    delta : float
+        Allowed probability that the certificate is wrong.
+
+    Returns
+    -------
+    tuple of float or None
+        ``(t_low, t_high)`` of the certified point with the most optimal reactions in
+        calibration, or None where no grid point can be certified.
+    """
+    calibration = calibration.reset_index(drop=True)
+    values = calibration[score].to_numpy(dtype=float)
+    # what reacting (as the more probable class) would be: 0 less dangerous, 1 dangerous,
+    # 2 optimal
+    outcome = reaction_outcomes(calibration, danger, score)
+    y = np.select([outcome["optimal"], outcome["dangerous"]], [2, 1], default=0)
+    grid = np.array([(1.0 - lo, hi) for lo in LTT_THRESHOLDS for hi in LTT_THRESHOLDS])
+    danger_risk, optimal = _risks()
+    controller = BinaryClassificationController(
+        predict_function=lambda index, t_low, t_high: (
+            (values[index[:, 0]] < t_low) | (values[index[:, 0]] > t_high)
+        ).astype(int),
+        risk=danger_risk,
+        target_level=eps,
+        confidence_level=1.0 - delta,
+        best_predict_param_choice=optimal,
+        list_predict_params=grid,
+        fwer_method="bonferroni_holm",
+    )
+    with warnings.catch_warnings():  # "no parameter found" is a result here: None
+        warnings.simplefilter("ignore", UserWarning)
+        controller.calibrate(np.arange(len(calibration))[:, None], y)
+    if controller.best_predict_param is None:
+        return None
+    t_low, t_high = controller.best_predict_param
+    return float(t_low), float(t_high)
+
+
+def certified_points(
+    inner_predictions: pd.DataFrame,
+    predictions: pd.DataFrame,
+    danger: pd.DataFrame,
+    methods: dict[str, tuple[str, bool]],
+    eps: tuple[float, ...] = BUDGETS,
+    delta: float = 0.1,
+) -> pd.DataFrame:
+    """Learn-then-Test operating points per held-out configuration, and whether they held.
+
+    Parameters
+    ----------
+    inner_predictions : pandas.DataFrame
+        Out-of-fold predictions of the training configurations, with ``outer``.
+    predictions : pandas.DataFrame
+        Held-out predictions.
+    danger : pandas.DataFrame
+        A danger table.
+    methods : dict
+        Method name -> (probability column, evidence since detection).
+    eps : tuple of float
+        Danger budgets.
+    delta : float
+        Allowed probability that a certificate is wrong.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``method``, ``eps``, ``delta``, ``configuration`` (held-out names, ``all``,
+        ``worst``), ``certified`` (a point was found; if not, the robot always falls
+        back), ``t_low``, ``t_high``, ``calibration_samples``, the held-out rates
+        (``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``, ``R_kept``), ``samples`` and
+        ``held`` (``R_danger <= eps``).
+    """
+    rows = []
+    for outer, inner in inner_predictions.groupby("outer"):
+        inner = inner.sort_values(["event_id", "t_since_detection"], kind="stable")
+        held_out = predictions[predictions["configuration"] == outer]
+        for method, (probability, evidence) in methods.items():
+            # the evidence runs over every sample; the certificate over every tenth
+            score = temporal_evidence(inner, probability) if evidence else inner[probability]
+            calibration = inner.assign(_score=score).iloc[::CALIBRATION_STRIDE]
+            for e in eps:
+                point = certify(calibration, danger, "_score", e, delta)
+                t_low, t_high = point if point is not None else (0.0, 1.0)
+                policy = ThresholdPolicy(t_low, t_high, probability, evidence)
+                rates = score_operating_point(policy, held_out, danger)
+                rows.append(
+                    {
+                        "method": method,
+                        "eps": e,
+                        "delta": delta,
+                        "configuration": str(outer),
+                        "certified": point is not None,
+                        "t_low": t_low,
+                        "t_high": t_high,
+                        "calibration_samples": len(calibration),
+                        **rates,
+                        "samples": len(held_out),
+                        "held": rates["R_danger"] <= e,
+                    }
+                )
+    return summarise_operating_points(pd.DataFrame(rows))

@@ -1,0 +1,212 @@
+"""Policy objects, sequential decisions, conformal sets, Learn-then-Test, time-course features."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.special import expit
+
+from prcontact.learn.classifiers import contact_type_classifier
+from prcontact.learn.features import RATES, TimeCourseFeatures, add_time_course
+from prcontact.learn.model_file import load_model, save_model
+from prcontact.safety.certify import certify, conformal_p_values
+from prcontact.safety.decision import (
+    ConformalPolicy,
+    SequentialPolicy,
+    ThresholdPolicy,
+    outcome_rates,
+)
+from prcontact.safety.policies import THRESHOLDS, paper_ratios, policy_points
+from test_policies import synthetic
+
+
+def test_policy_objects_agree_with_the_fronts():
+    predictions, danger = synthetic(n=2500, seed=21)
+    predictions["t_since_detection"] = np.random.default_rng(0).uniform(0, 0.3, len(predictions))
+    points = policy_points(predictions, danger)
+    pooled = points[points.configuration == "all"].set_index(["method", "t_low", "t_high"])
+    rng = np.random.default_rng(22)
+    for method, evidence in (("class_wise", False), ("temporal_class_wise", True)):
+        for _ in range(10):
+            t_low, t_high = 1.0 - rng.choice(THRESHOLDS), rng.choice(THRESHOLDS)
+            policy = ThresholdPolicy(t_low, t_high, evidence=evidence)
+            rates = outcome_rates(policy.predict_action(predictions), predictions, danger)
+            row = pooled.loc[(method, t_low, t_high)]
+            for key, value in rates.items():
+                assert value == pytest.approx(row[key], abs=1e-12), (method, key)
+
+
+def test_threshold_policy_actions_and_its_errors():
+    X = pd.DataFrame(
+        {
+            "p_clamping": [0.05, 0.5, 0.97, np.nan],
+            "p_chain_0": [0.2, 0.2, 0.1, 0.3],
+            "p_chain_1": [0.3, 0.3, 0.8, 0.3],
+            "p_chain_2": [0.5, 0.5, 0.1, 0.4],
+            "t_since_detection": [0.0, 0.01, 0.02, 0.03],
+            "ensemble_std": [0.0, 0.0, 0.3, 0.0],
+        }
+    )
+    actions = ThresholdPolicy(0.1, 0.9).predict_action(X)
+    assert actions["action"].tolist() == [
+        "retraction",
+        "fallback",
+        "structure_opening",
+        "fallback",  # NaN falls back
+    ]
+    assert actions["chain"].tolist() == [0, 0, 2, 0]
+    np.testing.assert_allclose(actions["waited"], X["t_since_detection"])
+    gated = ThresholdPolicy(0.1, 0.9, gates=(("ensemble_std", 0.2),)).predict_action(X)
+    assert gated["action"].iloc[2] == "fallback"
+    with pytest.raises(ValueError, match=r"0 <= t_low <= 0\.5 <= t_high <= 1"):
+        ThresholdPolicy(0.6, 0.9)
+
+
+def test_sequential_policy_takes_the_first_reaction_or_falls_back_at_the_deadline():
+    X = pd.DataFrame(
+        {
+            "event_id": [0, 0, 0, 1, 1, 1, 2],
+            "t_since_detection": [0.0, 0.02, 0.05, 0.0, 0.05, 0.2, 0.0],
+            "p_clamping": [0.6, 0.99, 0.01, 0.6, 0.6, 0.99, 0.02],
+            "p_chain_0": 0.8,
+            "p_chain_1": 0.1,
+            "p_chain_2": 0.1,
+        },
+        index=[10, 11, 12, 13, 14, 15, 16],
+    )
+    decided = SequentialPolicy(ThresholdPolicy(0.1, 0.9), deadline=0.1).predict_action(X)
+    assert decided.loc[0, "action"] == "structure_opening" and decided.loc[0, "chain"] == 1
+    assert decided.loc[0, "waited"] == 0.02 and decided.loc[0, "sample"] == 11
+    # event 1 becomes certain only after the deadline: the fallback, at its last tick in time
+    assert decided.loc[1, "action"] == "fallback" and decided.loc[1, "waited"] == 0.05
+    assert decided.loc[2, "action"] == "retraction" and decided.loc[2, "waited"] == 0.0
+
+
+def test_conformal_p_values_cover_each_class_at_its_level():
+    rng = np.random.default_rng(31)
+
+    def draw(n):
+        clamping = rng.uniform(size=n) < 0.3
+        z = np.where(clamping, 1.5, -1.0) + rng.normal(0, 1.5, n)
+        return pd.DataFrame(
+            {"p_clamping": expit(z), "contact_type": np.where(clamping, "clamping", "collision")}
+        )
+
+    calibration, test = draw(4000), draw(20000)
+    p = conformal_p_values(calibration, test, "p_clamping")
+    assert p.shape == (len(test), 2) and (p > 0).all() and (p <= 1).all()
+    truth = (test["contact_type"] == "clamping").to_numpy().astype(int)
+    for c in (0, 1):
+        for epsilon in (0.05, 0.2):
+            missed = np.mean(p[truth == c, c] < epsilon)  # the true class left out
+            assert missed <= epsilon + 0.015, (c, epsilon, missed)
+            assert missed >= epsilon - 0.03  # and not far more conservative
+    # read as decisions: the more a class is allowed to be missed, the more it reacts
+    X = test.assign(
+        conformal_p_collision=p[:, 0],
+        conformal_p_clamping=p[:, 1],
+        p_chain_0=1.0,
+        p_chain_1=0.0,
+        p_chain_2=0.0,
+        t_since_detection=0.0,
+    )
+    strict = ConformalPolicy(0.01, 0.01).predict_action(X)["action"]
+    loose = ConformalPolicy(0.3, 0.3).predict_action(X)["action"]
+    assert (strict == "fallback").mean() > (loose == "fallback").mean()
+    with pytest.raises(ValueError, match="both contact types"):
+        conformal_p_values(calibration.assign(contact_type="collision"), test, "p_clamping")
+
+
+def test_learn_then_test_certifies_only_what_the_data_support():
+    predictions, danger = synthetic(n=20000, seed=41)
+    calibration, test = predictions.iloc[:10000], predictions.iloc[10000:]
+    point = certify(calibration, danger, "p_clamping", eps=0.05, delta=0.1)
+    assert point is not None
+    t_low, t_high = point
+    rates = outcome_rates(
+        ThresholdPolicy(t_low, t_high).predict_action(test.reset_index(drop=True)),
+        test.reset_index(drop=True),
+        danger,
+    )
+    assert rates["R_danger"] <= 0.05  # exchangeable data: the bound holds
+    assert rates["R_opt"] > 0.05
+    # 200 samples cannot certify a 0.1 % budget at 90 % confidence
+    assert certify(calibration.iloc[:200], danger, "p_clamping", eps=0.001, delta=0.1) is None
+
+
+def test_paper_ratios_count_each_group():
+    predictions, danger = synthetic(n=3000, seed=51)
+    ratios = paper_ratios(ThresholdPolicy(0.5, 0.5), predictions, danger)
+    # at p_th = 0.5 nothing falls back and every misclassification is one or the other
+    for group in ("FCA", "FCB"):
+        assert ratios[f"{group}_SFR"] == 0.0
+        assert ratios[f"{group}_DFCR"] + ratios[f"{group}_LDFCR"] == pytest.approx(1.0)
+    strict = paper_ratios(ThresholdPolicy(0.0, 1.0), predictions, danger)
+    assert strict["FCA_SFR"] == 1.0 and strict["correct_collision_SFR"] == 1.0
+    n = sum(
+        ratios[f"{g}_n"] for g in ("FCA", "FCB", "WC", "correct_clamping", "correct_collision")
+    )
+    assert n == len(predictions)
+
+
+def event_logs(n_events=6, n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    frames = []
+    for e in range(n_events):
+        t = np.arange(n) * 1e-3
+        clamping = e % 2 == 0
+        frames.append(
+            pd.DataFrame(
+                {
+                    "event_id": e,
+                    "t": t,
+                    "F_ext_hat_x": (200.0 if clamping else 20.0) * t + rng.normal(0, 0.5, n),
+                    "F_ext_hat_y": rng.normal(0, 0.5, n),
+                    "F_ext_hat_phi": rng.normal(0, 0.05, n),
+                    "qp_1": 2.0 - (0.5 if clamping else 0.0) * t,
+                    "qp_2": 2.1 + 0.0 * t,
+                    "qp_3": 2.2 + 0.1 * t,
+                    "contact_type": "clamping" if clamping else "collision",
+                    "configuration": "a" if e < 4 else "b",
+                }
+            )
+        )
+    return pd.concat(frames, ignore_index=True)
+
+
+def test_time_course_rates_are_causal_window_differences():
+    logs = event_logs()
+    shuffled = logs.sample(frac=1.0, random_state=0)  # any row order, same rates
+    rates = add_time_course(shuffled, window=0.05).loc[logs.index]
+    assert list(rates.index) == list(logs.index)
+    event = rates[rates.event_id == 0]
+    # a ramp's rate once the window is full; zero at the log's first sample
+    np.testing.assert_allclose(event["dqp_1_dt"].to_numpy()[60:], -0.5, atol=1e-9)
+    np.testing.assert_allclose(event["dqp_3_dt"].to_numpy()[60:], 0.1, atol=1e-9)
+    assert event["dqp_1_dt"].iloc[0] == 0.0
+    # causal: changing the future of a log leaves the past alone
+    changed = logs.copy()
+    changed.loc[(changed.event_id == 0) & (changed.t > 0.1), "qp_1"] += 1.0
+    after = add_time_course(changed, window=0.05)
+    early = (logs.event_id == 0) & (logs.t <= 0.1)
+    pd.testing.assert_frame_equal(after.loc[early, list(RATES)], rates.loc[early, list(RATES)])
+    with pytest.raises(ValueError, match="qp_2"):
+        add_time_course(logs.drop(columns="qp_2"))
+    with pytest.raises(ValueError, match="> 0 s"):
+        add_time_course(logs, window=0.0)
+
+
+def test_time_course_model_file_round_trip(tmp_path):
+    logs = add_time_course(event_logs(n_events=8))
+    y = (logs["contact_type"] == "clamping").to_numpy().astype(int)
+    pipe = contact_type_classifier(hidden=(5,), max_iter=200, time_course=True).fit(logs, y)
+    assert pipe.score(logs, y) > 0.9  # the rates separate the classes
+    path = save_model(tmp_path / "m.json", pipe, "contact_type", {"note": "test"})
+    model = load_model(path)
+    assert model.features == list(TimeCourseFeatures().get_feature_names_out())
+    np.testing.assert_allclose(
+        model.predict_proba_features(model.inputs(logs)), pipe.predict_proba(logs), atol=1e-12
+    )
+    with pytest.raises(ValueError, match="add_time_course first"):
+        TimeCourseFeatures().fit(event_logs())
