@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -16,13 +17,14 @@ import pandas as pd
 import typer
 
 from prcontact.errors import ConfigError, PrcontactError
-from prcontact.io import write_json
+from prcontact.io import write_json, write_with
 from prcontact.robot import RobotModel, load_robot, load_robot_sets
 
 DEFAULT_ROBOT = Path("configs/imes_3rrr.toml")
 DEFAULT_BENCH = Path("configs/bench.toml")
 DEFAULT_SCENARIO = Path("configs/scenarios/platform_collision.toml")
 DEFAULT_CAMPAIGN = Path("configs/campaign.toml")
+DEFAULT_MONITOR = Path("configs/monitor.toml")
 
 app = typer.Typer(
     add_completion=False,
@@ -32,6 +34,8 @@ robot_app = typer.Typer(add_completion=False, help="Inspect the robot model.")
 app.add_typer(robot_app, name="robot")
 dataset_app = typer.Typer(add_completion=False, help="Inspect a contact dataset.")
 app.add_typer(dataset_app, name="dataset")
+monitor_app = typer.Typer(add_completion=False, help="The 1 kHz contact monitor.")
+app.add_typer(monitor_app, name="monitor")
 
 
 def _show_help_without_subcommand(ctx: typer.Context) -> None:
@@ -43,6 +47,7 @@ def _show_help_without_subcommand(ctx: typer.Context) -> None:
 app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 robot_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 dataset_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
+monitor_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 
 ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parameter file (TOML).")]
 SetOption = Annotated[
@@ -171,15 +176,33 @@ def robot_params(config: ConfigOption = DEFAULT_ROBOT, set_name: SetOption = "mo
             )
 
 
-def _simulate_and_write(scenario, reaction, sets: dict, bench_config, out: Path) -> dict:
-    """Run one scenario and write OUT/<name>.parquet, .png and .json; return its summary."""
+def _simulate_and_write(
+    scenario, reaction, sets: dict, bench_config, out: Path, monitor=None
+) -> dict:
+    """Run one scenario and write OUT/<name>.parquet, .png and .json (and the monitor's
+    decisions, OUT/<name>_decisions.parquet); return its summary."""
     from prcontact.report.scenario_figure import save_scenario_figure
     from prcontact.sim.bench import policy_for, run_scenario, summarize
 
-    policy = policy_for(reaction, bench_config.stack.dt)
-    log = run_scenario(scenario, sets["model"], sets["plant"], bench_config, policy)
+    policy = None if monitor is not None else policy_for(reaction, bench_config.stack.dt)
+    log = run_scenario(
+        scenario, sets["model"], sets["plant"], bench_config, policy, monitor=monitor
+    )
     summary = summarize(log)
     log.write_parquet(out / f"{scenario.name}.parquet")
+    if log.decisions is not None:
+        frame = log.decisions
+        write_with(
+            out / f"{scenario.name}_decisions.parquet",
+            lambda tmp: frame.to_parquet(tmp, index=False),
+        )
+        decided = frame[frame["action"] != 0]
+        summary["monitor_decision"] = (
+            f"{decided['action_name'].iloc[0]} ({decided['reason_name'].iloc[0]}) at "
+            f"{decided['t'].iloc[0]:.3f} s"
+            if len(decided)
+            else "none"
+        )
     save_scenario_figure(
         log,
         RobotModel(sets["plant"]),
@@ -216,6 +239,16 @@ def simulate_one(
     ] = None,
     chain: Annotated[int, typer.Option(help="Chain (1-3) of a structure opening.")] = 1,
     delay_ms: Annotated[float, typer.Option(help="Reaction delay after detection (ms).")] = 0.0,
+    monitor: Annotated[
+        Path | None,
+        typer.Option(
+            help="Models directory (prcontact train --out): the contact monitor decides the "
+            "reaction instead of the file's."
+        ),
+    ] = None,
+    monitor_config: Annotated[
+        Path, typer.Option(help="Monitor configuration (with --monitor).")
+    ] = DEFAULT_MONITOR,
 ) -> None:
     """Simulate one scenario; write its 1 kHz log (Parquet) and a figure (PNG)."""
     from prcontact.sim.config import load_bench
@@ -224,7 +257,19 @@ def simulate_one(
     spec, reaction_spec = load_scenario(scenario)
     if reaction is not None:
         reaction_spec = ReactionSpec(parse_action(reaction), chain - 1, delay_ms / 1e3)
-    summary = _simulate_and_write(spec, reaction_spec, _bench_sets(robot), load_bench(bench), out)
+    sets = _bench_sets(robot)
+    make = None
+    if monitor is not None:
+        from prcontact.monitor.config import load_monitor_config
+        from prcontact.monitor.monitor import ContactMonitor
+
+        config = load_monitor_config(monitor_config)
+        _require_models(monitor, config)
+
+        def make(stack):
+            return ContactMonitor.from_files(sets["model"], stack.config, monitor, config, stack)
+
+    summary = _simulate_and_write(spec, reaction_spec, sets, load_bench(bench), out, make)
     for key, value in summary.items():
         typer.echo(f"{key:32s} {value}")
     typer.echo(f"wrote {spec.name}.parquet, .png and .json in {out}")
@@ -405,6 +450,96 @@ def compare(
     gaps = {d: max(c["max_gap"] for c in v.values()) for d, v in result["self_check"].items()}
     typer.echo(f"temperature scaling self-check, largest front gap: {gaps}")
     typer.echo(f"written to {out}")
+
+
+def _require_models(models: Path, config) -> None:
+    """At the command line a missing model file is an error (the monitor itself would
+    only fall back at every tick)."""
+    for name in (config.contact_model, config.chain_model):
+        if not (models / name).is_file():
+            raise ConfigError(
+                f"{models / name}: no model file; train one with prcontact train --out {models}"
+            )
+
+
+@monitor_app.command("replay")
+def monitor_replay(
+    log: Annotated[Path, typer.Argument(help="A 1 kHz log (.parquet) or a ROS 2 bag (.mcap).")],
+    models: Annotated[Path, typer.Option(help="Models directory (prcontact train --out).")] = (
+        Path("results/models")
+    ),
+    config: Annotated[Path, typer.Option(help="Monitor configuration.")] = DEFAULT_MONITOR,
+    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
+        DEFAULT_ROBOT
+    ),
+    bench: Annotated[Path, typer.Option(help="Bench file (the stack's settings).")] = (
+        DEFAULT_BENCH
+    ),
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/replay"),
+    topic: Annotated[str, typer.Option(help="JointState topic of an MCAP bag.")] = (
+        "/joint_states"
+    ),
+    active_joints: Annotated[
+        str, typer.Option(help="Names of the three active joints in the bag, comma-separated.")
+    ] = "qa_1,qa_2,qa_3",
+    passive_joints: Annotated[
+        str, typer.Option(help="Names of the three passive joints in the bag, comma-separated.")
+    ] = "qp_1,qp_2,qp_3",
+) -> None:
+    """Stream a recorded log through the contact monitor; write its decisions and a figure.
+
+    If the log comes from prcontact simulate-one --monitor, the decisions it recorded
+    (<name>_decisions.parquet beside it) are compared with the replayed ones.
+    """
+    from prcontact.monitor.config import load_monitor_config
+    from prcontact.monitor.monitor import ContactMonitor
+    from prcontact.monitor.replay import JointMapping, measurements, replay
+    from prcontact.report.monitor_figure import save_decision_figure
+    from prcontact.sim.config import load_bench
+
+    monitor_config = load_monitor_config(config)
+    _require_models(models, monitor_config)
+    names = {}
+    for option, value in (
+        ("--active-joints", active_joints),
+        ("--passive-joints", passive_joints),
+    ):
+        names[option] = tuple(n.strip() for n in value.split(","))
+        if len(names[option]) != 3 or not all(names[option]):
+            raise ConfigError(f"{option} needs three joint names, got {value!r}")
+    mapping = JointMapping(topic, names["--active-joints"], names["--passive-joints"])
+    monitor = ContactMonitor.from_files(
+        load_robot(robot, "model"), load_bench(bench).stack, models, monitor_config
+    )
+    t0 = time.perf_counter()
+    decisions = replay(monitor, measurements(log, mapping))
+    seconds = time.perf_counter() - t0
+    stem = log.stem
+    write_with(out / f"{stem}_replay.parquet", lambda tmp: decisions.to_parquet(tmp, index=False))
+    save_decision_figure(decisions, out / f"{stem}_replay.png", monitor_config.decision, stem)
+    decided = decisions[decisions["action"] != 0]
+    typer.echo(
+        f"{len(decisions)} ticks in {seconds:.2f} s ({1e6 * seconds / max(len(decisions), 1):.1f}"
+        " us per tick)"
+    )
+    if len(decided):
+        first = decided.iloc[0]
+        typer.echo(
+            f"first decision: {first['action_name']} ({first['reason_name']}) at "
+            f"{first['t']:.3f} s, chain {first['chain'] + 1 if first['chain'] >= 0 else '-'}"
+            + (f": {first['detail']}" if first["detail"] else "")
+        )
+    else:
+        typer.echo("no decision: no contact detected")
+    recorded = log.with_name(f"{stem}_decisions.parquet")
+    if recorded.is_file():
+        before = pd.read_parquet(recorded)
+        same = len(before) == len(decisions) and all(
+            np.array_equal(before[c].to_numpy(), decisions[c].to_numpy(), equal_nan=True)
+            for c in ("action", "reason", "chain", "p_clamping", "evidence")
+        )
+        typer.echo(f"same decisions as recorded in {recorded.name}: {'yes' if same else 'NO'}")
+    typer.echo(f"wrote {stem}_replay.parquet and .png in {out}")
 
 
 @dataset_app.command("summary")

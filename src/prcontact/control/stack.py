@@ -326,20 +326,49 @@ class RobotStack:
         out.reason = Reason.COMMANDED
         if what == Action.ZERO_G:
             self._enter_zero_g(Reason.COMMANDED)
+            return
+        goal = self.reaction_goal(what, extra)
+        if goal is None:
+            self._enter_zero_g(Reason.NO_FORCE_DIRECTION)
         elif what == Action.RETRACTION:
-            f = out.F_ext_hat[:2]
-            norm = math.hypot(f[0], f[1])
-            if norm < 1e-9:
-                self._enter_zero_g(Reason.NO_FORCE_DIRECTION)
-                return
-            goal = rt.x.copy()
-            goal[:2] += reactions.retraction_distance * f / norm
             self._start_motion(rt.x.copy(), goal, reactions.retraction, t, mode=Mode.RETRACTION)
-        elif what == Action.STRUCTURE_OPENING:
-            # d qp_j / d phi > 0: rotating by +dphi would close chain j, so rotate the other way
-            dqp_dphi = rt.G[extra, 1, 2]
-            goal = rt.x.copy()
-            goal[2] -= reactions.opening_angle * math.copysign(1.0, dqp_dphi)
+        else:
             self._start_motion(
                 rt.x.copy(), goal, reactions.opening, t, mode=Mode.STRUCTURE_OPENING, chain=extra
             )
+
+    def reaction_goal(self, action: Action, chain: int = -1) -> np.ndarray | None:
+        """The pose a reaction would move to, from the current pose and ``F_ext_hat``.
+
+        Parameters
+        ----------
+        action : Action
+            ``RETRACTION`` (``d_react`` along the estimated force in the plane) or
+            ``STRUCTURE_OPENING`` (``phi_SO`` about the platform, the way that opens
+            ``chain``'s clamping angle).
+        chain : int
+            The clamped chain (0-based) of a structure opening.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The goal pose ``[x, y, phi]``; None for a retraction without a force direction
+            (or for any other action).
+        """
+        rt = self.model
+        reactions = self.config.reactions
+        if action == Action.RETRACTION:
+            f = self.output.F_ext_hat[:2]
+            norm = math.hypot(f[0], f[1])
+            if norm < 1e-9:
+                return None
+            goal = rt.x.copy()
+            goal[:2] += reactions.retraction_distance * f / norm
+            return goal
+        if action == Action.STRUCTURE_OPENING and chain in (0, 1, 2):
+            # d qp_j / d phi > 0: rotating by +dphi would close chain j, so rotate the other way
+            dqp_dphi = rt.G[chain, 1, 2]
+            goal = rt.x.copy()
+            goal[2] -= reactions.opening_angle * math.copysign(1.0, dqp_dphi)
+            return goal
+        return None

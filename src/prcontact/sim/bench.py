@@ -18,6 +18,8 @@ from numba import njit
 
 from prcontact.control.stack import Action, Measurement, RobotStack, StackOutput
 from prcontact.io import write_with
+from prcontact.monitor.monitor import ContactMonitor, Decision
+from prcontact.monitor.replay import DecisionLog
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
@@ -43,12 +45,16 @@ class ScenarioLog:
         Planned contact time (s), NaN without contact.
     columns : dict of str to numpy.ndarray
         The per-tick signals (see :func:`log_columns`).
+    decisions : pandas.DataFrame or None
+        A contact monitor's decisions per tick, if one ran the stack
+        (:class:`prcontact.monitor.replay.DecisionLog`).
     """
 
     scenario: Scenario
     human: HumanBody | None
     t_contact_planned: float
     columns: dict[str, np.ndarray] = field(default_factory=dict)
+    decisions: pd.DataFrame | None = None
 
     def frame(self) -> pd.DataFrame:
         """The log as a table, one row per tick.
@@ -407,9 +413,28 @@ class ClosedLoop:
         self.k = 0
         self.measurement: Measurement | None = None
         self.output: StackOutput | None = None
+        self.monitor: ContactMonitor | None = None
+        self.decision: Decision | None = None
+
+    def attach(self, monitor: Callable[[RobotStack], ContactMonitor]) -> ContactMonitor:
+        """Put a contact monitor in the loop: from now on it steps the stack and decides.
+
+        Parameters
+        ----------
+        monitor : callable
+            ``monitor(stack) -> ContactMonitor``, given this loop's stack to drive.
+
+        Returns
+        -------
+        ContactMonitor
+            The attached monitor.
+        """
+        self.monitor = monitor(self.stack)
+        return self.monitor
 
     def step(self) -> StackOutput:
-        """One tick: measure, step the stack, drive the plant.
+        """One tick: measure, step the stack (through the monitor, if one is attached),
+        drive the plant.
 
         Returns
         -------
@@ -417,8 +442,14 @@ class ClosedLoop:
             The stack's output of this tick (its buffers).
         """
         self.measurement = self.plant.measure()
-        self.output = self.stack.step(self.measurement)
-        self.plant.apply(self.output.tau_a)
+        if self.monitor is None:
+            self.output = self.stack.step(self.measurement)
+            tau = self.output.tau_a
+        else:
+            self.decision = self.monitor.step(self.measurement)
+            self.output = self.stack.output
+            tau = self.decision.tau_a
+        self.plant.apply(tau)
         self.k += 1
         return self.output
 
@@ -434,6 +465,9 @@ class ClosedLoop:
         other.plant = self.plant.fork()
         other.stack = self.stack.fork()
         other.output = other.stack.output
+        if self.monitor is not None:  # the copy drives the forked stack
+            other.monitor = copy.deepcopy(self.monitor, {id(self.stack): other.stack})
+            other.decision = other.monitor.decision
         return other
 
 
@@ -443,6 +477,7 @@ def run_scenario(
     plant_params: RobotParameters,
     bench: BenchConfig,
     policy: Policy | None = None,
+    monitor: Callable[[RobotStack], ContactMonitor] | None = None,
 ) -> ScenarioLog:
     """Simulate one scenario in closed loop.
 
@@ -458,6 +493,9 @@ def run_scenario(
         Sensors, drives, contacts, the stack's configuration.
     policy : callable, optional
         ``policy(k, output, stack)`` after each step, to command reactions.
+    monitor : callable, optional
+        ``monitor(stack) -> ContactMonitor``: a contact monitor that steps the stack and
+        chooses the reactions (its decisions go to the log's ``decisions``).
 
     Returns
     -------
@@ -476,9 +514,17 @@ def run_scenario(
     chain = -1 if scenario.contact is None else scenario.contact.chain
     limit = loop.iso_limit if scenario.contact is not None else 1.0
     rec = Recorder(loop.n)
+    decisions = None
+    if monitor is not None:
+        loop.attach(monitor)
+        decisions = DecisionLog(loop.n)
     for k in range(loop.n):
         out = loop.step()
         if policy is not None:
             policy(k, out, loop.stack)
+        if decisions is not None:
+            decisions.record(loop.decision)
         rec.record(k, loop.measurement, out, loop.plant, limit, kind, chain)
-    return ScenarioLog(scenario, loop.human, loop.t_contact_planned, rec.columns())
+    log = ScenarioLog(scenario, loop.human, loop.t_contact_planned, rec.columns())
+    log.decisions = None if decisions is None else decisions.frame()
+    return log

@@ -1,0 +1,125 @@
+"""Configuration of the 1 kHz contact monitor: the decision policy and the input checks."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from prcontact.errors import ConfigError
+from prcontact.tomlio import Table, load_dataclass, read_toml
+
+
+@dataclass(frozen=True)
+class DecisionConfig:
+    """How the monitor turns the classifiers' probabilities into a reaction.
+
+    From the detection on, each detected tick gives ``p(clamping)``; with ``evidence``
+    the decision uses the running mean of its logits since the detection (the
+    ``temporal`` policies of ``prcontact compare``). A collision below ``t_low``, a
+    clamping above ``t_high``; in between the monitor waits, and falls back to zero-g
+    once ``deadline`` has passed since the detection.
+
+    Parameters
+    ----------
+    t_low : float
+        Retract where ``p(clamping) < t_low`` (at most 0.5).
+    t_high : float
+        Open the structure where ``p(clamping) > t_high`` (at least 0.5).
+    evidence : bool
+        Decide on the evidence since detection instead of the tick alone.
+    deadline : float
+        Longest wait after detection (s); ``prcontact.safety.policies.DEADLINE`` gives
+        the reason for 100 ms.
+    """
+
+    t_low: float = 0.1
+    t_high: float = 0.95
+    evidence: bool = True
+    deadline: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.t_low <= 0.5 <= self.t_high <= 1.0:
+            raise ConfigError(
+                "decision thresholds need 0 <= t_low <= 0.5 <= t_high <= 1, got "
+                f"t_low = {self.t_low}, t_high = {self.t_high}"
+            )
+        if not (math.isfinite(self.deadline) and self.deadline >= 0.0):
+            raise ConfigError(f"decision.deadline = {self.deadline} must be >= 0 s")
+
+
+@dataclass(frozen=True)
+class CheckConfig:
+    """What a valid measurement is; anything else latches the zero-g fallback.
+
+    Parameters
+    ----------
+    active_range_deg : tuple of float
+        Allowed active joint angles (deg).
+    passive_range_deg : tuple of float
+        Allowed passive joint angles (deg): the working mode ``qp in (0, 180)`` deg,
+        with a margin.
+    torque_limit : float
+        Largest plausible measured motor torque (N m).
+    max_tick_gap : float
+        Largest time-stamp step, in sample times: above it ticks were lost.
+    """
+
+    active_range_deg: tuple[float, float] = (-180.0, 180.0)
+    passive_range_deg: tuple[float, float] = (5.0, 175.0)
+    torque_limit: float = 60.0
+    max_tick_gap: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name in ("active_range_deg", "passive_range_deg"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ConfigError(f"checks.{name} = [{lo}, {hi}] must be increasing")
+        if not self.torque_limit > 0.0:
+            raise ConfigError(f"checks.torque_limit = {self.torque_limit} must be > 0 N m")
+        if not self.max_tick_gap > 1.0:
+            raise ConfigError(f"checks.max_tick_gap = {self.max_tick_gap} must be > 1 tick")
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """The monitor's settings (its stack's are the bench file's ``[stack]``).
+
+    Parameters
+    ----------
+    decision : DecisionConfig
+        Thresholds, evidence, deadline.
+    checks : CheckConfig
+        Input checks.
+    contact_model : str
+        Model file of the contact-type network (relative to the models directory).
+    chain_model : str
+        Model file of the chain network.
+    """
+
+    decision: DecisionConfig = field(default_factory=DecisionConfig)
+    checks: CheckConfig = field(default_factory=CheckConfig)
+    contact_model: str = "contact_type_time_course.json"
+    chain_model: str = "chain.json"
+
+
+def load_monitor_config(path: str | Path) -> MonitorConfig:
+    """Load a monitor configuration from TOML; absent keys keep their defaults.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file, for example ``configs/monitor.toml``.
+
+    Returns
+    -------
+    MonitorConfig
+        The configuration.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown, missing or mistyped key (naming the key and the file).
+    """
+    path = Path(path)
+    return load_dataclass(MonitorConfig, Table(read_toml(path), "", str(path)))

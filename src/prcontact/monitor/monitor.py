@@ -1,0 +1,459 @@
+"""The 1 kHz contact monitor: one object, one measurement in, one decision out.
+
+:class:`ContactMonitor` runs the whole robot-side chain on what a real robot measures:
+input checks, the stack of :mod:`prcontact.control.stack` (velocity filter, forward
+kinematics, momentum observer, detection, controller), the contact-type and chain
+networks (the exported weights, evaluated by compiled kernels, never scikit-learn), and
+the reaction choice of :class:`~prcontact.monitor.config.DecisionConfig`. It commands the
+chosen reaction to its stack, whose torque command is part of the decision.
+
+Fail-safe: ``step`` never raises. Any fault (non-finite or out-of-range input, a
+repeated, backward or skipped time stamp, forward kinematics that does not converge, a
+singular pose, a missing or incompatible model, a non-finite probability, an internal
+error) gives the zero-g decision with its reason, with zero torque, latched until
+:meth:`ContactMonitor.reset`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from pathlib import Path
+
+import numpy as np
+
+from prcontact.control.config import StackConfig
+from prcontact.control.stack import Action, Measurement, Mode, Reason, RobotStack
+from prcontact.learn.features import TIME_COURSE_WINDOW, ChainFeatures, TimeCourseFeatures
+from prcontact.learn.model_file import ExportedModel, load_model
+from prcontact.monitor.config import MonitorConfig
+from prcontact.monitor.kernels import (
+    CHECK_NON_FINITE,
+    CHECK_OK,
+    PackedNetwork,
+    check_measurement,
+    line_of_action_distances,
+    window_rates,
+)
+from prcontact.robot.parameters import BPX, BPY, RobotParameters, pack
+from prcontact.robot.realtime import ModelStatus
+
+
+class MonitorReason(IntEnum):
+    """Why the monitor decided what it did; 10 and above are faults (latched)."""
+
+    NOMINAL = 0  # no contact
+    CLASSIFYING = 1  # a contact is detected; waiting for enough evidence
+    DECIDED = 2  # the reaction was chosen by the classifiers
+    DEADLINE = 3  # no confident class within the deadline: zero-g
+    HARD_LIMIT = 4  # F_ext_hat above the stack's hard limit: zero-g
+    NO_FORCE_DIRECTION = 5  # a retraction without a force direction: zero-g
+    NON_FINITE = 10
+    OUT_OF_RANGE = 11
+    TIMING = 12
+    FK_NOT_CONVERGED = 13
+    SINGULAR_POSE = 14
+    MODEL_UNAVAILABLE = 15
+    CLASSIFIER_FAILURE = 16
+    INTERNAL_ERROR = 17
+
+
+FAULTS = frozenset(r for r in MonitorReason if r >= 10)
+
+_MODEL_FAULTS = {
+    ModelStatus.NON_FINITE_INPUT: MonitorReason.NON_FINITE,
+    ModelStatus.UNREACHABLE: MonitorReason.FK_NOT_CONVERGED,
+    ModelStatus.FK_NOT_CONVERGED: MonitorReason.FK_NOT_CONVERGED,
+    ModelStatus.FK_WORKING_MODE: MonitorReason.FK_NOT_CONVERGED,
+    ModelStatus.LEG_SINGULAR: MonitorReason.SINGULAR_POSE,
+    ModelStatus.PLATFORM_SINGULAR: MonitorReason.SINGULAR_POSE,
+}
+
+
+@dataclass
+class Decision:
+    """What the monitor returns each tick. The arrays are the monitor's own buffers,
+    overwritten by the next step: copy what must be kept.
+
+    Attributes
+    ----------
+    t : float
+        Time stamp of the measurement (s).
+    action : Action
+        ``NONE``, ``RETRACTION``, ``STRUCTURE_OPENING`` or ``ZERO_G``.
+    reason : MonitorReason
+        Why.
+    chain : int
+        The chain (0-based) of a structure opening, else -1.
+    contact : bool
+        ``F_ext_hat`` above the detection thresholds this tick.
+    p_clamping : float
+        ``p(clamping)`` of this tick (NaN where nothing was classified).
+    evidence : float
+        ``p(clamping)`` from the evidence since detection (NaN before a detection).
+    p_chain : numpy.ndarray
+        Probabilities of chains 1-3 (NaN where nothing was classified), (3,).
+    waited : float
+        Time since the detection (s), NaN before one.
+    F_ext_hat, x_hat : numpy.ndarray
+        The observer's wrench and the pose of the forward kinematics, (3,).
+    setpoint : numpy.ndarray
+        Goal pose of the chosen reaction (NaN without one), (3,).
+    tau_a : numpy.ndarray
+        Motor torque command (N m): the stack's, zero after a fault, (3,).
+    detail : str
+        A fault's description ('' otherwise).
+    """
+
+    t: float = math.nan
+    action: Action = Action.NONE
+    reason: MonitorReason = MonitorReason.NOMINAL
+    chain: int = -1
+    contact: bool = False
+    p_clamping: float = math.nan
+    evidence: float = math.nan
+    p_chain: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    waited: float = math.nan
+    F_ext_hat: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    x_hat: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    setpoint: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    tau_a: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    detail: str = ""
+
+
+_TIME_COURSE = list(TimeCourseFeatures().get_feature_names_out())
+_PAPER = _TIME_COURSE[:3]
+_CHAIN = list(ChainFeatures().get_feature_names_out())
+
+
+def _check_models(contact: ExportedModel | None, chain: ExportedModel | None) -> str:
+    """'' if the two models fit the monitor, else what is wrong."""
+    if contact is None or chain is None:
+        return "no model given"
+    if contact.kind != "contact_type" or contact.features not in (_PAPER, _TIME_COURSE):
+        return (
+            f"the contact-type model has kind {contact.kind!r} and inputs {contact.features}; "
+            f"expected a contact_type model on {_PAPER} or {_TIME_COURSE}"
+        )
+    if list(contact.classes) != [0, 1]:
+        return f"the contact-type model has classes {list(contact.classes)}; expected [0, 1]"
+    if chain.kind != "chain" or chain.features != _CHAIN:
+        return (
+            f"the chain model has kind {chain.kind!r} and inputs {chain.features}; "
+            f"expected a chain model on {_CHAIN}"
+        )
+    if not set(int(c) for c in chain.classes) <= {0, 1, 2} or len(chain.classes) < 2:
+        return f"the chain model has classes {list(chain.classes)}; expected some of 0, 1, 2"
+    return ""
+
+
+class ContactMonitor:
+    """The robot-side stack, the classifiers and the reaction choice, stepped per tick.
+
+    Parameters
+    ----------
+    params : RobotParameters
+        The model the robot uses (the ``model`` set).
+    stack_config : StackConfig
+        Controller, observer, detection and reaction settings.
+    contact_model, chain_model : ExportedModel or None
+        Loaded model files (:func:`prcontact.learn.model_file.load_model`). A missing or
+        incompatible model does not raise: every step then decides zero-g with reason
+        ``MODEL_UNAVAILABLE`` (see :attr:`unavailable`).
+    config : MonitorConfig
+        Decision policy and input checks.
+    stack : RobotStack, optional
+        An existing stack to drive (the simulated bench passes its own); by default one
+        is made from ``params`` and ``stack_config``.
+    """
+
+    def __init__(
+        self,
+        params: RobotParameters,
+        stack_config: StackConfig,
+        contact_model: ExportedModel | None,
+        chain_model: ExportedModel | None,
+        config: MonitorConfig | None = None,
+        stack: RobotStack | None = None,
+    ) -> None:
+        self.config = config or MonitorConfig()
+        self.stack = stack or RobotStack(params, stack_config)
+        self.dt = self.stack.config.dt
+        self.unavailable = _check_models(contact_model, chain_model)
+        checks = self.config.checks
+        self._qa_range = np.radians(np.array(checks.active_range_deg, dtype=float))
+        self._qp_range = np.radians(np.array(checks.passive_range_deg, dtype=float))
+        self._max_gap = checks.max_tick_gap * self.dt
+        self._coupling = np.ascontiguousarray(pack(params).legs[:, [BPX, BPY]])
+        self.time_course = False
+        if not self.unavailable:
+            self._contact = PackedNetwork(contact_model)
+            self._chain = PackedNetwork(chain_model)
+            self._chain_classes = self._chain.classes.astype(np.int64)
+            self.time_course = contact_model.features == _TIME_COURSE
+        self._lag = max(round(TIME_COURSE_WINDOW / self.dt), 1)
+        self._ring = np.zeros((self._lag + 1, 7))
+        self._contact_x = np.zeros(len(_TIME_COURSE) if self.time_course else len(_PAPER))
+        self._chain_x = np.zeros(len(_CHAIN))
+        self._rates = np.zeros(6)
+        self._distances = np.zeros(3)
+        self.decision = Decision()
+        self._clear()  # not the stack: a given stack may hold a command already
+
+    @classmethod
+    def from_files(
+        cls,
+        params: RobotParameters,
+        stack_config: StackConfig,
+        models: str | Path,
+        config: MonitorConfig | None = None,
+        stack: RobotStack | None = None,
+    ) -> ContactMonitor:
+        """A monitor with the model files of a directory (``prcontact train --out``).
+
+        A missing or damaged file is not an exception: the monitor is built and falls
+        back at every step, naming the problem in :attr:`unavailable` and in each
+        decision's ``detail``.
+
+        Parameters
+        ----------
+        params : RobotParameters
+            The robot's model.
+        stack_config : StackConfig
+            The stack's settings.
+        models : str or Path
+            Directory with the files named by ``config`` (``contact_model``,
+            ``chain_model``).
+        config : MonitorConfig, optional
+            Decision policy and checks.
+        stack : RobotStack, optional
+            An existing stack to drive.
+
+        Returns
+        -------
+        ContactMonitor
+            The monitor.
+        """
+        config = config or MonitorConfig()
+        loaded, problems = {}, []
+        for name in (config.contact_model, config.chain_model):
+            try:
+                loaded[name] = load_model(Path(models) / name)
+            except (OSError, ValueError) as e:
+                problems.append(str(e))
+        monitor = cls(
+            params,
+            stack_config,
+            loaded.get(config.contact_model),
+            loaded.get(config.chain_model),
+            config,
+            stack,
+        )
+        if problems:
+            monitor.unavailable = "; ".join(problems)
+        return monitor
+
+    def reset(self) -> None:
+        """Clear every latch and all state: filters, observer, evidence, faults."""
+        self.stack.reset()
+        self._clear()
+
+    def _clear(self) -> None:
+        self._k = 0
+        self._t_prev = math.nan
+        self._t_detect = math.nan
+        self._z_sum = 0.0
+        self._z_n = 0
+        self._fault: MonitorReason | None = None
+        self._detail = ""
+        self._latched: Action | None = None
+        self._latched_reason = MonitorReason.NOMINAL
+        self._latched_chain = -1
+        d = self.decision
+        d.action, d.reason, d.chain, d.detail = Action.NONE, MonitorReason.NOMINAL, -1, ""
+        d.setpoint[:] = np.nan
+
+    @property
+    def fault(self) -> MonitorReason | None:
+        """The latched fault, or None."""
+        return self._fault
+
+    def step(self, m: Measurement) -> Decision:
+        """Process one tick; never raises.
+
+        Parameters
+        ----------
+        m : Measurement
+            Time stamp, active and passive encoder angles, motor torques.
+
+        Returns
+        -------
+        Decision
+            The monitor's buffer (overwritten by the next step).
+        """
+        try:
+            return self._step(m)
+        except Exception as e:  # fail safe: whatever went wrong, zero-g with a reason
+            return self._enter_fault(MonitorReason.INTERNAL_ERROR, f"{type(e).__name__}: {e}")
+
+    # --- the tick ------------------------------------------------------------------------
+
+    def _step(self, m: Measurement) -> Decision:
+        d = self.decision
+        d.t = float(m.t)
+        if self._fault is not None:
+            d.tau_a[:] = 0.0
+            return d
+        if self.unavailable:
+            return self._enter_fault(MonitorReason.MODEL_UNAVAILABLE, self.unavailable)
+        checks = self.config.checks
+        qa, qp, tau = np.asarray(m.qa), np.asarray(m.qp), np.asarray(m.tau_a)
+        if qa.shape != (3,) or qp.shape != (3,) or tau.shape != (3,):
+            return self._enter_fault(
+                MonitorReason.OUT_OF_RANGE,
+                f"a measurement needs 3 values each of qa, qp, tau_a; got shapes "
+                f"{qa.shape}, {qp.shape}, {tau.shape}",
+            )
+        found = check_measurement(
+            d.t, qa, qp, tau, self._qa_range, self._qp_range, checks.torque_limit
+        )
+        if found != CHECK_OK:
+            reason = (
+                MonitorReason.NON_FINITE
+                if found == CHECK_NON_FINITE
+                else MonitorReason.OUT_OF_RANGE
+            )
+            return self._enter_fault(reason, _describe(m, checks, reason))
+        if self._k > 0:
+            gap = d.t - self._t_prev
+            if not gap > 0.0:
+                return self._enter_fault(
+                    MonitorReason.TIMING,
+                    f"time stamp {d.t} s does not advance on {self._t_prev} s",
+                )
+            if gap > self._max_gap:
+                return self._enter_fault(
+                    MonitorReason.TIMING,
+                    f"time stamp jumped by {gap * 1e3:.3f} ms ({gap / self.dt - 1:.0f} ticks "
+                    f"missing; at most {checks.max_tick_gap} sample times allowed)",
+                )
+        self._t_prev = d.t
+        out = self.stack.step(m)
+        if out.model_status != ModelStatus.OK:
+            status = ModelStatus(out.model_status)
+            return self._enter_fault(_MODEL_FAULTS[status], f"model: {status.name}")
+        d.F_ext_hat[:] = out.F_ext_hat
+        d.x_hat[:] = out.x_hat
+        d.tau_a[:] = out.tau_a
+        d.contact = bool(out.contact)
+        if self.time_course:
+            window_rates(self._ring, self._k, self._lag, d.t, out.F_ext_hat, qp, self._rates)
+        self._k += 1
+        d.p_clamping = math.nan
+        d.p_chain[:] = np.nan
+        if out.contact and math.isnan(self._t_detect):
+            self._t_detect = d.t
+        d.waited = d.t - self._t_detect
+        if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
+            self._latch(Action.ZERO_G, MonitorReason.HARD_LIMIT, -1)
+        if self._latched is not None:
+            return self._latched_decision()
+        if math.isnan(self._t_detect):
+            d.action, d.reason, d.chain, d.evidence = (
+                Action.NONE,
+                MonitorReason.NOMINAL,
+                -1,
+                math.nan,
+            )
+            return d
+        if d.waited > self.config.decision.deadline:
+            self.stack.command(Action.ZERO_G)
+            self._latch(Action.ZERO_G, MonitorReason.DEADLINE, -1)
+            return self._latched_decision()
+        if out.contact:
+            fault = self._classify(out.F_ext_hat, out.x_hat)
+            if fault:
+                return self._enter_fault(MonitorReason.CLASSIFIER_FAILURE, fault)
+            self._choose()
+        if self._latched is not None:
+            return self._latched_decision()
+        d.action, d.reason, d.chain = Action.NONE, MonitorReason.CLASSIFYING, -1
+        return d
+
+    def _classify(self, F: np.ndarray, x: np.ndarray) -> str:
+        """This tick's probabilities and the evidence; a description if not finite."""
+        d = self.decision
+        cx = self._contact_x
+        cx[:3] = F
+        if self.time_course:
+            cx[3:] = self._rates
+        p = float(self._contact(cx)[1])
+        self._chain_x[:3] = F
+        line_of_action_distances(F, x, self._coupling, self._distances)
+        self._chain_x[3:] = self._distances
+        probabilities = self._chain(self._chain_x)
+        d.p_chain[:] = 0.0
+        for j, c in enumerate(self._chain_classes):
+            d.p_chain[c] = probabilities[j]
+        if not (math.isfinite(p) and np.isfinite(d.p_chain).all()):
+            return f"non-finite probability: p(clamping) = {p}, p(chain) = {d.p_chain}"
+        d.p_clamping = p
+        q = min(max(p, 1e-12), 1.0 - 1e-12)  # as prcontact.safety.decision.temporal_evidence
+        self._z_sum += math.log(q / (1.0 - q))
+        self._z_n += 1
+        d.evidence = 1.0 / (1.0 + math.exp(-self._z_sum / self._z_n))
+        return ""
+
+    def _choose(self) -> None:
+        """React if the score is past a threshold; command the reaction to the stack."""
+        d = self.decision
+        policy = self.config.decision
+        score = d.evidence if policy.evidence else d.p_clamping
+        if score < policy.t_low:
+            action, chain = Action.RETRACTION, -1
+        elif score > policy.t_high:
+            action, chain = Action.STRUCTURE_OPENING, int(np.argmax(d.p_chain))
+        else:
+            return
+        goal = self.stack.reaction_goal(action, chain)
+        if goal is None:
+            self.stack.command(Action.ZERO_G)
+            self._latch(Action.ZERO_G, MonitorReason.NO_FORCE_DIRECTION, -1)
+            return
+        d.setpoint[:] = goal
+        self.stack.command(action, chain)
+        self._latch(action, MonitorReason.DECIDED, chain)
+
+    # --- latches -------------------------------------------------------------------------
+
+    def _latch(self, action: Action, reason: MonitorReason, chain: int) -> None:
+        if self._latched is None or reason == MonitorReason.HARD_LIMIT:
+            self._latched, self._latched_reason, self._latched_chain = action, reason, chain
+
+    def _latched_decision(self) -> Decision:
+        d = self.decision
+        d.action, d.reason, d.chain = self._latched, self._latched_reason, self._latched_chain
+        return d
+
+    def _enter_fault(self, reason: MonitorReason, detail: str) -> Decision:
+        d = self.decision
+        if self._fault is None:
+            self._fault, self._detail = reason, detail
+        d.action, d.reason, d.chain, d.detail = Action.ZERO_G, self._fault, -1, self._detail
+        d.setpoint[:] = np.nan
+        d.tau_a[:] = 0.0  # the measurements cannot be trusted: no torque at all
+        return d
+
+
+def _describe(m: Measurement, checks, reason: MonitorReason) -> str:
+    values = {"t": m.t, "qa": m.qa, "qp": m.qp, "tau_a": m.tau_a}
+    if reason == MonitorReason.NON_FINITE:
+        bad = [k for k, v in values.items() if not np.isfinite(v).all()]
+        return f"non-finite measurement in {', '.join(bad)}"
+    return (
+        f"measurement out of range: qa = {np.degrees(m.qa).round(3).tolist()} deg "
+        f"(allowed {list(checks.active_range_deg)}), qp = {np.degrees(m.qp).round(3).tolist()} "
+        f"deg (allowed {list(checks.passive_range_deg)}), tau_a = "
+        f"{np.asarray(m.tau_a).round(3).tolist()} N m (allowed |tau| <= {checks.torque_limit})"
+    )

@@ -1,0 +1,273 @@
+"""Recording and replaying the monitor's decisions: Parquet logs and ROS 2 bags (MCAP).
+
+A measurement stream is an iterator of :class:`~prcontact.control.stack.Measurement`:
+
+- :func:`parquet_measurements` reads the project's own 1 kHz logs
+  (``prcontact simulate-one``: columns ``t``, ``qa_i``, ``qp_i``, ``tau_meas_i``);
+- :func:`mcap_measurements` reads ``sensor_msgs/msg/JointState`` messages of a ROS 2 bag
+  in MCAP (``mcap`` and ``mcap-ros2-support``, no ROS installation): ``position`` of the
+  three active and three passive joints, named by :class:`JointMapping`, and ``effort``
+  of the active ones (the motor torques); the time stamp is the message header's.
+
+:func:`replay` streams one through a monitor; :class:`DecisionLog` holds the decisions,
+one row per tick, in the same columns the simulated bench records.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from prcontact.control.stack import Action, Measurement
+from prcontact.errors import PrcontactError
+from prcontact.monitor.monitor import ContactMonitor, Decision, MonitorReason
+
+AXES = ("x", "y", "phi")
+
+
+class ReplayError(PrcontactError, ValueError):
+    """A log or bag cannot be replayed (missing columns, topics or joints)."""
+
+
+@dataclass(frozen=True)
+class JointMapping:
+    """Where a ROS 2 bag keeps the measurements the monitor needs.
+
+    Parameters
+    ----------
+    topic : str
+        The ``sensor_msgs/msg/JointState`` topic.
+    active : tuple of str
+        Joint names of the three actuated base joints (``position``: encoder angle in
+        rad; ``effort``: motor torque in N m), legs 1-3.
+    passive : tuple of str
+        Joint names of the three passive elbow joints (``position`` in rad), legs 1-3.
+    """
+
+    topic: str = "/joint_states"
+    active: tuple[str, str, str] = ("qa_1", "qa_2", "qa_3")
+    passive: tuple[str, str, str] = ("qp_1", "qp_2", "qp_3")
+
+
+DECISION_COLUMNS = (
+    "t",
+    "action",
+    "reason",
+    "chain",
+    "contact",
+    "p_clamping",
+    "evidence",
+    "p_chain_1",
+    "p_chain_2",
+    "p_chain_3",
+    "waited",
+    *(f"setpoint_{a}" for a in AXES),
+    *(f"F_ext_hat_{a}" for a in AXES),
+    *(f"x_hat_{a}" for a in AXES),
+    "tau_cmd_1",
+    "tau_cmd_2",
+    "tau_cmd_3",
+)
+
+
+class DecisionLog:
+    """Preallocated per-tick decisions, filled in place.
+
+    Parameters
+    ----------
+    n : int
+        Ticks to hold (grows if more come).
+    """
+
+    def __init__(self, n: int = 1024) -> None:
+        self._values = np.full((max(n, 1), len(DECISION_COLUMNS)), np.nan)
+        self._details: dict[int, str] = {}
+        self.n = 0
+
+    def record(self, d: Decision) -> None:
+        """Append one decision.
+
+        Parameters
+        ----------
+        d : Decision
+            The monitor's decision of this tick.
+        """
+        if self.n == len(self._values):
+            self._values = np.vstack([self._values, np.full_like(self._values, np.nan)])
+        row = self._values[self.n]
+        row[:11] = (
+            d.t,
+            int(d.action),
+            int(d.reason),
+            d.chain,
+            d.contact,
+            d.p_clamping,
+            d.evidence,
+            *d.p_chain,
+            d.waited,
+        )
+        row[11:14], row[14:17], row[17:20], row[20:23] = d.setpoint, d.F_ext_hat, d.x_hat, d.tau_a
+        if d.detail:
+            self._details[self.n] = d.detail
+        self.n += 1
+
+    def frame(self) -> pd.DataFrame:
+        """The decisions as a table.
+
+        Returns
+        -------
+        pandas.DataFrame
+            :data:`DECISION_COLUMNS`, with ``action`` and ``reason`` also by name
+            (``action_name``, ``reason_name``) and a fault's ``detail``.
+        """
+        frame = pd.DataFrame(self._values[: self.n], columns=list(DECISION_COLUMNS))
+        for column in ("action", "reason", "chain"):
+            frame[column] = frame[column].astype(np.int64)
+        frame["contact"] = frame["contact"].astype(bool)
+        frame["action_name"] = [Action(a).name for a in frame["action"]]
+        frame["reason_name"] = [MonitorReason(r).name for r in frame["reason"]]
+        frame["detail"] = [self._details.get(k, "") for k in range(self.n)]
+        return frame
+
+
+def parquet_measurements(path: str | Path) -> Iterator[Measurement]:
+    """The measurements of one of the project's 1 kHz logs.
+
+    Parameters
+    ----------
+    path : str or Path
+        A log of ``prcontact simulate-one`` (or any Parquet file with ``t``, ``qa_1`` ..
+        ``qa_3``, ``qp_1`` .. ``qp_3``, ``tau_meas_1`` .. ``tau_meas_3``).
+
+    Yields
+    ------
+    Measurement
+        One per row, in the file's order.
+
+    Raises
+    ------
+    ReplayError
+        If the file lacks a column.
+    """
+    columns = ["t", *(f"{v}_{i}" for v in ("qa", "qp", "tau_meas") for i in (1, 2, 3))]
+    frame = pd.read_parquet(path)
+    missing = [c for c in columns if c not in frame]
+    if missing:
+        raise ReplayError(f"{path}: not a measurement log, it lacks the columns {missing}")
+    values = frame[columns].to_numpy(dtype=float)
+    for row in values:
+        yield Measurement(float(row[0]), row[1:4].copy(), row[4:7].copy(), row[7:10].copy())
+
+
+def mcap_measurements(
+    path: str | Path, mapping: JointMapping | None = None
+) -> Iterator[Measurement]:
+    """The measurements of the ``JointState`` messages of a ROS 2 bag (MCAP).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` file.
+    mapping : JointMapping, optional
+        Topic and joint names (default: ``/joint_states``, ``qa_1`` .. ``qp_3``).
+
+    Yields
+    ------
+    Measurement
+        One per message, in log-time order.
+
+    Raises
+    ------
+    ReplayError
+        If the topic has no message, or a message lacks a joint or its effort.
+    """
+    from mcap_ros2.reader import read_ros2_messages
+
+    mapping = mapping or JointMapping()
+    wanted = (*mapping.active, *mapping.passive)
+    count = 0
+    index = None
+    for message in read_ros2_messages(str(path), topics=[mapping.topic]):
+        msg = message.ros_msg
+        names = list(msg.name)
+        if index is None or names != index[0]:
+            missing = [n for n in wanted if n not in names]
+            if missing:
+                raise ReplayError(
+                    f"{path}: {mapping.topic} has no joint {missing} (it has {names}); map the "
+                    "robot's joint names with --active-joints and --passive-joints"
+                )
+            index = (names, [names.index(n) for n in wanted])
+        rows = index[1]
+        position = np.asarray(msg.position, dtype=float)
+        effort = np.asarray(msg.effort, dtype=float)
+        if len(effort) < max(rows[:3]) + 1:
+            raise ReplayError(
+                f"{path}: {mapping.topic} message {count} has no effort for the active joints"
+            )
+        stamp = msg.header.stamp
+        yield Measurement(
+            stamp.sec + 1e-9 * stamp.nanosec,
+            position[rows[:3]],
+            position[rows[3:]],
+            effort[rows[:3]],
+        )
+        count += 1
+    if count == 0:
+        raise ReplayError(f"{path}: no message on {mapping.topic}")
+
+
+def measurements(path: str | Path, mapping: JointMapping | None = None):
+    """The measurement stream of a log, by its suffix (``.parquet`` or ``.mcap``).
+
+    Parameters
+    ----------
+    path : str or Path
+        The log.
+    mapping : JointMapping, optional
+        For an MCAP bag.
+
+    Returns
+    -------
+    iterator of Measurement
+        The stream.
+
+    Raises
+    ------
+    ReplayError
+        For a missing file or another suffix.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ReplayError(f"{path}: no such file")
+    if path.suffix == ".parquet":
+        return parquet_measurements(path)
+    if path.suffix == ".mcap":
+        return mcap_measurements(path, mapping)
+    raise ReplayError(f"{path}: replay reads .parquet logs and .mcap bags, not {path.suffix!r}")
+
+
+def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> pd.DataFrame:
+    """Step the monitor through a measurement stream.
+
+    Parameters
+    ----------
+    monitor : ContactMonitor
+        A monitor (it is reset first).
+    stream : iterable of Measurement
+        The ticks.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The decisions (:meth:`DecisionLog.frame`).
+    """
+    monitor.reset()
+    log = DecisionLog()
+    for m in stream:
+        log.record(monitor.step(m))
+    return log.frame()
