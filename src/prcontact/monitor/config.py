@@ -63,12 +63,17 @@ class CheckConfig:
         Largest plausible measured motor torque (N m).
     max_tick_gap : float
         Largest time-stamp step, in sample times: above it ticks were lost.
+    encoder_tolerance_deg : float
+        Largest difference between the passive encoders and the passive angles of the
+        forward kinematics of the active ones (deg). In the default campaign's runs it
+        stays below 0.08 deg (model error and 14-bit encoders).
     """
 
     active_range_deg: tuple[float, float] = (-180.0, 180.0)
     passive_range_deg: tuple[float, float] = (5.0, 175.0)
     torque_limit: float = 60.0
     max_tick_gap: float = 1.5
+    encoder_tolerance_deg: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("active_range_deg", "passive_range_deg"):
@@ -79,6 +84,10 @@ class CheckConfig:
             raise ConfigError(f"checks.torque_limit = {self.torque_limit} must be > 0 N m")
         if not self.max_tick_gap > 1.0:
             raise ConfigError(f"checks.max_tick_gap = {self.max_tick_gap} must be > 1 tick")
+        if not self.encoder_tolerance_deg > 0.0:
+            raise ConfigError(
+                f"checks.encoder_tolerance_deg = {self.encoder_tolerance_deg} must be > 0 deg"
+            )
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,9 @@ chosen reaction to its stack, whose torque command is part of the decision.
 
 Fail-safe: ``step`` never raises. Any fault (non-finite or out-of-range input, a
 repeated, backward or skipped time stamp, forward kinematics that does not converge, a
-singular pose, a missing or incompatible model, a non-finite probability, an internal
-error) gives the zero-g decision with its reason, with zero torque, latched until
+singular pose, passive encoders that disagree with the kinematics of the active ones, a
+missing or incompatible model, a non-finite probability, an internal error) gives the
+zero-g decision with its reason, with zero torque, latched until
 :meth:`ContactMonitor.reset`.
 """
 
@@ -54,9 +55,10 @@ class MonitorReason(IntEnum):
     TIMING = 12
     FK_NOT_CONVERGED = 13
     SINGULAR_POSE = 14
-    MODEL_UNAVAILABLE = 15
-    CLASSIFIER_FAILURE = 16
-    INTERNAL_ERROR = 17
+    ENCODERS_DISAGREE = 15  # passive encoders off the forward kinematics of the active ones
+    MODEL_UNAVAILABLE = 16
+    CLASSIFIER_FAILURE = 17
+    INTERNAL_ERROR = 18
 
 
 FAULTS = frozenset(r for r in MonitorReason if r >= 10)
@@ -185,6 +187,7 @@ class ContactMonitor:
         self._qa_range = np.radians(np.array(checks.active_range_deg, dtype=float))
         self._qp_range = np.radians(np.array(checks.passive_range_deg, dtype=float))
         self._max_gap = checks.max_tick_gap * self.dt
+        self._encoder_tolerance = math.radians(checks.encoder_tolerance_deg)
         self._coupling = np.ascontiguousarray(pack(params).legs[:, [BPX, BPY]])
         self.time_course = False
         if not self.unavailable:
@@ -343,6 +346,13 @@ class ContactMonitor:
         if out.model_status != ModelStatus.OK:
             status = ModelStatus(out.model_status)
             return self._enter_fault(_MODEL_FAULTS[status], f"model: {status.name}")
+        mismatch = self.stack.model.passive_mismatch(qp)
+        if mismatch > self._encoder_tolerance:
+            return self._enter_fault(
+                MonitorReason.ENCODERS_DISAGREE,
+                f"passive encoders {math.degrees(mismatch):.2f} deg off the forward kinematics "
+                f"of the active ones (allowed {checks.encoder_tolerance_deg} deg)",
+            )
         d.F_ext_hat[:] = out.F_ext_hat
         d.x_hat[:] = out.x_hat
         d.tau_a[:] = out.tau_a

@@ -573,6 +573,25 @@ class RealtimeModel:
         """Joint angles of the model at ``x``, (3, 3): rows per leg ``[qa, qp, qc]``."""
         return self._ws[:, _QA : _QC + 1].copy()
 
+    def passive_mismatch(self, qp: np.ndarray) -> float:
+        """Largest difference between measured passive angles and the model's at :attr:`x`.
+
+        After :meth:`update` this checks the passive encoders against the forward
+        kinematics of the active ones: a broken or slipping encoder shows here.
+
+        Parameters
+        ----------
+        qp : numpy.ndarray
+            Measured passive joint angles (rad), (3,).
+
+        Returns
+        -------
+        float
+            ``max_i |qp_i - qp_i(x)|`` (rad).
+        """
+        ws = self._ws
+        return max(abs(ws[0, _QP] - qp[0]), abs(ws[1, _QP] - qp[1]), abs(ws[2, _QP] - qp[2]))
+
     @property
     def failed_leg(self) -> int:
         """Leg of the last leg-related failure (0-based)."""

@@ -1,0 +1,433 @@
+"""The 1 kHz contact monitor: kernels equal to the offline code, decisions, fail-safe
+behaviour under injected faults, replay of Parquet logs and ROS 2 bags (MCAP)."""
+
+from __future__ import annotations
+
+import math
+import tracemalloc
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from prcontact.cli import main
+from prcontact.control.stack import Action, Measurement, Mode
+from prcontact.learn.classifiers import chain_classifier, contact_type_classifier
+from prcontact.learn.features import (
+    F_EXT_HAT,
+    Q_P,
+    add_time_course,
+    line_of_action_distances,
+)
+from prcontact.learn.model_file import load_model, save_model
+from prcontact.monitor.config import (
+    DecisionConfig,
+    MonitorConfig,
+    load_monitor_config,
+)
+from prcontact.monitor.kernels import PackedNetwork
+from prcontact.monitor.kernels import line_of_action_distances as distances_kernel
+from prcontact.monitor.monitor import FAULTS, ContactMonitor, MonitorReason
+from prcontact.monitor.replay import (
+    JointMapping,
+    ReplayError,
+    mcap_measurements,
+    parquet_measurements,
+    replay,
+)
+from prcontact.robot.config import load_robot_sets
+from prcontact.robot.model import RobotModel
+from prcontact.sim.bench import run_scenario
+from prcontact.sim.config import BenchConfig, load_bench
+from prcontact.sim.scenario import load_scenario
+
+from conftest import IMES_TOML, ROOT
+
+JOINT_STATE = """std_msgs/Header header
+string[] name
+float64[] position
+float64[] velocity
+float64[] effort
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+
+
+@pytest.fixture(scope="module")
+def sets():
+    return load_robot_sets(IMES_TOML)
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory, sets):
+    """Small contact-type (time course and paper) and chain networks on synthetic data."""
+    rng = np.random.default_rng(0)
+    n = 3000
+    clamping = rng.uniform(size=n) < 0.5
+    frame = pd.DataFrame(
+        {
+            "F_ext_hat_x": rng.normal(0, 15, n),
+            "F_ext_hat_y": rng.normal(0, 15, n),
+            "F_ext_hat_phi": np.where(clamping, 1.5, -0.3) + rng.normal(0, 0.5, n),
+            "x_hat_x": rng.uniform(-0.05, 0.05, n),
+            "x_hat_y": rng.uniform(-0.05, 0.05, n),
+            "x_hat_phi": rng.uniform(-0.2, 0.2, n),
+            **{f"d{c}_dt": rng.normal(0, 50, n) for c in F_EXT_HAT},
+            **{f"d{c}_dt": rng.normal(0, 0.1, n) for c in Q_P},
+            "contact_type": np.where(clamping, "clamping", "collision"),
+            "chain": np.where(clamping, rng.integers(0, 3, n), -1),
+        }
+    )
+    y = clamping.astype(int)
+    out = tmp_path_factory.mktemp("models")
+    for name, time_course in (("contact_type_time_course", True), ("contact_type", False)):
+        pipe = contact_type_classifier((8,), max_iter=80, time_course=time_course).fit(frame, y)
+        save_model(out / f"{name}.json", pipe, "contact_type", {"test": True})
+    clamped = frame[clamping]
+    chain = chain_classifier(sets["model"], (8,), max_iter=80).fit(clamped, clamped["chain"])
+    save_model(out / "chain.json", chain, "chain", {"test": True})
+    return out
+
+
+def monitor_for(sets, models, config=None, stack=None, bench=None):
+    bench = bench or BenchConfig()
+    return ContactMonitor.from_files(
+        sets["model"], bench.stack if stack is None else stack.config, models, config, stack
+    )
+
+
+def simulate(sets, models, scenario="clamping_chain1", config=None):
+    spec, _ = load_scenario(ROOT / "configs" / "scenarios" / f"{scenario}.toml")
+    bench = load_bench(ROOT / "configs" / "bench.toml")
+    log = run_scenario(
+        spec,
+        sets["model"],
+        sets["plant"],
+        bench,
+        monitor=lambda stack: monitor_for(sets, models, config, stack),
+    )
+    return log
+
+
+# the test networks are not confident: react on the first detected tick, either way
+EAGER = MonitorConfig(decision=DecisionConfig(t_low=0.5, t_high=0.5))
+
+
+@pytest.fixture(scope="module")
+def clamping_log(sets, models, tmp_path_factory):
+    log = simulate(sets, models, config=EAGER)
+    path = tmp_path_factory.mktemp("log") / "clamping_chain1.parquet"
+    log.write_parquet(path)
+    log.decisions.to_parquet(path.with_name("clamping_chain1_decisions.parquet"))
+    return path, log
+
+
+@pytest.fixture(scope="module")
+def stream(clamping_log):
+    """The measurements of the clamping run, from before the contact to the decision."""
+    return list(parquet_measurements(clamping_log[0]))[300:1000]
+
+
+# --- the compiled kernels equal the offline code ------------------------------------------
+
+
+def test_packed_networks_equal_the_exported_models(models):
+    rng = np.random.default_rng(1)
+    for name in ("contact_type_time_course", "contact_type", "chain"):
+        model = load_model(models / f"{name}.json")
+        net = PackedNetwork(model)
+        X = rng.normal(0, 20, (200, len(model.features)))
+        expected = model.predict_proba_features(X)
+        got = np.array([net(x)[: expected.shape[1]].copy() for x in X])
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+
+
+def test_distance_kernel_equals_the_batched_features(sets):
+    rng = np.random.default_rng(2)
+    F = rng.normal(0, 20, (100, 3))
+    x = np.column_stack([rng.uniform(-0.1, 0.1, (100, 2)), rng.uniform(-0.3, 0.3, 100)])
+    expected = line_of_action_distances(RobotModel(sets["model"]), F, x)
+    monitor = ContactMonitor(sets["model"], BenchConfig().stack, None, None)
+    out = np.zeros(3)
+    for k in range(100):
+        distances_kernel(F[k], x[k], monitor._coupling, out)
+        np.testing.assert_allclose(out, expected[k], rtol=0, atol=1e-12)
+
+
+def test_monitor_features_equal_the_offline_time_course(sets, models, clamping_log):
+    """The monitor's online rates and probabilities equal add_time_course and the model
+    file's, on the same log."""
+    path, log = clamping_log
+    frame = pd.read_parquet(path).assign(event_id=0)
+    offline = add_time_course(frame)
+    model = load_model(models / "contact_type_time_course.json")
+    p_offline = model.predict_proba_features(model.inputs(offline))[:, 1]
+    decisions = log.decisions
+    classified = decisions["p_clamping"].notna().to_numpy()
+    assert classified.any()
+    np.testing.assert_allclose(
+        decisions["p_clamping"].to_numpy()[classified], p_offline[classified], atol=1e-9
+    )
+
+
+# --- decisions ----------------------------------------------------------------------------
+
+
+def test_replaying_a_simulated_log_gives_the_same_decisions(sets, models, clamping_log):
+    path, log = clamping_log
+    recorded = log.decisions
+    assert (recorded["reason"] == MonitorReason.DECIDED).any()  # the monitor did react
+    replayed = replay(monitor_for(sets, models, EAGER), parquet_measurements(path))
+    assert len(replayed) == len(recorded)
+    for column in ("action", "reason", "chain", "p_clamping", "evidence", "F_ext_hat_x"):
+        np.testing.assert_array_equal(replayed[column], recorded[column], err_msg=column)
+
+
+def test_an_uncertain_contact_falls_back_at_the_deadline(sets, models):
+    never = MonitorConfig(decision=DecisionConfig(t_low=0.0, t_high=1.0, deadline=0.05))
+    log = simulate(sets, models, "platform_collision", never)
+    d = log.decisions
+    detected = d.index[d["contact"]][0]
+    t_detect = d.loc[detected, "t"]
+    fallback = d[d["reason"] == MonitorReason.DEADLINE]
+    assert len(fallback) and (fallback["action"] == Action.ZERO_G).all()
+    first = fallback.iloc[0]
+    assert first["t"] - t_detect == pytest.approx(0.051, abs=1.5e-3)  # the first tick past it
+    assert (d.loc[: fallback.index[0] - 1, "action"] == Action.NONE).all()
+    # the stack executed it: zero-g from the next tick on
+    assert (log.frame()["mode"].to_numpy()[fallback.index[0] + 1 :] == Mode.ZERO_G).all()
+
+
+def test_decision_thresholds_are_checked():
+    with pytest.raises(Exception, match=r"t_low <= 0\.5 <= t_high"):
+        DecisionConfig(t_low=0.7)
+    assert load_monitor_config(ROOT / "configs" / "monitor.toml") == MonitorConfig()
+
+
+# --- fail-safe ----------------------------------------------------------------------------
+
+CHANNELS = [("t", None)] + [(v, i) for v in ("qa", "qp", "tau_a") for i in range(3)]
+
+
+def _with(m: Measurement, channel, index, value) -> Measurement:
+    if index is None:
+        return replace(m, t=value)
+    array = getattr(m, channel).copy()
+    array[index] = value
+    return replace(m, **{channel: array})
+
+
+def _inject(kind, m, previous, rng_value, channel, index, lost=2):
+    """A faulty version of measurement ``m`` (``previous`` is the tick before)."""
+    if kind == "nan":
+        return _with(m, channel, index, rng_value), MonitorReason.NON_FINITE
+    if kind == "range":
+        sign = -1.0 if rng_value < 0 else 1.0  # NaN compares false: +
+        if channel in ("t", "qa"):
+            faulty = _with(m, "qa", index or 0, math.radians(200.0) * sign)
+        elif channel == "qp":
+            faulty = _with(m, "qp", index, math.radians(90.0 + 88.0 * sign))
+        else:
+            faulty = _with(m, "tau_a", index, 61.0 * sign)
+        return faulty, MonitorReason.OUT_OF_RANGE
+    if kind == "stale":
+        return replace(m, t=previous.t), MonitorReason.TIMING
+    if kind == "backward":
+        return replace(m, t=previous.t - 1e-3), MonitorReason.TIMING
+    if kind == "gap":
+        return replace(m, t=m.t + 1e-3 * lost), MonitorReason.TIMING  # ticks lost
+    if kind == "encoder":  # a slipped encoder: the passive ones no longer fit the active ones
+        name = "qa" if channel in ("t", "qa", "tau_a") else "qp"
+        angles = getattr(m, name).copy()
+        angles[index or 0] += math.radians(2.0 + 0.5 * lost) * (-1.0 if rng_value < 0 else 1.0)
+        # far off, no pose may fit at all (the forward kinematics fails first), or the
+        # angle leaves its range
+        return replace(m, **{name: angles}), {
+            MonitorReason.ENCODERS_DISAGREE,
+            MonitorReason.FK_NOT_CONVERGED,
+            MonitorReason.OUT_OF_RANGE,
+        }
+    raise AssertionError(kind)
+
+
+def _run_with_fault(monitor, stream, k, faulty, expected):
+    monitor.reset()
+    for m in stream[:k]:
+        d = monitor.step(m)
+        assert d.reason not in FAULTS
+    expected = expected if isinstance(expected, set) else {expected}
+    d = monitor.step(faulty)
+    assert d.action == Action.ZERO_G and d.reason in expected, d.detail
+    assert np.all(d.tau_a == 0.0) and d.detail
+    reason = d.reason
+    # latched: valid ticks that follow change nothing until reset
+    for m in stream[k + 1 : k + 4]:
+        d = monitor.step(m)
+        assert d.action == Action.ZERO_G and d.reason == reason
+    monitor.reset()
+    assert monitor.step(stream[0]).reason not in FAULTS
+
+
+@settings(
+    max_examples=1500,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+@given(
+    kind=st.sampled_from(["nan", "range", "stale", "backward", "gap", "encoder"]),
+    k=st.integers(1, 120),
+    value=st.sampled_from([math.nan, math.inf, -math.inf, 1.0, -1.0, 7.0]),
+    channel=st.sampled_from(CHANNELS),
+    lost=st.integers(1, 50),
+)
+def test_injected_measurement_faults_fall_back_within_one_tick(
+    sets, models, stream, kind, k, value, channel, lost
+):
+    monitor = _MONITOR.setdefault("m", monitor_for(sets, models))
+    name, index = channel
+    if kind == "nan" and math.isfinite(value):
+        value = math.nan
+    faulty, expected = _inject(kind, stream[k], stream[k - 1], value, name, index, lost)
+    _run_with_fault(monitor, stream, k, faulty, expected)
+
+
+_MONITOR: dict = {}
+
+
+@pytest.mark.parametrize(
+    ("setting", "value", "expected"),
+    [
+        ("singular_tolerance", 1e9, MonitorReason.SINGULAR_POSE),  # every pose "singular"
+        ("fk_max_iterations", 0, MonitorReason.FK_NOT_CONVERGED),  # no Newton step allowed
+    ],
+)
+def test_solver_failures_fall_back(sets, models, stream, setting, value, expected):
+    monitor = monitor_for(sets, models)
+    for m in stream[:5]:
+        monitor.step(m)
+    setattr(monitor.stack.model, setting, value)
+    d = monitor.step(stream[5])
+    assert d.action == Action.ZERO_G and d.reason == expected and np.all(d.tau_a == 0.0)
+
+
+def test_missing_incompatible_or_broken_models_fall_back(sets, models, stream, tmp_path):
+    missing = monitor_for(sets, tmp_path)  # no files there
+    d = missing.step(stream[0])
+    assert d.reason == MonitorReason.MODEL_UNAVAILABLE and "no such model file" in d.detail
+    swapped = ContactMonitor(
+        sets["model"],
+        BenchConfig().stack,
+        load_model(models / "chain.json"),
+        load_model(models / "contact_type.json"),
+    )
+    d = swapped.step(stream[0])
+    assert d.reason == MonitorReason.MODEL_UNAVAILABLE and "contact-type model" in d.detail
+    broken = monitor_for(sets, models)
+    broken._contact.params[:] = np.nan  # weights that give no probability
+    reasons = {broken.step(m).reason for m in stream}
+    assert MonitorReason.CLASSIFIER_FAILURE in reasons
+    assert broken.decision.action == Action.ZERO_G
+
+
+def test_any_internal_error_falls_back_and_step_never_raises(sets, models, stream):
+    monitor = monitor_for(sets, models)
+    monitor.step(stream[0])
+
+    def fail(m):
+        raise RuntimeError("solver exploded")
+
+    monitor.stack.step = fail
+    d = monitor.step(stream[1])
+    assert d.reason == MonitorReason.INTERNAL_ERROR and "solver exploded" in d.detail
+    monitor = monitor_for(sets, models)
+    d = monitor.step(Measurement(0.0, np.zeros(2), np.zeros(3), np.zeros(3)))  # wrong shape
+    assert d.reason == MonitorReason.OUT_OF_RANGE and "shapes" in d.detail
+
+
+def test_the_step_does_not_grow_memory(sets, models, stream):
+    monitor = monitor_for(sets, models)
+    for m in stream[:200]:
+        monitor.step(m)
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for _ in range(3):
+        for m in stream[200:600]:
+            monitor.step(m)
+    after = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    grown = sum(s.size_diff for s in after.compare_to(before, "filename"))
+    assert grown < 20_000  # bytes over 1200 ticks: nothing kept per tick
+
+
+# --- replay of ROS 2 bags -----------------------------------------------------------------
+
+
+def write_bag(path, stream, active, passive, topic="/joint_states"):
+    from mcap_ros2.writer import Writer
+
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        schema = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        for m in stream:
+            ns = round(m.t * 1e9)
+            writer.write_message(
+                topic=topic,
+                schema=schema,
+                message={
+                    "header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}},
+                    "name": [*active, *passive],
+                    "position": [*m.qa, *m.qp],
+                    "velocity": [],
+                    "effort": [*m.tau_a, 0.0, 0.0, 0.0],
+                },
+                log_time=ns,
+                publish_time=ns,
+            )
+        writer.finish()
+
+
+def test_a_ros2_bag_replays_like_the_parquet_log(sets, models, clamping_log, tmp_path):
+    path, log = clamping_log
+    ticks = list(parquet_measurements(path))
+    names = (("base_1", "base_2", "base_3"), ("elbow_1", "elbow_2", "elbow_3"))
+    bag = tmp_path / "run.mcap"
+    write_bag(bag, ticks, *names)
+    mapping = JointMapping("/joint_states", *names)
+    read = list(mcap_measurements(bag, mapping))
+    assert len(read) == len(ticks)
+    np.testing.assert_array_equal(read[500].qp, ticks[500].qp)
+    assert read[500].t == pytest.approx(ticks[500].t, abs=1e-9)
+    from_bag = replay(monitor_for(sets, models, EAGER), iter(read))
+    for column in ("action", "reason", "chain"):
+        np.testing.assert_array_equal(from_bag[column], log.decisions[column], err_msg=column)
+    np.testing.assert_allclose(from_bag["p_clamping"], log.decisions["p_clamping"], atol=1e-9)
+    with pytest.raises(ReplayError, match=r"no joint \['qa_1', 'qa_2', 'qa_3', 'qp_1'"):
+        list(mcap_measurements(bag))
+    with pytest.raises(ReplayError, match="no message on /robot/joints"):
+        list(mcap_measurements(bag, replace(mapping, topic="/robot/joints")))
+
+
+def test_monitor_replay_command(models, clamping_log, tmp_path, capsys):
+    path, _ = clamping_log
+    out = tmp_path / "replay"
+    config = tmp_path / "eager.toml"
+    config.write_text("[decision]\nt_low = 0.5\nt_high = 0.5\n")
+    args = ["monitor", "replay", str(path), "--models", str(models), "--config", str(config)]
+    assert main([*args, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "same decisions as recorded in clamping_chain1_decisions.parquet: yes" in text
+    assert (out / "clamping_chain1_replay.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(pd.read_parquet(out / "clamping_chain1_replay.parquet")) == 2000
+    assert main(["monitor", "replay", str(path), "--models", str(tmp_path)]) == 2
+    assert "no model file; train one with prcontact train" in capsys.readouterr().err
+    assert main(["monitor", "replay", str(tmp_path / "none.bag"), "--models", str(models)]) == 2
+    assert "no such file" in capsys.readouterr().err
