@@ -12,7 +12,15 @@ from prcontact.cli import main
 
 from conftest import IMES_TOML, ROOT
 
-COMMANDS = [[], ["robot"], ["robot", "pose"], ["robot", "params"], ["reproduce"]]
+COMMANDS = [
+    [],
+    ["robot"],
+    ["robot", "pose"],
+    ["robot", "params"],
+    ["reproduce"],
+    ["monitor"],
+    ["monitor", "replay"],
+]
 
 
 @pytest.mark.parametrize("command", COMMANDS, ids=lambda c: " ".join(c) or "prcontact")

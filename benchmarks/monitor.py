@@ -1,0 +1,157 @@
+"""Latency and soak of the 1 kHz contact monitor's ``step`` on one core.
+
+Run: ``.venv/bin/python benchmarks/monitor.py [MODELS_DIR]`` after ``make reproduce``
+(default ``results/models``). Prints:
+
+1. the latency of ``ContactMonitor.step`` over 10^5 ticks in closed loop with the
+   simulated robot (MuJoCo plant, a random point-to-point motion every 1.5 s, no
+   contact), timed around ``step`` alone (p50, p99, max; aim p99 <= 100 us); the ticks
+   that plan a new trajectory (a motion command, or a reaction) are shown apart;
+2. the same with Python's garbage collector frozen and disabled, as a 1 kHz loop
+   should run (``gc.freeze(); gc.disable()``);
+3. the latency of the ticks that classify: a clamping run replayed with a policy that
+   never decides, so every detected tick runs both networks;
+4. a soak of 10^6 closed-loop ticks: latency and memory (resident set, Python's
+   allocated blocks) at the start and at the end.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from prcontact.monitor.config import DecisionConfig, MonitorConfig
+from prcontact.monitor.monitor import FAULTS, ContactMonitor
+from prcontact.monitor.replay import parquet_measurements
+from prcontact.robot.config import load_robot_sets
+from prcontact.sim.bench import ClosedLoop, run_scenario
+from prcontact.sim.config import load_bench
+from prcontact.sim.scenario import Scenario, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def rss_mib() -> float:
+    """Current resident set size (MiB), from /proc where there is one."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+        return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError):
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def percentiles(us: np.ndarray) -> str:
+    p50, p99, p999 = np.percentile(us, [50, 99, 99.9])
+    return f"p50 {p50:6.1f} us   p99 {p99:6.1f} us   p99.9 {p999:6.1f} us   max {us.max():7.1f} us"
+
+
+def closed_loop_latency(sets, bench, models, ticks: int, rng, report_every: int = 0):
+    """Time ``step`` in closed loop, with a new random goal every 1.5 s."""
+    scenario = Scenario("soak", (0.0, 0.0, 0.0), (0.05, 0.05, 0.0), speed=0.2, duration=1.0)
+    loop = ClosedLoop(scenario, sets["model"], sets["plant"], bench)
+    monitor = loop.attach(
+        lambda stack: ContactMonitor.from_files(sets["model"], stack.config, models, stack=stack)
+    )
+    if monitor.unavailable:
+        sys.exit(f"no usable models in {models}: {monitor.unavailable}; run make reproduce")
+    plant, clock = loop.plant, time.perf_counter_ns
+    us = np.full(ticks, np.nan)  # touched now, so the resident set does not grow with it
+    marks = []
+    for k in range(ticks):
+        if k % GOAL_EVERY == 0:
+            goal = np.array([*rng.uniform(-0.08, 0.08, 2), rng.uniform(-0.2, 0.2)])
+            loop.stack.move_to(goal)
+        m = plant.measure()
+        t0 = clock()
+        d = monitor.step(m)
+        us[k] = (clock() - t0) / 1e3
+        plant.apply(d.tau_a)
+        if d.reason in FAULTS:
+            sys.exit(f"tick {k}: the monitor fell back: {d.reason.name} {d.detail}")
+        if report_every and (k + 1) % report_every == 0:
+            marks.append((k + 1, rss_mib(), sys.getallocatedblocks()))
+    return us, marks
+
+
+GOAL_EVERY = 1500
+
+
+def split(us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ticks that plan a trajectory, the others)."""
+    planning = np.zeros(len(us), bool)
+    planning[::GOAL_EVERY] = True
+    return us[planning], us[~planning]
+
+
+def main() -> None:
+    models = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "results" / "models"
+    sets = load_robot_sets(ROOT / "configs" / "imes_3rrr.toml")
+    bench = load_bench(ROOT / "configs" / "bench.toml")
+    rng = np.random.default_rng(0)
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, one used")
+    closed_loop_latency(sets, bench, models, 2000, rng)  # compile and warm up
+
+    us, _ = closed_loop_latency(sets, bench, models, 100_000, rng)
+    planning, others = split(us)
+    print("1. step, 10^5 closed-loop ticks without contact")
+    print(f"   all ticks:                    {percentiles(us)}")
+    print(f"   without trajectory planning:  {percentiles(others)}")
+    print(f"   planning a trajectory ({len(planning)}):   {percentiles(planning)}")
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    us, _ = closed_loop_latency(sets, bench, models, 100_000, rng)
+    planning, others = split(us)
+    print("2. the same, garbage collector frozen and disabled")
+    print(f"   all ticks:                    {percentiles(us)}")
+    print(f"   without trajectory planning:  {percentiles(others)}")
+
+    spec, _ = load_scenario(ROOT / "configs" / "scenarios" / "clamping_chain1.toml")
+    log = run_scenario(spec, sets["model"], sets["plant"], bench)
+    ticks = [m for m in parquet_log(log)]
+    never = MonitorConfig(decision=DecisionConfig(t_low=0.0, t_high=1.0, deadline=1e9))
+    monitor = ContactMonitor.from_files(sets["model"], bench.stack, models, never)
+    classified = []
+    while len(classified) < 100_000:
+        monitor.reset()
+        for m in ticks:
+            t0 = time.perf_counter_ns()
+            d = monitor.step(m)
+            dt = (time.perf_counter_ns() - t0) / 1e3
+            if d.contact:
+                classified.append(dt)
+    print(
+        f"3. step, {len(classified)} ticks that classify (both networks, collector off): "
+        f"{percentiles(np.array(classified))}"
+    )
+
+    n = 1_000_000
+    us, marks = closed_loop_latency(sets, bench, models, n, rng, report_every=100_000)
+    first, last = us[:100_000], us[-100_000:]
+    print("4. soak, 10^6 closed-loop ticks (collector off)")
+    print(f"   first 10^5 ticks: {percentiles(first)}")
+    print(f"   last 10^5 ticks:  {percentiles(last)}")
+    for k, rss, blocks in marks:
+        print(f"   after {k:>7d} ticks: resident {rss:7.1f} MiB, Python blocks {blocks}")
+
+
+def parquet_log(log):
+    """The measurements of a simulated run (through a Parquet file, as a replay reads)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "run.parquet"
+        log.write_parquet(path)
+        return list(parquet_measurements(path))
+
+
+if __name__ == "__main__":
+    main()
