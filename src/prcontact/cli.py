@@ -571,6 +571,9 @@ def reproduce(
     n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
     quick: Annotated[bool, typer.Option(help="The quick campaign (smoke runs).")] = False,
     grid: GridOption = "small",
+    monitor_config: Annotated[
+        Path, typer.Option(help="Contact monitor configuration.")
+    ] = DEFAULT_MONITOR,
 ) -> None:
     """Run the main job on the default configuration.
 
@@ -582,7 +585,8 @@ def reproduce(
     realism figures; then the classifiers (OUT/models/), their leave-one-configuration-out
     evaluation with the dangerous-reaction analysis (OUT/evaluation/), the report
     (OUT/report/report.html) and the trade-off fronts of the decision policies
-    (OUT/compare/).
+    (OUT/compare/); last, the example scenarios again with the contact monitor deciding,
+    each replayed from its log (OUT/monitor/).
     """
     from prcontact.report.robot_figure import save_robot_figure
     from prcontact.sim.config import load_bench
@@ -677,6 +681,44 @@ def reproduce(
     typer.echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
     files = write_report(out / "evaluation", out / "report", out / "campaign", out / "compare")
     typer.echo(f"report: {out / 'report' / 'report.html'} ({len(files)} files)")
+    _monitor_runs(paths, sets, bench_config, out / "models", monitor_config, out / "monitor")
+
+
+def _monitor_runs(paths, sets, bench_config, models: Path, config_path: Path, target: Path):
+    """The example scenarios with the contact monitor deciding, each replayed from its log
+    through a fresh monitor: the decisions must be the same."""
+    from prcontact.monitor.config import load_monitor_config
+    from prcontact.monitor.monitor import ContactMonitor
+    from prcontact.monitor.replay import parquet_measurements, replay
+    from prcontact.report.monitor_figure import save_decision_figure
+    from prcontact.sim.scenario import load_scenario
+
+    config = load_monitor_config(config_path)
+    _require_models(models, config)
+
+    def make(stack):
+        return ContactMonitor.from_files(sets["model"], stack.config, models, config, stack)
+
+    for path in paths:
+        scenario, reaction = load_scenario(path)
+        summary = _simulate_and_write(scenario, reaction, sets, bench_config, target, make)
+        recorded = pd.read_parquet(target / f"{scenario.name}_decisions.parquet")
+        monitor = ContactMonitor.from_files(sets["model"], bench_config.stack, models, config)
+        replayed = replay(monitor, parquet_measurements(target / f"{scenario.name}.parquet"))
+        same = all(
+            np.array_equal(recorded[c].to_numpy(), replayed[c].to_numpy(), equal_nan=True)
+            for c in ("action", "reason", "chain", "p_clamping", "evidence")
+        )
+        save_decision_figure(
+            recorded, target / f"{scenario.name}_decisions.png", config.decision, scenario.name
+        )
+        typer.echo(
+            f"monitor, {scenario.name}: {summary['monitor_decision']}; peak contact force "
+            f"{summary['peak_contact_force_N']:.1f} N; replayed from the log: "
+            f"{'same decisions' if same else 'DIFFERENT decisions'}"
+        )
+        if not same:
+            raise PrcontactError(f"{scenario.name}: the replay did not repeat the decisions")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -90,6 +90,9 @@ class Decision:
         The chain (0-based) of a structure opening, else -1.
     contact : bool
         ``F_ext_hat`` above the detection thresholds this tick.
+    contact_type : int
+        The class the decision rests on: 0 collision, 1 clamping (by the evidence, or the
+        tick's probability), -1 before any classification.
     p_clamping : float
         ``p(clamping)`` of this tick (NaN where nothing was classified).
     evidence : float
@@ -113,6 +116,7 @@ class Decision:
     reason: MonitorReason = MonitorReason.NOMINAL
     chain: int = -1
     contact: bool = False
+    contact_type: int = -1
     p_clamping: float = math.nan
     evidence: float = math.nan
     p_chain: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
@@ -275,6 +279,7 @@ class ContactMonitor:
         self._latched_chain = -1
         d = self.decision
         d.action, d.reason, d.chain, d.detail = Action.NONE, MonitorReason.NOMINAL, -1, ""
+        d.contact_type, d.evidence = -1, math.nan
         d.setpoint[:] = np.nan
 
     @property
@@ -420,6 +425,7 @@ class ContactMonitor:
         d = self.decision
         policy = self.config.decision
         score = d.evidence if policy.evidence else d.p_clamping
+        d.contact_type = int(score > 0.5)
         if score < policy.t_low:
             action, chain = Action.RETRACTION, -1
         elif score > policy.t_high:

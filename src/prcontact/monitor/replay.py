@@ -59,6 +59,7 @@ DECISION_COLUMNS = (
     "reason",
     "chain",
     "contact",
+    "contact_type",
     "p_clamping",
     "evidence",
     "p_chain_1",
@@ -99,18 +100,19 @@ class DecisionLog:
         if self.n == len(self._values):
             self._values = np.vstack([self._values, np.full_like(self._values, np.nan)])
         row = self._values[self.n]
-        row[:11] = (
+        row[:12] = (
             d.t,
             int(d.action),
             int(d.reason),
             d.chain,
             d.contact,
+            d.contact_type,
             d.p_clamping,
             d.evidence,
             *d.p_chain,
             d.waited,
         )
-        row[11:14], row[14:17], row[17:20], row[20:23] = d.setpoint, d.F_ext_hat, d.x_hat, d.tau_a
+        row[12:15], row[15:18], row[18:21], row[21:24] = d.setpoint, d.F_ext_hat, d.x_hat, d.tau_a
         if d.detail:
             self._details[self.n] = d.detail
         self.n += 1
@@ -125,7 +127,7 @@ class DecisionLog:
             (``action_name``, ``reason_name``) and a fault's ``detail``.
         """
         frame = pd.DataFrame(self._values[: self.n], columns=list(DECISION_COLUMNS))
-        for column in ("action", "reason", "chain"):
+        for column in ("action", "reason", "chain", "contact_type"):
             frame[column] = frame[column].astype(np.int64)
         frame["contact"] = frame["contact"].astype(bool)
         frame["action_name"] = [Action(a).name for a in frame["action"]]

@@ -169,10 +169,11 @@ def _invert3(A, out):
 
 
 @njit(cache=True)
-def _start_from_encoders(L, qa, qp, x):
-    """Pose from active and passive angles: rigid fit of b_i to the chains' C_i (Kabsch)."""
-    cx = np.empty(3)
-    cy = np.empty(3)
+def _start_from_encoders(L, qa, qp, x, scratch):
+    """Pose from active and passive angles: rigid fit of b_i to the chains' C_i (Kabsch).
+    ``scratch`` (4, 3) is workspace."""
+    cx = scratch[0]
+    cy = scratch[1]
     for i in range(3):
         t1 = L[i, PSI] + qa[i]
         t2 = t1 + qp[i]
@@ -200,17 +201,17 @@ def _start_from_encoders(L, qa, qp, x):
 
 
 @njit(cache=True)
-def _fk(L, qa, x, max_iterations, tolerance, info, residual):
-    """Newton-Raphson on delta_red from the start pose in x (in place); info[2] = iterations."""
-    ex = np.empty(3)
-    ey = np.empty(3)
+def _fk(L, qa, x, max_iterations, tolerance, info, residual, scratch, A):
+    """Newton-Raphson on delta_red from the start pose in x (in place); info[2] = iterations.
+    ``scratch`` (4, 3) and ``A`` (3, 3) are workspace."""
+    ex = scratch[0]
+    ey = scratch[1]
     for i in range(3):
         t1 = L[i, PSI] + qa[i]
         ex[i] = L[i, BX] + L[i, L1] * math.cos(t1)
         ey[i] = L[i, BY] + L[i, L1] * math.sin(t1)
-    A = np.empty((3, 3))
-    delta = np.empty(3)
-    step = np.empty(3)
+    delta = scratch[2]
+    step = scratch[3]
     info[2] = 0
     for k in range(max_iterations + 1):
         c = math.cos(x[2])
@@ -375,9 +376,9 @@ def _dynamics(L, Pf, ws, x, xd, G, G_dot, qd, M_x, C_x, c_x, F_fr):
 
 
 @njit(cache=True)
-def _platform_measure(L, ws, l_ref):
-    """|det| of the row-normalised d delta_red / dx (see SingularityMeasure)."""
-    A = np.empty((3, 3))
+def _platform_measure(L, ws, l_ref, A):
+    """|det| of the row-normalised d delta_red / dx (see SingularityMeasure); ``A`` (3, 3)
+    is workspace."""
     for i in range(3):
         u2x = math.cos(ws[i, _TH2])
         u2y = math.sin(ws[i, _TH2])
@@ -392,12 +393,13 @@ def _platform_measure(L, ws, l_ref):
 
 
 @njit(cache=True)
-def _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info):
-    """IK, singularity measures, leg Jacobians and J_x,qa at pose x; returns a status."""
+def _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info, A):
+    """IK, singularity measures, leg Jacobians and J_x,qa at pose x; returns a status.
+    ``A`` (3, 3) is workspace."""
     status = _ik(L, x, sing_tol, ws, info)
     if status != _OK:
         return status
-    measure[0] = _platform_measure(L, ws, l_ref)
+    measure[0] = _platform_measure(L, ws, l_ref, A)
     measure[1] = abs(ws[0, _SINQP] * ws[1, _SINQP] * ws[2, _SINQP])
     if not measure[0] >= sing_tol:
         return _PLATFORM_SINGULAR
@@ -429,11 +431,12 @@ def _terms_at_pose(
     F_fr,
     measure,
     info,
+    A,
 ):
     """Everything for a pose x and twist xd; returns a status."""
     if not (math.isfinite(xd[0]) and math.isfinite(xd[1]) and math.isfinite(xd[2])):
         return _NON_FINITE
-    status = _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info)
+    status = _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info, A)
     if status != _OK:
         return status
     _rates(L, ws, G, xd, G_dot, qd)
@@ -468,6 +471,8 @@ def _update(
     measure,
     info,
     residual,
+    scratch,
+    A,
 ):
     """One tick from measurements: FK, twist x' = J_x,qa qa', then all model terms."""
     for i in range(3):
@@ -476,11 +481,11 @@ def _update(
         if use_encoders and not math.isfinite(qp[i]):
             return _NON_FINITE
     if use_encoders:
-        _start_from_encoders(L, qa, qp, x)
-    status = _fk(L, qa, x, max_it, tol, info, residual)
+        _start_from_encoders(L, qa, qp, x, scratch)
+    status = _fk(L, qa, x, max_it, tol, info, residual, scratch, A)
     if status != _OK:
         return status
-    status = _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info)
+    status = _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info, A)
     if status != _OK:
         return status
     for j in range(3):
@@ -566,6 +571,9 @@ class RealtimeModel:
         self._info = np.zeros(3, dtype=np.int64)
         self._residual = np.zeros(1)
         self._qp_unused = np.zeros(3)
+        # workspace of the kernels, so that a tick allocates nothing
+        self._scratch = np.zeros((4, 3))
+        self._A = np.zeros((3, 3))
         self.status = ModelStatus.OK
 
     @property
@@ -659,6 +667,8 @@ class RealtimeModel:
             self.measure,
             self._info,
             self._residual,
+            self._scratch,
+            self._A,
         )
         self.status = ModelStatus(code)
         return self.status
@@ -699,6 +709,7 @@ class RealtimeModel:
             self.F_fr_x,
             self.measure,
             self._info,
+            self._A,
         )
         self.status = ModelStatus(code)
         return self.status
@@ -738,7 +749,7 @@ class RealtimeModel:
             ``OK``, ``FK_NOT_CONVERGED`` or ``FK_WORKING_MODE``.
         """
         if qp is not None:
-            _start_from_encoders(self._L, qa, qp, self.x)
+            _start_from_encoders(self._L, qa, qp, self.x, self._scratch)
         self.status = ModelStatus(
             _fk(
                 self._L,
@@ -748,6 +759,8 @@ class RealtimeModel:
                 self.fk_tolerance,
                 self._info,
                 self._residual,
+                self._scratch,
+                self._A,
             )
         )
         return self.status
@@ -800,7 +813,9 @@ class RealtimeModel:
         out : numpy.ndarray
             Output buffer for ``x''``, (3,).
         """
-        _forward_dynamics(self.M_x, self.c_x, self.F_fr_x, self.J_qa_x, tau_a, F_ext, out)
+        _forward_dynamics(
+            self.M_x, self.c_x, self.F_fr_x, self.J_qa_x, tau_a, F_ext, out, self._scratch[0]
+        )
 
     def update_jacobians(self, x: np.ndarray) -> ModelStatus:
         """IK, singularity measures, ``G``, ``J_qa,x`` and ``J_x,qa`` at a pose (no dynamics).
@@ -827,6 +842,7 @@ class RealtimeModel:
             self.J_x_qa,
             self.measure,
             self._info,
+            self._A,
         )
         self.status = ModelStatus(code)
         return self.status
@@ -886,8 +902,7 @@ def _transpose_times(J, v, out):
 
 
 @njit(cache=True)
-def _forward_dynamics(M_x, c_x, F_fr, J_qa_x, tau_a, F_ext, out):
-    rhs = np.empty(3)
+def _forward_dynamics(M_x, c_x, F_fr, J_qa_x, tau_a, F_ext, out, rhs):
     for j in range(3):
         F_m = J_qa_x[0, j] * tau_a[0] + J_qa_x[1, j] * tau_a[1] + J_qa_x[2, j] * tau_a[2]
         rhs[j] = F_m + F_ext[j] - c_x[j] - F_fr[j]
