@@ -207,3 +207,43 @@ def test_risk_coverage_and_reliability_by_hand():
     t = reliability_table(np.array([0.05, 0.07, 0.95, 0.5]), np.array([0, 1, 1, 1]), bins=2)
     assert t["samples"].tolist() == [2, 2]
     np.testing.assert_allclose(t["observed"], [0.5, 1.0])
+
+
+def test_the_report_compares_the_policies(evaluation_dir, tmp_path):
+    """With a comparison, the report has the fronts, the ladder, the tuned, certified and
+    sequential points and the paper's ratios of the best family."""
+    import shutil
+
+    from prcontact.compare import compare
+
+    rng = np.random.default_rng(5)
+    root = tmp_path / "evaluation"
+    shutil.copytree(evaluation_dir, root)
+    predictions = pd.read_parquet(root / "predictions.parquet")
+    for name, frame in _danger(predictions, rng).items():
+        frame.reset_index(names="sample").to_parquet(root / f"danger_{name}.parquet")
+    inner = pd.concat(
+        [
+            predictions[predictions.configuration == "right"].assign(
+                configuration="right", outer="left"
+            ),
+            predictions[predictions.configuration == "left"].assign(
+                configuration="left", outer="right"
+            ),
+        ],
+        ignore_index=True,
+    )
+    inner.to_parquet(root / "inner_predictions.parquet")
+    compare(root, tmp_path / "compare")
+    out = tmp_path / "report"
+    write_report(root, out, compare_dir=tmp_path / "compare")
+    text = (out / "report.md").read_text()
+    for needle in (
+        "Beyond the paper: other decision policies",
+        "One ingredient at a time",
+        "Learn-then-Test (MAPIE) points certified",
+        "as one decision per contact",
+        "The paper's ratios, pooled over the held-out configurations",
+    ):
+        assert needle in text, needle
+    assert (out / "figures" / "fronts.png").is_file()

@@ -621,6 +621,14 @@ def _ladder_blocks(compare_dir: Path) -> list[_Block]:
     ]
 
 
+# the certified families shown per configuration in the report (all are in the tables)
+CERTIFIED_SHOWN = (
+    "class_wise",
+    "time_course_ensemble_class_wise",
+    "time_course_ensemble_temporal_class_wise",
+)
+
+
 def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
     """Tuned and certified operating points, sequential decisions, the paper's ratios."""
     blocks = []
@@ -643,7 +651,11 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
         if not path.is_file():
             continue
         t = pd.read_parquet(path)
-        t = t[t["configuration"].isin(summary_rows) & np.isclose(t["eps"], 0.005)]
+        t = t[np.isclose(t["eps"], 0.005)]
+        if name == "certified":  # every configuration, for the families of the ladder
+            t = t[t["method"].isin(CERTIFIED_SHOWN)]
+        else:
+            t = t[t["configuration"].isin(summary_rows)]
         rows = tuple(
             (
                 str(r["definition"]),
