@@ -10,7 +10,7 @@ Run: ``.venv/bin/python benchmarks/monitor.py [MODELS_DIR]`` after ``make reprod
 2. the same with Python's garbage collector frozen and disabled, as a 1 kHz loop
    should run (``gc.freeze(); gc.disable()``);
 3. the latency of the ticks that classify: a clamping run replayed with a policy that
-   never decides, so every detected tick runs both networks;
+   never decides, so every detected tick runs every network;
 4. a soak of 10^6 closed-loop ticks: latency and memory (resident set, Python's
    allocated blocks) at the start and at the end.
 """
@@ -129,7 +129,7 @@ def main() -> None:
             if d.contact:
                 classified.append(dt)
     print(
-        f"3. step, {len(classified)} ticks that classify (both networks, collector off): "
+        f"3. step, {len(classified)} ticks that classify (every network, collector off): "
         f"{percentiles(np.array(classified))}"
     )
 

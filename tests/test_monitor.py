@@ -92,6 +92,14 @@ def models(tmp_path_factory, sets):
     for name, time_course in (("contact_type_time_course", True), ("contact_type", False)):
         pipe = contact_type_classifier((8,), max_iter=80, time_course=time_course).fit(frame, y)
         save_model(out / f"{name}.json", pipe, "contact_type", {"test": True})
+    for m in range(1, 6):  # the ensemble the monitor uses by default
+        pipe = contact_type_classifier((8,), random_state=m, max_iter=80, time_course=True)
+        save_model(
+            out / f"contact_type_time_course_member_{m}.json",
+            pipe.fit(frame, y),
+            "contact_type",
+            {"member": m},
+        )
     clamped = frame[clamping]
     chain = chain_classifier(sets["model"], (8,), max_iter=80).fit(clamped, clamped["chain"])
     save_model(out / "chain.json", chain, "chain", {"test": True})
@@ -169,8 +177,10 @@ def test_monitor_features_equal_the_offline_time_course(sets, models, clamping_l
     path, log = clamping_log
     frame = pd.read_parquet(path).assign(event_id=0)
     offline = add_time_course(frame)
-    model = load_model(models / "contact_type_time_course.json")
-    p_offline = model.predict_proba_features(model.inputs(offline))[:, 1]
+    members = [load_model(models / name) for name in MonitorConfig().contact_models]
+    p_offline = np.mean(
+        [m.predict_proba_features(m.inputs(offline))[:, 1] for m in members], axis=0
+    )
     decisions = log.decisions
     classified = decisions["p_clamping"].notna().to_numpy()
     assert classified.any()
@@ -332,7 +342,7 @@ def test_missing_incompatible_or_broken_models_fall_back(sets, models, stream, t
     d = swapped.step(stream[0])
     assert d.reason == MonitorReason.MODEL_UNAVAILABLE and "contact-type model" in d.detail
     broken = monitor_for(sets, models)
-    broken._contact.params[:] = np.nan  # weights that give no probability
+    broken._contact[0].params[:] = np.nan  # weights that give no probability
     reasons = {broken.step(m).reason for m in stream}
     assert MonitorReason.CLASSIFIER_FAILURE in reasons
     assert broken.decision.action == Action.ZERO_G

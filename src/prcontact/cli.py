@@ -455,7 +455,7 @@ def compare(
 def _require_models(models: Path, config) -> None:
     """At the command line a missing model file is an error (the monitor itself would
     only fall back at every tick)."""
-    for name in (config.contact_model, config.chain_model):
+    for name in (*config.contact_models, config.chain_model):
         if not (models / name).is_file():
             raise ConfigError(
                 f"{models / name}: no model file; train one with prcontact train --out {models}"

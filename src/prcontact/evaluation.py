@@ -31,6 +31,7 @@ from prcontact.io import write_json, write_with
 from prcontact.learn.evaluate import (
     TrainingConfig,
     classified_samples,
+    fit_ensemble,
     fit_models,
     leave_one_configuration_out,
 )
@@ -63,7 +64,9 @@ def train(
         Grid and parallelism.
     out : str or Path
         Directory for ``contact_type.json`` (the paper's inputs),
-        ``contact_type_time_course.json`` (with the time course) and ``chain.json``.
+        ``contact_type_time_course.json`` (with the time course), the members of its deep
+        ensemble ``contact_type_time_course_member_1.json`` .. (``ensemble_members`` of
+        them) and ``chain.json``.
 
     Returns
     -------
@@ -89,6 +92,12 @@ def train(
         "chain": chain,
     }
     summary = {}
+    # the time-course network's deep ensemble, for the 1 kHz monitor (prcontact.monitor)
+    members = fit_ensemble(contact_time_course.best_estimator_, train_set, config)
+    for m, member in enumerate(members, start=1):
+        meta = dict(metadata, ensemble_member=m, of=len(members))
+        name = f"contact_type_time_course_member_{m}"
+        files[name] = str(save_model(out / f"{name}.json", member, "contact_type", meta))
     for name, search in searches.items():
         meta = dict(
             metadata,

@@ -251,10 +251,8 @@ def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
     return p
 
 
-def ensemble_probabilities(
-    model: Pipeline, train: pd.DataFrame, samples: pd.DataFrame, config: TrainingConfig
-) -> np.ndarray:
-    """``p(clamping)`` of each member of a deep ensemble of the chosen architecture.
+def fit_ensemble(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) -> list[Pipeline]:
+    """A deep ensemble of the chosen architecture.
 
     Member ``m`` has its own initial weights (seed ``random_state + 1 + m``) and is fitted
     on a bootstrap sample of the training events (whole events, never single samples).
@@ -266,15 +264,13 @@ def ensemble_probabilities(
         The chosen contact-type classifier (its hyper-parameters are kept).
     train : pandas.DataFrame
         Training samples.
-    samples : pandas.DataFrame
-        Samples to predict.
     config : TrainingConfig
         ``ensemble_members``, ``random_state`` and ``n_jobs``.
 
     Returns
     -------
-    numpy.ndarray
-        (N, members).
+    list of sklearn.pipeline.Pipeline
+        The fitted members.
     """
     rng = np.random.default_rng(config.random_state)
     events = train["event_id"].to_numpy()
@@ -290,16 +286,40 @@ def ensemble_probabilities(
             )
             y = _is_clamping(train.iloc[rows])
         draws.append(rows)
-    members = joblib.Parallel(n_jobs=config.n_jobs)(
-        joblib.delayed(_fit_member)(model, train.iloc[rows], samples, config.random_state + 1 + m)
+    return joblib.Parallel(n_jobs=config.n_jobs)(
+        joblib.delayed(_fit_member)(model, train.iloc[rows], config.random_state + 1 + m)
         for m, rows in enumerate(draws)
     )
-    return np.column_stack(members)
 
 
-def _fit_member(model: Pipeline, train: pd.DataFrame, samples: pd.DataFrame, seed: int):
+def _fit_member(model: Pipeline, train: pd.DataFrame, seed: int) -> Pipeline:
     member = clone(model).set_params(mlp__random_state=seed)
-    return member.fit(train, _is_clamping(train)).predict_proba(samples)[:, 1]
+    return member.fit(train, _is_clamping(train))
+
+
+def ensemble_probabilities(
+    model: Pipeline, train: pd.DataFrame, samples: pd.DataFrame, config: TrainingConfig
+) -> np.ndarray:
+    """``p(clamping)`` of each member of :func:`fit_ensemble`.
+
+    Parameters
+    ----------
+    model : sklearn.pipeline.Pipeline
+        The chosen contact-type classifier.
+    train : pandas.DataFrame
+        Training samples.
+    samples : pandas.DataFrame
+        Samples to predict.
+    config : TrainingConfig
+        Ensemble settings.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, members).
+    """
+    members = fit_ensemble(model, train, config)
+    return np.column_stack([m.predict_proba(samples)[:, 1] for m in members])
 
 
 def unfamiliarity(train: pd.DataFrame, samples: pd.DataFrame, random_state: int = 0) -> np.ndarray:

@@ -100,16 +100,24 @@ class MonitorConfig:
         Thresholds, evidence, deadline.
     checks : CheckConfig
         Input checks.
-    contact_model : str
-        Model file of the contact-type network (relative to the models directory).
+    contact_models : tuple of str
+        Model files of the contact-type network (relative to the models directory); with
+        several, their mean ``p(clamping)`` (a deep ensemble). Default: the five members
+        of the time-course network's ensemble that ``prcontact train`` writes.
     chain_model : str
         Model file of the chain network.
     """
 
     decision: DecisionConfig = field(default_factory=DecisionConfig)
     checks: CheckConfig = field(default_factory=CheckConfig)
-    contact_model: str = "contact_type_time_course.json"
+    contact_models: tuple[str, ...] = tuple(
+        f"contact_type_time_course_member_{m}.json" for m in range(1, 6)
+    )
     chain_model: str = "chain.json"
+
+    def __post_init__(self) -> None:
+        if not self.contact_models:
+            raise ConfigError("contact_models needs at least one model file")
 
 
 def load_monitor_config(path: str | Path) -> MonitorConfig:

@@ -133,17 +133,20 @@ _PAPER = _TIME_COURSE[:3]
 _CHAIN = list(ChainFeatures().get_feature_names_out())
 
 
-def _check_models(contact: ExportedModel | None, chain: ExportedModel | None) -> str:
-    """'' if the two models fit the monitor, else what is wrong."""
-    if contact is None or chain is None:
+def _check_models(contact: list[ExportedModel], chain: ExportedModel | None) -> str:
+    """'' if the models fit the monitor, else what is wrong."""
+    if not contact or chain is None:
         return "no model given"
-    if contact.kind != "contact_type" or contact.features not in (_PAPER, _TIME_COURSE):
-        return (
-            f"the contact-type model has kind {contact.kind!r} and inputs {contact.features}; "
-            f"expected a contact_type model on {_PAPER} or {_TIME_COURSE}"
-        )
-    if list(contact.classes) != [0, 1]:
-        return f"the contact-type model has classes {list(contact.classes)}; expected [0, 1]"
+    for model in contact:
+        if model.kind != "contact_type" or model.features not in (_PAPER, _TIME_COURSE):
+            return (
+                f"the contact-type model has kind {model.kind!r} and inputs {model.features}; "
+                f"expected a contact_type model on {_PAPER} or {_TIME_COURSE}"
+            )
+        if list(model.classes) != [0, 1]:
+            return f"the contact-type model has classes {list(model.classes)}; expected [0, 1]"
+    if any(model.features != contact[0].features for model in contact):
+        return "the contact-type models of an ensemble need the same inputs"
     if chain.kind != "chain" or chain.features != _CHAIN:
         return (
             f"the chain model has kind {chain.kind!r} and inputs {chain.features}; "
@@ -163,10 +166,13 @@ class ContactMonitor:
         The model the robot uses (the ``model`` set).
     stack_config : StackConfig
         Controller, observer, detection and reaction settings.
-    contact_model, chain_model : ExportedModel or None
-        Loaded model files (:func:`prcontact.learn.model_file.load_model`). A missing or
-        incompatible model does not raise: every step then decides zero-g with reason
-        ``MODEL_UNAVAILABLE`` (see :attr:`unavailable`).
+    contact_models : ExportedModel or list of ExportedModel or None
+        Loaded contact-type model files (:func:`prcontact.learn.model_file.load_model`);
+        with several, their mean probability (a deep ensemble).
+    chain_model : ExportedModel or None
+        The loaded chain model. A missing or incompatible model does not raise: every
+        step then decides zero-g with reason ``MODEL_UNAVAILABLE`` (see
+        :attr:`unavailable`).
     config : MonitorConfig
         Decision policy and input checks.
     stack : RobotStack, optional
@@ -178,7 +184,7 @@ class ContactMonitor:
         self,
         params: RobotParameters,
         stack_config: StackConfig,
-        contact_model: ExportedModel | None,
+        contact_models: ExportedModel | list[ExportedModel] | None,
         chain_model: ExportedModel | None,
         config: MonitorConfig | None = None,
         stack: RobotStack | None = None,
@@ -186,7 +192,10 @@ class ContactMonitor:
         self.config = config or MonitorConfig()
         self.stack = stack or RobotStack(params, stack_config)
         self.dt = self.stack.config.dt
-        self.unavailable = _check_models(contact_model, chain_model)
+        if isinstance(contact_models, ExportedModel):
+            contact_models = [contact_models]
+        contact_models = [m for m in (contact_models or []) if m is not None]
+        self.unavailable = _check_models(contact_models, chain_model)
         checks = self.config.checks
         self._qa_range = np.radians(np.array(checks.active_range_deg, dtype=float))
         self._qp_range = np.radians(np.array(checks.passive_range_deg, dtype=float))
@@ -195,10 +204,10 @@ class ContactMonitor:
         self._coupling = np.ascontiguousarray(pack(params).legs[:, [BPX, BPY]])
         self.time_course = False
         if not self.unavailable:
-            self._contact = PackedNetwork(contact_model)
+            self._contact = [PackedNetwork(m) for m in contact_models]
             self._chain = PackedNetwork(chain_model)
             self._chain_classes = self._chain.classes.astype(np.int64)
-            self.time_course = contact_model.features == _TIME_COURSE
+            self.time_course = contact_models[0].features == _TIME_COURSE
         self._lag = max(round(TIME_COURSE_WINDOW / self.dt), 1)
         self._ring = np.zeros((self._lag + 1, 7))
         self._contact_x = np.zeros(len(_TIME_COURSE) if self.time_course else len(_PAPER))
@@ -230,7 +239,7 @@ class ContactMonitor:
         stack_config : StackConfig
             The stack's settings.
         models : str or Path
-            Directory with the files named by ``config`` (``contact_model``,
+            Directory with the files named by ``config`` (``contact_models``,
             ``chain_model``).
         config : MonitorConfig, optional
             Decision policy and checks.
@@ -244,7 +253,7 @@ class ContactMonitor:
         """
         config = config or MonitorConfig()
         loaded, problems = {}, []
-        for name in (config.contact_model, config.chain_model):
+        for name in (*config.contact_models, config.chain_model):
             try:
                 loaded[name] = load_model(Path(models) / name)
             except (OSError, ValueError) as e:
@@ -252,7 +261,7 @@ class ContactMonitor:
         monitor = cls(
             params,
             stack_config,
-            loaded.get(config.contact_model),
+            [loaded.get(name) for name in config.contact_models],
             loaded.get(config.chain_model),
             config,
             stack,
@@ -403,7 +412,10 @@ class ContactMonitor:
         cx[:3] = F
         if self.time_course:
             cx[3:] = self._rates
-        p = float(self._contact(cx)[1])
+        p = 0.0
+        for network in self._contact:  # the mean of an ensemble's members
+            p += network(cx)[1]
+        p = float(p / len(self._contact))
         self._chain_x[:3] = F
         line_of_action_distances(F, x, self._coupling, self._distances)
         self._chain_x[3:] = self._distances
