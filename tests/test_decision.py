@@ -210,3 +210,24 @@ def test_time_course_model_file_round_trip(tmp_path):
     )
     with pytest.raises(ValueError, match="add_time_course first"):
         TimeCourseFeatures().fit(event_logs())
+
+
+def test_a_contact_without_a_sample_in_time_falls_back_at_the_deadline():
+    X = pd.DataFrame(
+        {
+            "event_id": [0, 0, 1, 1],
+            "t_since_detection": [0.0, 0.05, 0.15, 0.2],
+            "p_clamping": [0.01, 0.01, 0.01, 0.01],
+            "p_chain_0": 1.0,
+            "p_chain_1": 0.0,
+            "p_chain_2": 0.0,
+        }
+    )
+    decided = SequentialPolicy(ThresholdPolicy(0.1, 0.9), deadline=0.1).predict_action(X)
+    assert list(decided.index) == [0, 1]
+    assert decided.loc[0, "action"] == "retraction"
+    assert decided.loc[1, "action"] == "fallback" and decided.loc[1, "waited"] == 0.1
+    # a tick at the deadline, off by rounding, is still in time
+    X.loc[2, "t_since_detection"] = 0.10000000000000009
+    again = SequentialPolicy(ThresholdPolicy(0.1, 0.9), deadline=0.1).predict_action(X)
+    assert again.loc[1, "action"] == "retraction"

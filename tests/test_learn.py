@@ -121,6 +121,33 @@ def test_model_files_round_trip_and_refuse_tampering(tmp_path, robot):
         load_model(tmp_path / "pickle.json")
 
 
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda p: p.pop("hidden_activation"),  # a key missing
+        lambda p: p["layers"][-1].update(biases=[]),  # a layer's biases of the wrong size
+        lambda p: p.update(layers=[]),  # no layer
+        lambda p: p["scaler"].update(scale=p["scaler"]["scale"][:2]),  # the scaler too short
+        lambda p: p.update(classes=[0, 1, 2]),  # one logistic unit for three classes
+    ],
+)
+def test_model_files_with_a_valid_hash_but_inconsistent_content_are_refused(tmp_path, damage):
+    """A file that hashes right but cannot be evaluated (written by another tool, say) is
+    refused before any network reads past its arrays."""
+    from prcontact.learn.model_file import _digest
+
+    X = synthetic_samples()
+    y = (X["contact_type"] == "clamping").to_numpy().astype(int)
+    pipe = contact_type_classifier(hidden=(4,), max_iter=50).fit(X, y)
+    document = json.loads(save_model(tmp_path / "m.json", pipe, "contact_type", {}).read_text())
+    damage(document["payload"])
+    document["sha256"] = _digest(document["payload"])
+    path = tmp_path / "inconsistent.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(ModelFileError, match="does not match the model schema"):
+        load_model(path)
+
+
 def test_geometric_rule(robot):
     model = RobotModel(robot)
     x = np.array([0.05, -0.03, 0.2])

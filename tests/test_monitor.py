@@ -415,7 +415,8 @@ def test_a_ros2_bag_replays_like_the_parquet_log(sets, models, clamping_log, tmp
     read = list(mcap_measurements(bag, mapping))
     assert len(read) == len(ticks)
     np.testing.assert_array_equal(read[500].qp, ticks[500].qp)
-    assert read[500].t == pytest.approx(ticks[500].t, abs=1e-9)
+    assert read[0].t == 0.0  # seconds since the first message
+    assert read[500].t == pytest.approx(ticks[500].t - ticks[0].t, abs=1e-9)
     from_bag = replay(monitor_for(sets, models, EAGER), iter(read))
     for column in ("action", "reason", "chain"):
         np.testing.assert_array_equal(from_bag[column], log.decisions[column], err_msg=column)
@@ -441,3 +442,49 @@ def test_monitor_replay_command(models, clamping_log, tmp_path, capsys):
     assert "no model file; train one with prcontact train" in capsys.readouterr().err
     assert main(["monitor", "replay", str(tmp_path / "none.bag"), "--models", str(models)]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_measurements_of_other_numeric_types_give_the_same_decisions(sets, models, stream):
+    """float32, int or list inputs are converted, not compiled anew or refused; anything
+    not numeric is a fault."""
+    reference = monitor_for(sets, models)
+    converted = monitor_for(sets, models)
+    for k, m in enumerate(stream[:50]):
+        kind = (list, lambda a: a.astype(np.float32), tuple)[k % 3]
+        other = Measurement(m.t, kind(m.qa), kind(m.qp), kind(m.tau_a))
+        a, b = reference.step(m), converted.step(other)
+        assert b.reason not in FAULTS, b.detail
+        assert a.action == b.action
+    np.testing.assert_allclose(
+        converted.decision.F_ext_hat, reference.decision.F_ext_hat, atol=1e-3
+    )
+    d = monitor_for(sets, models).step(
+        Measurement("soon", stream[0].qa, stream[0].qp, stream[0].tau_a)
+    )
+    assert d.reason == MonitorReason.NON_FINITE and "not numeric" in d.detail
+
+
+def test_a_non_finite_observer_state_falls_back(sets, models, stream):
+    monitor = monitor_for(sets, models)
+    for m in stream[:3]:
+        monitor.step(m)
+    monitor.stack._integral[:] = np.nan  # the observer's state corrupted
+    d = monitor.step(stream[3])
+    assert d.reason == MonitorReason.NON_FINITE and "observer" in d.detail
+
+
+def test_the_stack_moves_to_the_set_point_the_monitor_reports(clamping_log, sets, models):
+    _, log = clamping_log
+    decided = log.decisions[log.decisions["reason"] == MonitorReason.DECIDED].iloc[0]
+    monitor = monitor_for(sets, models, EAGER)
+    ticks = iter(parquet_measurements(clamping_log[0]))
+    for m in ticks:
+        d = monitor.step(m)
+        if d.reason == MonitorReason.DECIDED:
+            break
+    monitor.step(next(ticks))  # the next tick starts the reaction
+    goal = monitor.stack._trajectory.x_goal
+    np.testing.assert_array_equal(goal, d.setpoint)
+    np.testing.assert_array_equal(
+        goal, decided[["setpoint_x", "setpoint_y", "setpoint_phi"]].to_numpy(dtype=float)
+    )

@@ -195,7 +195,7 @@ class RobotStack:
         """
         self._pending = ("move", np.array(x_goal, dtype=float), limits or self.config.motion)
 
-    def command(self, action: Action, chain: int = -1) -> None:
+    def command(self, action: Action, chain: int = -1, goal: np.ndarray | None = None) -> None:
         """Command a reaction at the next step.
 
         Parameters
@@ -207,11 +207,15 @@ class RobotStack:
             light damping), or ``NONE`` (keep going).
         chain : int
             The clamped chain (0-based) for a structure opening.
+        goal : numpy.ndarray, optional
+            The reaction's goal pose, as :meth:`reaction_goal` gave it when the reaction
+            was chosen; by default it is computed at the next step.
         """
         if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
             raise ValueError(f"a structure opening needs chain 0, 1 or 2, got {chain}")
         if action != Action.NONE:
-            self._pending = ("react", Action(action), chain)
+            given = None if goal is None else np.array(goal, dtype=float)
+            self._pending = ("react", Action(action), (chain, given))
 
     # --- the tick --------------------------------------------------------------------------
 
@@ -311,6 +315,9 @@ class RobotStack:
     def _apply_pending(self, t: float) -> None:
         kind, what, extra = self._pending
         self._pending = None
+        given = None
+        if kind == "react":
+            extra, given = extra
         out = self.output
         rt = self.model
         if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
@@ -327,7 +334,7 @@ class RobotStack:
         if what == Action.ZERO_G:
             self._enter_zero_g(Reason.COMMANDED)
             return
-        goal = self.reaction_goal(what, extra)
+        goal = self.reaction_goal(what, extra) if given is None else given
         if goal is None:
             self._enter_zero_g(Reason.NO_FORCE_DIRECTION)
         elif what == Action.RETRACTION:

@@ -237,15 +237,32 @@ def load_model(path: str | Path) -> ExportedModel:
             classes=np.array(payload["classes"]),
             metadata=payload.get("metadata", {}),
         )
+        hidden = payload["hidden_activation"]
     except (KeyError, TypeError, ValueError) as e:
-        raise ModelFileError(f"{path}: does not match the model schema ({e})") from None
-    n_in = len(model.features)
-    ok = model.kind in KINDS and payload["hidden_activation"] == "tanh"
-    if model.kind == "contact_type":
-        ok = ok and model.features in _CONTACT_FEATURES.values()
-    ok = ok and model.output in ("logistic", "softmax") and model.mean.shape == (n_in,)
-    ok = ok and all(W.ndim == 2 for W in weights) and weights[0].shape[0] == n_in
-    ok = ok and all(a.shape[1] == b.shape[0] for a, b in itertools.pairwise(weights))
-    if not ok:
+        raise ModelFileError(f"{path}: does not match the model schema ({e!r})") from None
+    if not _consistent(model, hidden):
         raise ModelFileError(f"{path}: does not match the model schema (shapes or units)")
     return model
+
+
+def _consistent(model: ExportedModel, hidden: str) -> bool:
+    """The shapes and units fit together: a network that can be evaluated as stored."""
+    n_in = len(model.features)
+    W, b = model.weights, model.biases
+    if not W or len(W) != len(b):
+        return False
+    ok = model.kind in KINDS and hidden == "tanh"
+    if model.kind == "contact_type":
+        ok = ok and model.features in _CONTACT_FEATURES.values()
+    ok = ok and model.mean.shape == (n_in,) and model.scale.shape == (n_in,)
+    ok = ok and bool(np.all(model.scale > 0)) and model.classes.ndim == 1
+    ok = ok and all(w.ndim == 2 for w in W) and W[0].shape[0] == n_in
+    ok = ok and all(a.shape[1] == c.shape[0] for a, c in itertools.pairwise(W))
+    ok = ok and all(c.shape == (w.shape[1],) for w, c in zip(W, b, strict=True))
+    n_out, n_classes = W[-1].shape[1], len(model.classes)
+    if model.output == "logistic":
+        ok = ok and n_out == 1 and n_classes == 2
+    else:
+        ok = ok and model.output == "softmax" and n_out == n_classes >= 2
+    finite = all(np.isfinite(a).all() for a in (*W, *b, model.mean, model.scale))
+    return ok and finite

@@ -39,6 +39,7 @@ from prcontact.monitor.kernels import (
 )
 from prcontact.robot.parameters import BPX, BPY, RobotParameters, pack
 from prcontact.robot.realtime import ModelStatus
+from prcontact.safety.decision import DEADLINE_TOLERANCE
 
 
 class MonitorReason(IntEnum):
@@ -256,8 +257,8 @@ class ContactMonitor:
         for name in (*config.contact_models, config.chain_model):
             try:
                 loaded[name] = load_model(Path(models) / name)
-            except (OSError, ValueError) as e:
-                problems.append(str(e))
+            except Exception as e:  # any unreadable file: the monitor falls back, naming it
+                problems.append(str(e) or type(e).__name__)
         monitor = cls(
             params,
             stack_config,
@@ -318,14 +319,22 @@ class ContactMonitor:
 
     def _step(self, m: Measurement) -> Decision:
         d = self.decision
-        d.t = float(m.t)
         if self._fault is not None:
             d.tau_a[:] = 0.0
             return d
         if self.unavailable:
             return self._enter_fault(MonitorReason.MODEL_UNAVAILABLE, self.unavailable)
         checks = self.config.checks
-        qa, qp, tau = np.asarray(m.qa), np.asarray(m.qp), np.asarray(m.tau_a)
+        try:  # float64 and contiguous, as the compiled kernels expect (no copy if they are)
+            t = float(m.t)
+            qa = np.ascontiguousarray(m.qa, dtype=np.float64)
+            qp = np.ascontiguousarray(m.qp, dtype=np.float64)
+            tau = np.ascontiguousarray(m.tau_a, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            return self._enter_fault(
+                MonitorReason.NON_FINITE, f"a measurement is not numeric: {e}"
+            )
+        d.t = t
         if qa.shape != (3,) or qp.shape != (3,) or tau.shape != (3,):
             return self._enter_fault(
                 MonitorReason.OUT_OF_RANGE,
@@ -341,7 +350,7 @@ class ContactMonitor:
                 if found == CHECK_NON_FINITE
                 else MonitorReason.OUT_OF_RANGE
             )
-            return self._enter_fault(reason, _describe(m, checks, reason))
+            return self._enter_fault(reason, _describe(t, qa, qp, tau, checks, reason))
         if self._k > 0:
             gap = d.t - self._t_prev
             if not gap > 0.0:
@@ -356,10 +365,19 @@ class ContactMonitor:
                     f"missing; at most {checks.max_tick_gap} sample times allowed)",
                 )
         self._t_prev = d.t
+        if t is not m.t or qa is not m.qa or qp is not m.qp or tau is not m.tau_a:
+            m = Measurement(t, qa, qp, tau)
         out = self.stack.step(m)
         if out.model_status != ModelStatus.OK:
             status = ModelStatus(out.model_status)
             return self._enter_fault(_MODEL_FAULTS[status], f"model: {status.name}")
+        F, tau_cmd = out.F_ext_hat, out.tau_a
+        if not all(
+            math.isfinite(v) for v in (F[0], F[1], F[2], tau_cmd[0], tau_cmd[1], tau_cmd[2])
+        ):
+            return self._enter_fault(
+                MonitorReason.NON_FINITE, "the observer or the controller gave a non-finite value"
+            )
         mismatch = self.stack.model.passive_mismatch(qp)
         if mismatch > self._encoder_tolerance:
             return self._enter_fault(
@@ -391,7 +409,7 @@ class ContactMonitor:
                 math.nan,
             )
             return d
-        if d.waited > self.config.decision.deadline:
+        if d.waited > self.config.decision.deadline + DEADLINE_TOLERANCE:
             self.stack.command(Action.ZERO_G)
             self._latch(Action.ZERO_G, MonitorReason.DEADLINE, -1)
             return self._latched_decision()
@@ -450,7 +468,7 @@ class ContactMonitor:
             self._latch(Action.ZERO_G, MonitorReason.NO_FORCE_DIRECTION, -1)
             return
         d.setpoint[:] = goal
-        self.stack.command(action, chain)
+        self.stack.command(action, chain, goal)  # the stack moves to this very set-point
         self._latch(action, MonitorReason.DECIDED, chain)
 
     # --- latches -------------------------------------------------------------------------
@@ -474,14 +492,14 @@ class ContactMonitor:
         return d
 
 
-def _describe(m: Measurement, checks, reason: MonitorReason) -> str:
-    values = {"t": m.t, "qa": m.qa, "qp": m.qp, "tau_a": m.tau_a}
+def _describe(t, qa, qp, tau, checks, reason: MonitorReason) -> str:
+    values = {"t": t, "qa": qa, "qp": qp, "tau_a": tau}
     if reason == MonitorReason.NON_FINITE:
         bad = [k for k, v in values.items() if not np.isfinite(v).all()]
         return f"non-finite measurement in {', '.join(bad)}"
     return (
-        f"measurement out of range: qa = {np.degrees(m.qa).round(3).tolist()} deg "
-        f"(allowed {list(checks.active_range_deg)}), qp = {np.degrees(m.qp).round(3).tolist()} "
+        f"measurement out of range: qa = {np.degrees(qa).round(3).tolist()} deg "
+        f"(allowed {list(checks.active_range_deg)}), qp = {np.degrees(qp).round(3).tolist()} "
         f"deg (allowed {list(checks.passive_range_deg)}), tau_a = "
-        f"{np.asarray(m.tau_a).round(3).tolist()} N m (allowed |tau| <= {checks.torque_limit})"
+        f"{tau.round(3).tolist()} N m (allowed |tau| <= {checks.torque_limit})"
     )

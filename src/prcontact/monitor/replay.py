@@ -7,7 +7,9 @@ A measurement stream is an iterator of :class:`~prcontact.control.stack.Measurem
 - :func:`mcap_measurements` reads ``sensor_msgs/msg/JointState`` messages of a ROS 2 bag
   in MCAP (``mcap`` and ``mcap-ros2-support``, no ROS installation): ``position`` of the
   three active and three passive joints, named by :class:`JointMapping`, and ``effort``
-  of the active ones (the motor torques); the time stamp is the message header's.
+  of the active ones (the motor torques); the time is the message header's stamp, in
+  seconds since the first message (integer nanoseconds subtracted first: epoch stamps as
+  floats would lose the microseconds).
 
 :func:`replay` streams one through a monitor; :class:`DecisionLog` holds the decisions,
 one row per tick, in the same columns the simulated bench records.
@@ -193,6 +195,7 @@ def mcap_measurements(
     wanted = (*mapping.active, *mapping.passive)
     count = 0
     index = None
+    ns0 = None
     for message in read_ros2_messages(str(path), topics=[mapping.topic]):
         msg = message.ros_msg
         names = list(msg.name)
@@ -207,13 +210,19 @@ def mcap_measurements(
         rows = index[1]
         position = np.asarray(msg.position, dtype=float)
         effort = np.asarray(msg.effort, dtype=float)
+        if len(position) < max(rows) + 1:
+            raise ReplayError(
+                f"{path}: {mapping.topic} message {count} has {len(position)} positions for "
+                f"{len(names)} joints"
+            )
         if len(effort) < max(rows[:3]) + 1:
             raise ReplayError(
                 f"{path}: {mapping.topic} message {count} has no effort for the active joints"
             )
-        stamp = msg.header.stamp
+        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        ns0 = ns if ns0 is None else ns0
         yield Measurement(
-            stamp.sec + 1e-9 * stamp.nanosec,
+            1e-9 * (ns - ns0),
             position[rows[:3]],
             position[rows[3:]],
             effort[rows[:3]],

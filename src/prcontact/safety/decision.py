@@ -23,6 +23,9 @@ import pandas as pd
 from prcontact.safety.labels import REACTION_COLUMNS
 
 P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
+# a tick at the deadline is still within it: times since detection are differences of
+# time stamps, off by rounding (0.1 s can come out as 0.10000000000000009 s)
+DEADLINE_TOLERANCE = 1e-6
 
 
 class Action(StrEnum):
@@ -198,7 +201,8 @@ class ConformalPolicy:
 class SequentialPolicy:
     """One decision per contact: the first reaction of ``policy`` within ``deadline`` of
     the detection; the fallback at the deadline if none came (or at the contact's last
-    sample, if it ends sooner).
+    sample, if it ends sooner). A contact without any sample within the deadline falls
+    back at the deadline.
 
     Parameters
     ----------
@@ -226,13 +230,17 @@ class SequentialPolicy:
             ``waited`` (s) and ``sample``, the row label of ``X`` where it was decided.
         """
         per_sample = self.policy.predict_action(X)
-        frame = per_sample.assign(event_id=X["event_id"].to_numpy(), sample=X.index)
-        frame = frame[per_sample["waited"].to_numpy() <= self.deadline]
-        frame = frame.sort_values(["event_id", "waited"], kind="stable")
+        every = per_sample.assign(event_id=X["event_id"].to_numpy(), sample=X.index)
+        every = every.sort_values(["event_id", "waited"], kind="stable")
+        frame = every[every["waited"].to_numpy() <= self.deadline + DEADLINE_TOLERANCE]
         reacted = frame[frame["action"] != Action.FALLBACK.value]
         first = reacted.groupby("event_id").head(1).set_index("event_id")
         last = frame.groupby("event_id").tail(1).set_index("event_id")
-        out = last.assign(action=Action.FALLBACK.value, chain=0)
+        # events with no sample in time: the fallback at the deadline (on their first row,
+        # which only serves to look up the event's truth)
+        late = every.groupby("event_id").head(1).set_index("event_id")
+        late = late.drop(index=last.index).assign(waited=self.deadline)
+        out = pd.concat([last, late]).assign(action=Action.FALLBACK.value, chain=0)
         out.loc[first.index] = first[out.columns]
         return out[["action", "chain", "waited", "sample"]].sort_index()
 

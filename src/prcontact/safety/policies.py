@@ -443,8 +443,9 @@ def threshold_policy(method: str, probability: str = "p_clamping") -> ThresholdP
     return ThresholdPolicy(0.5, 0.5, column, evidence)
 
 
-def kept_share(policy: ThresholdPolicy, X: pd.DataFrame, rates: dict, danger) -> float:
-    """``R_opt`` as a share of the samples the policy's classification gets right.
+def optimal_available(policy: ThresholdPolicy, X: pd.DataFrame, danger) -> float:
+    """The share of samples the policy's classification gets right (class and chain): the
+    most ``R_opt`` can be.
 
     Parameters
     ----------
@@ -452,20 +453,17 @@ def kept_share(policy: ThresholdPolicy, X: pd.DataFrame, rates: dict, danger) ->
         The policy (its column and evidence choose the class).
     X : pandas.DataFrame
         The samples it decided on.
-    rates : dict
-        Its :func:`~prcontact.safety.decision.outcome_rates`.
     danger : pandas.DataFrame
         A danger table.
 
     Returns
     -------
     float
-        ``R_kept`` in [0, 1].
+        In [0, 1].
     """
     score = temporal_evidence(X, policy.probability) if policy.evidence else X[policy.probability]
     optimal = reaction_outcomes(X.assign(_score=np.asarray(score)), danger, "_score")["optimal"]
-    available = float(optimal.mean()) if len(optimal) else 0.0
-    return rates["R_opt"] / available if available > 0 else 0.0
+    return float(optimal.mean()) if len(optimal) else 0.0
 
 
 def score_operating_point(
@@ -485,10 +483,13 @@ def score_operating_point(
     Returns
     -------
     dict
-        ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``, ``R_kept``.
+        ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``, ``R_kept`` and ``R_available``
+        (the most ``R_opt`` could be).
     """
     rates = outcome_rates(policy.predict_action(X), X, danger)
-    return {**rates, "R_kept": kept_share(policy, X, rates, danger)}
+    available = optimal_available(policy, X, danger)
+    kept = rates["R_opt"] / available if available > 0 else 0.0
+    return {**rates, "R_kept": kept, "R_available": available}
 
 
 def summarise_operating_points(table: pd.DataFrame) -> pd.DataFrame:
@@ -507,7 +508,11 @@ def summarise_operating_points(table: pd.DataFrame) -> pd.DataFrame:
         the pooled danger is within ``eps``) and ``worst`` (the smallest ``R_opt`` and
         ``R_kept``, the largest other rates; ``held`` if it held everywhere).
     """
-    rates = [c for c in ("R_opt", "R_danger", "R_ldanger", "R_fb", "R_kept") if c in table]
+    rates = [
+        c
+        for c in ("R_opt", "R_danger", "R_ldanger", "R_fb", "R_kept", "R_available")
+        if c in table
+    ]
     summary = []
     for (method, e), group in table.groupby(["method", "eps"], sort=False):
         w = group["samples"].to_numpy(dtype=float)
@@ -519,9 +524,13 @@ def summarise_operating_points(table: pd.DataFrame) -> pd.DataFrame:
         if "calibration_samples" in group:
             base["calibration_samples"] = int(group["calibration_samples"].sum())
         pooled = {c: float(np.average(group[c], weights=w)) for c in rates}
+        if "R_available" in group:  # pooled optimal over pooled available, not a mean
+            available = float(np.average(group["R_available"], weights=w))
+            pooled["R_kept"] = pooled["R_opt"] / available if available > 0 else 0.0
         summary.append({**base, "configuration": "all", **pooled, "held": pooled["R_danger"] <= e})
         worst = {
-            c: float(group[c].min() if c in ("R_opt", "R_kept") else group[c].max()) for c in rates
+            c: float(group[c].min() if c in ("R_opt", "R_kept", "R_available") else group[c].max())
+            for c in rates
         }
         summary.append(
             {**base, "configuration": "worst", **worst, "held": bool(group["held"].all())}
