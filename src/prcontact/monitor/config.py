@@ -31,10 +31,19 @@ class DecisionConfig:
     deadline : float
         Longest wait after detection (s); ``prcontact.safety.policies.DEADLINE`` gives
         the reason for 100 ms.
+
+    Notes
+    -----
+    The defaults were chosen on the leave-one-configuration-out predictions of the
+    default campaign (the deployed networks will meet configurations they were not
+    trained on, as those predictions did), one decision per contact, for the
+    time-course ensemble: with ``t_high = 0.99`` none of the 186 contacts got a
+    dangerous reaction by either definition (with 0.95: 1 of 62 in the worst
+    configuration), 51.6 % the optimal one, and the rest fell back.
     """
 
     t_low: float = 0.1
-    t_high: float = 0.95
+    t_high: float = 0.99
     evidence: bool = True
     deadline: float = 0.1
 
