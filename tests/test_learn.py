@@ -223,8 +223,15 @@ def test_sweep_counts_outcomes_exactly():
 
 def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
     samples = synthetic_samples(n=900, configurations=("a", "b", "c"))
+    # each event's log starts 0.1 s before its first classified sample, as a campaign's do
+    events = samples.groupby("event_id").head(1)
+    history = events.assign(t=events["t"] - 0.1, contact_detected=False, contact_points=0)
+    with_history = pd.concat([history, samples]).reset_index(drop=True)
     config = TrainingConfig(decimate=1, n_jobs=1)
-    result = leave_one_configuration_out(samples, robot, config)
+    with pytest.raises(ValueError, match="record more before the contact"):
+        leave_one_configuration_out(samples, robot, config)
+    samples = with_history[with_history["contact_detected"]]
+    result = leave_one_configuration_out(with_history, robot, config)
     p = result.predictions
     assert len(p) == len(samples) and set(p["configuration"]) == {"a", "b", "c"}
     assert p["p_clamping"].between(0, 1).all()
@@ -260,7 +267,7 @@ def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
     )
     assert np.all(worst["R_opt"] <= pooled["R_opt"] + 1e-12)
     with pytest.raises(ValueError, match="at least two configurations"):
-        leave_one_configuration_out(samples.assign(configuration="a"), robot, config)
+        leave_one_configuration_out(with_history.assign(configuration="a"), robot, config)
 
 
 def test_grid_search_runs_on_a_dask_cluster():

@@ -35,7 +35,7 @@ from prcontact.learn.evaluate import (
     fit_models,
     leave_one_configuration_out,
 )
-from prcontact.learn.features import add_time_course
+from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import save_model
 from prcontact.robot.parameters import RobotParameters
 from prcontact.safety.labels import danger_tables
@@ -75,7 +75,9 @@ def train(
     """
     data = load_dataset(dataset_dir)
     t0 = time.perf_counter()
-    train_set = classified_samples(add_time_course(data.samples)).iloc[:: config.decimate]
+    classified = classified_samples(add_time_course(data.samples))
+    check_time_course_history(data.samples, classified.index)
+    train_set = classified.iloc[:: config.decimate]
     contact, chain = fit_models(train_set, robot, config)
     contact_time_course, _ = fit_models(train_set, robot, config, time_course=True)
     metadata = {

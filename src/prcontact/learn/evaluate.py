@@ -29,7 +29,11 @@ from prcontact.learn.classifiers import (
     paper_grid,
     small_grid,
 )
-from prcontact.learn.features import ContactTypeFeatures, add_time_course
+from prcontact.learn.features import (
+    ContactTypeFeatures,
+    add_time_course,
+    check_time_course_history,
+)
 from prcontact.robot.parameters import RobotParameters
 
 GRIDS = {"small": small_grid, "paper": paper_grid}
@@ -412,6 +416,7 @@ def leave_one_configuration_out(
         Held-out predictions, grid-search tables, timings.
     """
     data = classified_samples(add_time_course(samples))
+    check_time_course_history(samples, data.index)
     configurations = sorted(data["configuration"].astype(str).unique())
     if len(configurations) < 2:
         raise ValueError(

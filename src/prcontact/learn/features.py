@@ -74,6 +74,41 @@ def add_time_course(samples: pd.DataFrame, window: float = TIME_COURSE_WINDOW) -
     return pd.concat([samples, added], axis=1)
 
 
+def check_time_course_history(
+    samples: pd.DataFrame, classified: pd.Index, window: float = TIME_COURSE_WINDOW
+) -> None:
+    """Refuse logs that start too late for the rates of the classified samples.
+
+    The 1 kHz monitor has the whole history; an event log of a campaign starts shortly
+    before the contact. Where a classified sample comes less than ``window`` after its
+    log's start, its offline rates would span less than the monitor's.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        Whole event logs (``event_id``, ``t``).
+    classified : pandas.Index
+        The rows that enter classification.
+    window : float
+        The rates' window (s).
+
+    Raises
+    ------
+    ValueError
+        Naming the event and how to record more.
+    """
+    start = samples.groupby("event_id")["t"].transform("min")
+    elapsed = (samples["t"] - start).loc[classified]
+    short = elapsed[elapsed < window - 1e-9]
+    if len(short):
+        event = samples.loc[short.index[0], "event_id"]
+        raise ValueError(
+            f"event {event}: a classified sample {1e3 * short.iloc[0]:.0f} ms after the start of "
+            f"its log, less than the {1e3 * window:.0f} ms of the time-course window; record "
+            "more before the contact (the campaign's recording.pre_contact)"
+        )
+
+
 def line_of_action_distances(
     model: RobotModel, F_ext_hat: np.ndarray, x_hat: np.ndarray
 ) -> np.ndarray:
