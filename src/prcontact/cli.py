@@ -655,7 +655,9 @@ def reproduce(
 
     training = _training(grid, n_jobs, None)
     trained = train_models(out / "campaign", sets["model"], training, out / "models")
-    typer.echo(f"models: {trained['files']} ({trained['seconds']:.0f} s)")
+    typer.echo(
+        f"models: {len(trained['files'])} files in {out / 'models'} ({trained['seconds']:.0f} s)"
+    )
     reactions = bench_config.stack.reactions
     summary = run_evaluation(
         out / "campaign",
