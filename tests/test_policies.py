@@ -282,6 +282,17 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     assert ratios["method"].iloc[0] == "baseline" and len(ratios) == 2 * 6
     # the baseline at p_th = 0.5 never falls back
     assert ratios.loc[0, "FCA_SFR"] == 0.0
+    monitor = pd.read_parquet(out / "monitor.parquet")
+    assert monitor["recommended"].sum() <= 1
+    chosen = monitor[monitor["recommended"]]
+    if len(chosen):  # a monitor file that loads, with the chosen thresholds
+        from prcontact.monitor.config import load_monitor_config
+
+        config = load_monitor_config(out / "monitor.toml")
+        assert config.decision.t_high == chosen["t_high"].iloc[0]
+        assert (chosen[[c for c in monitor if c.startswith("worst_E_danger")]] <= 0.005).all(
+            axis=None
+        )
     conformal = pd.read_parquet(out / "points.parquet")
     assert "conformal" in set(conformal["method"])
     assert result["best"]["geometric"] in set(table_methods(out))

@@ -449,6 +449,15 @@ def compare(
         )
     gaps = {d: max(c["max_gap"] for c in v.values()) for d, v in result["self_check"].items()}
     typer.echo(f"temperature scaling self-check, largest front gap: {gaps}")
+    chosen = result["monitor"]
+    if chosen:
+        typer.echo(
+            f"monitor thresholds: t_low {chosen['t_low']}, t_high {chosen['t_high']} "
+            f"({chosen['E_opt']:.1%} of the contacts optimal, no configuration over 0.5 % "
+            f"dangerous): {out / 'monitor.toml'}"
+        )
+    else:
+        typer.echo("monitor thresholds: no grid point keeps every configuration within 0.5 %")
     typer.echo(f"written to {out}")
 
 

@@ -17,6 +17,8 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
                         at p_th = 0.5 / 0.75 / 0.99 and of the best tuned method
     ladder.parquet      what each ingredient buys: R_opt at R_danger <= 0.5 % in the
                         worst configuration, tuned and in hindsight, step by step
+    monitor.parquet     the monitor's thresholds over a grid, one decision per contact
+    monitor.toml        the recommended ones, as a monitor file's [decision] table
     self_check.json     temperature scaling keeps each configuration's front (max gap)
     fronts.png, .svg    R_opt against R_danger of the families, pooled and worst
 """
@@ -36,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.data.schema import DatasetError
-from prcontact.io import write_json, write_with
+from prcontact.io import write_json, write_text, write_with
 from prcontact.safety.certify import add_conformal_p_values, certified_points
 from prcontact.safety.decision import ThresholdPolicy
 from prcontact.safety.policies import (
@@ -45,6 +47,7 @@ from prcontact.safety.policies import (
     exact_threshold_front,
     front,
     is_threshold_family,
+    monitor_thresholds,
     paper_ratios,
     policy_points,
     reaction_outcomes,
@@ -63,6 +66,8 @@ LADDER = (
     ("time_course_ensemble_class_wise", "+ time-course features"),
     ("time_course_ensemble_temporal_class_wise", "+ evidence since detection"),
 )
+# what the 1 kHz monitor classifies with by default: the time-course ensemble's mean
+MONITOR_PROBABILITY = "p_clamping_time_course_ensemble"
 # conformal p-values: column prefix -> probability column they calibrate
 CONFORMAL_SOURCES = {
     "conformal": "p_clamping",
@@ -178,6 +183,10 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
             frame.insert(0, "definition", definition)
             frames[name].append(frame)
     tables = {k: pd.concat(v, ignore_index=True) for k, v in frames.items() if v}
+    column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
+    dangers = {d: _read(evaluation_dir, f"danger_{d}").set_index("sample") for d in DEFINITIONS}
+    tables["monitor"] = monitor_thresholds(predictions, dangers, column)
+    recommended = _write_monitor_config(tables["monitor"], column, out / "monitor.toml")
     for name, frame in tables.items():
         write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
     write_json(out / "self_check.json", checks)
@@ -193,8 +202,37 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
         "ladder": records("ladder"),
         "best": {d: _best(g) for d, g in tables["comparison"].groupby("definition")},
         "self_check": checks,
+        "monitor": recommended,
         "figures": [str(f) for f in figures],
     }
+
+
+def _write_monitor_config(table: pd.DataFrame, column: str, path: Path) -> dict | None:
+    """The recommended thresholds as the ``[decision]`` table of a monitor file."""
+    chosen = table[table["recommended"]]
+    if chosen.empty:
+        path.unlink(missing_ok=True)
+        return None
+    row = chosen.iloc[0]
+    danger = ", ".join(
+        f"{c.removeprefix('worst_E_danger_')} {row[c]:.1%}"
+        for c in table.columns
+        if c.startswith("worst_E_danger_")
+    )
+    text = (
+        "# Thresholds for the contact monitor, chosen by prcontact compare on the held-out\n"
+        f"# predictions of {column}, one decision per contact:\n"
+        f"# {row['E_opt']:.1%} of the contacts optimal ({row['worst_E_opt']:.1%} in the worst\n"
+        f"# configuration); dangerous in the worst configuration: {danger}.\n"
+        "# Use with --config; contact_models and [checks] keep their defaults.\n"
+        "[decision]\n"
+        f"t_low = {row['t_low']}\n"
+        f"t_high = {row['t_high']}\n"
+        "evidence = true\n"
+        f"deadline = {DEADLINE}\n"
+    )
+    write_text(path, text)
+    return {k: float(row[k]) for k in ("t_low", "t_high", "E_opt", "worst_E_opt")}
 
 
 def _best(table: pd.DataFrame, eps: float = TARGET_EPS) -> str:

@@ -721,6 +721,46 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                 rows=rows,
             ),
         ]
+    path = compare_dir / "monitor.parquet"
+    if path.is_file():
+        t = pd.read_parquet(path)
+        best = t[t["admissible"]].sort_values("E_opt", ascending=False).head(5)
+        definitions = [
+            c.removeprefix("worst_E_danger_") for c in t if c.startswith("worst_E_danger_")
+        ]
+        rows = tuple(
+            (
+                f"{r['t_low']:g}",
+                f"{r['t_high']:g}",
+                pct(r["E_opt"]),
+                pct(r["worst_E_opt"]),
+                *(pct(r[f"worst_E_danger_{d}"]) for d in definitions),
+                "yes" if r["recommended"] else "",
+            )
+            for _, r in best.iterrows()
+        )
+        blocks += [
+            _Block(
+                "p",
+                "Thresholds for the 1 kHz monitor (evidence since detection, one decision per "
+                "contact, 100 ms deadline), chosen on these held-out predictions: the points "
+                "where no configuration has more than 0.5 % of its contacts with a dangerous "
+                "reaction, by the most optimal contacts (compare/monitor.toml holds the "
+                "recommended one). A choice in hindsight on these data.",
+            ),
+            _Block(
+                "table",
+                header=(
+                    "t_low",
+                    "t_high",
+                    "optimal contacts",
+                    "worst configuration",
+                    *(f"dangerous ({d}), worst" for d in definitions),
+                    "recommended",
+                ),
+                rows=rows,
+            ),
+        ]
     path = compare_dir / "ratios.parquet"
     if path.is_file():
         t = pd.read_parquet(path)

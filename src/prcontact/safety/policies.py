@@ -707,3 +707,71 @@ def paper_ratios(
         ):
             out[f"{name}_{ratio}"] = float(hit[here].mean()) if n else np.nan
     return out
+
+
+# the grid the monitor's thresholds are chosen on
+MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
+MONITOR_T_HIGH = (0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
+
+
+def monitor_thresholds(
+    predictions: pd.DataFrame,
+    dangers: dict[str, pd.DataFrame],
+    probability: str,
+    deadline: float = DEADLINE,
+    eps: float = 0.005,
+) -> pd.DataFrame:
+    """Thresholds for the 1 kHz monitor, chosen one decision per contact.
+
+    For every ``(t_low, t_high)`` of a grid, the sequential policy on the evidence since
+    detection (what :class:`prcontact.monitor.monitor.ContactMonitor` runs) is scored on
+    each held-out configuration. A point is admissible where no configuration has more
+    than ``eps`` of its contacts with a dangerous reaction, by every danger definition;
+    the recommendation is the admissible point with the most optimal reactions pooled.
+    Chosen on leave-one-configuration-out predictions, it suits networks trained on every
+    configuration and deployed on new ones; it is a choice in hindsight on these data,
+    not a held-out result.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions of whole contacts.
+    dangers : dict of str to pandas.DataFrame
+        Danger tables by definition.
+    probability : str
+        The column holding the monitor's ``p(clamping)`` (its ensemble's mean).
+    deadline : float
+        The monitor's deadline (s).
+    eps : float
+        Largest share of dangerous contacts in any configuration.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per grid point: ``t_low``, ``t_high``, pooled ``E_opt``, worst
+        ``E_opt``, the worst ``E_danger`` per definition, ``admissible`` and
+        ``recommended`` (one row, if any point is admissible).
+    """
+    groups = [g for _, g in predictions.groupby("configuration")]
+    rows = []
+    for t_low in MONITOR_T_LOW:
+        for t_high in MONITOR_T_HIGH:
+            policy = ThresholdPolicy(t_low, t_high, probability, evidence=True)
+            row = {"t_low": t_low, "t_high": t_high}
+            worst = 0.0
+            for name, danger in dangers.items():
+                per = [sequential_summary(policy, g, danger, deadline) for g in groups]
+                row[f"worst_E_danger_{name}"] = max(s["E_danger"] for s in per)
+                worst = max(worst, row[f"worst_E_danger_{name}"])
+                weights = [s["events"] for s in per]
+                row["E_opt"] = float(np.average([s["E_opt"] for s in per], weights=weights))
+                row["worst_E_opt"] = min(s["E_opt"] for s in per)
+            row["admissible"] = worst <= eps
+            rows.append(row)
+    table = pd.DataFrame(rows)
+    table["recommended"] = False
+    admissible = table[table["admissible"]]
+    if len(admissible):
+        best = admissible.sort_values(["E_opt", "t_high"], ascending=[False, True]).index[0]
+        table.loc[best, "recommended"] = True
+    return table
