@@ -502,7 +502,7 @@ def monitor_replay(
     """
     from prcontact.monitor.config import load_monitor_config
     from prcontact.monitor.monitor import ContactMonitor
-    from prcontact.monitor.replay import JointMapping, measurements, replay
+    from prcontact.monitor.replay import JointMapping, measurements, replay, same_decisions
     from prcontact.report.monitor_figure import save_decision_figure
     from prcontact.sim.config import load_bench
 
@@ -542,11 +542,7 @@ def monitor_replay(
         typer.echo("no decision: no contact detected")
     recorded = log.with_name(f"{stem}_decisions.parquet")
     if recorded.is_file():
-        before = pd.read_parquet(recorded)
-        same = len(before) == len(decisions) and all(
-            np.array_equal(before[c].to_numpy(), decisions[c].to_numpy(), equal_nan=True)
-            for c in ("action", "reason", "chain", "p_clamping", "evidence")
-        )
+        same = same_decisions(pd.read_parquet(recorded), decisions)
         typer.echo(f"same decisions as recorded in {recorded.name}: {'yes' if same else 'NO'}")
     typer.echo(f"wrote {stem}_replay.parquet and .png in {out}")
 
@@ -700,7 +696,7 @@ def _monitor_runs(paths, sets, bench_config, models: Path, config_path: Path, ta
     through a fresh monitor: the decisions must be the same."""
     from prcontact.monitor.config import load_monitor_config
     from prcontact.monitor.monitor import ContactMonitor
-    from prcontact.monitor.replay import parquet_measurements, replay
+    from prcontact.monitor.replay import parquet_measurements, replay, same_decisions
     from prcontact.report.monitor_figure import save_decision_figure
     from prcontact.sim.scenario import load_scenario
 
@@ -716,10 +712,7 @@ def _monitor_runs(paths, sets, bench_config, models: Path, config_path: Path, ta
         recorded = pd.read_parquet(target / f"{scenario.name}_decisions.parquet")
         monitor = ContactMonitor.from_files(sets["model"], bench_config.stack, models, config)
         replayed = replay(monitor, parquet_measurements(target / f"{scenario.name}.parquet"))
-        same = all(
-            np.array_equal(recorded[c].to_numpy(), replayed[c].to_numpy(), equal_nan=True)
-            for c in ("action", "reason", "chain", "p_clamping", "evidence")
-        )
+        same = same_decisions(recorded, replayed)
         save_decision_figure(
             recorded, target / f"{scenario.name}_decisions.png", config.decision, scenario.name
         )

@@ -160,8 +160,8 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
     frames = {name: [] for name in ("points", "comparison", "tuned", "certified")}
     frames.update(sequential=[], ratios=[], ladder=[])
     checks = {}
-    for definition in DEFINITIONS:
-        danger = _read(evaluation_dir, f"danger_{definition}").set_index("sample")
+    dangers = {d: _read(evaluation_dir, f"danger_{d}").set_index("sample") for d in DEFINITIONS}
+    for definition, danger in dangers.items():
         points = policy_points(predictions, danger)
         table = comparison(points)
         found = {"points": points, "comparison": table}
@@ -184,7 +184,6 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
             frames[name].append(frame)
     tables = {k: pd.concat(v, ignore_index=True) for k, v in frames.items() if v}
     column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
-    dangers = {d: _read(evaluation_dir, f"danger_{d}").set_index("sample") for d in DEFINITIONS}
     tables["monitor"] = monitor_thresholds(predictions, dangers, column)
     recommended = _write_monitor_config(tables["monitor"], column, out / "monitor.toml")
     for name, frame in tables.items():

@@ -412,3 +412,28 @@ def load_dataclass(factory: type, table: Table | None) -> Any:
             raise TypeError(f"load_dataclass: unsupported field type {kind} of {factory.__name__}")
     table.finish()
     return table.build(factory, **values)
+
+
+def load_file(factory: type, path: str | Path) -> Any:
+    """Build a frozen dataclass from a TOML file (see :func:`load_dataclass`).
+
+    Parameters
+    ----------
+    factory : type
+        The dataclass.
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    object
+        The instance.
+
+    Raises
+    ------
+    ConfigError
+        For a missing or unreadable file, or an unknown, missing or mistyped key (naming
+        the key and the file).
+    """
+    path = Path(path)
+    return load_dataclass(factory, Table(read_toml(path), "", str(path)))

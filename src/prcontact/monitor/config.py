@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from prcontact.errors import ConfigError
-from prcontact.tomlio import Table, load_dataclass, read_toml
+from prcontact.tomlio import load_file
 
 
 @dataclass(frozen=True)
@@ -147,5 +147,4 @@ def load_monitor_config(path: str | Path) -> MonitorConfig:
     ConfigError
         For an unknown, missing or mistyped key (naming the key and the file).
     """
-    path = Path(path)
-    return load_dataclass(MonitorConfig, Table(read_toml(path), "", str(path)))
+    return load_file(MonitorConfig, path)

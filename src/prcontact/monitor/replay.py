@@ -282,3 +282,24 @@ def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> pd.DataFra
     for m in stream:
         log.record(monitor.step(m))
     return log.frame()
+
+
+def same_decisions(a: pd.DataFrame, b: pd.DataFrame) -> bool:
+    """Whether two decision logs hold the same decisions, tick by tick (bit for bit).
+
+    Parameters
+    ----------
+    a, b : pandas.DataFrame
+        Decision logs (:meth:`DecisionLog.frame`), for example a simulation's and its
+        replay's.
+
+    Returns
+    -------
+    bool
+        Same length, and equal ``action``, ``reason``, ``chain``, ``p_clamping`` and
+        ``evidence`` (NaN equal to NaN).
+    """
+    return len(a) == len(b) and all(
+        np.array_equal(a[c].to_numpy(), b[c].to_numpy(), equal_nan=True)
+        for c in ("action", "reason", "chain", "p_clamping", "evidence")
+    )

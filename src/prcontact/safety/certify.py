@@ -30,7 +30,7 @@ import pandas as pd
 from crepes import ConformalClassifier
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
-from prcontact.safety.decision import ThresholdPolicy, temporal_evidence
+from prcontact.safety.decision import ThresholdPolicy
 from prcontact.safety.policies import (
     BUDGETS,
     reaction_outcomes,
@@ -218,7 +218,7 @@ def certified_points(
         held_out = predictions[predictions["configuration"] == outer]
         for method, (probability, evidence) in methods.items():
             # the evidence runs over every sample; the certificate over every tenth
-            score = temporal_evidence(inner, probability) if evidence else inner[probability]
+            score = ThresholdPolicy(0.5, 0.5, probability, evidence).score(inner)
             calibration = inner.assign(_score=score).iloc[::CALIBRATION_STRIDE]
             for e in eps:
                 point = certify(calibration, danger, "_score", e, delta)

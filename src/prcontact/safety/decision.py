@@ -125,6 +125,24 @@ class ThresholdPolicy:
                 f"t_high={self.t_high}"
             )
 
+    def score(self, X: pd.DataFrame) -> np.ndarray:
+        """What the thresholds apply to: ``p(clamping)``, or its evidence since detection.
+
+        Parameters
+        ----------
+        X : pandas.DataFrame
+            Samples with the probability column (and ``event_id``, ``t_since_detection``
+            for the evidence).
+
+        Returns
+        -------
+        numpy.ndarray
+            One value per sample; above 0.5 the policy's class is clamping.
+        """
+        if self.evidence:
+            return temporal_evidence(X, self.probability)
+        return X[self.probability].to_numpy(dtype=float)
+
     def predict_action(self, X: pd.DataFrame) -> pd.DataFrame:
         """The action for each sample.
 
@@ -141,8 +159,7 @@ class ThresholdPolicy:
             ``action``, ``chain`` (1-3 for a structure opening, else 0) and ``waited`` (s),
             indexed like ``X``.
         """
-        p = temporal_evidence(X, self.probability) if self.evidence else X[self.probability]
-        p = np.asarray(p, dtype=float)
+        p = self.score(X)
         open_gate = np.ones(len(X), bool)
         for column, level in self.gates:
             open_gate &= X[column].to_numpy() <= level

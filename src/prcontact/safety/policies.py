@@ -461,8 +461,7 @@ def optimal_available(policy: ThresholdPolicy, X: pd.DataFrame, danger) -> float
     float
         In [0, 1].
     """
-    score = temporal_evidence(X, policy.probability) if policy.evidence else X[policy.probability]
-    optimal = reaction_outcomes(X.assign(_score=np.asarray(score)), danger, "_score")["optimal"]
+    optimal = reaction_outcomes(X.assign(_score=policy.score(X)), danger, "_score")["optimal"]
     return float(optimal.mean()) if len(optimal) else 0.0
 
 
@@ -690,8 +689,7 @@ def paper_ratios(
         ``correct_collision`` (NaN for an empty group), and ``{group}_n``, its samples.
     """
     X = predictions.reset_index(drop=True)
-    score = temporal_evidence(X, policy.probability) if policy.evidence else X[policy.probability]
-    X = X.assign(_score=np.asarray(score))
+    X = X.assign(_score=policy.score(X))
     group = decisions(X, "_score")["group"].to_numpy()
     outcome = reaction_outcomes(X, danger, "_score")
     fallback = (policy.predict_action(X)["action"] == "fallback").to_numpy()

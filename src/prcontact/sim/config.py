@@ -12,7 +12,7 @@ from pathlib import Path
 
 from prcontact.control.config import StackConfig
 from prcontact.errors import ConfigError
-from prcontact.tomlio import Table, load_dataclass, read_toml
+from prcontact.tomlio import load_file
 
 
 def _positive(owner: str, **values: float) -> None:
@@ -365,5 +365,4 @@ def load_bench(path: str | Path) -> BenchConfig:
     ConfigError
         For an unknown, missing or mistyped key (naming the key and the file).
     """
-    path = Path(path)
-    return load_dataclass(BenchConfig, Table(read_toml(path), "", str(path)))
+    return load_file(BenchConfig, path)
