@@ -103,8 +103,13 @@ def test_a_run_gives_a_detected_event_with_labels_and_counterfactuals(sets):
     assert s["t"].iloc[0] == pytest.approx(e["t_first_contact"] - 0.2, abs=1e-9)
     assert s["after_detection"].sum() > 0
     cf = result.counterfactuals
-    assert len(cf) == 3 * 6  # decision instants x (none + 5 reactions)
-    first = cf[cf.decision == 0].set_index("reaction")
+    # decision instants x (none, retraction, zero-g, 3 openings x 2 variants)
+    assert len(cf) == 3 * 9
+    assert set(cf.loc[cf.reaction.str.startswith("structure"), "variant"]) == {
+        "chain_joints",
+        "platform_rotation",
+    }
+    first = cf[(cf.decision == 0) & (cf.variant == "")].set_index("reaction")
     # a retraction frees the arm; going on keeps pushing it
     assert first.loc["retraction", "release_time"] < 0.15
     assert np.isnan(first.loc["none", "release_time"])

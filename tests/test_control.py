@@ -166,17 +166,22 @@ def test_retraction_moves_along_the_estimated_force(model_params):
     assert stack.output.mode == Mode.RETRACTION
     n_f = seen["F"] / np.linalg.norm(seen["F"])
     moved = stack.output.x_d[:2] - x[seen["k"], :2]
-    np.testing.assert_allclose(moved, 0.05 * n_f, atol=1e-3)
+    d_retr = BenchConfig().stack.reactions.retraction_distance
+    np.testing.assert_allclose(moved, d_retr * n_f, atol=1e-3)
     np.testing.assert_allclose(x[-1, :2], stack.output.x_d[:2], atol=1e-3)
 
 
 @pytest.mark.parametrize("chain", [0, 1, 2])
-def test_structure_opening_opens_the_chain(model_params, chain):
+def test_platform_rotation_opening_opens_the_chain(model_params, chain):
     # poses where the platform rotation acts on the chain's clamping angle (|dqp/dphi| ~ 0.14)
     pose = {0: [0.052, 0.138, 0.435], 1: [0.126, 0.058, -0.425], 2: [-0.141, 0.038, -0.415]}
     x0 = np.array(pose[chain])
     plant = Plant(model_params, BenchConfig().ideal())
-    stack = RobotStack(model_params, BenchConfig().stack)
+    config = BenchConfig().stack
+    config = replace(
+        config, reactions=replace(config.reactions, opening_variant="platform_rotation")
+    )
+    stack = RobotStack(model_params, config)
     plant.reset(x0)
     model = RobotModel(model_params)
 
@@ -271,3 +276,27 @@ def test_the_stack_reads_no_simulation_truth(model_params):
         np.testing.assert_array_equal(
             np.concatenate([out.tau_a, out.F_ext_hat, out.x_hat]), outputs[k]
         )
+
+
+@pytest.mark.parametrize("chain", [0, 1, 2])
+def test_chain_joint_opening_opens_the_gap_in_closed_loop(model_params, chain):
+    x0 = np.array([0.02, -0.01, 0.05])
+    plant = Plant(model_params, BenchConfig().ideal())
+    reactions = BenchConfig().stack.reactions
+    stack = RobotStack(model_params, BenchConfig().stack)
+    plant.reset(x0)
+    model = RobotModel(model_params)
+
+    def on_tick(k, plant, stack):
+        if k == 50:
+            stack.command(Action.STRUCTURE_OPENING, chain)
+
+    _, _, x = closed_loop(plant, stack, 1000, on_tick)
+    assert stack.output.mode == Mode.STRUCTURE_OPENING and stack.output.reaction_fraction == 1.0
+    before, after = model.inverse_kinematics(x0), model.inverse_kinematics(x[-1])
+    # the gap pi - qp of the chain opens by the configured amount, its motor moves at most
+    # by the configured active angle, the orientation is kept (opening_keep = orientation)
+    opened = before.qp[chain] - after.qp[chain]
+    assert opened == pytest.approx(reactions.opening_passive_angle, abs=2e-3)
+    assert abs(after.qa[chain] - before.qa[chain]) <= reactions.opening_active_angle + 2e-3
+    assert x[-1, 2] == pytest.approx(x0[2], abs=2e-3)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pandas as pd
@@ -16,7 +15,6 @@ from prcontact.learn.evaluate import TrainingConfig, leave_one_configuration_out
 from prcontact.learn.features import line_of_action_distances
 from prcontact.learn.model_file import ModelFileError, load_model, save_model
 from prcontact.robot import RobotModel, load_robot
-from prcontact.safety.labels import geometric_danger, opening_rotations
 from prcontact.safety.sweep import P_TH, sweep
 
 from conftest import IMES_TOML
@@ -146,44 +144,6 @@ def test_model_files_with_a_valid_hash_but_inconsistent_content_are_refused(tmp_
     path.write_text(json.dumps(document))
     with pytest.raises(ModelFileError, match="does not match the model schema"):
         load_model(path)
-
-
-def test_geometric_rule(robot):
-    model = RobotModel(robot)
-    x = np.array([0.05, -0.03, 0.2])
-    grad = model.passive_angle_gradient(x)
-    rows = []
-    for j in range(3):
-        for sign in (1.0, -1.0):  # a retraction along +dqp_j/dx closes chain j
-            F = sign * grad[j, :2] * 100.0
-            rows.append(
-                {
-                    "F_ext_hat_x": F[0],
-                    "F_ext_hat_y": F[1],
-                    "x_hat_x": x[0],
-                    "x_hat_y": x[1],
-                    "x_hat_phi": x[2],
-                    "x_true_x": x[0],
-                    "x_true_y": x[1],
-                    "x_true_phi": x[2],
-                    "F_ext_true_phi": 0.0,
-                    "contact_type": "clamping",
-                    "chain": j,
-                }
-            )
-    for M in (2.0, -2.0):
-        rows.append({**rows[0], "contact_type": "collision", "chain": -1, "F_ext_true_phi": M})
-    samples = pd.DataFrame(rows)
-    danger = geometric_danger(samples, model, 0.05, math.radians(10))
-    np.testing.assert_array_equal(danger["retraction"].to_numpy()[:6], [True, False] * 3)
-    assert not danger["retraction"].to_numpy()[6:].any()
-    dphi = opening_rotations(
-        model, samples[["x_hat_x", "x_hat_y", "x_hat_phi"]].to_numpy(), math.radians(10)
-    )
-    for k in range(3):
-        col = danger[f"structure_opening_{k + 1}"].to_numpy()
-        assert not col[2 * k : 2 * k + 2].any()  # opening the clamped chain itself: never
-        np.testing.assert_array_equal(col[6:], np.array([2.0, -2.0]) * dphi[6:, k] < 0)
 
 
 def test_sweep_counts_outcomes_exactly():

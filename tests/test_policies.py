@@ -53,6 +53,10 @@ def synthetic(n=3000, seed=0):
             "structure_opening_3",
         ],
     )
+    # as the paper's labels: the reaction of the true class (and chain) is never dangerous
+    danger.loc[~clamping, "retraction"] = False
+    for j in range(3):
+        danger.loc[clamping & (chain == j), f"structure_opening_{j + 1}"] = False
     return predictions, danger
 
 
@@ -127,7 +131,7 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     evaluation = tmp_path / "evaluation"
     evaluation.mkdir()
     predictions.to_parquet(evaluation / "predictions.parquet")
-    for name in ("geometric", "simulated"):
+    for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
     result = compare(evaluation, tmp_path / "out")
     table = pd.read_parquet(tmp_path / "out" / "comparison.parquet")
@@ -263,7 +267,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     evaluation.mkdir()
     predictions.to_parquet(evaluation / "predictions.parquet")
     inner.to_parquet(evaluation / "inner_predictions.parquet")
-    for name in ("geometric", "simulated"):
+    for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
     result = compare(evaluation, tmp_path / "out")
     out = tmp_path / "out"
@@ -279,7 +283,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
         sequential[["E_opt", "E_danger", "E_ldanger", "E_fb"]].sum(axis=1), 1.0
     )
     ratios = pd.read_parquet(out / "ratios.parquet")
-    assert ratios["method"].iloc[0] == "baseline" and len(ratios) == 2 * 6
+    assert ratios["method"].iloc[0] == "baseline" and len(ratios) == 3 * 6  # definitions
     # the baseline at p_th = 0.5 never falls back
     assert ratios.loc[0, "FCA_SFR"] == 0.0
     monitor = pd.read_parquet(out / "monitor.parquet")

@@ -66,7 +66,7 @@ def _danger(predictions: pd.DataFrame, rng: np.random.Generator) -> dict[str, pd
     index = pd.Index(predictions["sample"].to_numpy(), name="sample")
     return {
         name: pd.DataFrame(rng.random((len(index), 4)) < share, index=index, columns=columns)
-        for name, share in (("geometric", 0.6), ("simulated", 0.3))
+        for name, share in (("geometric", 0.6), ("simulated", 0.3), ("harm", 0.2))
     }
 
 
@@ -127,10 +127,38 @@ def report(evaluation_dir, tmp_path_factory):
             "contact_type": ["clamping", "collision", "clamping"],
             "detected": [True, False, True],
             "n_detected_samples": [15, 0, 15],
+            "event_id": [0, 1, 2],
         }
     )
+    # event 0's branches at detection: the opening frees the hand, zero-g does not
+    branch = {"event_id": 0, "decision": 0, "force_at_decision": 40.0, "impulse": 1.0}
+    branch.update(raised_force=False, exceeds_iso_limit=False, hard_limit=False, failure="")
+    counterfactuals = pd.DataFrame(
+        [
+            {
+                **branch,
+                "reaction": "zero_g",
+                "variant": "",
+                "peak_force": 40.0,
+                "final_force": 20.0,
+                "release_time": np.nan,
+                "fraction": np.nan,
+            },
+            {
+                **branch,
+                "reaction": "structure_opening_1",
+                "variant": "chain_joints",
+                "peak_force": 40.0,
+                "final_force": 0.0,
+                "release_time": 0.12,
+                "fraction": 1.0,
+            },
+        ]
+    )
+    manifest = {"campaign": {"campaign": {"counterfactuals": {"margin": 2.0}}}}
+    data = SimpleNamespace(events=events, counterfactuals=counterfactuals, manifest=manifest)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(document, "load_dataset", lambda root: SimpleNamespace(events=events))
+        mp.setattr(document, "load_dataset", lambda root: data)
         written = write_report(evaluation_dir, out, dataset_dir="synthetic-dataset")
     return out, written
 

@@ -374,8 +374,7 @@ def evaluate(
         load_robot(robot, "model"),
         _training(grid, n_jobs, scheduler),
         out,
-        reactions.retraction_distance,
-        reactions.opening_angle,
+        reactions,
         n_boot,
     )
     for name, acc in summary["accuracy"].items():
@@ -669,8 +668,7 @@ def reproduce(
         sets["model"],
         training,
         out / "evaluation",
-        reactions.retraction_distance,
-        reactions.opening_angle,
+        reactions,
     )
     for name, acc in summary["accuracy"].items():
         typer.echo(

@@ -73,7 +73,7 @@ CONFORMAL_SOURCES = {
     "conformal": "p_clamping",
     "time_course_ensemble_conformal": "p_clamping_time_course_ensemble",
 }
-DEFINITIONS = ("geometric", "simulated")
+DEFINITIONS = ("geometric", "simulated", "harm")
 # the families drawn in the figure (all are in the tables)
 STYLES = {
     "baseline": ("k", "-", "paper: single p_th"),
@@ -370,7 +370,9 @@ def save_front_figure(points: pd.DataFrame, stem: Path) -> list[Path]:
     list of Path
         The written files.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(12, 10.5), sharey=True)
+    fig, axes = plt.subplots(
+        2, len(DEFINITIONS), figsize=(6 * len(DEFINITIONS), 10.5), sharey=True
+    )
     for col, definition in enumerate(DEFINITIONS):
         for row, config in enumerate(("all", "worst")):
             ax = axes[row, col]

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from prcontact.control.config import ReactionConfig
 from prcontact.data.store import load_dataset, package_versions
 from prcontact.io import write_json, write_with
 from prcontact.learn.evaluate import (
@@ -171,8 +172,7 @@ def evaluate(
     robot: RobotParameters,
     config: TrainingConfig,
     out: str | Path,
-    retraction_distance: float,
-    opening_angle: float,
+    reactions: ReactionConfig,
     n_boot: int = 200,
 ) -> dict:
     """Leave-one-configuration-out evaluation, danger labels and ``p_th`` sweeps.
@@ -187,10 +187,9 @@ def evaluate(
         Grid and parallelism.
     out : str or Path
         Output directory (files listed in the module docstring).
-    retraction_distance : float
-        ``d_react`` of the stack (m), for the geometric rule.
-    opening_angle : float
-        ``phi_SO`` of the stack (rad).
+    reactions : ReactionConfig
+        The stack's reactions, for the geometric rule; the other opening variants the
+        campaign branched are labelled too (``danger_<definition>_<variant>``).
     n_boot : int
         Bootstrap resamples of events.
 
@@ -205,8 +204,19 @@ def evaluate(
     result = leave_one_configuration_out(data.samples, robot, config)
     t_train = time.perf_counter() - t0
     samples = classified_samples(data.samples)
-    danger = danger_tables(
-        samples, data.counterfactuals, robot, retraction_distance, opening_angle
+    counterfactuals = data.manifest["campaign"]["campaign"]["counterfactuals"]
+    variants = [
+        v
+        for v in counterfactuals.get("opening_variants", [reactions.opening_variant])
+        if v != reactions.opening_variant
+    ]
+    danger, unknown = danger_tables(
+        samples,
+        data.counterfactuals,
+        robot,
+        reactions,
+        counterfactuals["margin"],
+        tuple(variants),
     )
     table = sweep(result.predictions, danger, n_boot=n_boot)
     agree = agreement(result.predictions, danger)
@@ -227,10 +237,8 @@ def evaluate(
         "dataset": str(dataset_dir),
         "dataset_sha256": _dataset_fingerprint(data.manifest),
         "training": dataclasses.asdict(config),
-        "reactions": {
-            "retraction_distance": retraction_distance,
-            "opening_angle_rad": opening_angle,
-        },
+        "reactions": dataclasses.asdict(reactions),
+        "unknown_labels": {"samples": len(samples), **unknown},
         "accuracy": accuracies(result.predictions),
         "seconds": {
             "grid_searches": result.seconds,

@@ -102,25 +102,69 @@ def _retraction_limits() -> MotionLimits:
 
 
 def _opening_limits() -> MotionLimits:
+    # fast: the chain still closes at detection, and the hand is freed by how soon the
+    # motion reverses (benchmarks/reactions.py)
     return MotionLimits(
-        velocity=(0.3, 0.3, 1.5), acceleration=(5.0, 5.0, 20.0), jerk=(200.0, 200.0, 800.0)
+        velocity=(0.5, 0.5, 3.0), acceleration=(10.0, 10.0, 40.0), jerk=(500.0, 500.0, 2000.0)
     )
+
+
+OPENING_VARIANTS = ("chain_joints", "platform_rotation")
+OPENING_KEEPS = ("position", "orientation")
+RETRACTION_DIRECTIONS = ("force", "joint_torque")
 
 
 @dataclass(frozen=True)
 class ReactionConfig:
-    """Reactions (the seed's section 4; distances and speeds are assumptions of ROBOT.md).
+    """Reactions (``../shared/design/REACTIONS.md``; :mod:`prcontact.control.reactions`).
 
     Parameters
     ----------
     retraction_distance : float
-        ``d_react``: the platform translates this far along the estimated force (m).
+        ``d_retr``: the platform translates this far along the estimated force (m). The
+        authors' default is 0.3 m; on the bench a longer retraction sweeps the links into
+        more second contacts (``benchmarks/reactions.py``), so the default is shorter.
+    retraction_direction : str
+        ``force``: along ``F_ext_hat`` in the plane (the authors'); ``joint_torque``: the
+        platform motion of the motors moving along the estimated external joint torques
+        ``J_x,qa^T F_ext_hat``, translation part.
     retraction : MotionLimits
         Limits of the retraction motion.
+    opening_variant : str
+        ``chain_joints``: open the clamped chain in its joint space (the authors' later
+        code); ``platform_rotation``: rotate the platform by ``opening_angle_deg`` the way
+        that opens the chain (the seed's predecessor).
+    opening_passive_angle : float
+        ``chain_joints``: the chain's passive angle decreases by this much (rad), so its
+        gap ``pi - qp`` opens. The authors use 0.1 rad; by detection a chain has often
+        closed on the hand by more than that, so the default opens further.
+    opening_active_angle : float
+        ``chain_joints``: the chain's active joint moves by this much (rad) with the sign
+        of the estimated external torque on its motor; 0 holds it.
+    opening_keep : str
+        ``chain_joints``: what the one remaining freedom keeps, ``position`` (the
+        authors' priority: the platform position, then its orientation) or
+        ``orientation``.
     opening_angle_deg : float
-        ``phi_SO``: the platform rotation of a structure opening (deg).
+        ``platform_rotation``: ``phi_SO``, the platform rotation (deg).
     opening : MotionLimits
         Limits of the structure-opening motion.
+    stiffness : tuple of float
+        Cartesian stiffness while a retraction or an opening runs (N/m, N/m, N m/rad);
+        the authors' reaction stiffness is 2 N/mm, 2 N/mm, 85 N m/rad, whatever the
+        stiffness of the task before.
+    passive_limits_deg : tuple of float
+        A reaction's path keeps every passive angle ``qp`` within these (deg); the
+        robot's elbow stops lie outside.
+    workspace_radius : float
+        A reaction's path keeps ``|[x, y]|`` within this (m).
+    orientation_limit_deg : float
+        A reaction's path keeps ``|phi|`` within this (deg).
+    min_platform_measure, min_leg_measure : float
+        A reaction's path keeps the singularity measures (platform, legs) above these.
+    reach_checks : int
+        Points along a reaction's path checked against the limits above; a motion that
+        would leave them is shortened to the last feasible point.
     zero_g_friction_compensation : bool
         Whether the zero-g mode compensates the model's joint friction.
     zero_g_damping : tuple of float
@@ -129,10 +173,22 @@ class ReactionConfig:
         instead of coasting into a singularity. Zero makes it a pure zero-g mode.
     """
 
-    retraction_distance: float = 0.05
+    retraction_distance: float = 0.1
+    retraction_direction: str = "force"
     retraction: MotionLimits = field(default_factory=_retraction_limits)
+    opening_variant: str = "chain_joints"
+    opening_passive_angle: float = 0.2
+    opening_active_angle: float = 0.02
+    opening_keep: str = "orientation"
     opening_angle_deg: float = 10.0
     opening: MotionLimits = field(default_factory=_opening_limits)
+    stiffness: tuple[float, float, float] = (2000.0, 2000.0, 85.0)
+    passive_limits_deg: tuple[float, float] = (25.0, 155.0)
+    workspace_radius: float = 0.4
+    orientation_limit_deg: float = 45.0
+    min_platform_measure: float = 0.2
+    min_leg_measure: float = 0.15
+    reach_checks: int = 10
     zero_g_friction_compensation: bool = True
     zero_g_damping: tuple[float, float, float] = (20.0, 20.0, 0.5)
 
@@ -143,6 +199,35 @@ class ReactionConfig:
             raise ConfigError(
                 "reactions.retraction_distance must be > 0 and reactions.opening_angle_deg "
                 "in (0, 90)"
+            )
+        for name, value, choices in (
+            ("opening_variant", self.opening_variant, OPENING_VARIANTS),
+            ("opening_keep", self.opening_keep, OPENING_KEEPS),
+            ("retraction_direction", self.retraction_direction, RETRACTION_DIRECTIONS),
+        ):
+            if value not in choices:
+                raise ConfigError(
+                    f"reactions.{name} = '{value}' is unknown; choose one of {', '.join(choices)}"
+                )
+        if not (0.0 < self.opening_passive_angle < 1.0 and 0.0 <= self.opening_active_angle < 1.0):
+            raise ConfigError(
+                "reactions.opening_passive_angle must be in (0, 1) rad and "
+                "reactions.opening_active_angle in [0, 1) rad"
+            )
+        _all_positive("reactions", "stiffness", self.stiffness)
+        lo, hi = self.passive_limits_deg
+        if not 0.0 < lo < hi < 180.0:
+            raise ConfigError("reactions.passive_limits_deg must satisfy 0 < low < high < 180")
+        if not (
+            self.workspace_radius > 0.0
+            and 0.0 < self.orientation_limit_deg <= 180.0
+            and self.min_platform_measure >= 0.0
+            and self.min_leg_measure >= 0.0
+            and self.reach_checks >= 1
+        ):
+            raise ConfigError(
+                "reactions: workspace_radius must be > 0, orientation_limit_deg in (0, 180], "
+                "the singularity minima >= 0 and reach_checks >= 1"
             )
 
     @property

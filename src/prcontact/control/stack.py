@@ -24,27 +24,17 @@ from prcontact.control.kernels import (
     observer_step,
     saturated_torques,
 )
+from prcontact.control.reactions import (
+    Action,
+    Mode,
+    ReactionTarget,
+    reaction_for,
+    reaction_target,
+)
 from prcontact.control.trajectory import PointToPoint
+from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
-
-
-class Action(IntEnum):
-    """What the robot does about a contact (also the decision of a reaction policy)."""
-
-    NONE = 0
-    RETRACTION = 1
-    STRUCTURE_OPENING = 2
-    ZERO_G = 3
-
-
-class Mode(IntEnum):
-    """The controller mode of the stack."""
-
-    MOVE = 0  # following a point-to-point trajectory, or holding its end
-    RETRACTION = 1
-    STRUCTURE_OPENING = 2
-    ZERO_G = 3
 
 
 class Reason(IntEnum):
@@ -55,6 +45,7 @@ class Reason(IntEnum):
     HARD_LIMIT = 2
     MODEL_FAILURE = 3
     NO_FORCE_DIRECTION = 4
+    OUT_OF_REACH = 5  # no part of the reaction's motion stays within the robot's reach
 
 
 @dataclass(frozen=True)
@@ -106,6 +97,9 @@ class StackOutput:
         Why the stack is in its mode.
     model_status : ModelStatus
         Outcome of the model evaluation of this tick.
+    reaction_fraction : float
+        Share of the configured reaction motion that the running reaction commands (less
+        than 1 where it was shortened to stay within reach); NaN without one.
     """
 
     tau_a: np.ndarray
@@ -119,6 +113,7 @@ class StackOutput:
     chain: int = -1
     reason: Reason = Reason.NOMINAL
     model_status: ModelStatus = ModelStatus.OK
+    reaction_fraction: float = math.nan
 
 
 class RobotStack:
@@ -136,10 +131,12 @@ class RobotStack:
         self.params = params
         self.config = config
         self.model = RealtimeModel(params)
+        self.batch_model = RobotModel(params)  # the reactions' goals (once per reaction)
         dt = config.dt
         fc = config.velocity_cutoff_hz
         self._alpha = 1.0 if fc is None else 1.0 - math.exp(-2.0 * math.pi * fc * dt)
         self._K = np.array(config.impedance.stiffness, dtype=float)
+        self._K_reaction = np.array(config.reactions.stiffness, dtype=float)
         self._k_o = np.array(config.observer.gain, dtype=float)
         self._eps = np.array(config.detection.threshold, dtype=float)
         self._hard = np.array(config.detection.hard_limit, dtype=float)
@@ -176,7 +173,8 @@ class RobotStack:
         RobotStack
             Stepping it does not change this stack, and vice versa.
         """
-        return copy.deepcopy(self, {id(self.params): self.params, id(self.config): self.config})
+        shared = (self.params, self.config, self.batch_model)
+        return copy.deepcopy(self, {id(o): o for o in shared})
 
     # --- commands (take effect at the next step) -----------------------------------------
 
@@ -201,21 +199,19 @@ class RobotStack:
         Parameters
         ----------
         action : Action
-            ``RETRACTION`` (translate ``d_react`` along the estimated force),
-            ``STRUCTURE_OPENING`` (rotate the platform by ``phi_SO`` so that ``chain``'s
-            clamping angle opens), ``ZERO_G`` (no stiffness: friction compensation and
-            light damping), or ``NONE`` (keep going).
+            ``RETRACTION`` (along the estimated force), ``STRUCTURE_OPENING`` (open
+            ``chain``, :mod:`prcontact.control.reactions`), ``ZERO_G`` (no stiffness:
+            friction compensation and light damping), or ``NONE`` (keep going).
         chain : int
             The clamped chain (0-based) for a structure opening.
-        goal : numpy.ndarray, optional
-            The reaction's goal pose, as :meth:`reaction_goal` gave it when the reaction
-            was chosen; by default it is computed at the next step.
+        goal : ReactionTarget, optional
+            The reaction's target, as :meth:`reaction_goal` gave it when the reaction was
+            chosen; by default it is computed at the next step.
         """
         if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
             raise ValueError(f"a structure opening needs chain 0, 1 or 2, got {chain}")
         if action != Action.NONE:
-            given = None if goal is None else np.array(goal, dtype=float)
-            self._pending = ("react", Action(action), (chain, given))
+            self._pending = ("react", Action(action), (chain, goal))
 
     # --- the tick --------------------------------------------------------------------------
 
@@ -280,6 +276,7 @@ class RobotStack:
             out.x_d[:] = rt.x
         else:
             self._trajectory.sample(m.t - self._t0, out.x_d, self._xd_d, self._xdd_d)
+            reacting = out.mode in (Mode.RETRACTION, Mode.STRUCTURE_OPENING)
             impedance_force(
                 rt.M_x,
                 rt.c_x,
@@ -289,7 +286,7 @@ class RobotStack:
                 out.x_d,
                 self._xd_d,
                 self._xdd_d,
-                self._K,
+                self._K_reaction if reacting else self._K,
                 cfg.impedance.damping_ratio,
                 self._F_m,
             )
@@ -301,6 +298,7 @@ class RobotStack:
     def _enter_zero_g(self, reason: Reason) -> None:
         self.output.mode = Mode.ZERO_G
         self.output.chain = -1
+        self.output.reaction_fraction = math.nan
         self.output.reason = reason
         self._trajectory = None
         self._pending = None
@@ -311,6 +309,7 @@ class RobotStack:
         self._t0 = t
         self.output.mode = mode
         self.output.chain = chain
+        self.output.reaction_fraction = math.nan
 
     def _apply_pending(self, t: float) -> None:
         kind, what, extra = self._pending
@@ -328,54 +327,56 @@ class RobotStack:
             self._trajectory = PointToPoint(x0, what, extra, xd0=xd0, xdd0=self._xdd_d.copy())
             self._t0 = t
             out.mode, out.chain, out.reason = Mode.MOVE, -1, Reason.COMMANDED
+            out.reaction_fraction = math.nan
             return
         reactions = self.config.reactions
         out.reason = Reason.COMMANDED
         if what == Action.ZERO_G:
             self._enter_zero_g(Reason.COMMANDED)
             return
-        goal = self.reaction_goal(what, extra) if given is None else given
-        if goal is None:
-            self._enter_zero_g(Reason.NO_FORCE_DIRECTION)
-        elif what == Action.RETRACTION:
-            self._start_motion(rt.x.copy(), goal, reactions.retraction, t, mode=Mode.RETRACTION)
-        else:
-            self._start_motion(
-                rt.x.copy(), goal, reactions.opening, t, mode=Mode.STRUCTURE_OPENING, chain=extra
+        target = self.reaction_goal(what, extra) if given is None else given
+        if target is None or target.fraction <= 0.0:
+            self._enter_zero_g(
+                Reason.NO_FORCE_DIRECTION if target is None else Reason.OUT_OF_REACH
             )
+            return
+        reaction = reaction_for(what, extra)
+        limits = reactions.retraction if what == Action.RETRACTION else reactions.opening
+        self._start_motion(rt.x.copy(), target.goal, limits, t, mode=reaction.mode, chain=extra)
+        out.reaction_fraction = float(target.fraction)
 
-    def reaction_goal(self, action: Action, chain: int = -1) -> np.ndarray | None:
-        """The pose a reaction would move to, from the current pose and ``F_ext_hat``.
+    def reaction_goal(self, action: Action, chain: int = -1) -> ReactionTarget | None:
+        """Where a reaction would move to, from the current pose and ``F_ext_hat``.
 
         Parameters
         ----------
         action : Action
-            ``RETRACTION`` (``d_react`` along the estimated force in the plane) or
-            ``STRUCTURE_OPENING`` (``phi_SO`` about the platform, the way that opens
-            ``chain``'s clamping angle).
+            ``RETRACTION`` or ``STRUCTURE_OPENING`` (see
+            :mod:`prcontact.control.reactions`, and the stack's ``reactions`` settings).
         chain : int
             The clamped chain (0-based) of a structure opening.
 
         Returns
         -------
-        numpy.ndarray or None
-            The goal pose ``[x, y, phi]``; None for a retraction without a force direction
-            (or for any other action).
+        ReactionTarget or None
+            The goal pose ``[x, y, phi]`` and the share of the configured motion it
+            commands (0 where none of it is within reach: the stack then falls back to
+            zero-g); None for a retraction without a force direction (or for any other
+            action).
         """
+        if action not in (Action.RETRACTION, Action.STRUCTURE_OPENING):
+            return None
+        if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
+            return None
         rt = self.model
-        reactions = self.config.reactions
-        if action == Action.RETRACTION:
-            f = self.output.F_ext_hat[:2]
-            norm = math.hypot(f[0], f[1])
-            if norm < 1e-9:
-                return None
-            goal = rt.x.copy()
-            goal[:2] += reactions.retraction_distance * f / norm
-            return goal
-        if action == Action.STRUCTURE_OPENING and chain in (0, 1, 2):
-            # d qp_j / d phi > 0: rotating by +dphi would close chain j, so rotate the other way
-            dqp_dphi = rt.G[chain, 1, 2]
-            goal = rt.x.copy()
-            goal[2] -= reactions.opening_angle * math.copysign(1.0, dqp_dphi)
-            return goal
-        return None
+        target = reaction_target(
+            reaction_for(action, chain),
+            self.batch_model,
+            rt.x,
+            self.output.F_ext_hat,
+            self.config.reactions,
+            rt.J_x_qa,
+        )
+        if not np.isfinite(target.goal).all():
+            return None
+        return ReactionTarget(target.goal.copy(), float(target.fraction))

@@ -123,19 +123,44 @@ COUNTERFACTUALS = (
     Column("event_id", "int", "contact event"),
     Column("decision", "int", "index of the decision instant"),
     Column("t_after_detection", "float", "decision instant after the detection (s)"),
-    Column("reaction", "str", "none, retraction, structure_opening_1..3 or zero_g"),
+    Column("reaction", "str", "none, or a reaction of prcontact.control.reactions.REACTIONS"),
+    Column(
+        "variant",
+        "str",
+        "structure openings: the opening variant (chain_joints, platform_rotation); "
+        "empty for the other reactions",
+    ),
     Column("force_at_decision", "float", "contact force at the decision instant (N)"),
-    Column("peak_force", "float", "largest contact force over the branch (N)"),
-    Column("final_force", "float", "contact force at the end of the branch (N)"),
+    Column(
+        "peak_force",
+        "float",
+        "largest contact force from the decision instant over the branch (N)",
+        nullable=True,
+    ),
+    Column("final_force", "float", "contact force at the end of the branch (N)", nullable=True),
+    Column("impulse", "float", "contact force integrated over the branch (N s)", nullable=True),
     Column(
         "release_time",
         "float",
-        "time until the contact ends (s); NaN if it does not within the branch",
+        "time from the decision until the contact force falls below the release level "
+        "and stays there for 20 ms (the contact ended) (s); NaN if it does not",
         nullable=True,
     ),
     Column("raised_force", "bool", "peak_force > force_at_decision + margin"),
     Column("exceeds_iso_limit", "bool", "peak_force above the ISO/TS 15066 limit"),
     Column("hard_limit", "bool", "the stack's hard limit triggered in the branch"),
+    Column(
+        "fraction",
+        "float",
+        "share of the configured reaction motion commanded (less where it was shortened "
+        "to stay within reach; 0 none, then the stack fell back); NaN for none and zero_g",
+        nullable=True,
+    ),
+    Column(
+        "failure",
+        "str",
+        "empty, or why the plant's watchdogs stopped the branch (its outcome is unknown)",
+    ),
 )
 
 TABLES = {"samples": SAMPLES, "events": EVENTS, "counterfactuals": COUNTERFACTUALS}

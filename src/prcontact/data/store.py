@@ -33,7 +33,7 @@ from prcontact.data.schema import TABLES, DatasetError, conform, validate
 from prcontact.io import write_json, write_with
 
 FORMAT = "prcontact.dataset"
-VERSION = 1
+VERSION = 2  # 2: counterfactual branches with variants and relief columns
 PACKAGES = ("prcontact", "numpy", "scipy", "numba", "mujoco", "ruckig", "pandas", "pyarrow")
 
 

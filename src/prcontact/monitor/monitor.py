@@ -50,7 +50,7 @@ class MonitorReason(IntEnum):
     DECIDED = 2  # the reaction was chosen by the classifiers
     DEADLINE = 3  # no confident class within the deadline: zero-g
     HARD_LIMIT = 4  # F_ext_hat above the stack's hard limit: zero-g
-    NO_FORCE_DIRECTION = 5  # a retraction without a force direction: zero-g
+    NO_FORCE_DIRECTION = 5  # no force direction, or no part of the motion within reach: zero-g
     NON_FINITE = 10
     OUT_OF_RANGE = 11
     TIMING = 12
@@ -463,11 +463,11 @@ class ContactMonitor:
         else:
             return
         goal = self.stack.reaction_goal(action, chain)
-        if goal is None:
+        if goal is None or goal.fraction <= 0.0:
             self.stack.command(Action.ZERO_G)
             self._latch(Action.ZERO_G, MonitorReason.NO_FORCE_DIRECTION, -1)
             return
-        d.setpoint[:] = goal
+        d.setpoint[:] = goal.goal
         self.stack.command(action, chain, goal)  # the stack moves to this very set-point
         self._latch(action, MonitorReason.DECIDED, chain)
 

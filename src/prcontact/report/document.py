@@ -34,8 +34,17 @@ from prcontact.report.evaluation_figures import (
     load_evaluation,
     save_evaluation_figures,
 )
+from prcontact.safety.relief import relief_table
 
-DEFINITIONS = ("geometric", "simulated")
+# the stack's opening variant, then the other one where the campaign branched it
+DEFINITIONS = (
+    "geometric",
+    "simulated",
+    "harm",
+    "geometric_platform_rotation",
+    "simulated_platform_rotation",
+    "harm_platform_rotation",
+)
 REPORT_P_TH = (0.50, 0.75, 0.99)
 RATIO_LABELS = {
     "FCA_DFCR": "clamping called collision (FCA): dangerous reaction (DFCR)",
@@ -189,8 +198,73 @@ def _inputs(ev: Evaluation) -> list[_Block]:
     ]
 
 
+def _relief(data) -> list[_Block]:
+    margin = data.manifest["campaign"]["campaign"]["counterfactuals"]["margin"]
+    blocks = [
+        _Block("h2", "Relief: what each reaction does to the contact force"),
+        _Block(
+            "p",
+            "Every counterfactual branch of the dataset, by true contact type, reaction and "
+            "structure-opening variant. *Freed*: the contact force fell below the release "
+            "level and stayed there for 20 ms. *Final below zero-g*: the final force is below "
+            "that of the zero-g fallback's branch from the same instant, or both freed. "
+            f"*Harmful*: the peak force exceeds the fallback branch's by more than {margin:g} N, "
+            "or the ISO/TS 15066 limit, or the branch failed. *Raised*: the peak exceeds the "
+            "force at the decision instant by the margin (part of it is the impact still "
+            "developing, which no reaction can undo).",
+        ),
+    ]
+    for title, at_detection in (("Started at detection", True), ("All decision instants", False)):
+        table = relief_table(data.events, data.counterfactuals, margin, at_detection)
+        rows = tuple(
+            (
+                str(r["contact_type"]),
+                str(r["reaction"]),
+                str(r["variant"]) or "-",
+                str(int(r["branches"])),
+                *(
+                    f"{100 * r[c]:.1f} %"
+                    for c in ("freed_0.3s", "freed_by_end", "final_below_zero_g")
+                ),
+                f"{r['median_final_over_decision']:.2f}",
+                f"{r['median_impulse']:.2f}",
+                *(
+                    f"{100 * r[c]:.1f} %"
+                    for c in ("raised_vs_decision", "harmful", "exceeds_iso_limit", "shortened")
+                ),
+                str(int(r["failed"])),
+            )
+            for _, r in table.iterrows()
+        )
+        blocks += [
+            _Block("h3", title),
+            _Block(
+                "table",
+                header=(
+                    "contact",
+                    "reaction",
+                    "variant",
+                    "branches",
+                    "freed 0.3 s",
+                    "freed by end",
+                    "final below zero-g",
+                    "final / decision force",
+                    "impulse (N s)",
+                    "raised",
+                    "harmful",
+                    "over ISO limit",
+                    "shortened",
+                    "failed",
+                ),
+                rows=rows,
+            ),
+        ]
+    return blocks
+
+
 def _events(dataset_dir: str | Path) -> list[_Block]:
-    ev = load_dataset(dataset_dir).events
+    data = load_dataset(dataset_dir)
+    ev = data.events
     grouped = ev.groupby(["configuration", "case"], observed=True)
     table = pd.DataFrame(
         {
@@ -229,6 +303,7 @@ def _events(dataset_dir: str | Path) -> list[_Block]:
             header=("configuration", "case", "class", "events", "detected", "samples"),
             rows=tuple(rows),
         ),
+        *_relief(data),
     ]
 
 

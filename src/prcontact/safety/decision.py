@@ -20,7 +20,7 @@ from enum import StrEnum
 import numpy as np
 import pandas as pd
 
-from prcontact.safety.labels import REACTION_COLUMNS
+from prcontact.control.reactions import OPENINGS, RETRACTION
 
 P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
 # a tick at the deadline is still within it: times since detection are differences of
@@ -290,18 +290,16 @@ def outcome_rates(
     opening = action == Action.STRUCTURE_OPENING.value
     clamping = (truth["contact_type"] == "clamping").to_numpy()
     chain = actions["chain"].to_numpy()
-    optimal = (retract & ~clamping) | (opening & clamping & (chain == truth["chain"] + 1))
+    correct = (retract & ~clamping) | (opening & clamping & (chain == truth["chain"] + 1))
     table = danger.loc[truth["sample"].to_numpy()]
-    column = np.where(
-        opening, np.char.add("structure_opening_", chain.astype(str)), REACTION_COLUMNS[0]
-    )
+    column = np.where(opening, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)], RETRACTION)
     chosen = table.to_numpy()[np.arange(len(table)), table.columns.get_indexer(column)]
     reacted = retract | opening
-    dangerous = reacted & ~optimal & chosen.astype(bool)
+    dangerous = reacted & chosen.astype(bool)  # a table may judge correct reactions (harm)
     n = max(len(actions), 1)
     return {
-        "R_opt": float(optimal.sum() / n),
+        "R_opt": float((correct & ~dangerous).sum() / n),
         "R_danger": float(dangerous.sum() / n),
-        "R_ldanger": float((reacted & ~optimal & ~dangerous).sum() / n),
+        "R_ldanger": float((reacted & ~correct & ~dangerous).sum() / n),
         "R_fb": float((~reacted).sum() / n),
     }

@@ -1,60 +1,64 @@
-"""Whether each reaction would be dangerous for each classified sample.
+"""Whether each reaction would be dangerous, or harmful, for each classified sample.
 
-Two definitions (``../shared/design/EVALUATION.md``):
+Three definitions (``../shared/design/EVALUATION.md``), each a table with one boolean
+column per class-specific reaction of :data:`prcontact.control.reactions.REACTIONS`:
 
-- **geometric** (the seed paper's rule): a retraction ``dx = d_react [n_f, 0]`` for a true
+- **geometric** (the seed paper's rule, on the robot's own reaction targets): the motion
+  ``dx`` a reaction commands (from ``x_hat`` and ``F_ext_hat``, in the configured opening
+  variant) is judged with the true pose and the true force. A retraction for a true
   clamping of chain j is dangerous if it closes the clamping angle,
-  ``d q_cl,j = -(d qp_j / dx) dx < 0``; a structure opening of chain k (platform rotation
-  ``dphi_k = -phi_SO sign(d qp_k / d phi)``) is dangerous for a true collision if it
-  moves the structure against the true contact force, ``F_ext^T [0, 0, dphi_k] < 0``,
-  and for a true clamping of chain j (k != j, the wrong chain) if it closes chain j;
-- **simulated**: the counterfactual branch of that reaction, from the decision instant
-  nearest the sample (the last one for later samples), raised the contact force above
-  its value at that instant (by the campaign's margin) or above the ISO/TS 15066 limit.
+  ``d q_cl,j = -(d qp_j / dx) dx < 0``; a structure opening of chain k is dangerous for a
+  true collision if it moves the structure against the true contact wrench,
+  ``F_ext^T dx < 0``, and for a true clamping of chain j != k (the wrong chain) if it
+  closes chain j. The reaction of the true class (and chain) is never dangerous.
+- **simulated** (the paper's labels, answered by the bench): the counterfactual branch of
+  the reaction from the decision instant nearest the sample (the last one for later
+  samples) raised the contact force above its value at that instant (by the campaign's
+  margin) or above the ISO/TS 15066 limit. As in the paper, only misclassified reactions
+  are judged: the reaction of the true class is never dangerous.
+- **harm** (beyond the paper): a reaction is harmful where its branch raised the force
+  beyond the zero-g fallback's branch from the same instant (by the margin) or exceeded
+  the ISO/TS 15066 limit, *whatever the classification*: a correct-class reaction can be
+  harmful too, and is then not optimal.
 
-The directions the robot would command come from its own estimates (``F_ext_hat``, the
-model at ``x_hat``); their effect is judged with the true pose and the true force.
+A sample whose event has no counterfactual branch of a reaction (or whose branch the
+plant's watchdogs stopped) is never labelled safe: it is labelled dangerous / harmful and
+counted in :func:`unknown_counts`.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 
+from prcontact.control.config import ReactionConfig
+from prcontact.control.reactions import (
+    CLASS_REACTIONS,
+    FALLBACK,
+    REACTIONS_BY_NAME,
+    Action,
+    reaction_target,
+)
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 
-REACTION_COLUMNS = (
-    "retraction",
-    "structure_opening_1",
-    "structure_opening_2",
-    "structure_opening_3",
-)
+REACTION_COLUMNS = CLASS_REACTIONS
+# definitions whose tables judge the reaction of the true class too
+JUDGES_CORRECT = ("harm",)
 
 
-def opening_rotations(model: RobotModel, x_hat: np.ndarray, phi_so: float) -> np.ndarray:
-    """The platform rotation of a structure opening of each chain, ``-phi_SO sign(dqp_k/dphi)``.
-
-    Parameters
-    ----------
-    model : RobotModel
-        The robot's model.
-    x_hat : numpy.ndarray
-        Estimated poses, (N, 3).
-    phi_so : float
-        ``phi_SO`` (rad).
-
-    Returns
-    -------
-    numpy.ndarray
-        (N, 3): the rotation for chain 0, 1, 2 (rad).
-    """
-    dqp_dphi = model.passive_angle_gradient(x_hat)[:, :, 2]
-    return -phi_so * np.where(dqp_dphi >= 0.0, 1.0, -1.0)
+def _true_reaction(samples: pd.DataFrame) -> np.ndarray:
+    """The reaction of the true class (and chain) of each sample, as a column name."""
+    clamping = (samples["contact_type"] == "clamping").to_numpy()
+    chain = samples["chain"].to_numpy().astype(int)
+    opening = np.char.add("structure_opening_", (np.maximum(chain, 0) + 1).astype(str))
+    return np.where(clamping, opening, "retraction")
 
 
 def geometric_danger(
-    samples: pd.DataFrame, model: RobotModel, d_react: float, phi_so: float
+    samples: pd.DataFrame, model: RobotModel, reactions: ReactionConfig
 ) -> pd.DataFrame:
     """The geometric rule for each reaction and sample.
 
@@ -64,87 +68,159 @@ def geometric_danger(
         Classified samples (stack outputs and truth).
     model : RobotModel
         The robot's model.
-    d_react : float
-        Retraction distance (m).
-    phi_so : float
-        Structure-opening angle (rad).
+    reactions : ReactionConfig
+        The stack's reactions (distance, opening variant, reach limits).
 
     Returns
     -------
     pandas.DataFrame
         Boolean columns ``retraction``, ``structure_opening_1`` .. ``_3``, same index.
     """
-    F_hat = samples[["F_ext_hat_x", "F_ext_hat_y"]].to_numpy()
+    F_hat = samples[["F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi"]].to_numpy()
     x_hat = samples[["x_hat_x", "x_hat_y", "x_hat_phi"]].to_numpy()
     x_true = samples[["x_true_x", "x_true_y", "x_true_phi"]].to_numpy()
-    M_true = samples["F_ext_true_phi"].to_numpy()
+    F_true = samples[["F_ext_true_x", "F_ext_true_y", "F_ext_true_phi"]].to_numpy()
     clamping = (samples["contact_type"] == "clamping").to_numpy()
     chain = samples["chain"].to_numpy().astype(int)
     n = len(samples)
     # the closing of the true chain by a motion dx: d q_cl,j = -(d qp_j / dx) dx
     grad = model.passive_angle_gradient(x_true)  # (N, 3 chains, 3)
-    j = np.where(clamping, chain, 0)
-    grad_j = grad[np.arange(n), j]  # (N, 3)
-    n_f = F_hat / np.maximum(np.linalg.norm(F_hat, axis=1, keepdims=True), 1e-12)
-    dq_cl_retract = -(grad_j[:, :2] * (d_react * n_f)).sum(axis=1)
-    out = {"retraction": clamping & (dq_cl_retract < 0.0)}
-    dphi = opening_rotations(model, x_hat, phi_so)
-    for k in range(3):
-        closes_true_chain = -grad_j[:, 2] * dphi[:, k] < 0.0
-        against_force = M_true * dphi[:, k] < 0.0
-        out[f"structure_opening_{k + 1}"] = np.where(
-            clamping, closes_true_chain & (chain != k), against_force
-        )
+    grad_j = grad[np.arange(n), np.where(clamping, chain, 0)]  # (N, 3)
+    out = {}
+    for name in REACTION_COLUMNS:
+        reaction = REACTIONS_BY_NAME[name]
+        target = reaction_target(reaction, model, x_hat, F_hat, reactions)
+        dx = np.nan_to_num(target.goal - x_hat)  # no direction: no motion
+        closes_true_chain = -(grad_j * dx).sum(axis=1) < 0.0
+        if reaction.action == Action.RETRACTION:
+            out[name] = clamping & closes_true_chain
+        else:
+            against_force = (F_true * dx).sum(axis=1) < 0.0
+            out[name] = np.where(
+                clamping, closes_true_chain & (chain != reaction.chain), against_force
+            )
     return pd.DataFrame(out, index=samples.index)
 
 
-def simulated_danger(samples: pd.DataFrame, counterfactuals: pd.DataFrame) -> pd.DataFrame:
-    """The counterfactual outcome of each reaction for each sample.
-
-    Parameters
-    ----------
-    samples : pandas.DataFrame
-        Classified samples (``event_id``, ``t_since_detection``).
-    counterfactuals : pandas.DataFrame
-        The dataset's counterfactuals table.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Boolean columns ``retraction``, ``structure_opening_1`` .. ``_3``, same index:
-        the branch raised the force or exceeded the ISO limit.
-    """
-    cf = counterfactuals[counterfactuals["reaction"].isin(REACTION_COLUMNS)]
-    danger = (cf["raised_force"] | cf["exceeds_iso_limit"]).to_numpy()
+def _branch_outcomes(counterfactuals: pd.DataFrame, variant: str, margin: float) -> pd.DataFrame:
+    """Per event, decision instant and reaction: dangerous (paper) and harmful, or unknown."""
+    cf = counterfactuals
+    keep = cf["reaction"].isin(REACTION_COLUMNS + (FALLBACK,))
+    opening = cf["reaction"].astype(str).str.startswith("structure_opening_")
+    keep &= ~opening | (cf["variant"] == variant)
+    cf = cf[keep]
+    failed = cf["failure"].astype(str) != ""
     table = pd.DataFrame(
         {
             "event_id": cf["event_id"].to_numpy(),
             "t": cf["t_after_detection"].to_numpy(),
             "reaction": cf["reaction"].astype(str).to_numpy(),
-            "danger": danger,
+            "peak": cf["peak_force"].to_numpy(dtype=float),
+            "limit": cf["exceeds_iso_limit"].to_numpy(dtype=bool),
+            "raised": cf["raised_force"].to_numpy(dtype=bool),
+            "failed": failed.to_numpy(),
         }
-    ).pivot_table(index=["event_id", "t"], columns="reaction", values="danger", aggfunc="first")
-    out = pd.DataFrame(False, index=samples.index, columns=list(REACTION_COLUMNS))
-    for event, group in samples.groupby("event_id"):
-        if event not in table.index.get_level_values(0):
+    ).pivot_table(
+        index=["event_id", "t"],
+        columns="reaction",
+        values=["peak", "limit", "raised", "failed"],
+        aggfunc="first",
+    )
+    out = {}
+    fallback_peak = table["peak"].get(FALLBACK, np.nan)
+    fallback_failed = table["failed"].get(FALLBACK, True)
+    for name in REACTION_COLUMNS:
+        if name not in table["peak"]:
+            out[("danger", name)] = out[("harm", name)] = out[("unknown", name)] = True
             continue
+        failed = table["failed"][name].fillna(True).astype(bool)
+        limit = table["limit"][name].fillna(True).astype(bool)
+        out[("danger", name)] = failed | table["raised"][name].fillna(True).astype(bool) | limit
+        harmful = table["peak"][name] > fallback_peak + margin
+        unknown = failed | fallback_failed | table["peak"][name].isna() | np.isnan(fallback_peak)
+        out[("harm", name)] = unknown | harmful | limit
+        out[("unknown", name)] = unknown
+    return pd.DataFrame(out, index=table.index)
+
+
+def counterfactual_labels(
+    samples: pd.DataFrame,
+    counterfactuals: pd.DataFrame,
+    variant: str = "chain_joints",
+    margin: float = 2.0,
+) -> dict[str, pd.DataFrame]:
+    """The simulated danger (paper), the harm, and which labels are unknown, per sample.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        Classified samples (``event_id``, ``t_since_detection``, ``contact_type``,
+        ``chain``).
+    counterfactuals : pandas.DataFrame
+        The dataset's counterfactuals table.
+    variant : str
+        The structure-opening variant whose branches judge the openings.
+    margin : float
+        How far above the fallback's peak force a branch must go to be harmful (N).
+
+    Returns
+    -------
+    dict
+        ``simulated``, ``harm`` and ``unknown``: boolean tables with a column per
+        class-specific reaction, same index as ``samples``. Unknown labels (no branch,
+        a failed branch) are dangerous and harmful.
+    """
+    columns = list(REACTION_COLUMNS)
+    out = {
+        k: pd.DataFrame(True, index=samples.index, columns=columns)
+        for k in ("danger", "harm", "unknown")
+    }
+    table = _branch_outcomes(counterfactuals, variant, margin)
+    events = set(table.index.get_level_values(0))
+    for event, group in samples.groupby("event_id"):
+        if event not in events:
+            continue  # no branch at all: unknown, never safe
         rows = table.loc[event]
         instants = rows.index.to_numpy()
         t = group["t_since_detection"].to_numpy()
         nearest = np.abs(t[:, None] - instants[None, :]).argmin(axis=1)
-        values = rows[list(REACTION_COLUMNS)].to_numpy(dtype=bool)[nearest]
-        out.loc[group.index, list(REACTION_COLUMNS)] = values
-    return out
+        for kind in out:
+            out[kind].loc[group.index, columns] = rows[kind][columns].to_numpy(dtype=bool)[nearest]
+    correct = _true_reaction(samples)
+    danger = out["danger"]
+    for name in columns:  # the paper judges misclassified reactions only (if known)
+        danger.loc[(correct == name) & ~out["unknown"][name].to_numpy(), name] = False
+    return {"simulated": danger, "harm": out["harm"], "unknown": out["unknown"]}
+
+
+def unknown_counts(unknown: pd.DataFrame) -> dict[str, int]:
+    """How many samples have an unknown counterfactual label, per reaction and in all.
+
+    Parameters
+    ----------
+    unknown : pandas.DataFrame
+        The ``unknown`` table of :func:`counterfactual_labels`.
+
+    Returns
+    -------
+    dict
+        Counts per reaction and ``any``.
+    """
+    counts = {name: int(unknown[name].sum()) for name in unknown.columns}
+    counts["any"] = int(unknown.any(axis=1).sum())
+    return counts
 
 
 def danger_tables(
     samples: pd.DataFrame,
     counterfactuals: pd.DataFrame,
     robot: RobotParameters,
-    d_react: float,
-    phi_so: float,
-) -> dict[str, pd.DataFrame]:
-    """Both definitions for every classified sample.
+    reactions: ReactionConfig,
+    margin: float,
+    variants: tuple[str, ...] = (),
+) -> tuple[dict[str, pd.DataFrame], dict[str, dict[str, int]]]:
+    """Every definition for every classified sample, for the stack's opening variant and
+    (suffixed ``_<variant>``) for other variants.
 
     Parameters
     ----------
@@ -154,16 +230,29 @@ def danger_tables(
         The counterfactuals table.
     robot : RobotParameters
         The robot's model.
-    d_react, phi_so : float
-        The reactions' retraction distance (m) and opening angle (rad).
+    reactions : ReactionConfig
+        The stack's reactions.
+    margin : float
+        The campaign's margin (N).
+    variants : tuple of str
+        Further opening variants to label (their branches must be in the table).
 
     Returns
     -------
     dict
-        ``{"geometric": ..., "simulated": ...}`` as from the two functions above.
+        ``{"geometric", "simulated", "harm"}`` (and ``geometric_<variant>`` ...) as from
+        the functions above.
+    dict
+        Per variant, :func:`unknown_counts`.
     """
     model = RobotModel(robot)
-    return {
-        "geometric": geometric_danger(samples, model, d_react, phi_so),
-        "simulated": simulated_danger(samples, counterfactuals),
-    }
+    tables, unknown = {}, {}
+    for variant in (reactions.opening_variant, *variants):
+        suffix = "" if variant == reactions.opening_variant else f"_{variant}"
+        config = replace(reactions, opening_variant=variant)
+        labels = counterfactual_labels(samples, counterfactuals, variant, margin)
+        tables[f"geometric{suffix}"] = geometric_danger(samples, model, config)
+        tables[f"simulated{suffix}"] = labels["simulated"]
+        tables[f"harm{suffix}"] = labels["harm"]
+        unknown[variant] = unknown_counts(labels["unknown"])
+    return tables, unknown

@@ -43,6 +43,7 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
+from prcontact.control.reactions import OPENINGS, RETRACTION
 from prcontact.safety.decision import (
     SequentialPolicy,
     ThresholdPolicy,
@@ -88,13 +89,14 @@ def reaction_outcomes(
     d = decisions(predictions, probability)
     table = danger.loc[predictions["sample"].to_numpy()].reset_index(drop=True)
     chosen = table.to_numpy()[np.arange(len(d)), table.columns.get_indexer(d["reaction"])]
-    optimal = d["group"].isin(["correct_collision", "correct_clamping"]).to_numpy()
-    dangerous = ~optimal & chosen.astype(bool)
+    correct = d["group"].isin(["correct_collision", "correct_clamping"]).to_numpy()
+    # a table may judge correct reactions too (harm): then they are not optimal
+    dangerous = chosen.astype(bool)
     return pd.DataFrame(
         {
-            "optimal": optimal,
+            "optimal": correct & ~dangerous,
             "dangerous": dangerous,
-            "less_dangerous": ~optimal & ~dangerous,
+            "less_dangerous": ~correct & ~dangerous,
             "configuration": predictions["configuration"].astype(str).to_numpy(),
         }
     )
@@ -258,13 +260,12 @@ def class_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> np.ndarra
     table = danger.loc[predictions["sample"].to_numpy()]
     clamping = (predictions["contact_type"] == "clamping").to_numpy()
     chain = predictions[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
-    opening = table[["structure_opening_1", "structure_opening_2", "structure_opening_3"]]
-    optimal = np.column_stack([~clamping, clamping & (chain == predictions["chain"].to_numpy())])
-    risky = np.column_stack(
-        [table["retraction"].to_numpy(), opening.to_numpy()[np.arange(len(table)), chain]]
+    opening = table[list(OPENINGS)]
+    correct = np.column_stack([~clamping, clamping & (chain == predictions["chain"].to_numpy())])
+    dangerous = np.column_stack(
+        [table[RETRACTION].to_numpy(), opening.to_numpy()[np.arange(len(table)), chain]]
     ).astype(bool)
-    dangerous = ~optimal & risky
-    return np.stack([optimal, dangerous, ~optimal & ~dangerous], axis=2)
+    return np.stack([correct & ~dangerous, dangerous, ~correct & ~dangerous], axis=2)
 
 
 def _conformal_points(prefix, config, preds, danger, n) -> pd.DataFrame:

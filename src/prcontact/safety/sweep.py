@@ -25,6 +25,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from prcontact.control.reactions import OPENINGS, RETRACTION
+
 P_TH = np.round(np.arange(0.50, 0.995, 0.01), 2)
 RATIOS = (
     "FCA_DFCR",
@@ -77,8 +79,7 @@ def decisions(predictions: pd.DataFrame, probability: str = "p_clamping") -> pd.
         ["correct_collision", "correct_clamping", "WC", "FCA"],
         default="FCB",
     )
-    opening = np.char.add("structure_opening_", (chain_pred + 1).astype(str))
-    reaction = np.where(pred_clamp, opening, "retraction")
+    reaction = np.where(pred_clamp, np.array(OPENINGS)[chain_pred], RETRACTION)
     return pd.DataFrame(
         {
             "confidence": np.maximum(p, 1.0 - p),
@@ -111,10 +112,11 @@ def _counts(predictions: pd.DataFrame, danger: pd.DataFrame, p_th: np.ndarray) -
     ev = predictions["event_id"].to_numpy()
     dang = danger_of_choice[:, None]
     wrong = np.isin(g, ["FCA", "FCB", "WC"])
+    # a table may judge correct reactions too (harm): a harmful one is not optimal
     num = {
-        "R_danger": wrong & act & dang,
+        "R_danger": act & dang,
         "R_ldanger": wrong & act & ~dang,
-        "R_opt": np.isin(g, ["correct_collision", "correct_clamping"]) & act,
+        "R_opt": np.isin(g, ["correct_collision", "correct_clamping"]) & act & ~dang,
         "R_fb": fallback,
     }
     den = {name: np.ones_like(fallback) for name in RATES}

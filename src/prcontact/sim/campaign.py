@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prcontact.control.stack import Action
+from prcontact.control.config import OPENING_VARIANTS
 from prcontact.errors import ConfigError, KinematicsError
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
@@ -43,15 +43,6 @@ from prcontact.tomlio import Table, load_dataclass, read_toml
 
 COLLISION_TARGETS = tuple(robot_geoms())
 CLAMPING_TARGETS = ("leg1", "leg2", "leg3")
-# The reactions of the counterfactual branches, by name; "none" is the base run itself.
-REACTIONS = (
-    ("retraction", Action.RETRACTION, -1),
-    ("structure_opening_1", Action.STRUCTURE_OPENING, 0),
-    ("structure_opening_2", Action.STRUCTURE_OPENING, 1),
-    ("structure_opening_3", Action.STRUCTURE_OPENING, 2),
-    ("zero_g", Action.ZERO_G, -1),
-)
-REACTION_NAMES = ("none",) + tuple(name for name, _, _ in REACTIONS)
 
 
 @dataclass(frozen=True)
@@ -144,17 +135,41 @@ class Counterfactuals:
     horizon : float
         Last decision instant after detection (s).
     duration : float
-        How long each reaction is simulated (s).
+        How long each reaction is simulated (s): long enough to see a clamped hand freed.
     margin : float
         A reaction *raises* the force if its peak exceeds the force at the decision
-        instant by more than this (N).
+        instant by more than this (N); the harm labels use the same margin against the
+        fallback's branch.
+    release_force : float
+        The contact has ended once its force stays below this (N) for the rest of the
+        branch.
+    opening_variants : tuple of str
+        The structure-opening variants branched (``chain_joints``, ``platform_rotation``),
+        so that they can be compared on the same contacts; the stack's own variant is the
+        one the labels use by default.
     """
 
     enabled: bool = True
-    step: float = 0.01
+    step: float = 0.02
     horizon: float = 0.1
-    duration: float = 0.3
+    duration: float = 0.5
     margin: float = 2.0
+    release_force: float = 5.0
+    opening_variants: tuple[str, ...] = OPENING_VARIANTS
+
+    def __post_init__(self) -> None:
+        if not (self.step > 0.0 and self.horizon >= 0.0 and self.duration > 0.0):
+            raise ConfigError(
+                "counterfactuals: step and duration must be > 0 and horizon >= 0 (s)"
+            )
+        if not (self.margin >= 0.0 and self.release_force > 0.0):
+            raise ConfigError("counterfactuals: margin must be >= 0 and release_force > 0 (N)")
+        unknown = [v for v in self.opening_variants if v not in OPENING_VARIANTS]
+        if unknown or not self.opening_variants:
+            raise ConfigError(
+                f"counterfactuals.opening_variants = {list(self.opening_variants)}: choose one "
+                f"or more of {', '.join(OPENING_VARIANTS)}"
+            )
 
     @property
     def decision_offsets(self) -> np.ndarray:
@@ -461,8 +476,6 @@ def catalogue(
 
 
 __all__ = [
-    "REACTIONS",
-    "REACTION_NAMES",
     "CampaignConfig",
     "Configuration",
     "Counterfactuals",

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
 
+from prcontact.control.reactions import REACTIONS, Action, Reaction
+from prcontact.control.stack import Reason
 from prcontact.data.schema import COUNTERFACTUALS, EVENTS, SAMPLES
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.bench import ClosedLoop, Recorder
-from prcontact.sim.campaign import REACTIONS, CampaignConfig, Run
+from prcontact.sim.campaign import CampaignConfig, Counterfactuals, Run
 from prcontact.sim.config import BenchConfig
+from prcontact.sim.plant import PlantError
 from prcontact.sim.scenario import CONTACT_KINDS
 
 COUNTERFACTUAL_COLUMNS = [c.name for c in COUNTERFACTUALS]
@@ -36,29 +40,180 @@ class EventResult:
     counterfactuals: pd.DataFrame
 
 
-@dataclass
-class _Branch:
-    """Outcome of a reaction run from a decision instant."""
+@dataclass(frozen=True)
+class BranchOutcome:
+    """What a reaction did to the contact, from its decision instant on.
 
+    Attributes
+    ----------
+    force_at_decision : float
+        Contact force at the decision instant (N).
+    peak, final, impulse : float
+        Largest force from the decision instant on and force at the end (N), force-time
+        integral over the branch (N s); NaN if the branch failed.
+    release : float
+        Time from the decision until the force falls below the release level and stays
+        there for the hold time (s); 0 if it is below from the start, NaN if it never is.
+    hard_limit : bool
+        The stack's hard limit triggered.
+    fraction : float
+        Share of the reaction's motion commanded (NaN for none and zero-g).
+    failure : str
+        Empty, or why the plant's watchdogs stopped the branch.
+    """
+
+    force_at_decision: float
     peak: float
     final: float
+    impulse: float
     release: float
     hard_limit: bool
+    fraction: float = math.nan
+    failure: str = ""
+
+    @classmethod
+    def from_forces(
+        cls,
+        force_at_decision: float,
+        forces: np.ndarray,
+        dt: float,
+        release_force: float,
+        hard_limit: bool,
+        fraction: float = math.nan,
+        release_hold: float = 0.02,
+    ) -> BranchOutcome:
+        """The outcome of a branch from its contact force after each tick.
+
+        Parameters
+        ----------
+        force_at_decision : float
+            Force at the decision instant (N).
+        forces : numpy.ndarray
+            Largest contact-point force after each tick of the branch (N).
+        dt : float
+            Tick (s).
+        release_force : float
+            Below this force the contact counts as ended (N).
+        release_hold : float
+            ... for at least this long (s): a rebound of the body part is a new contact.
+        hard_limit : bool
+            Whether the hard limit triggered.
+        fraction : float
+            The reaction's commanded share of its motion.
+
+        Returns
+        -------
+        BranchOutcome
+            The outcome.
+        """
+        f = np.concatenate([[force_at_decision], np.asarray(forces, dtype=float)])
+        below = f < release_force
+        hold = max(1, round(release_hold / dt))
+        # the first tick that starts a run of `hold` ticks below the release level (a run
+        # cut short by the end of the branch counts only if it reaches the end)
+        runs = np.convolve(below, np.ones(hold, dtype=int), mode="full")[hold - 1 :]
+        ended = np.flatnonzero(runs == np.minimum(hold, len(f) - np.arange(len(f))))
+        release = float(ended[0] * dt) if len(ended) else math.nan
+        return cls(
+            force_at_decision=float(force_at_decision),
+            peak=float(f.max()),
+            final=float(f[-1]),
+            impulse=float(f[1:].sum() * dt),
+            release=release,
+            hard_limit=bool(hard_limit),
+            fraction=float(fraction),
+        )
+
+    def row(self, margin: float, iso_limit: float) -> dict:
+        """The counterfactual table's outcome columns.
+
+        Parameters
+        ----------
+        margin : float
+            A rise above the decision-instant force by more than this counts (N).
+        iso_limit : float
+            The body part's ISO/TS 15066 limit (N).
+
+        Returns
+        -------
+        dict
+            Column name to value.
+        """
+        return {
+            "force_at_decision": self.force_at_decision,
+            "peak_force": self.peak,
+            "final_force": self.final,
+            "impulse": self.impulse,
+            "release_time": self.release,
+            "raised_force": bool(self.peak > self.force_at_decision + margin),
+            "exceeds_iso_limit": bool(self.peak > iso_limit),
+            "hard_limit": self.hard_limit,
+            "fraction": self.fraction,
+            "failure": self.failure,
+        }
 
 
-def _run_branch(loop: ClosedLoop, ticks: int) -> _Branch:
-    peak = float(loop.plant.contact_force[0])
-    release = float("nan")
+def run_branch(
+    loop: ClosedLoop,
+    reaction: Reaction | None,
+    cf: Counterfactuals,
+    variant: str | None = None,
+) -> BranchOutcome:
+    """Fork the closed loop, command a reaction and run it for ``cf.duration``.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The loop at the decision instant (it is not changed).
+    reaction : Reaction or None
+        The reaction of the table; None goes on without one.
+    cf : Counterfactuals
+        Duration and release level.
+    variant : str, optional
+        The structure-opening variant to run (default: the stack's).
+
+    Returns
+    -------
+    BranchOutcome
+        What happened; a branch the plant's watchdogs stopped has NaN forces and its
+        ``failure``.
+    """
+    branch = loop.fork()
+    stack = branch.stack
+    if variant is not None and variant != stack.config.reactions.opening_variant:
+        stack.config = replace(
+            stack.config, reactions=replace(stack.config.reactions, opening_variant=variant)
+        )
+    force = float(loop.plant.contact_force[0])
+    ticks = round(cf.duration / stack.config.dt)
+    forces = np.zeros(ticks)
     hard = False
-    dt = loop.stack.config.dt
-    for j in range(ticks):
-        out = loop.step()
-        hard |= out.hard_limit
-        force = float(loop.plant.contact_force[0])
-        peak = max(peak, force)
-        if np.isnan(release) and loop.plant.contact_points[0] == 0:
-            release = (j + 1) * dt
-    return _Branch(peak, float(loop.plant.contact_force[0]), release, hard)
+    if reaction is not None:
+        stack.command(reaction.action, reaction.chain)
+    try:
+        for j in range(ticks):
+            out = branch.step()
+            hard |= out.hard_limit
+            if j == 0:  # the reaction starts on the first tick (0 where none of it is in reach)
+                fraction = 0.0 if out.reason == Reason.OUT_OF_REACH else out.reaction_fraction
+            forces[j] = branch.plant.contact_force[0]
+    except PlantError as e:
+        nan = math.nan
+        return BranchOutcome(force, nan, nan, nan, nan, hard, failure=str(e))
+    return BranchOutcome.from_forces(
+        force, forces, stack.config.dt, cf.release_force, hard, fraction
+    )
+
+
+def _branches(cf: Counterfactuals) -> list[tuple[Reaction, str]]:
+    """The branches of one decision instant: every reaction, openings in every variant."""
+    out = []
+    for reaction in REACTIONS:
+        if reaction.action == Action.STRUCTURE_OPENING:
+            out += [(reaction, v) for v in cf.opening_variants]
+        else:
+            out.append((reaction, ""))
+    return out
 
 
 def run_event(
@@ -72,7 +227,8 @@ def run_event(
 
     The robot keeps its motion after detection (no reaction; the stack's hard limit may
     still switch it to zero-g). At each decision instant after detection, the closed
-    loop is forked once per reaction of :data:`~prcontact.sim.campaign.REACTIONS`, the
+    loop is forked once per reaction of :data:`~prcontact.control.reactions.REACTIONS`
+    (the structure openings once per variant of ``counterfactuals.opening_variants``), the
     reaction commanded, and the branch run for ``counterfactuals.duration``.
 
     Parameters
@@ -100,6 +256,7 @@ def run_event(
     rec = Recorder(loop.n)
     offsets = np.round(cf_cfg.decision_offsets / dt).astype(int) if cf_cfg.enabled else []
     branch_ticks = round(cf_cfg.duration / dt)
+    branches = _branches(cf_cfg)
     first_contact = detection = -1
     forks: dict[int, list] = {}
     stop = loop.n
@@ -116,13 +273,7 @@ def run_event(
                 end = max(end, detection + offsets[-1] + branch_ticks)
             stop = min(loop.n, end + 1)
         if detection >= 0 and (k - detection) in offsets:
-            force = float(loop.plant.contact_force[0])
-            outcomes = []
-            for _name, action, chain in REACTIONS:
-                branch = loop.fork()
-                branch.stack.command(action, chain)
-                outcomes.append(_run_branch(branch, branch_ticks))
-            forks[k] = [force, outcomes]
+            forks[k] = [(r, v, run_branch(loop, r, cf_cfg, v or None)) for r, v in branches]
         k += 1
     columns = {name: values[:k] for name, values in rec.columns().items()}
     touching = np.flatnonzero(columns["contact_points"] > 0)
@@ -184,32 +335,26 @@ def run_event(
 
     rows = []
     force_log = columns["contact_force"]
-    points_log = columns["contact_points"]
-    for decision, (tick, (force, outcomes)) in enumerate(sorted(forks.items())):
+    for decision, (tick, outcomes) in enumerate(sorted(forks.items())):
         horizon = slice(tick + 1, min(k, tick + 1 + branch_ticks))
-        released = np.flatnonzero(points_log[horizon] == 0)
-        none = _Branch(
-            peak=float(max(force, force_log[horizon].max(initial=0.0))),
-            final=float(force_log[horizon][-1]) if force_log[horizon].size else force,
-            release=(released[0] + 1) * dt if len(released) else np.nan,
-            hard_limit=bool(columns["hard_limit"][horizon].any()),
+        none = BranchOutcome.from_forces(
+            float(force_log[tick]),
+            force_log[horizon],
+            dt,
+            cf_cfg.release_force,
+            bool(columns["hard_limit"][horizon].any()),
         )
-        for name, branch in zip(
-            ("none",) + tuple(n for n, _, _ in REACTIONS), [none, *outcomes], strict=True
-        ):
+        for name, variant, branch in [("none", "", none)] + [
+            (r.name, v, b) for r, v, b in outcomes
+        ]:
             rows.append(
                 {
                     "event_id": run.event_id,
                     "decision": decision,
                     "t_after_detection": (tick - detection) * dt,
                     "reaction": name,
-                    "force_at_decision": force,
-                    "peak_force": branch.peak,
-                    "final_force": branch.final,
-                    "release_time": branch.release,
-                    "raised_force": branch.peak > force + cf_cfg.margin,
-                    "exceeds_iso_limit": branch.peak > loop.iso_limit,
-                    "hard_limit": branch.hard_limit,
+                    "variant": variant,
+                    **branch.row(cf_cfg.margin, loop.iso_limit),
                 }
             )
     return EventResult(samples, event, pd.DataFrame(rows, columns=COUNTERFACTUAL_COLUMNS))

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from prcontact.control.config import MotionLimits
-from prcontact.control.stack import Action
+from prcontact.control.reactions import REACTIONS, Action
 from prcontact.control.trajectory import PointToPoint
 from prcontact.errors import ConfigError, PrcontactError
 from prcontact.robot.model import RobotModel
@@ -164,12 +164,8 @@ class ReactionSpec:
     delay: float = 0.0
 
 
-ACTION_NAMES = {
-    "none": Action.NONE,
-    "retraction": Action.RETRACTION,
-    "structure_opening": Action.STRUCTURE_OPENING,
-    "zero_g": Action.ZERO_G,
-}
+# the user interface's names of the actions: none, and those of the table of reactions
+ACTION_NAMES = {"none": Action.NONE} | {r.action.name.lower(): r.action for r in REACTIONS}
 
 
 def parse_action(name: str) -> Action:

@@ -1,0 +1,283 @@
+"""The table of reactions, their targets, their counterfactual branches and their labels."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from prcontact.control.config import ReactionConfig
+from prcontact.control.reactions import (
+    CLASS_REACTIONS,
+    FALLBACK,
+    OPENINGS,
+    REACTIONS,
+    RETRACTION,
+    Action,
+    feasible,
+    opening_target,
+    reaction_for,
+    retraction_target,
+)
+from prcontact.robot.config import load_robot_sets
+from prcontact.safety.labels import REACTION_COLUMNS, counterfactual_labels, geometric_danger
+from prcontact.safety.sweep import decisions
+from prcontact.sim.bench import ClosedLoop
+from prcontact.sim.campaign import Counterfactuals
+from prcontact.sim.config import load_bench
+from prcontact.sim.episode import BranchOutcome, _branches, run_branch
+from prcontact.sim.scenario import ACTION_NAMES, load_scenario
+
+X = np.array([0.05, -0.03, 0.2])
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def bench_inputs():
+    """The example clamping scenario with its robot and bench files."""
+    scenario, _ = load_scenario(ROOT / "configs" / "scenarios" / "clamping_chain1.toml")
+    sets = load_robot_sets(ROOT / "configs" / "imes_3rrr.toml")
+    return scenario, sets["model"], sets["plant"], load_bench(ROOT / "configs" / "bench.toml")
+
+
+@pytest.mark.parametrize("keep", ["orientation", "position"])
+@pytest.mark.parametrize("chain", [0, 1, 2])
+def test_chain_joint_opening_opens_the_gap_by_the_configured_amount(imes, chain, keep):
+    amount = 0.15 if keep == "orientation" else 0.05  # keeping P turns the platform a lot
+    config = ReactionConfig(
+        opening_passive_angle=amount, opening_active_angle=0.0, opening_keep=keep
+    )
+    target = opening_target(imes, X, chain, np.zeros(3), config)
+    assert target.fraction == 1.0
+    before, after = imes.inverse_kinematics(X), imes.inverse_kinematics(target.goal)
+    # first priority: the chain's joints exactly (active held, the gap pi - qp opened)
+    assert after.qa[chain] == pytest.approx(before.qa[chain], abs=1e-9)
+    assert after.qp[chain] == pytest.approx(before.qp[chain] - amount, abs=1e-9)
+    if keep == "orientation":
+        assert target.goal[2] == pytest.approx(X[2], abs=1e-12)
+    else:
+        # the platform position as close as the one remaining freedom (a turn about the
+        # fixed coupling point C_i) allows: no other orientation keeps it closer
+        best = np.linalg.norm(target.goal[:2] - X[:2])
+        C = imes.coupling_points(target.goal)[chain]
+        b = C - target.goal[:2]
+        for dphi in np.linspace(-0.3, 0.3, 61):
+            c, s = math.cos(dphi), math.sin(dphi)
+            p = C - np.array([c * b[0] - s * b[1], s * b[0] + c * b[1]])
+            assert np.linalg.norm(p - X[:2]) >= best - 1e-12
+
+
+def test_active_joint_moves_with_the_sign_of_the_external_torque(imes):
+    config = ReactionConfig(opening_active_angle=0.05)
+    F = np.array([30.0, -10.0, 1.0])
+    tau_ext = imes.jacobian_x_qa(X).T @ F
+    for chain in range(3):
+        goal = opening_target(imes, X, chain, F, config).goal
+        dqa = imes.inverse_kinematics(goal).qa[chain] - imes.inverse_kinematics(X).qa[chain]
+        assert dqa == pytest.approx(0.05 * np.sign(tau_ext[chain]), abs=1e-9)
+
+
+def test_platform_rotation_opens_the_chain(imes):
+    config = ReactionConfig(opening_variant="platform_rotation")
+    grad = imes.passive_angle_gradient(X)
+    for chain in range(3):
+        target = opening_target(imes, X, chain, np.zeros(3), config)
+        dx = target.goal - X
+        np.testing.assert_allclose(dx[:2], 0.0)
+        assert abs(dx[2]) == pytest.approx(math.radians(10))
+        assert grad[chain] @ dx < 0.0  # qp_j decreases: the gap opens
+
+
+def test_retraction_goes_along_the_force_and_is_shortened_at_the_workspace_edge(imes):
+    config = ReactionConfig(retraction_distance=0.3, workspace_radius=0.25)
+    inside = retraction_target(
+        imes, np.zeros(3), np.array([0.0, 20.0, 0.5]), replace(config, retraction_distance=0.2)
+    )
+    np.testing.assert_allclose(inside.goal, [0.0, 0.2, 0.0])
+    assert inside.fraction == 1.0
+    # from (0.1, 0, 0) along +x the edge |p| = 0.25 lies 0.15 m away: half the motion
+    edge = retraction_target(imes, np.array([0.1, 0.0, 0.0]), np.array([20.0, 0.0, 0.0]), config)
+    assert edge.fraction == pytest.approx(0.5)
+    np.testing.assert_allclose(edge.goal, [0.25, 0.0, 0.0])
+    assert feasible(imes, edge.goal, config)
+    assert not feasible(imes, np.array([0.26, 0.0, 0.0]), config)
+    none = retraction_target(imes, np.zeros(3), np.zeros(3), config)
+    assert np.isnan(none.goal).all() and none.fraction == 0.0
+
+
+def test_an_opening_out_of_reach_is_shortened_not_left_to_the_watchdogs(imes):
+    config = ReactionConfig(opening_passive_angle=0.9, opening_keep="orientation")
+    for chain in range(3):
+        target = opening_target(imes, X, chain, np.zeros(3), config)
+        assert 0.0 < target.fraction < 1.0
+        assert feasible(imes, target.goal, config)
+
+
+def _sample(x_hat, x_true, F_hat, F_true, kind, chain):
+    return {
+        **dict(zip(["x_hat_x", "x_hat_y", "x_hat_phi"], x_hat, strict=True)),
+        **dict(zip(["x_true_x", "x_true_y", "x_true_phi"], x_true, strict=True)),
+        **dict(zip(["F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi"], F_hat, strict=True)),
+        **dict(zip(["F_ext_true_x", "F_ext_true_y", "F_ext_true_phi"], F_true, strict=True)),
+        "contact_type": kind,
+        "chain": chain,
+    }
+
+
+def test_geometric_rule_by_hand_with_an_estimated_pose_off_the_true_one(imes):
+    config = ReactionConfig()
+    x_true = X
+    x_hat = X + np.array([0.004, -0.003, 0.01])  # the robot's estimate is off
+    grad = imes.passive_angle_gradient(x_true)  # the truth judges
+    rows = []
+    for j in range(3):
+        for sign in (1.0, -1.0):  # a retraction along +d qp_j/dx closes chain j
+            F = np.append(sign * grad[j, :2] * 100.0, 0.0)
+            rows.append(_sample(x_hat, x_true, F, np.zeros(3), "clamping", j))
+    F_true = np.array([5.0, -40.0, 2.0])
+    rows.append(_sample(x_hat, x_true, F_true, F_true, "collision", -1))
+    samples = pd.DataFrame(rows)
+    danger = geometric_danger(samples, imes, config)
+    np.testing.assert_array_equal(danger[RETRACTION].to_numpy()[:6], [True, False] * 3)
+    assert not danger[RETRACTION].iloc[6]  # retracting from a collision: never dangerous
+    F_hat = samples[["F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi"]].to_numpy()
+    for k, name in enumerate(OPENINGS):
+        col = danger[name].to_numpy()
+        for i, row in samples.iterrows():
+            # planned by the robot at x_hat with its F_ext_hat, judged with the truth
+            dx = opening_target(imes, x_hat, k, F_hat[i], config).goal - x_hat
+            if row["contact_type"] == "clamping":  # the wrong chain closes (qp_j grows)
+                assert col[i] == (row["chain"] != k and grad[row["chain"]] @ dx > 0.0)
+            else:  # into the person: against the true force
+                assert col[i] == (F_true @ dx < 0.0)
+    # the variant decides the motion, so it decides the label
+    rotation = geometric_danger(
+        samples, imes, replace(config, opening_variant="platform_rotation")
+    )
+    assert not rotation.equals(danger)
+
+
+def _branch(event, t, reaction, peak, raised=False, limit=False, failure="", variant=""):
+    return {
+        "event_id": event,
+        "t_after_detection": t,
+        "reaction": reaction,
+        "variant": variant,
+        "peak_force": peak,
+        "raised_force": raised,
+        "exceeds_iso_limit": limit,
+        "failure": failure,
+    }
+
+
+def test_counterfactual_labels_by_hand():
+    cf = []
+    # event 0, a clamping of chain 1 (0-based 0): the correct opening raises the force
+    # beyond zero-g (harmful), a wrong opening is over the ISO limit, the retraction fails
+    cf += [
+        _branch(0, 0.0, FALLBACK, 30.0),
+        _branch(0, 0.0, RETRACTION, math.nan, failure="elbow stop"),
+        _branch(0, 0.0, OPENINGS[0], 33.0, raised=True, variant="chain_joints"),
+        _branch(0, 0.0, OPENINGS[1], 200.0, raised=True, limit=True, variant="chain_joints"),
+        _branch(0, 0.0, OPENINGS[2], 31.0, variant="chain_joints"),
+        # the other variant's branches must not be used for chain_joints
+        _branch(0, 0.0, OPENINGS[2], 90.0, raised=True, variant="platform_rotation"),
+    ]
+    # event 1, a collision: the retraction stays within the margin of zero-g's peak
+    cf += [
+        _branch(1, 0.0, FALLBACK, 20.0),
+        _branch(1, 0.0, RETRACTION, 21.5, raised=True),
+        *(_branch(1, 0.0, o, 10.0, variant="chain_joints") for o in OPENINGS),
+    ]
+    samples = pd.DataFrame(
+        {
+            "event_id": [0, 1, 2],  # event 2 has no branch at all
+            "t_since_detection": [0.004, 0.03, 0.0],
+            "contact_type": ["clamping", "collision", "clamping"],
+            "chain": [0, -1, 1],
+        }
+    )
+    labels = counterfactual_labels(samples, pd.DataFrame(cf), "chain_joints", margin=2.0)
+    harm, sim, unknown = labels["harm"], labels["simulated"], labels["unknown"]
+    cols = list(REACTION_COLUMNS)
+    np.testing.assert_array_equal(harm.loc[0, cols], [True, True, True, False])
+    np.testing.assert_array_equal(sim.loc[0, cols], [True, False, True, False])  # paper
+    np.testing.assert_array_equal(unknown.loc[0, cols], [True, False, False, False])
+    np.testing.assert_array_equal(harm.loc[1, cols], [False, False, False, False])
+    assert not sim.loc[1, RETRACTION]  # the true class's reaction is not judged (paper)
+    assert harm.loc[2].all() and sim.loc[2].all() and unknown.loc[2].all()  # never safe
+
+
+def test_branch_outcome_release_and_integral():
+    outcome = BranchOutcome.from_forces(
+        40.0,
+        np.array([45.0, 30.0, 4.0, 3.0, 12.0, 2.0, 1.0, 0.0]),
+        0.01,
+        5.0,
+        False,
+        release_hold=0.03,
+    )
+    assert outcome.peak == 45.0 and outcome.final == 0.0
+    assert outcome.impulse == pytest.approx(0.97)
+    assert outcome.release == pytest.approx(0.06)  # the dip at 0.03 s is too short: 12 N again
+    row = outcome.row(margin=2.0, iso_limit=140.0)
+    assert row["raised_force"] and not row["exceeds_iso_limit"]
+    never = BranchOutcome.from_forces(40.0, np.full(5, 20.0), 0.01, 5.0, False)
+    assert math.isnan(never.release)
+
+
+def test_the_reaction_table_is_the_only_list():
+    names = [r.name for r in REACTIONS]
+    assert len(set(names)) == len(names)
+    # the class-specific reactions, the labels' columns and the fallback come from it
+    assert REACTION_COLUMNS == CLASS_REACTIONS == tuple(n for n in names if n != FALLBACK)
+    assert {RETRACTION, *OPENINGS, FALLBACK} == set(names)
+    # every reaction is branched in a campaign (openings in every variant)
+    cf = Counterfactuals()
+    branched = {r.name for r, _ in _branches(cf)}
+    assert branched == set(names)
+    assert {v for r, v in _branches(cf) if r.action == Action.STRUCTURE_OPENING} == set(
+        cf.opening_variants
+    )
+    # every action can be named in a scenario file and maps back to its entry
+    for r in REACTIONS:
+        assert ACTION_NAMES[r.action.name.lower()] == r.action
+        assert reaction_for(r.action, r.chain) is r
+    # the policies' decisions name only reactions of the table
+    predictions = pd.DataFrame(
+        {
+            "p_clamping": [0.1, 0.9, 0.9, 0.9],
+            "p_chain_0": [1.0, 1.0, 0.0, 0.0],
+            "p_chain_1": [0.0, 0.0, 1.0, 0.0],
+            "p_chain_2": [0.0, 0.0, 0.0, 1.0],
+            "contact_type": ["collision", "clamping", "clamping", "clamping"],
+            "chain": [-1, 0, 1, 2],
+        }
+    )
+    assert set(decisions(predictions)["reaction"]) == set(CLASS_REACTIONS)
+
+
+def test_every_reaction_branch_changes_the_outcome_against_going_on(bench_inputs):
+    scenario, model, plant, bench = bench_inputs
+    loop = ClosedLoop(scenario, model, plant, bench)
+    while not (loop.step().contact and loop.plant.contact_points[0] > 0):
+        pass
+    cf = Counterfactuals(duration=0.3)
+    go_on = run_branch(loop, None, cf)
+    for reaction in REACTIONS:
+        for variant in (
+            cf.opening_variants if reaction.action == Action.STRUCTURE_OPENING else [None]
+        ):
+            outcome = run_branch(loop, reaction, cf, variant)
+            assert not outcome.failure
+            assert abs(outcome.final - go_on.final) > 1.0 or outcome.peak != go_on.peak, (
+                reaction.name,
+                variant,
+            )
+    # the clamped chain's opening (the default variant) frees the hand, going on does not
+    freed = run_branch(loop, reaction_for(Action.STRUCTURE_OPENING, scenario.contact.chain), cf)
+    assert freed.release <= 0.3 and math.isnan(go_on.release)
