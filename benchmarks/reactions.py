@@ -4,10 +4,10 @@ Run: ``.venv/bin/python benchmarks/reactions.py [--quick] [--n-jobs 2]``. Each r
 default campaign is simulated up to the stack's detection; there the closed loop is forked
 once per variant (a reaction of the true contact's class, with settings overridden), and
 each branch runs for the campaign's counterfactual duration. It prints, per true contact
-type and variant: how often the contact was freed within 0.3 s and by the end of the
-branch, the final force as a share of zero-g's, the share of branches that raised the
-force beyond zero-g's branch (harm, by the campaign's margin) or beyond the decision-instant
-force, and how many branches the plant's watchdogs stopped. This is how the defaults of
+type and variant, :func:`prcontact.safety.relief.relief_table` (freed within 0.3 s and by
+the end, final force against zero-g's, harm beyond zero-g's branch, rises against the
+decision-instant force, shortened motions, watchdog stops), with the zero-g branch (its
+variant empty) as the reference. This is how the defaults of
 ``[stack.reactions]`` were chosen (see the issue notes); the campaign's counterfactuals give
 the same figures for the defaults in the report.
 """
@@ -23,6 +23,7 @@ from joblib import Parallel, delayed
 
 from prcontact.control.config import MotionLimits
 from prcontact.control.reactions import Action, reaction_for
+from prcontact.safety.relief import relief_table
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import catalogue
 from prcontact.sim.episode import run_branch
@@ -124,7 +125,7 @@ def _one(run, inputs) -> list[dict]:
     )
     rows = []
     base = loop.stack.config
-    for name, overrides in {**variants, "zero-g": None}.items():
+    for name, overrides in {**variants, "": None}.items():
         if overrides is None:
             r = reaction_for(Action.ZERO_G)
         else:
@@ -134,54 +135,15 @@ def _one(run, inputs) -> list[dict]:
         loop.stack.config = base
         rows.append(
             {
-                "event": run.event_id,
-                "kind": contact.kind,
-                "target": contact.target,
+                "event_id": run.event_id,
+                "decision": 0,
+                # the openings of all chains in one row of the summary
+                "reaction": r.name if overrides is None else r.name.rstrip("123").rstrip("_"),
                 "variant": name,
-                "force_at_decision": outcome.force_at_decision,
-                "peak": outcome.peak,
-                "final": outcome.final,
-                "release": outcome.release,
-                "fraction": outcome.fraction,
-                "failed": bool(outcome.failure),
+                **outcome.row(cf.margin, loop.iso_limit),
             }
         )
     return rows
-
-
-def summary(frame: pd.DataFrame, margin: float) -> pd.DataFrame:
-    zero_g = frame[frame["variant"] == "zero-g"].set_index("event")
-    out = []
-    for (kind, variant), g in frame.groupby(["kind", "variant"], sort=False):
-        g = g.set_index("event")
-        fb = zero_g.loc[g.index]
-        ok = ~g["failed"]
-        release = g["release"].where(ok)
-        out.append(
-            {
-                "contact": kind,
-                "variant": variant,
-                "n": len(g),
-                "freed 0.3 s %": 100 * float((release <= 0.3).mean()),
-                "freed by end %": 100 * float(release.notna().mean()),
-                "final < zero-g %": 100 * float((g["final"] < fb["final"]).mean()),
-                "final < zero-g or both freed %": 100
-                * float(
-                    (
-                        (g["final"] < fb["final"]) | (g["release"].notna() & fb["release"].notna())
-                    ).mean()
-                ),
-                "final / decision (median)": float(
-                    (g["final"] / g["force_at_decision"].clip(lower=1e-9)).median()
-                ),
-                "harm vs zero-g %": 100 * float(((g["peak"] > fb["peak"] + margin) | ~ok).mean()),
-                "rise vs decision %": 100
-                * float(((g["peak"] > g["force_at_decision"] + margin) | ~ok).mean()),
-                "shortened %": 100 * float((g["fraction"] < 1.0).mean()),
-                "watchdog stops": int((~ok).sum()),
-            }
-        )
-    return pd.DataFrame(out)
 
 
 def main() -> None:
@@ -200,13 +162,23 @@ def main() -> None:
     frame = pd.DataFrame([row for r in rows for row in r])
     if args.out:
         frame.to_parquet(args.out)
-    pd.set_option("display.width", 200)
-    pd.set_option("display.max_columns", 20)
-    table = summary(frame, inputs.config.counterfactuals.margin)
-    print(
-        f"{len(runs)} runs, {frame['event'].nunique()} detected contacts; branches of "
-        f"{inputs.config.counterfactuals.duration:g} s from detection"
+    events = pd.DataFrame(
+        {
+            "event_id": [r.event_id for r in runs],
+            "contact_type": [r.scenario.contact.kind for r in runs],
+        }
     )
+    table = relief_table(events, frame, inputs.config.counterfactuals.margin)
+    pd.set_option("display.width", 250)
+    pd.set_option("display.max_columns", 20)
+    pd.set_option("display.max_colwidth", 70)
+    print(
+        f"{len(runs)} runs, {frame['event_id'].nunique()} detected contacts; branches of "
+        f"{inputs.config.counterfactuals.duration:g} s from detection; shares in %"
+    )
+    fixed = ("contact_type", "reaction", "variant", "branches", "median_final_over_decision")
+    shares = [c for c in table.columns if c not in (*fixed, "median_impulse", "failed")]
+    table[shares] *= 100
     print(table.round(2).to_string(index=False))
 
 

@@ -30,7 +30,8 @@ def relief_table(
     Parameters
     ----------
     events : pandas.DataFrame
-        ``event_id`` and ``contact_type``.
+        ``event_id``, ``contact_type`` and (to tell the clamped chain's opening from
+        another chain's) ``chain``.
     counterfactuals : pandas.DataFrame
         Branches in the dataset's counterfactuals schema.
     margin : float
@@ -50,8 +51,23 @@ def relief_table(
     cf = counterfactuals
     if at_detection:
         cf = cf[cf["decision"] == 0]
-    kind = events.set_index("event_id")["contact_type"]
-    cf = cf.assign(contact_type=kind.loc[cf["event_id"]].to_numpy())
+    by_event = events.set_index("event_id")
+    kind = by_event["contact_type"].loc[cf["event_id"]].to_numpy()
+    # an opening is judged as the clamped chain's or another's, not by its number
+    reaction = cf["reaction"].astype(str).to_numpy()
+    opening = np.char.startswith(reaction.astype(str), "structure_opening")
+    if "chain" in by_event:
+        chain = by_event["chain"].loc[cf["event_id"]].to_numpy()
+        number = np.char.add("structure_opening_", (chain + 1).astype(str))
+        own = np.where(
+            reaction == number,
+            "structure_opening (clamped chain)",
+            "structure_opening (another chain)",
+        )
+        reaction = np.where(
+            opening, np.where(kind == "clamping", own, "structure_opening"), reaction
+        )
+    cf = cf.assign(contact_type=kind, reaction=reaction)
     key = ["event_id", "decision"]
     fb = cf[cf["reaction"] == FALLBACK].set_index(key)
     rows = []
