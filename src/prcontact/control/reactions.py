@@ -97,9 +97,10 @@ FALLBACK = next(r.name for r in REACTIONS if r.action == Action.ZERO_G)
 RETRACTION = next(r.name for r in REACTIONS if r.action == Action.RETRACTION)
 # the structure openings by chain (0-based)
 OPENINGS = tuple(
-    sorted((r for r in REACTIONS if r.action == Action.STRUCTURE_OPENING), key=lambda r: r.chain)
+    r.name
+    for r in sorted(REACTIONS, key=lambda r: r.chain)
+    if r.action == Action.STRUCTURE_OPENING
 )
-OPENINGS = tuple(r.name for r in OPENINGS)
 
 
 def reaction_for(action: Action, chain: int = -1) -> Reaction:
