@@ -82,23 +82,50 @@ CLAMPING_VARIANTS = {
     },
 }
 COLLISION_VARIANTS = {
-    "retraction 0.05 m along F_ext_hat, slow": {
+    "along F_ext_hat (force) 0.05 m": {
+        "retraction_direction": "force",
         "retraction_distance": 0.05,
         "retraction": SLOW_RETRACTION,
     },
-    "retraction 0.1 m along F_ext_hat, slow": {
+    "along F_ext_hat (force) 0.1 m": {
+        "retraction_direction": "force",
         "retraction_distance": 0.1,
         "retraction": SLOW_RETRACTION,
     },
-    "retraction 0.1 m along F_ext_hat, fast": {"retraction_distance": 0.1, "retraction": FAST},
-    "retraction 0.3 m along F_ext_hat, slow": {
+    "along F_ext_hat (force) 0.1 m, fast": {
+        "retraction_direction": "force",
+        "retraction_distance": 0.1,
+        "retraction": FAST,
+    },
+    "along F_ext_hat (force) 0.3 m (the authors')": {
+        "retraction_direction": "force",
         "retraction_distance": 0.3,
         "retraction": SLOW_RETRACTION,
     },
-    "retraction 0.1 m, joint-torque direction, slow": {
-        "retraction_distance": 0.1,
+    "along J_x,qa tau_ext (joint_torque) 0.1 m": {
         "retraction_direction": "joint_torque",
+        "retraction_distance": 0.1,
         "retraction": SLOW_RETRACTION,
+    },
+    "back along the path 0.05 m": {
+        "retraction_direction": "path",
+        "retraction_distance": 0.05,
+        "retraction": SLOW_RETRACTION,
+    },
+    "back along the path 0.1 m": {
+        "retraction_direction": "path",
+        "retraction_distance": 0.1,
+        "retraction": SLOW_RETRACTION,
+    },
+    "back along the path 0.2 m": {
+        "retraction_direction": "path",
+        "retraction_distance": 0.2,
+        "retraction": SLOW_RETRACTION,
+    },
+    "back along the path 0.1 m, fast": {
+        "retraction_direction": "path",
+        "retraction_distance": 0.1,
+        "retraction": FAST,
     },
 }
 

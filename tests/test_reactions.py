@@ -18,13 +18,19 @@ from prcontact.control.reactions import (
     REACTIONS,
     RETRACTION,
     Action,
+    Mode,
     feasible,
     opening_target,
     reaction_for,
     retraction_target,
 )
 from prcontact.robot.config import load_robot_sets
-from prcontact.safety.labels import REACTION_COLUMNS, counterfactual_labels, geometric_danger
+from prcontact.safety.labels import (
+    REACTION_COLUMNS,
+    commanded_velocity,
+    counterfactual_labels,
+    geometric_danger,
+)
 from prcontact.safety.sweep import decisions
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import Counterfactuals
@@ -109,6 +115,33 @@ def test_retraction_goes_along_the_force_and_is_shortened_at_the_workspace_edge(
     assert np.isnan(none.goal).all() and none.fraction == 0.0
 
 
+def test_path_retraction_retraces_the_commanded_motion_rotation_included(imes):
+    config = ReactionConfig(retraction_distance=0.1, retraction_direction="path")
+    r = 0.107  # the coupling radius of configs/imes_3rrr.toml: a rotation's length
+    xd_d = np.array([0.12, 0.0, 0.5 * 0.12 / r])  # half as much rotation as translation
+    F = np.array([0.0, 30.0, 0.0])  # the force points elsewhere: the path decides
+    target = retraction_target(imes, X, F, config, xd_d=xd_d)
+    dx = target.goal - X
+    assert target.fraction == 1.0
+    np.testing.assert_allclose(np.cross(dx, xd_d), 0.0, atol=1e-12)  # along the path,
+    assert dx @ xd_d < 0.0  # backwards,
+    assert math.hypot(dx[0], dx[1], r * dx[2]) == pytest.approx(0.1, rel=1e-3)  # d_retr
+    # standing still (or no commanded velocity at all): along the force, orientation held
+    still = retraction_target(imes, X, F, config, xd_d=np.array([0.001, 0.0, 0.0]))
+    np.testing.assert_allclose(still.goal, X + [0.0, 0.1, 0.0])
+    np.testing.assert_allclose(retraction_target(imes, X, F, config).goal, still.goal)
+    # and shortened at the workspace edge like any other retraction
+    edge = retraction_target(
+        imes,
+        np.array([-0.1, 0.0, 0.0]),
+        F,
+        replace(config, workspace_radius=0.155),
+        xd_d=np.array([0.2, 0.0, 0.0]),
+    )
+    assert edge.fraction == pytest.approx(0.5)
+    np.testing.assert_allclose(edge.goal, [-0.15, 0.0, 0.0])
+
+
 def test_an_opening_out_of_reach_is_shortened_not_left_to_the_watchdogs(imes):
     config = ReactionConfig(opening_passive_angle=0.9, opening_keep="orientation")
     for chain in range(3):
@@ -117,8 +150,13 @@ def test_an_opening_out_of_reach_is_shortened_not_left_to_the_watchdogs(imes):
         assert feasible(imes, target.goal, config)
 
 
-def _sample(x_hat, x_true, F_hat, F_true, kind, chain):
+def _sample(x_hat, x_true, F_hat, F_true, kind, chain, event=0, t=0.0, x_d=None):
+    x_d = x_hat if x_d is None else x_d
     return {
+        "event_id": event,
+        "t": t,
+        "mode": int(Mode.MOVE),
+        **dict(zip(["x_d_x", "x_d_y", "x_d_phi"], x_d, strict=True)),
         **dict(zip(["x_hat_x", "x_hat_y", "x_hat_phi"], x_hat, strict=True)),
         **dict(zip(["x_true_x", "x_true_y", "x_true_phi"], x_true, strict=True)),
         **dict(zip(["F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi"], F_hat, strict=True)),
@@ -137,9 +175,10 @@ def test_geometric_rule_by_hand_with_an_estimated_pose_off_the_true_one(imes):
     for j in range(3):
         for sign in (1.0, -1.0):  # a retraction along +d qp_j/dx closes chain j
             F = np.append(sign * grad[j, :2] * 100.0, 0.0)
-            rows.append(_sample(x_hat, x_true, F, np.zeros(3), "clamping", j))
+            # one sample an event: no commanded path, the retraction follows the force
+            rows.append(_sample(x_hat, x_true, F, np.zeros(3), "clamping", j, len(rows)))
     F_true = np.array([5.0, -40.0, 2.0])
-    rows.append(_sample(x_hat, x_true, F_true, F_true, "collision", -1))
+    rows.append(_sample(x_hat, x_true, F_true, F_true, "collision", -1, len(rows)))
     samples = pd.DataFrame(rows)
     danger = geometric_danger(samples, imes, config)
     np.testing.assert_array_equal(danger[RETRACTION].to_numpy()[:6], [True, False] * 3)
@@ -159,6 +198,28 @@ def test_geometric_rule_by_hand_with_an_estimated_pose_off_the_true_one(imes):
         samples, imes, replace(config, opening_variant="platform_rotation")
     )
     assert not rotation.equals(danger)
+
+
+def test_geometric_rule_judges_the_path_retraction_by_the_logged_commanded_motion(imes):
+    config = ReactionConfig(retraction_direction="path")
+    grad = imes.passive_angle_gradient(X)
+    rows, velocities = [], []
+    for j in range(3):
+        for sign in (1.0, -1.0):  # the robot moved along -+d qp_j/dx: back along it closes j
+            v = -sign * np.append(grad[j, :2], 0.0) / np.linalg.norm(grad[j, :2]) * 0.1
+            event = len(rows)
+            for k in range(2):  # two ticks 1 ms apart: the commanded velocity is v
+                x_d = X + v * 1e-3 * k
+                F = np.array([0.0, 0.0, 1.0])  # no planar force: only the path gives a way
+                rows.append(_sample(X, X, F, np.zeros(3), "clamping", j, event, k * 1e-3, x_d))
+                velocities.append(v)
+    samples = pd.DataFrame(rows).iloc[::-1]  # in any order
+    np.testing.assert_allclose(commanded_velocity(samples), velocities[::-1], atol=1e-9)
+    danger = geometric_danger(samples, imes, config)[RETRACTION].to_numpy()
+    np.testing.assert_array_equal(danger, np.repeat([True, False] * 3, 2)[::-1])
+    # once the stack reacts (or falls back to zero-g) there is no commanded path to retrace
+    samples["mode"] = int(Mode.ZERO_G)
+    assert np.isnan(commanded_velocity(samples)).all()
 
 
 def _branch(event, t, reaction, peak, raised=False, limit=False, failure="", variant=""):

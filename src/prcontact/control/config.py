@@ -111,7 +111,7 @@ def _opening_limits() -> MotionLimits:
 
 OPENING_VARIANTS = ("chain_joints", "platform_rotation")
 OPENING_KEEPS = ("position", "orientation")
-RETRACTION_DIRECTIONS = ("force", "joint_torque")
+RETRACTION_DIRECTIONS = ("path", "force", "joint_torque")
 
 
 @dataclass(frozen=True)
@@ -121,13 +121,17 @@ class ReactionConfig:
     Parameters
     ----------
     retraction_distance : float
-        ``d_retr``: the platform translates this far along the estimated force (m). The
-        authors' default is 0.3 m; on the bench a longer retraction sweeps the links into
-        more second contacts (``benchmarks/reactions.py``), so the default is shorter.
+        ``d_retr``: how far the platform moves back (m; for ``path``, rotations count with
+        the platform's coupling radius). The authors' default is 0.3 m; on the bench a
+        longer retraction sweeps the links into more second contacts
+        (``benchmarks/reactions.py``), so the default is shorter.
     retraction_direction : str
-        ``force``: along ``F_ext_hat`` in the plane (the authors'); ``joint_torque``: the
-        platform motion of the motors moving along the estimated external joint torques
-        ``J_x,qa^T F_ext_hat``, translation part.
+        ``path``: back along the commanded motion, orientation included (every link
+        retraces poses it passed before the contact; where the robot was not commanded
+        to move, along the force); ``force``: along ``F_ext_hat`` in the plane,
+        orientation held (the authors'); ``joint_torque``: the platform motion of the
+        motors moving along the estimated external joint torques ``J_x,qa^T F_ext_hat``,
+        translation part.
     retraction : MotionLimits
         Limits of the retraction motion.
     opening_variant : str
@@ -174,7 +178,7 @@ class ReactionConfig:
     """
 
     retraction_distance: float = 0.1
-    retraction_direction: str = "force"
+    retraction_direction: str = "path"
     retraction: MotionLimits = field(default_factory=_retraction_limits)
     opening_variant: str = "chain_joints"
     opening_passive_angle: float = 0.2

@@ -9,7 +9,8 @@ The goals follow the authors' later code (``../shared/design/REACTIONS.md``, fro
 public repository AranMoha/SafePR; facts only):
 
 - **retraction**: translate the platform ``d_retr`` (0.3 m) along the estimated force's
-  line of action in the plane, orientation held;
+  line of action in the plane, orientation held (``retraction_direction = "force"``);
+  the default here, ``path``, moves ``d_retr`` back along the commanded motion instead;
 - **structure opening** of the clamped chain i, variant ``chain_joints`` (the default):
   in the chain's joint space, its passive angle ``qp_i`` decreases so that the gap
   ``pi - qp_i`` opens, the active joint is held or moved with the sign of the estimated
@@ -205,14 +206,18 @@ def _shorten(model, x, path, config) -> ReactionTarget:
     return ReactionTarget(goal, fraction)
 
 
+PATH_MIN_SPEED = 0.01  # m/s: slower commanded motions have no path to retrace
+
+
 def retraction_target(
     model: RobotModel,
     x: np.ndarray,
     F_ext_hat: np.ndarray,
     config: ReactionConfig,
     J_x_qa: np.ndarray | None = None,
+    xd_d: np.ndarray | None = None,
 ) -> ReactionTarget:
-    """The retraction: ``d_retr`` along the estimated force in the plane, shortened to reach.
+    """The retraction: ``d_retr`` back along the path or the force, shortened to reach.
 
     Parameters
     ----------
@@ -227,25 +232,47 @@ def retraction_target(
     J_x_qa : numpy.ndarray, optional
         ``J_x,qa`` at ``x``, ``(..., 3, 3)``; computed when not given (only the
         ``joint_torque`` direction needs it).
+    xd_d : numpy.ndarray, optional
+        The commanded (desired) platform velocities, ``(..., 3)``, for the ``path``
+        direction; without them (or where the commanded speed is below
+        ``PATH_MIN_SPEED``) it retracts along the force.
 
     Returns
     -------
     ReactionTarget
-        NaN goals where the force has no direction in the plane.
+        NaN goals where the force has no direction in the plane (and there is no path).
+
+    Notes
+    -----
+    ``path`` reverses the commanded motion, its rotation included: the robot was
+    moving when it met the person, so every link retraces poses it held before the
+    contact, where, by the robot's own motion, nothing was in the way. Along the force
+    (the authors' rule) the platform moves away, but on a link contact another link of
+    the structure may sweep into the person (``benchmarks/reactions.py``).
     """
     x = np.asarray(x, dtype=float)
     F = np.asarray(F_ext_hat, dtype=float)
-    if config.retraction_direction == "force":
-        d = F[..., :2]
-    else:
+    d = config.retraction_distance
+    if config.retraction_direction == "joint_torque":
         # the platform motion of the motors moving along the external joint torques
         # tau_ext = J_x,qa^T F_ext_hat (the motor-space direction, for link contacts)
         J = model.jacobian_x_qa(x) if J_x_qa is None else J_x_qa
         tau = np.einsum("...ji,...j->...i", J, F)
-        d = np.einsum("...ij,...j->...i", J, tau)[..., :2]
-    norm = np.linalg.norm(d, axis=-1, keepdims=True)
-    direction = d / np.where(norm > 1e-9, norm, np.nan)
-    step = np.concatenate([config.retraction_distance * direction, np.zeros_like(norm)], -1)
+        planar = np.einsum("...ij,...j->...i", J, tau)[..., :2]
+    else:
+        planar = F[..., :2]
+    norm = np.linalg.norm(planar, axis=-1, keepdims=True)
+    direction = planar / np.where(norm > 1e-9, norm, np.nan)
+    step = np.concatenate([d * direction, np.zeros_like(norm)], -1)
+    if config.retraction_direction == "path" and xd_d is not None:
+        v = np.asarray(xd_d, dtype=float)
+        # a rotation moves the coupling points by r phi: that is its length on the path
+        r = np.hypot(model.packed.legs[:, BPX], model.packed.legs[:, BPY]).mean()
+        speed = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2 + (r * v[..., 2]) ** 2)[..., None]
+        moving = speed >= PATH_MIN_SPEED
+        back = -d * v / np.where(moving, speed, 1.0)
+        step = np.where(moving, back, step)
+        direction = np.where(moving, 1.0, direction)
     target = _shorten(model, x, lambda s: x + np.asarray(s)[..., None] * step, config)
     bad = ~np.isfinite(direction[..., 0])
     return ReactionTarget(
@@ -345,6 +372,7 @@ def reaction_target(
     F_ext_hat: np.ndarray,
     config: ReactionConfig,
     J_x_qa: np.ndarray | None = None,
+    xd_d: np.ndarray | None = None,
 ) -> ReactionTarget | None:
     """The target of a reaction that moves the robot; None for the others (zero-g, none).
 
@@ -352,7 +380,7 @@ def reaction_target(
     ----------
     reaction : Reaction
         The table entry.
-    model, x, F_ext_hat, config, J_x_qa
+    model, x, F_ext_hat, config, J_x_qa, xd_d
         As for :func:`retraction_target` and :func:`opening_target`.
 
     Returns
@@ -361,7 +389,7 @@ def reaction_target(
         The target.
     """
     if reaction.action == Action.RETRACTION:
-        return retraction_target(model, x, F_ext_hat, config, J_x_qa)
+        return retraction_target(model, x, F_ext_hat, config, J_x_qa, xd_d)
     if reaction.action == Action.STRUCTURE_OPENING:
         return opening_target(model, x, reaction.chain, F_ext_hat, config, J_x_qa)
     return None

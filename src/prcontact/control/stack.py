@@ -199,9 +199,10 @@ class RobotStack:
         Parameters
         ----------
         action : Action
-            ``RETRACTION`` (along the estimated force), ``STRUCTURE_OPENING`` (open
-            ``chain``, :mod:`prcontact.control.reactions`), ``ZERO_G`` (no stiffness:
-            friction compensation and light damping), or ``NONE`` (keep going).
+            ``RETRACTION`` (back along the commanded path, or along the estimated
+            force), ``STRUCTURE_OPENING`` (open ``chain``), both in
+            :mod:`prcontact.control.reactions`; ``ZERO_G`` (no stiffness: friction
+            compensation and light damping), or ``NONE`` (keep going).
         chain : int
             The clamped chain (0-based) for a structure opening.
         goal : ReactionTarget, optional
@@ -369,6 +370,7 @@ class RobotStack:
         if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
             return None
         rt = self.model
+        moving = self.output.mode == Mode.MOVE and self._trajectory is not None
         target = reaction_target(
             reaction_for(action, chain),
             self.batch_model,
@@ -376,6 +378,8 @@ class RobotStack:
             self.output.F_ext_hat,
             self.config.reactions,
             rt.J_x_qa,
+            # the path back is the commanded motion's; a reaction's own is not retraced
+            self._xd_d if moving else None,
         )
         if not np.isfinite(target.goal).all():
             return None

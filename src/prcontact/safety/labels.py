@@ -4,8 +4,8 @@ Three definitions (``../shared/design/EVALUATION.md``), each a table with one bo
 column per class-specific reaction of :data:`prcontact.control.reactions.REACTIONS`:
 
 - **geometric** (the seed paper's rule, on the robot's own reaction targets): the motion
-  ``dx`` a reaction commands (from ``x_hat`` and ``F_ext_hat``, in the configured opening
-  variant) is judged with the true pose and the true force. A retraction for a true
+  ``dx`` a reaction commands (from ``x_hat``, ``F_ext_hat`` and the commanded velocity, in
+  the configured variants) is judged with the true pose and the true force. A retraction for a true
   clamping of chain j is dangerous if it closes the clamping angle,
   ``d q_cl,j = -(d qp_j / dx) dx < 0``; a structure opening of chain k is dangerous for a
   true collision if it moves the structure against the true contact wrench,
@@ -39,6 +39,7 @@ from prcontact.control.reactions import (
     FALLBACK,
     REACTIONS_BY_NAME,
     Action,
+    Mode,
     reaction_target,
 )
 from prcontact.robot.model import RobotModel
@@ -55,6 +56,29 @@ def _true_reaction(samples: pd.DataFrame) -> np.ndarray:
     chain = samples["chain"].to_numpy().astype(int)
     opening = np.char.add("structure_opening_", (np.maximum(chain, 0) + 1).astype(str))
     return np.where(clamping, opening, "retraction")
+
+
+def commanded_velocity(samples: pd.DataFrame) -> np.ndarray:
+    """The stack's commanded platform velocity ``xd_d`` at each sample, ``(N, 3)``.
+
+    The backward difference of the logged ``x_d`` over each event's consecutive ticks
+    (the forward one on an event's first sample); NaN where the stack was not moving
+    (a reaction or zero-g), where a retraction has no path of its own to retrace.
+    """
+    order = np.lexsort((samples["t"].to_numpy(), samples["event_id"].to_numpy()))
+    x_d = samples[["x_d_x", "x_d_y", "x_d_phi"]].to_numpy(dtype=float)[order]
+    t = samples["t"].to_numpy(dtype=float)[order]
+    event = samples["event_id"].to_numpy()[order]
+    v = np.full_like(x_d, np.nan)
+    if len(samples) > 1:
+        same = event[1:] == event[:-1]
+        rate = (x_d[1:] - x_d[:-1]) / np.where(same, t[1:] - t[:-1], np.nan)[:, None]
+        v[1:] = rate
+        first = np.isnan(v[:-1, 0]) & same  # no predecessor in the event: the next difference
+        v[:-1][first] = rate[first]
+    v[order] = v.copy()
+    v[samples["mode"].to_numpy() != Mode.MOVE] = np.nan
+    return v
 
 
 def geometric_danger(
@@ -83,13 +107,14 @@ def geometric_danger(
     clamping = (samples["contact_type"] == "clamping").to_numpy()
     chain = samples["chain"].to_numpy().astype(int)
     n = len(samples)
+    xd_d = commanded_velocity(samples)
     # the closing of the true chain by a motion dx: d q_cl,j = -(d qp_j / dx) dx
     grad = model.passive_angle_gradient(x_true)  # (N, 3 chains, 3)
     grad_j = grad[np.arange(n), np.where(clamping, chain, 0)]  # (N, 3)
     out = {}
     for name in REACTION_COLUMNS:
         reaction = REACTIONS_BY_NAME[name]
-        target = reaction_target(reaction, model, x_hat, F_hat, reactions)
+        target = reaction_target(reaction, model, x_hat, F_hat, reactions, xd_d=xd_d)
         dx = np.nan_to_num(target.goal - x_hat)  # no direction: no motion
         closes_true_chain = -(grad_j * dx).sum(axis=1) < 0.0
         if reaction.action == Action.RETRACTION:
