@@ -15,6 +15,8 @@ from prcontact.safety.policies import (
     best_at,
     exact_threshold_front,
     front,
+    monitor_thresholds,
+    oracle_summary,
     policy_points,
     reaction_outcomes,
 )
@@ -294,7 +296,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
 
         config = load_monitor_config(out / "monitor.toml")
         assert config.decision.t_high == chosen["t_high"].iloc[0]
-        assert (chosen[[c for c in monitor if c.startswith("worst_E_danger")]] <= 0.005).all(
+        assert (chosen[[c for c in monitor if c.startswith("worst_excess")]] <= 0.005).all(
             axis=None
         )
     conformal = pd.read_parquet(out / "points.parquet")
@@ -304,3 +306,37 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
 
 def table_methods(out):
     return pd.read_parquet(out / "comparison.parquet")["method"].unique()
+
+
+def test_harm_of_the_correct_reactions_is_the_floor_the_monitor_is_judged_beyond():
+    # four contacts, one sample each at detection; the correct retraction harms contact 1
+    predictions = pd.DataFrame(
+        {
+            "sample": np.arange(4),
+            "event_id": np.arange(4),
+            "configuration": "a",
+            "t_since_detection": 0.0,
+            "contact_type": ["collision", "collision", "clamping", "clamping"],
+            "chain": [-1, -1, 0, 2],
+            "p_clamping": [0.01, 0.01, 0.999, 0.999],
+            "p_chain_0": [1 / 3, 1 / 3, 0.9, 0.05],
+            "p_chain_1": [1 / 3, 1 / 3, 0.05, 0.05],
+            "p_chain_2": [1 / 3, 1 / 3, 0.05, 0.9],
+        }
+    )
+    columns = ["retraction", "structure_opening_1", "structure_opening_2", "structure_opening_3"]
+    harm = pd.DataFrame(False, index=np.arange(4), columns=columns)
+    harm.loc[1, "retraction"] = True
+    oracle = oracle_summary(predictions, harm)
+    assert oracle["E_danger"] == 0.25 and oracle["E_opt"] == 0.75
+    # a policy that classifies every contact right adds nothing beyond that floor
+    table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", eps=0.0)
+    assert (table["worst_E_danger_harm"] == 0.25).all()
+    assert (table["worst_excess_harm"] == 0.0).all() and table["admissible"].all()
+    assert table["E_opt"].max() == 0.75
+    # a wrong chain's opening where the right one was harmless is an excess
+    harm.loc[3, "structure_opening_1"] = True
+    predictions.loc[3, ["p_chain_0", "p_chain_2"]] = [0.9, 0.05]
+    table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", eps=0.0)
+    opens = table[table["t_high"] < 0.999]  # p(clamping) = 0.999 opens below that threshold
+    assert (opens["worst_excess_harm"] == 0.25).all() and not opens["admissible"].any()

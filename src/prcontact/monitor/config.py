@@ -34,16 +34,16 @@ class DecisionConfig:
 
     Notes
     -----
-    The defaults were chosen on the leave-one-configuration-out predictions of the
-    default campaign (the deployed networks will meet configurations they were not
-    trained on, as those predictions did), one decision per contact, for the
-    time-course ensemble: with ``t_high = 0.99`` none of the 186 contacts got a
-    dangerous reaction by either definition (with 0.95: 1 of 62 in the worst
-    configuration), 51.6 % the optimal one, and the rest fell back.
+    The defaults are ``prcontact compare``'s recommendation (``compare/monitor.toml``)
+    on the leave-one-configuration-out predictions of the default campaign, one decision
+    per contact, for the time-course ensemble (the deployed networks meet configurations
+    they were not trained on, as those predictions did); the report gives its figures.
+    A retraction retraces the commanded motion, which also opens a clamping, so a
+    contact that is not clearly a clamping is retracted from (``t_low = 0.5``).
     """
 
-    t_low: float = 0.1
-    t_high: float = 0.99
+    t_low: float = 0.5
+    t_high: float = 0.999
     evidence: bool = True
     deadline: float = 0.1
 

@@ -820,8 +820,10 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                 "Thresholds for the 1 kHz monitor (evidence since detection, one decision per "
                 "contact, 100 ms deadline), chosen on these held-out predictions: the points "
                 "where no configuration has more than 0.5 % of its contacts with a dangerous "
-                "reaction, by the most optimal contacts (compare/monitor.toml holds the "
-                "recommended one). A choice in hindsight on these data.",
+                "reaction beyond those a perfect classifier's reactions would harm there "
+                "(by harm, the correct reactions harm some contacts themselves), by the most "
+                "optimal contacts (compare/monitor.toml holds the recommended one). A choice "
+                "in hindsight on these data.",
             ),
             _Block(
                 "table",

@@ -59,11 +59,21 @@ def _true_reaction(samples: pd.DataFrame) -> np.ndarray:
 
 
 def commanded_velocity(samples: pd.DataFrame) -> np.ndarray:
-    """The stack's commanded platform velocity ``xd_d`` at each sample, ``(N, 3)``.
+    """The stack's commanded platform velocity ``xd_d`` at each sample.
 
-    The backward difference of the logged ``x_d`` over each event's consecutive ticks
-    (the forward one on an event's first sample); NaN where the stack was not moving
-    (a reaction or zero-g), where a retraction has no path of its own to retrace.
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        Samples with ``event_id``, ``t``, ``mode`` and the desired pose ``x_d_*``, in any
+        order.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, 3)``: the backward difference of ``x_d`` over each event's consecutive
+        ticks (the forward one on an event's first sample); NaN where the stack was not
+        moving (a reaction or zero-g: no path of its own to retrace) or the event has
+        one sample.
     """
     order = np.lexsort((samples["t"].to_numpy(), samples["event_id"].to_numpy()))
     x_d = samples[["x_d_x", "x_d_y", "x_d_phi"]].to_numpy(dtype=float)[order]

@@ -45,6 +45,7 @@ import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
 from prcontact.safety.decision import (
+    Action,
     SequentialPolicy,
     ThresholdPolicy,
     outcome_rates,
@@ -623,11 +624,10 @@ def is_threshold_family(method: str) -> bool:
     return True
 
 
-# The longest wait for evidence after detection. Measured on the default campaign: with
-# the robot going on, no clamping reached its ISO/TS 15066 quasi-static limit within
-# 100 ms of detection (largest 86 % of it; median 35 %), while within 200 ms one did
-# (103 %); and the counterfactual reactions of the dataset start at most 100 ms after
-# detection, so later reactions have no simulated outcome to be scored by.
+# The longest wait for evidence after detection: the counterfactual reactions of the
+# dataset start at most 100 ms after detection (campaign.toml), so later reactions have
+# no simulated outcome to be scored by; and a clamping must not reach its ISO/TS 15066
+# quasi-static limit while the robot waits (the issue notes give the measured margins).
 DEADLINE = 0.1
 
 
@@ -709,8 +709,41 @@ def paper_ratios(
 
 
 # the grid the monitor's thresholds are chosen on
-MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
+MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
 MONITOR_T_HIGH = (0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
+
+
+def oracle_summary(predictions: pd.DataFrame, danger: pd.DataFrame) -> dict[str, float]:
+    """What a perfect classifier would do to the contacts: the true class's (and chain's)
+    reaction at detection (each event's first sample).
+
+    Its ``E_danger`` is the floor of a table that judges correct reactions too (harm): a
+    reaction that is itself harmful in some contacts is dangerous there whoever chooses it.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Predictions of whole contacts (true ``contact_type`` and ``chain``).
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    dict
+        As :func:`prcontact.safety.decision.outcome_rates`, over the contacts (``E_``).
+    """
+    first = predictions.sort_values(["event_id", "t_since_detection"], kind="stable")
+    first = first.groupby("event_id").head(1)
+    clamping = (first["contact_type"] == "clamping").to_numpy()
+    actions = pd.DataFrame(
+        {
+            "action": np.where(clamping, Action.STRUCTURE_OPENING.value, Action.RETRACTION.value),
+            "chain": np.where(clamping, first["chain"].to_numpy() + 1, 0),
+            "sample": first.index,
+        }
+    )
+    rates = outcome_rates(actions, predictions, danger)
+    return {k.replace("R_", "E_"): v for k, v in rates.items()}
 
 
 def monitor_thresholds(
@@ -725,8 +758,10 @@ def monitor_thresholds(
     For every ``(t_low, t_high)`` of a grid, the sequential policy on the evidence since
     detection (what :class:`prcontact.monitor.monitor.ContactMonitor` runs) is scored on
     each held-out configuration. A point is admissible where no configuration has more
-    than ``eps`` of its contacts with a dangerous reaction, by every danger definition;
-    the recommendation is the admissible point with the most optimal reactions pooled.
+    than ``eps`` of its contacts with a dangerous reaction by any definition, beyond what
+    the reactions of a perfect classifier do there (:func:`oracle_summary`: 0 for the
+    paper's definitions, the correct reactions' own harm for ``harm``); the
+    recommendation is the admissible point with the most optimal reactions pooled.
     Chosen on leave-one-configuration-out predictions, it suits networks trained on every
     configuration and deployed on new ones; it is a choice in hindsight on these data,
     not a held-out result.
@@ -742,29 +777,39 @@ def monitor_thresholds(
     deadline : float
         The monitor's deadline (s).
     eps : float
-        Largest share of dangerous contacts in any configuration.
+        Largest share of contacts, in any configuration, with a dangerous reaction beyond
+        the perfect classifier's.
 
     Returns
     -------
     pandas.DataFrame
-        One row per grid point: ``t_low``, ``t_high``, pooled ``E_opt``, worst
-        ``E_opt``, the worst ``E_danger`` per definition, ``admissible`` and
-        ``recommended`` (one row, if any point is admissible).
+        One row per grid point: ``t_low``, ``t_high``, pooled ``E_opt`` and worst
+        ``E_opt`` (optimal by every definition: the least over them), the worst
+        ``E_danger`` per definition (``worst_E_danger_{name}``) and the most it exceeds
+        the perfect classifier's in any configuration (``worst_excess_{name}``),
+        ``admissible`` and ``recommended`` (one row, if any point is admissible).
     """
     groups = [g for _, g in predictions.groupby("configuration")]
+    floors = {
+        name: [oracle_summary(g, danger)["E_danger"] for g in groups]
+        for name, danger in dangers.items()
+    }
     rows = []
     for t_low in MONITOR_T_LOW:
         for t_high in MONITOR_T_HIGH:
             policy = ThresholdPolicy(t_low, t_high, probability, evidence=True)
-            row = {"t_low": t_low, "t_high": t_high}
+            row = {"t_low": t_low, "t_high": t_high, "E_opt": 1.0, "worst_E_opt": 1.0}
             worst = 0.0
             for name, danger in dangers.items():
                 per = [sequential_summary(policy, g, danger, deadline) for g in groups]
                 row[f"worst_E_danger_{name}"] = max(s["E_danger"] for s in per)
-                worst = max(worst, row[f"worst_E_danger_{name}"])
+                excess = max(s["E_danger"] - f for s, f in zip(per, floors[name], strict=True))
+                row[f"worst_excess_{name}"] = excess
+                worst = max(worst, excess)
                 weights = [s["events"] for s in per]
-                row["E_opt"] = float(np.average([s["E_opt"] for s in per], weights=weights))
-                row["worst_E_opt"] = min(s["E_opt"] for s in per)
+                pooled = float(np.average([s["E_opt"] for s in per], weights=weights))
+                row["E_opt"] = min(row["E_opt"], pooled)
+                row["worst_E_opt"] = min(row["worst_E_opt"], *(s["E_opt"] for s in per))
             row["admissible"] = worst <= eps
             rows.append(row)
     table = pd.DataFrame(rows)
