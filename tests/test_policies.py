@@ -299,6 +299,10 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
         assert (chosen[[c for c in monitor if c.startswith("worst_excess")]] <= 0.005).all(
             axis=None
         )
+    # the synthetic tables never judge a correct reaction dangerous: a perfect classifier's
+    # floor is zero by every definition
+    ladder = pd.read_parquet(out / "ladder.parquet")
+    assert len(ladder) and (ladder["oracle_R_danger"] == 0.0).all()
     conformal = pd.read_parquet(out / "points.parquet")
     assert "conformal" in set(conformal["method"])
     assert result["best"]["geometric"] in set(table_methods(out))

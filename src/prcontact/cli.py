@@ -681,7 +681,8 @@ def reproduce(
         typer.echo(
             f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "
             f"R_opt {row['hindsight_R_opt']:.1%} in hindsight; tuned: R_opt "
-            f"{row['tuned_R_opt']:.1%}, R_danger {row['tuned_R_danger']:.2%}"
+            f"{row['tuned_R_opt']:.1%}, R_danger {row['tuned_R_danger']:.2%} (a perfect "
+            f"classifier: {row['oracle_R_danger']:.2%})"
         )
     typer.echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
     files = write_report(out / "evaluation", out / "report", out / "campaign", out / "compare")

@@ -48,6 +48,7 @@ from prcontact.safety.policies import (
     front,
     is_threshold_family,
     monitor_thresholds,
+    oracle_summary,
     paper_ratios,
     policy_points,
     reaction_outcomes,
@@ -178,7 +179,11 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
             found["certified"] = certified_points(inner, predictions, danger, methods)
             found["sequential"] = _sequential(tuned, predictions, danger)
             found["ratios"] = _ratios(predictions, danger, tuned, _best(table))
-            found["ladder"] = _ladder(table, tuned)
+            floor = max(
+                oracle_summary(g, danger, per_contact=False)["R_danger"]
+                for _, g in predictions.groupby("configuration")
+            )
+            found["ladder"] = _ladder(table, tuned).assign(oracle_R_danger=floor)
         for name, frame in found.items():
             frame.insert(0, "definition", definition)
             frames[name].append(frame)

@@ -654,8 +654,17 @@ def _ladder_blocks(compare_dir: Path) -> list[_Block]:
             pct(r["tuned_R_opt"]),
             pct(r["tuned_R_danger"]),
             "yes" if r["tuned_held"] else "no",
+            pct(r["oracle_R_danger"]),
         )
         for _, r in ladder.iterrows()
+    )
+    floors = ladder.groupby("definition")["oracle_R_danger"].first()
+    floor_text = " ".join(
+        f"By the {d} definition even a perfect classifier's reactions are dangerous in "
+        f"{pct(v)} of the worst configuration's samples (the correct reactions' own harm), "
+        "so no policy that reacts can stay within a smaller budget there."
+        for d, v in floors.items()
+        if v > 0.005
     )
     best = ladder.groupby("definition")["hindsight_R_kept"].max()
     verdict = "; ".join(
@@ -678,7 +687,7 @@ def _ladder_blocks(compare_dir: Path) -> list[_Block]:
             "One ingredient at a time, in the worst held-out configuration at R_danger <= "
             f"0.5 % (the target: <= 0.5 % dangerous reactions while >= 80 % of the correctly "
             f"classified samples keep their optimal reaction). In hindsight, {verdict}. "
-            f"{held}",
+            f"{held} {floor_text}",
         ),
         _Block(
             "table",
@@ -690,6 +699,7 @@ def _ladder_blocks(compare_dir: Path) -> list[_Block]:
                 "R_opt (tuned)",
                 "R_danger (tuned)",
                 "budget held",
+                "R_danger of a perfect classifier",
             ),
             rows=rows,
         ),

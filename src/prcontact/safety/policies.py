@@ -713,37 +713,44 @@ MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
 MONITOR_T_HIGH = (0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
 
 
-def oracle_summary(predictions: pd.DataFrame, danger: pd.DataFrame) -> dict[str, float]:
-    """What a perfect classifier would do to the contacts: the true class's (and chain's)
-    reaction at detection (each event's first sample).
+def oracle_summary(
+    predictions: pd.DataFrame, danger: pd.DataFrame, per_contact: bool = True
+) -> dict[str, float]:
+    """What a perfect classifier would do: the true class's (and chain's) reaction, at
+    detection (each event's first sample) or at every sample.
 
-    Its ``E_danger`` is the floor of a table that judges correct reactions too (harm): a
-    reaction that is itself harmful in some contacts is dangerous there whoever chooses it.
+    Its ``R_danger`` is the floor of a table that judges correct reactions too (harm): a
+    reaction that is itself harmful in some contacts is dangerous there whoever chooses it,
+    so no policy that reacts meets a budget below it.
 
     Parameters
     ----------
     predictions : pandas.DataFrame
-        Predictions of whole contacts (true ``contact_type`` and ``chain``).
+        Predictions (true ``contact_type`` and ``chain``, ``sample``).
     danger : pandas.DataFrame
         A danger table.
+    per_contact : bool
+        One decision per contact (rates named ``E_``), else one per sample (``R_``).
 
     Returns
     -------
     dict
-        As :func:`prcontact.safety.decision.outcome_rates`, over the contacts (``E_``).
+        As :func:`prcontact.safety.decision.outcome_rates`.
     """
-    first = predictions.sort_values(["event_id", "t_since_detection"], kind="stable")
-    first = first.groupby("event_id").head(1)
-    clamping = (first["contact_type"] == "clamping").to_numpy()
+    rows = predictions
+    if per_contact:
+        rows = rows.sort_values(["event_id", "t_since_detection"], kind="stable")
+        rows = rows.groupby("event_id").head(1)
+    clamping = (rows["contact_type"] == "clamping").to_numpy()
     actions = pd.DataFrame(
         {
             "action": np.where(clamping, Action.STRUCTURE_OPENING.value, Action.RETRACTION.value),
-            "chain": np.where(clamping, first["chain"].to_numpy() + 1, 0),
-            "sample": first.index,
+            "chain": np.where(clamping, rows["chain"].to_numpy() + 1, 0),
+            "sample": rows.index,
         }
     )
     rates = outcome_rates(actions, predictions, danger)
-    return {k.replace("R_", "E_"): v for k, v in rates.items()}
+    return {k.replace("R_", "E_"): v for k, v in rates.items()} if per_contact else rates
 
 
 def monitor_thresholds(
