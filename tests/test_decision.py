@@ -8,8 +8,9 @@ import pytest
 from scipy.special import expit
 
 from prcontact.learn.classifiers import contact_type_classifier
-from prcontact.learn.features import RATES, TimeCourseFeatures, add_time_course
-from prcontact.learn.model_file import load_model, save_model
+from prcontact.learn.features import TimeCourseFeatures, add_time_course
+from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.monitor.networks import RATES, load_model
 from prcontact.safety.certify import certify, conformal_p_values
 from prcontact.safety.decision import (
     ConformalPolicy,
@@ -206,7 +207,9 @@ def test_time_course_model_file_round_trip(tmp_path):
     model = load_model(path)
     assert model.features == list(TimeCourseFeatures().get_feature_names_out())
     np.testing.assert_allclose(
-        model.predict_proba_features(model.inputs(logs)), pipe.predict_proba(logs), atol=1e-12
+        model.predict_proba_features(model_inputs(model, logs)),
+        pipe.predict_proba(logs),
+        atol=1e-12,
     )
     with pytest.raises(ValueError, match="add_time_course first"):
         TimeCourseFeatures().fit(event_logs())

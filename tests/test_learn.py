@@ -13,7 +13,8 @@ from sklearn.model_selection import GridSearchCV
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier, paper_grid
 from prcontact.learn.evaluate import TrainingConfig, leave_one_configuration_out
 from prcontact.learn.features import line_of_action_distances
-from prcontact.learn.model_file import ModelFileError, load_model, save_model
+from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.monitor.networks import ModelFileError, load_model
 from prcontact.robot import RobotModel, load_robot
 from prcontact.safety.sweep import P_TH, sweep
 
@@ -93,14 +94,14 @@ def test_model_files_round_trip_and_refuse_tampering(tmp_path, robot):
     path = save_model(tmp_path / "m.json", pipe, "contact_type", {"dataset": "synthetic"})
     model = load_model(path)
     np.testing.assert_allclose(
-        model.predict_proba_features(model.inputs(X)), pipe.predict_proba(X), atol=1e-12
+        model.predict_proba_features(model_inputs(model, X)), pipe.predict_proba(X), atol=1e-12
     )
     assert model.metadata == {"dataset": "synthetic"}
     clamped = X[X["contact_type"] == "clamping"]
     chain = chain_classifier(robot, hidden=(6,), max_iter=150).fit(clamped, clamped["chain"])
     chain_model = load_model(save_model(tmp_path / "c.json", chain, "chain", {}))
     np.testing.assert_allclose(
-        chain_model.predict_proba_features(chain_model.inputs(clamped, robot)),
+        chain_model.predict_proba_features(model_inputs(chain_model, clamped, robot)),
         chain.predict_proba(clamped),
         atol=1e-12,
     )
@@ -132,14 +133,14 @@ def test_model_files_round_trip_and_refuse_tampering(tmp_path, robot):
 def test_model_files_with_a_valid_hash_but_inconsistent_content_are_refused(tmp_path, damage):
     """A file that hashes right but cannot be evaluated (written by another tool, say) is
     refused before any network reads past its arrays."""
-    from prcontact.learn.model_file import _digest
+    from prcontact.monitor.networks import digest
 
     X = synthetic_samples()
     y = (X["contact_type"] == "clamping").to_numpy().astype(int)
     pipe = contact_type_classifier(hidden=(4,), max_iter=50).fit(X, y)
     document = json.loads(save_model(tmp_path / "m.json", pipe, "contact_type", {}).read_text())
     damage(document["payload"])
-    document["sha256"] = _digest(document["payload"])
+    document["sha256"] = digest(document["payload"])
     path = tmp_path / "inconsistent.json"
     path.write_text(json.dumps(document))
     with pytest.raises(ModelFileError, match="does not match the model schema"):

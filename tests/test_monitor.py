@@ -17,12 +17,10 @@ from prcontact.cli import main
 from prcontact.control.stack import Action, Measurement, Mode
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier
 from prcontact.learn.features import (
-    F_EXT_HAT,
-    Q_P,
     add_time_course,
     line_of_action_distances,
 )
-from prcontact.learn.model_file import load_model, save_model
+from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.monitor.config import (
     DecisionConfig,
     MonitorConfig,
@@ -31,6 +29,7 @@ from prcontact.monitor.config import (
 from prcontact.monitor.kernels import PackedNetwork
 from prcontact.monitor.kernels import line_of_action_distances as distances_kernel
 from prcontact.monitor.monitor import FAULTS, ContactMonitor, MonitorReason
+from prcontact.monitor.networks import F_EXT_HAT, Q_P, load_model
 from prcontact.monitor.replay import (
     JointMapping,
     ReplayError,
@@ -179,7 +178,7 @@ def test_monitor_features_equal_the_offline_time_course(sets, models, clamping_l
     offline = add_time_course(frame)
     members = [load_model(models / name) for name in MonitorConfig().contact_models]
     p_offline = np.mean(
-        [m.predict_proba_features(m.inputs(offline))[:, 1] for m in members], axis=0
+        [m.predict_proba_features(model_inputs(m, offline))[:, 1] for m in members], axis=0
     )
     decisions = log.decisions
     classified = decisions["p_clamping"].notna().to_numpy()
@@ -196,8 +195,8 @@ def test_replaying_a_simulated_log_gives_the_same_decisions(sets, models, clampi
     path, log = clamping_log
     recorded = log.decisions
     assert (recorded["reason"] == MonitorReason.DECIDED).any()  # the monitor did react
-    replayed = replay(monitor_for(sets, models, EAGER), parquet_measurements(path))
-    assert len(replayed) == len(recorded)
+    replayed = replay(monitor_for(sets, models, EAGER), parquet_measurements(path)).columns()
+    assert len(replayed["t"]) == len(recorded)
     for column in ("action", "reason", "chain", "p_clamping", "evidence", "F_ext_hat_x"):
         np.testing.assert_array_equal(replayed[column], recorded[column], err_msg=column)
 
@@ -417,7 +416,7 @@ def test_a_ros2_bag_replays_like_the_parquet_log(sets, models, clamping_log, tmp
     np.testing.assert_array_equal(read[500].qp, ticks[500].qp)
     assert read[0].t == 0.0  # seconds since the first message
     assert read[500].t == pytest.approx(ticks[500].t - ticks[0].t, abs=1e-9)
-    from_bag = replay(monitor_for(sets, models, EAGER), iter(read))
+    from_bag = replay(monitor_for(sets, models, EAGER), iter(read)).columns()
     for column in ("action", "reason", "chain"):
         np.testing.assert_array_equal(from_bag[column], log.decisions[column], err_msg=column)
     np.testing.assert_allclose(from_bag["p_clamping"], log.decisions["p_clamping"], atol=1e-9)

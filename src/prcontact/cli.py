@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-import pandas as pd
 import typer
 
 from prcontact.errors import ConfigError, PrcontactError
@@ -414,6 +413,8 @@ def compare(
     ),
 ) -> None:
     """Trade-off fronts of every decision policy, tuned and certified operating points."""
+    import pandas as pd
+
     from prcontact.compare import compare as run_compare
 
     result = run_compare(evaluation, out)
@@ -501,8 +502,13 @@ def monitor_replay(
     """
     from prcontact.monitor.config import load_monitor_config
     from prcontact.monitor.monitor import ContactMonitor
-    from prcontact.monitor.replay import JointMapping, measurements, replay, same_decisions
-    from prcontact.report.monitor_figure import save_decision_figure
+    from prcontact.monitor.replay import (
+        JointMapping,
+        measurements,
+        read_decisions,
+        replay,
+        same_decisions,
+    )
     from prcontact.sim.config import load_bench
 
     monitor_config = load_monitor_config(config)
@@ -523,27 +529,37 @@ def monitor_replay(
     decisions = replay(monitor, measurements(log, mapping))
     seconds = time.perf_counter() - t0
     stem = log.stem
-    write_with(out / f"{stem}_replay.parquet", lambda tmp: decisions.to_parquet(tmp, index=False))
-    save_decision_figure(decisions, out / f"{stem}_replay.png", monitor_config.decision, stem)
-    decided = decisions[decisions["action"] != 0]
+    decisions.write_parquet(out / f"{stem}_replay.parquet")
+    columns = decisions.columns()
     typer.echo(
-        f"{len(decisions)} ticks in {seconds:.2f} s ({1e6 * seconds / max(len(decisions), 1):.1f}"
+        f"{decisions.n} ticks in {seconds:.2f} s ({1e6 * seconds / max(decisions.n, 1):.1f}"
         " us per tick)"
     )
+    decided = np.flatnonzero(columns["action"] != 0)
     if len(decided):
-        first = decided.iloc[0]
+        k = decided[0]
+        chain = columns["chain"][k]
+        detail = columns["detail"][k]
         typer.echo(
-            f"first decision: {first['action_name']} ({first['reason_name']}) at "
-            f"{first['t']:.3f} s, chain {first['chain'] + 1 if first['chain'] >= 0 else '-'}"
-            + (f": {first['detail']}" if first["detail"] else "")
+            f"first decision: {columns['action_name'][k]} ({columns['reason_name'][k]}) at "
+            f"{columns['t'][k]:.3f} s, chain {chain + 1 if chain >= 0 else '-'}"
+            + (f": {detail}" if detail else "")
         )
     else:
         typer.echo("no decision: no contact detected")
     recorded = log.with_name(f"{stem}_decisions.parquet")
     if recorded.is_file():
-        same = same_decisions(pd.read_parquet(recorded), decisions)
+        same = same_decisions(read_decisions(recorded), columns)
         typer.echo(f"same decisions as recorded in {recorded.name}: {'yes' if same else 'NO'}")
-    typer.echo(f"wrote {stem}_replay.parquet and .png in {out}")
+    wrote = f"{stem}_replay.parquet"
+    try:  # the figure needs the [report] extra; a robot PC may not have it
+        from prcontact.report.monitor_figure import save_decision_figure
+    except ImportError as e:
+        typer.echo(f"no figure ({e.name} is not installed: pip install 'prcontact[report]')")
+    else:
+        save_decision_figure(columns, out / f"{stem}_replay.png", monitor_config.decision, stem)
+        wrote += " and .png"
+    typer.echo(f"wrote {wrote} in {out}")
 
 
 @dataset_app.command("summary")
@@ -695,7 +711,12 @@ def _monitor_runs(paths, sets, bench_config, models: Path, config_path: Path, ta
     through a fresh monitor: the decisions must be the same."""
     from prcontact.monitor.config import load_monitor_config
     from prcontact.monitor.monitor import ContactMonitor
-    from prcontact.monitor.replay import parquet_measurements, replay, same_decisions
+    from prcontact.monitor.replay import (
+        parquet_measurements,
+        read_decisions,
+        replay,
+        same_decisions,
+    )
     from prcontact.report.monitor_figure import save_decision_figure
     from prcontact.sim.scenario import load_scenario
 
@@ -708,10 +729,10 @@ def _monitor_runs(paths, sets, bench_config, models: Path, config_path: Path, ta
     for path in paths:
         scenario, reaction = load_scenario(path)
         summary = _simulate_and_write(scenario, reaction, sets, bench_config, target, make)
-        recorded = pd.read_parquet(target / f"{scenario.name}_decisions.parquet")
+        recorded = read_decisions(target / f"{scenario.name}_decisions.parquet")
         monitor = ContactMonitor.from_files(sets["model"], bench_config.stack, models, config)
         replayed = replay(monitor, parquet_measurements(target / f"{scenario.name}.parquet"))
-        same = same_decisions(recorded, replayed)
+        same = same_decisions(recorded, replayed.columns())
         save_decision_figure(
             recorded, target / f"{scenario.name}_decisions.png", config.decision, scenario.name
         )

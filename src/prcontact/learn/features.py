@@ -15,19 +15,18 @@ import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin
 
+from prcontact.monitor.networks import (
+    CHAIN_INPUTS,
+    CONTACT_INPUTS,
+    F_EXT_HAT,
+    Q_P,
+    RATES,
+    TIME_COURSE_WINDOW,
+)
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 
-F_EXT_HAT = ("F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi")
 X_HAT = ("x_hat_x", "x_hat_y", "x_hat_phi")
-Q_P = ("qp_1", "qp_2", "qp_3")
-# 50 ms: long enough to average the observer's noise (its own time constant is 50 ms),
-# short enough to reach back only to the contact's start at detection. Measured
-# leave-one-configuration-out on the default campaign (balanced accuracy, mean over
-# held-out configurations): 75.6 % without rates, 85.6 / 85.5 / 84.0 % with 30 / 50 /
-# 100 ms windows.
-TIME_COURSE_WINDOW = 0.05
-RATES = tuple(f"d{c}_dt" for c in (*F_EXT_HAT, *Q_P))
 
 
 def add_time_course(samples: pd.DataFrame, window: float = TIME_COURSE_WINDOW) -> pd.DataFrame:
@@ -188,7 +187,7 @@ class ContactTypeFeatures(TransformerMixin, BaseEstimator):
         numpy.ndarray
             The three names.
         """
-        return np.array(F_EXT_HAT, dtype=object)
+        return np.array(CONTACT_INPUTS["paper"], dtype=object)
 
 
 class ChainFeatures(TransformerMixin, BaseEstimator):
@@ -254,7 +253,7 @@ class ChainFeatures(TransformerMixin, BaseEstimator):
         numpy.ndarray
             The six names.
         """
-        return np.array([*F_EXT_HAT, "d_1", "d_2", "d_3"], dtype=object)
+        return np.array(CHAIN_INPUTS, dtype=object)
 
 
 class TimeCourseFeatures(TransformerMixin, BaseEstimator):
@@ -318,4 +317,4 @@ class TimeCourseFeatures(TransformerMixin, BaseEstimator):
         numpy.ndarray
             The nine names.
         """
-        return np.array([*F_EXT_HAT, *RATES], dtype=object)
+        return np.array(CONTACT_INPUTS["time_course"], dtype=object)

@@ -9,6 +9,10 @@ from pathlib import Path
 from prcontact.errors import ConfigError
 from prcontact.tomlio import load_file
 
+# a tick at the deadline is still within it: times since detection are differences of
+# time stamps, off by rounding (0.1 s can come out as 0.10000000000000009 s)
+DEADLINE_TOLERANCE = 1e-6
+
 
 @dataclass(frozen=True)
 class DecisionConfig:

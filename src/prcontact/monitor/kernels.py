@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numba import njit
 
-from prcontact.learn.model_file import ExportedModel
+from prcontact.monitor.networks import ExportedModel
 
 
 class PackedNetwork:

@@ -26,9 +26,7 @@ import numpy as np
 
 from prcontact.control.config import StackConfig
 from prcontact.control.stack import Action, Measurement, Mode, Reason, RobotStack
-from prcontact.learn.features import TIME_COURSE_WINDOW, ChainFeatures, TimeCourseFeatures
-from prcontact.learn.model_file import ExportedModel, load_model
-from prcontact.monitor.config import MonitorConfig
+from prcontact.monitor.config import DEADLINE_TOLERANCE, MonitorConfig
 from prcontact.monitor.kernels import (
     CHECK_NON_FINITE,
     CHECK_OK,
@@ -37,9 +35,15 @@ from prcontact.monitor.kernels import (
     line_of_action_distances,
     window_rates,
 )
+from prcontact.monitor.networks import (
+    CHAIN_INPUTS,
+    CONTACT_INPUTS,
+    TIME_COURSE_WINDOW,
+    ExportedModel,
+    load_model,
+)
 from prcontact.robot.parameters import BPX, BPY, RobotParameters, pack
 from prcontact.robot.realtime import ModelStatus
-from prcontact.safety.decision import DEADLINE_TOLERANCE
 
 
 class MonitorReason(IntEnum):
@@ -129,9 +133,9 @@ class Decision:
     detail: str = ""
 
 
-_TIME_COURSE = list(TimeCourseFeatures().get_feature_names_out())
-_PAPER = _TIME_COURSE[:3]
-_CHAIN = list(ChainFeatures().get_feature_names_out())
+_TIME_COURSE = list(CONTACT_INPUTS["time_course"])
+_PAPER = list(CONTACT_INPUTS["paper"])
+_CHAIN = list(CHAIN_INPUTS)
 
 
 def _check_models(contact: list[ExportedModel], chain: ExportedModel | None) -> str:
@@ -168,7 +172,7 @@ class ContactMonitor:
     stack_config : StackConfig
         Controller, observer, detection and reaction settings.
     contact_models : ExportedModel or list of ExportedModel or None
-        Loaded contact-type model files (:func:`prcontact.learn.model_file.load_model`);
+        Loaded contact-type model files (:func:`prcontact.monitor.networks.load_model`);
         with several, their mean probability (a deep ensemble).
     chain_model : ExportedModel or None
         The loaded chain model. A missing or incompatible model does not raise: every

@@ -12,20 +12,21 @@ A measurement stream is an iterator of :class:`~prcontact.control.stack.Measurem
   floats would lose the microseconds).
 
 :func:`replay` streams one through a monitor; :class:`DecisionLog` holds the decisions,
-one row per tick, in the same columns the simulated bench records.
+one row per tick, in the same columns the simulated bench records. Everything here needs
+only numpy (and pyarrow to read and write Parquet), so a robot PC replays without pandas.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from prcontact.control.stack import Action, Measurement
 from prcontact.errors import PrcontactError
+from prcontact.io import write_with
 from prcontact.monitor.monitor import ContactMonitor, Decision, MonitorReason
 
 AXES = ("x", "y", "phi")
@@ -119,23 +120,62 @@ class DecisionLog:
             self._details[self.n] = d.detail
         self.n += 1
 
-    def frame(self) -> pd.DataFrame:
-        """The decisions as a table.
+    def columns(self) -> dict[str, np.ndarray]:
+        """The decisions as named columns (``pandas.DataFrame(log.columns())`` is a table).
 
         Returns
         -------
-        pandas.DataFrame
+        dict of str to numpy.ndarray
             :data:`DECISION_COLUMNS`, with ``action`` and ``reason`` also by name
             (``action_name``, ``reason_name``) and a fault's ``detail``.
         """
-        frame = pd.DataFrame(self._values[: self.n], columns=list(DECISION_COLUMNS))
+        values = self._values[: self.n]
+        out = {c: values[:, j].copy() for j, c in enumerate(DECISION_COLUMNS)}
         for column in ("action", "reason", "chain", "contact_type"):
-            frame[column] = frame[column].astype(np.int64)
-        frame["contact"] = frame["contact"].astype(bool)
-        frame["action_name"] = [Action(a).name for a in frame["action"]]
-        frame["reason_name"] = [MonitorReason(r).name for r in frame["reason"]]
-        frame["detail"] = [self._details.get(k, "") for k in range(self.n)]
-        return frame
+            out[column] = out[column].astype(np.int64)
+        out["contact"] = out["contact"].astype(bool)
+        out["action_name"] = np.array([Action(a).name for a in out["action"]], dtype=object)
+        out["reason_name"] = np.array([MonitorReason(r).name for r in out["reason"]], dtype=object)
+        out["detail"] = np.array([self._details.get(k, "") for k in range(self.n)], dtype=object)
+        return out
+
+    def write_parquet(self, path: str | Path) -> Path:
+        """Write the decisions as a Parquet table, atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file.
+
+        Returns
+        -------
+        Path
+            The written file.
+        """
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.table(self.columns())
+        return write_with(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def read_decisions(path: str | Path) -> dict[str, np.ndarray]:
+    """A decision log written by :meth:`DecisionLog.write_parquet` (or the bench).
+
+    Parameters
+    ----------
+    path : str or Path
+        The Parquet file.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Its columns.
+    """
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    return {name: table.column(name).to_numpy() for name in table.column_names}
 
 
 def parquet_measurements(path: str | Path) -> Iterator[Measurement]:
@@ -157,12 +197,15 @@ def parquet_measurements(path: str | Path) -> Iterator[Measurement]:
     ReplayError
         If the file lacks a column.
     """
+    import pyarrow.parquet as pq
+
     columns = ["t", *(f"{v}_{i}" for v in ("qa", "qp", "tau_meas") for i in (1, 2, 3))]
-    frame = pd.read_parquet(path)
-    missing = [c for c in columns if c not in frame]
+    present = set(pq.read_schema(path).names)
+    missing = [c for c in columns if c not in present]
     if missing:
         raise ReplayError(f"{path}: not a measurement log, it lacks the columns {missing}")
-    values = frame[columns].to_numpy(dtype=float)
+    table = pq.read_table(path, columns=columns)
+    values = np.column_stack([table.column(c).to_numpy().astype(float) for c in columns])
     for row in values:
         yield Measurement(float(row[0]), row[1:4].copy(), row[4:7].copy(), row[7:10].copy())
 
@@ -262,7 +305,7 @@ def measurements(path: str | Path, mapping: JointMapping | None = None):
     raise ReplayError(f"{path}: replay reads .parquet logs and .mcap bags, not {path.suffix!r}")
 
 
-def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> pd.DataFrame:
+def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> DecisionLog:
     """Step the monitor through a measurement stream.
 
     Parameters
@@ -274,24 +317,24 @@ def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> pd.DataFra
 
     Returns
     -------
-    pandas.DataFrame
-        The decisions (:meth:`DecisionLog.frame`).
+    DecisionLog
+        The decisions.
     """
     monitor.reset()
     log = DecisionLog()
     for m in stream:
         log.record(monitor.step(m))
-    return log.frame()
+    return log
 
 
-def same_decisions(a: pd.DataFrame, b: pd.DataFrame) -> bool:
+def same_decisions(a: Mapping, b: Mapping) -> bool:
     """Whether two decision logs hold the same decisions, tick by tick (bit for bit).
 
     Parameters
     ----------
-    a, b : pandas.DataFrame
-        Decision logs (:meth:`DecisionLog.frame`), for example a simulation's and its
-        replay's.
+    a, b : mapping of str to array_like
+        Decision columns (:meth:`DecisionLog.columns`, :func:`read_decisions`, or a
+        table with those columns), for example a simulation's and its replay's.
 
     Returns
     -------
@@ -299,7 +342,9 @@ def same_decisions(a: pd.DataFrame, b: pd.DataFrame) -> bool:
         Same length, and equal ``action``, ``reason``, ``chain``, ``p_clamping`` and
         ``evidence`` (NaN equal to NaN).
     """
-    return len(a) == len(b) and all(
-        np.array_equal(a[c].to_numpy(), b[c].to_numpy(), equal_nan=True)
-        for c in ("action", "reason", "chain", "p_clamping", "evidence")
+    columns = ("action", "reason", "chain", "p_clamping", "evidence")
+    first, second = ([np.asarray(x[c], dtype=float) for c in columns] for x in (a, b))
+    return all(
+        u.shape == v.shape and np.array_equal(u, v, equal_nan=True)
+        for u, v in zip(first, second, strict=True)
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib
@@ -19,15 +20,16 @@ from prcontact.monitor.monitor import MonitorReason
 
 
 def save_decision_figure(
-    decisions: pd.DataFrame, path: str | Path, policy: DecisionConfig, title: str = ""
+    decisions: Mapping, path: str | Path, policy: DecisionConfig, title: str = ""
 ) -> Path:
     """Three panels over time: ``F_ext_hat``; ``p(clamping)`` and its evidence with the
     thresholds; the action and the reason.
 
     Parameters
     ----------
-    decisions : pandas.DataFrame
-        From :meth:`prcontact.monitor.replay.DecisionLog.frame`.
+    decisions : mapping of str to array_like
+        Decision columns (:meth:`prcontact.monitor.replay.DecisionLog.columns`,
+        :func:`~prcontact.monitor.replay.read_decisions`, or such a table).
     path : str or Path
         The PNG to write.
     policy : DecisionConfig
@@ -40,6 +42,7 @@ def save_decision_figure(
     Path
         The written file.
     """
+    decisions = pd.DataFrame(dict(decisions))
     t = decisions["t"].to_numpy() - decisions["t"].iloc[0]
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     ax = axes[0]

@@ -21,11 +21,9 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
+from prcontact.monitor.config import DEADLINE_TOLERANCE
 
 P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
-# a tick at the deadline is still within it: times since detection are differences of
-# time stamps, off by rounding (0.1 s can come out as 0.10000000000000009 s)
-DEADLINE_TOLERANCE = 1e-6
 
 
 class Action(StrEnum):

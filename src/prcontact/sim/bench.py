@@ -526,5 +526,5 @@ def run_scenario(
             decisions.record(loop.decision)
         rec.record(k, loop.measurement, out, loop.plant, limit, kind, chain)
     log = ScenarioLog(scenario, loop.human, loop.t_contact_planned, rec.columns())
-    log.decisions = None if decisions is None else decisions.frame()
+    log.decisions = None if decisions is None else pd.DataFrame(decisions.columns())
     return log
