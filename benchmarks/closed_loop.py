@@ -13,7 +13,8 @@ import time
 
 import numpy as np
 
-from prcontact.control.stack import Action, RobotStack
+from prcontact.control.reactions import Action
+from prcontact.control.stack import RobotStack
 from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.bench import react_on_detection, run_scenario
 from prcontact.sim.config import BenchConfig

@@ -7,9 +7,9 @@ each branch runs for the campaign's counterfactual duration. It prints, per true
 type and variant, :func:`prcontact.safety.relief.relief_table` (freed within 0.3 s and by
 the end, final force against zero-g's, harm beyond zero-g's branch, rises against the
 decision-instant force, shortened motions, watchdog stops), with the zero-g branch (its
-variant empty) as the reference. This is how the defaults of
-``[stack.reactions]`` were chosen (see the issue notes); the campaign's counterfactuals give
-the same figures for the defaults in the report.
+variant empty) as the reference. This is how the defaults of ``[reactions]`` in
+``configs/stack.toml`` were chosen (see the issue notes); the campaign's counterfactuals
+give the same figures for the defaults in the report.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ FAST = MotionLimits((0.5, 0.5, 3.0), (10.0, 10.0, 40.0), (500.0, 500.0, 2000.0))
 SLOW_OPENING = MotionLimits((0.3, 0.3, 1.5), (5.0, 5.0, 20.0), (200.0, 200.0, 800.0))
 SLOW_RETRACTION = MotionLimits((0.3, 0.3, 1.0), (5.0, 5.0, 10.0), (200.0, 200.0, 400.0))
 CAMPAIGN = Path(__file__).resolve().parents[1] / "configs" / "campaign.toml"
-# name -> overrides of [stack.reactions]; "zero_g" and "none" are the references
+# name -> overrides of [reactions] (configs/stack.toml); "zero_g" and "none" are the references
 CLAMPING_VARIANTS = {
     "rotation 10 deg (platform_rotation)": {
         "opening_variant": "platform_rotation",

@@ -12,9 +12,13 @@ import pandas as pd
 import pytest
 
 from prcontact.cli import main
-from prcontact.control.stack import Action, RobotStack
+from prcontact.control.config import StackConfig, load_stack
+from prcontact.control.reactions import Action
+from prcontact.control.stack import RobotStack
+from prcontact.data.schema import log_columns
+from prcontact.errors import ConfigError
 from prcontact.robot import RobotModel, load_robot
-from prcontact.sim.bench import log_columns, react_on_detection, run_scenario, summarize
+from prcontact.sim.bench import react_on_detection, run_scenario, summarize
 from prcontact.sim.config import BenchConfig, WatchdogConfig, load_bench
 from prcontact.sim.mjcf import HumanBody
 from prcontact.sim.plant import Plant, PlantError
@@ -38,6 +42,19 @@ def sets():
 
 def test_bench_file_states_the_defaults():
     assert load_bench(ROOT / "configs" / "bench.toml") == BenchConfig()
+    assert load_stack(ROOT / "configs" / "stack.toml") == StackConfig()
+
+
+def test_the_bench_includes_the_stack_file_or_a_stack_table(tmp_path):
+    (tmp_path / "robot_side.toml").write_text("[detection]\nthreshold = [5.0, 5.0, 0.5]\n")
+    (tmp_path / "bench.toml").write_text('seed = 3\nstack = "robot_side.toml"\n')
+    bench = load_bench(tmp_path / "bench.toml")
+    assert bench.seed == 3 and bench.stack.detection.threshold == (5.0, 5.0, 0.5)
+    (tmp_path / "inline.toml").write_text("[stack.detection]\nthreshold = [6.0, 6.0, 0.6]\n")
+    assert load_bench(tmp_path / "inline.toml").stack.detection.threshold == (6.0, 6.0, 0.6)
+    (tmp_path / "lost.toml").write_text('stack = "nowhere.toml"\n')
+    with pytest.raises(ConfigError, match=r"nowhere\.toml"):
+        load_bench(tmp_path / "lost.toml")
 
 
 @pytest.mark.parametrize("part", ["hand", "lower_arm", "upper_arm"])

@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from prcontact.control.config import MotionLimits, ObserverConfig
+from prcontact.control.interface import Measurement, Reason
 from prcontact.control.kernels import differentiate_lowpass
-from prcontact.control.stack import Action, Measurement, Mode, Reason, RobotStack
+from prcontact.control.reactions import Action, Mode
+from prcontact.control.stack import RobotStack
 from prcontact.control.trajectory import PointToPoint
 from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.config import BenchConfig

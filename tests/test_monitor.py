@@ -14,7 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from prcontact.cli import main
-from prcontact.control.stack import Action, Measurement, Mode
+from prcontact.control.interface import Measurement
+from prcontact.control.reactions import Action, Mode
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier
 from prcontact.learn.features import (
     add_time_course,

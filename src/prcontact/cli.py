@@ -21,6 +21,7 @@ from prcontact.robot import RobotModel, load_robot, load_robot_sets
 
 DEFAULT_ROBOT = Path("configs/imes_3rrr.toml")
 DEFAULT_BENCH = Path("configs/bench.toml")
+DEFAULT_STACK = Path("configs/stack.toml")
 DEFAULT_SCENARIO = Path("configs/scenarios/platform_collision.toml")
 DEFAULT_CAMPAIGN = Path("configs/campaign.toml")
 DEFAULT_MONITOR = Path("configs/monitor.toml")
@@ -481,9 +482,7 @@ def monitor_replay(
     robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
         DEFAULT_ROBOT
     ),
-    bench: Annotated[Path, typer.Option(help="Bench file (the stack's settings).")] = (
-        DEFAULT_BENCH
-    ),
+    stack: Annotated[Path, typer.Option(help="The stack's settings.")] = DEFAULT_STACK,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/replay"),
     topic: Annotated[str, typer.Option(help="JointState topic of an MCAP bag.")] = (
         "/joint_states"
@@ -500,6 +499,7 @@ def monitor_replay(
     If the log comes from prcontact simulate-one --monitor, the decisions it recorded
     (<name>_decisions.parquet beside it) are compared with the replayed ones.
     """
+    from prcontact.control.config import load_stack
     from prcontact.monitor.config import load_monitor_config
     from prcontact.monitor.monitor import ContactMonitor
     from prcontact.monitor.replay import (
@@ -509,7 +509,6 @@ def monitor_replay(
         replay,
         same_decisions,
     )
-    from prcontact.sim.config import load_bench
 
     monitor_config = load_monitor_config(config)
     _require_models(models, monitor_config)
@@ -523,7 +522,7 @@ def monitor_replay(
             raise ConfigError(f"{option} needs three joint names, got {value!r}")
     mapping = JointMapping(topic, names["--active-joints"], names["--passive-joints"])
     monitor = ContactMonitor.from_files(
-        load_robot(robot, "model"), load_bench(bench).stack, models, monitor_config
+        load_robot(robot, "model"), load_stack(stack), models, monitor_config
     )
     t0 = time.perf_counter()
     decisions = replay(monitor, measurements(log, mapping))

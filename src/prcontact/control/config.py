@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from prcontact.errors import ConfigError
+from prcontact.tomlio import load_file
 
 
 def _all_positive(owner: str, name: str, values: tuple[float, ...]) -> None:
@@ -275,3 +277,26 @@ class StackConfig:
             raise ConfigError("stack.velocity_cutoff_hz must be between 0 and the Nyquist rate")
         if not self.torque_limit > 0.0:
             raise ConfigError("stack.torque_limit must be > 0")
+
+
+def load_stack(path: str | Path) -> StackConfig:
+    """Load the stack's settings from TOML (``configs/stack.toml``); absent keys keep
+    their defaults.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    StackConfig
+        The settings.
+
+    Raises
+    ------
+    ConfigError
+        For a missing file, or an unknown, missing or mistyped key (naming the key and
+        the file).
+    """
+    return load_file(StackConfig, path)

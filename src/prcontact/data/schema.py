@@ -15,7 +15,50 @@ import numpy as np
 import pandas as pd
 
 from prcontact.errors import PrcontactError
-from prcontact.sim.bench import log_columns
+
+AXES = ("x", "y", "phi")
+CHAINS = ("1", "2", "3")
+
+
+def log_columns() -> dict[str, str]:
+    """Names and meanings of the columns of a 1 kHz log
+    (:class:`prcontact.sim.bench.ScenarioLog`; the samples table has them too).
+
+    Returns
+    -------
+    dict of str to str
+        Column name to description (unit).
+    """
+    cols = {"t": "time (s)"}
+    for c in CHAINS:
+        cols[f"qa_{c}"] = f"measured active joint angle of chain {c} (rad)"
+        cols[f"qp_{c}"] = f"measured passive joint angle of chain {c} (rad)"
+        cols[f"tau_meas_{c}"] = f"measured motor torque of chain {c} (N m)"
+        cols[f"tau_cmd_{c}"] = f"commanded motor torque of chain {c} (N m)"
+    for a in AXES:
+        cols[f"x_hat_{a}"] = f"estimated pose, {a} (m or rad)"
+        cols[f"xd_hat_{a}"] = f"estimated twist, {a} (m/s or rad/s)"
+        cols[f"x_d_{a}"] = f"desired pose, {a} (m or rad)"
+        cols[f"F_ext_hat_{a}"] = f"observer estimate of F_ext, {a} (N or N m)"
+        cols[f"x_true_{a}"] = f"true pose, {a} (m or rad)"
+        cols[f"F_ext_true_{a}"] = f"true external wrench in platform coordinates, {a} (N or N m)"
+    cols.update(
+        contact_detected="stack: some |F_ext_hat_i| > eps_i",
+        hard_limit="stack: some |F_ext_hat_i| above the hard limit",
+        mode="stack controller mode (Mode)",
+        model_status="stack model status (ModelStatus)",
+        contact_force="truth: largest contact-point force on the body part (N)",
+        contact_force_total="truth: sum of contact-point forces on the body part (N)",
+        contact_points="truth: number of contact points",
+        contact_geom="truth: robot body at the largest point (index into robot_geoms, -1 none)",
+        contact_kind="truth: 0 no contact, 1 collision, 2 clamping (while touching)",
+        contact_chain="truth: clamped chain 0-2 while a clamping touches, else -1",
+        contact_point_x="truth: x of the largest contact point (m)",
+        contact_point_y="truth: y of the largest contact point (m)",
+        iso_ratio="truth: contact_force / ISO/TS 15066 limit (transient for collisions, "
+        "quasi-static for clamping)",
+    )
+    return cols
 
 
 class DatasetError(PrcontactError, ValueError):

@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from prcontact.control.config import StackConfig
-from prcontact.control.stack import Action, Measurement, Mode, Reason, RobotStack
+from prcontact.control.interface import Measurement, Reason
+from prcontact.control.reactions import Action, Mode
+from prcontact.control.stack import RobotStack
 from prcontact.monitor.config import DEADLINE_TOLERANCE, MonitorConfig
 from prcontact.monitor.kernels import (
     CHECK_NON_FINITE,

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from prcontact.control.stack import Action, Measurement
+from prcontact.control.interface import Measurement
+from prcontact.control.reactions import Action
 from prcontact.errors import PrcontactError
 from prcontact.io import write_with
 from prcontact.monitor.monitor import ContactMonitor, Decision, MonitorReason

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from prcontact.control.stack import Action
+from prcontact.control.reactions import Action
 from prcontact.io import write_with
 from prcontact.monitor.config import DecisionConfig
 from prcontact.monitor.monitor import MonitorReason

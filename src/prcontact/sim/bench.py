@@ -16,7 +16,10 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from prcontact.control.stack import Action, Measurement, RobotStack, StackOutput
+from prcontact.control.interface import Measurement, StackOutput
+from prcontact.control.reactions import Action
+from prcontact.control.stack import RobotStack
+from prcontact.data.schema import AXES, CHAINS, log_columns
 from prcontact.io import write_with
 from prcontact.monitor.monitor import ContactMonitor, Decision
 from prcontact.monitor.replay import DecisionLog
@@ -26,9 +29,6 @@ from prcontact.sim.config import BenchConfig
 from prcontact.sim.mjcf import HumanBody
 from prcontact.sim.plant import Plant
 from prcontact.sim.scenario import CONTACT_KINDS, ReactionSpec, Scenario, place_body_part
-
-AXES = ("x", "y", "phi")
-CHAINS = ("1", "2", "3")
 
 
 @dataclass
@@ -44,7 +44,7 @@ class ScenarioLog:
     t_contact_planned : float
         Planned contact time (s), NaN without contact.
     columns : dict of str to numpy.ndarray
-        The per-tick signals (see :func:`log_columns`).
+        The per-tick signals (see :func:`prcontact.data.schema.log_columns`).
     decisions : pandas.DataFrame or None
         A contact monitor's decisions per tick, if one ran the stack
         (:class:`prcontact.monitor.replay.DecisionLog`).
@@ -62,7 +62,7 @@ class ScenarioLog:
         Returns
         -------
         pandas.DataFrame
-            Columns as in :func:`log_columns`.
+            Columns as in :func:`prcontact.data.schema.log_columns`.
         """
         return pd.DataFrame(self.columns)
 
@@ -82,46 +82,6 @@ class ScenarioLog:
         frame = self.frame()
         frame.attrs["scenario"] = repr(self.scenario)
         return write_with(path, lambda tmp: frame.to_parquet(tmp, index=False))
-
-
-def log_columns() -> dict[str, str]:
-    """Names and meanings of the columns of a :class:`ScenarioLog`.
-
-    Returns
-    -------
-    dict of str to str
-        Column name to description (unit).
-    """
-    cols = {"t": "time (s)"}
-    for c in CHAINS:
-        cols[f"qa_{c}"] = f"measured active joint angle of chain {c} (rad)"
-        cols[f"qp_{c}"] = f"measured passive joint angle of chain {c} (rad)"
-        cols[f"tau_meas_{c}"] = f"measured motor torque of chain {c} (N m)"
-        cols[f"tau_cmd_{c}"] = f"commanded motor torque of chain {c} (N m)"
-    for a in AXES:
-        cols[f"x_hat_{a}"] = f"estimated pose, {a} (m or rad)"
-        cols[f"xd_hat_{a}"] = f"estimated twist, {a} (m/s or rad/s)"
-        cols[f"x_d_{a}"] = f"desired pose, {a} (m or rad)"
-        cols[f"F_ext_hat_{a}"] = f"observer estimate of F_ext, {a} (N or N m)"
-        cols[f"x_true_{a}"] = f"true pose, {a} (m or rad)"
-        cols[f"F_ext_true_{a}"] = f"true external wrench in platform coordinates, {a} (N or N m)"
-    cols.update(
-        contact_detected="stack: some |F_ext_hat_i| > eps_i",
-        hard_limit="stack: some |F_ext_hat_i| above the hard limit",
-        mode="stack controller mode (Mode)",
-        model_status="stack model status (ModelStatus)",
-        contact_force="truth: largest contact-point force on the body part (N)",
-        contact_force_total="truth: sum of contact-point forces on the body part (N)",
-        contact_points="truth: number of contact points",
-        contact_geom="truth: robot body at the largest point (index into robot_geoms, -1 none)",
-        contact_kind="truth: 0 no contact, 1 collision, 2 clamping (while touching)",
-        contact_chain="truth: clamped chain 0-2 while a clamping touches, else -1",
-        contact_point_x="truth: x of the largest contact point (m)",
-        contact_point_y="truth: y of the largest contact point (m)",
-        iso_ratio="truth: contact_force / ISO/TS 15066 limit (transient for collisions, "
-        "quasi-static for clamping)",
-    )
-    return cols
 
 
 _INT_COLUMNS = {
@@ -245,7 +205,7 @@ class Recorder:
             ints["contact_chain"][k] = chain
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The recorded signals by column name, in :func:`log_columns` order.
+        """The recorded signals by column name, in :func:`prcontact.data.schema.log_columns` order.
 
         Returns
         -------

@@ -10,9 +10,9 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from prcontact.control.config import StackConfig
+from prcontact.control.config import StackConfig, load_stack
 from prcontact.errors import ConfigError
-from prcontact.tomlio import load_file
+from prcontact.tomlio import Table, load_dataclass, read_toml
 
 
 def _positive(owner: str, **values: float) -> None:
@@ -350,6 +350,10 @@ class BenchConfig:
 def load_bench(path: str | Path) -> BenchConfig:
     """Load a bench configuration from TOML; absent keys keep their defaults.
 
+    The stack's settings are either the table ``[stack]`` or, as in
+    ``configs/bench.toml``, ``stack = "FILE"``: a stack file of its own
+    (:func:`prcontact.control.config.load_stack`), relative to the bench file.
+
     Parameters
     ----------
     path : str or Path
@@ -365,4 +369,11 @@ def load_bench(path: str | Path) -> BenchConfig:
     ConfigError
         For an unknown, missing or mistyped key (naming the key and the file).
     """
-    return load_file(BenchConfig, path)
+    path = Path(path)
+    data = read_toml(path)
+    stack = data.get("stack")
+    if not isinstance(stack, str):
+        return load_dataclass(BenchConfig, Table(data, "", str(path)))
+    del data["stack"]
+    bench = load_dataclass(BenchConfig, Table(data, "", str(path)))
+    return replace(bench, stack=load_stack(path.parent / stack))

@@ -8,8 +8,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
+from prcontact.control.interface import Reason
 from prcontact.control.reactions import REACTIONS, Action, Reaction
-from prcontact.control.stack import Reason
 from prcontact.data.schema import COUNTERFACTUALS, EVENTS, SAMPLES
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.bench import ClosedLoop, Recorder

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from prcontact.control.stack import Measurement
+from prcontact.control.interface import Measurement
 from prcontact.errors import PrcontactError
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
