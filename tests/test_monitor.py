@@ -4,6 +4,8 @@ behaviour under injected faults, replay of Parquet logs and ROS 2 bags (MCAP).""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import tracemalloc
 from dataclasses import replace
 
@@ -442,6 +444,40 @@ def test_monitor_replay_command(models, clamping_log, tmp_path, capsys):
     assert "no model file; train one with prcontact train" in capsys.readouterr().err
     assert main(["monitor", "replay", str(tmp_path / "none.bag"), "--models", str(models)]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_core_install_alone_replays_a_log(models, clamping_log, tmp_path):
+    """``pip install prcontact`` without extras (the robot side and the CLI, no pandas,
+    scikit-learn, MuJoCo or matplotlib) replays a log with the same decisions."""
+    path, _ = clamping_log
+    venv = tmp_path / "core"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
+    subprocess.run([*pip, str(ROOT)], check=True, capture_output=True)
+    listed = subprocess.run(
+        [str(python), "-m", "pip", "list", "--format=freeze"], capture_output=True, text=True
+    ).stdout.lower()
+    for offline in ("pandas", "scikit-learn", "mujoco", "matplotlib"):
+        assert f"\n{offline}==" not in f"\n{listed}", f"the core install pulled in {offline}"
+    config = tmp_path / "eager.toml"
+    config.write_text("[decision]\nt_low = 0.5\nt_high = 0.5\n")
+    done = subprocess.run(
+        [
+            str(venv / "bin" / "prcontact"),
+            *("monitor", "replay", str(path), "--models", str(models)),
+            *("--config", str(config), "--robot", str(IMES_TOML)),
+            *("--stack", str(ROOT / "configs" / "stack.toml"), "--out", str(tmp_path / "out")),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "same decisions as recorded in clamping_chain1_decisions.parquet: yes" in done.stdout
+    assert "no figure (matplotlib is not installed" in done.stdout
+    assert (tmp_path / "out" / "clamping_chain1_replay.parquet").is_file()
 
 
 def test_measurements_of_other_numeric_types_give_the_same_decisions(sets, models, stream):
