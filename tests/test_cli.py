@@ -65,24 +65,12 @@ def test_pose_prints_the_check_values_as_json(capsys):
 
 
 @pytest.mark.slow
-def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys):
+def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys, monkeypatch):
     # what CI runs end to end: bench scenarios, quick campaign (2 configurations), training,
-    # leave-one-configuration-out evaluation, dangerous-reaction sweep, report
-    args = [
-        "reproduce",
-        "--quick",
-        "--config",
-        str(IMES_TOML),
-        "--bench",
-        str(ROOT / "configs/bench.toml"),
-        "--scenarios",
-        str(ROOT / "configs/scenarios"),
-        "--campaign",
-        str(ROOT / "configs/campaign.toml"),
-        "--out",
-        str(tmp_path),
-    ]
-    assert main(args) == 0
+    # leave-one-configuration-out evaluation, dangerous-reaction sweep, report; from a
+    # directory without configs/: the defaults ship with the package
+    monkeypatch.chdir(tmp_path)
+    assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 0
     for name in ("platform_collision", "clamping_chain1"):
         summary = json.loads((tmp_path / "scenarios" / f"{name}.json").read_text())
         assert summary["peak_contact_force_N"] > 10.0

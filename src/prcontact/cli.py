@@ -19,12 +19,15 @@ from prcontact.errors import ConfigError, PrcontactError
 from prcontact.io import write_json, write_with
 from prcontact.robot import RobotModel, load_robot, load_robot_sets
 
-DEFAULT_ROBOT = Path("configs/imes_3rrr.toml")
-DEFAULT_BENCH = Path("configs/bench.toml")
-DEFAULT_STACK = Path("configs/stack.toml")
-DEFAULT_SCENARIO = Path("configs/scenarios/platform_collision.toml")
-DEFAULT_CAMPAIGN = Path("configs/campaign.toml")
-DEFAULT_MONITOR = Path("configs/monitor.toml")
+# the default configurations ship inside the package (the repository's configs/ is a link
+# to them), so the commands work from any directory
+CONFIGS = Path(__file__).resolve().parent / "configs"
+DEFAULT_ROBOT = CONFIGS / "imes_3rrr.toml"
+DEFAULT_BENCH = CONFIGS / "bench.toml"
+DEFAULT_STACK = CONFIGS / "stack.toml"
+DEFAULT_SCENARIO = CONFIGS / "scenarios" / "platform_collision.toml"
+DEFAULT_CAMPAIGN = CONFIGS / "campaign.toml"
+DEFAULT_MONITOR = CONFIGS / "monitor.toml"
 
 app = typer.Typer(
     add_completion=False,
