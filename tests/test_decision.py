@@ -11,12 +11,13 @@ from prcontact.learn.classifiers import contact_type_classifier
 from prcontact.learn.features import TimeCourseFeatures, add_time_course
 from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.monitor.networks import RATES, load_model
+from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.certify import certify, conformal_p_values
 from prcontact.safety.decision import (
     ConformalPolicy,
     SequentialPolicy,
-    ThresholdPolicy,
     outcome_rates,
+    predict_action,
 )
 from prcontact.safety.policies import THRESHOLDS, paper_ratios, policy_points
 from test_policies import synthetic
@@ -32,7 +33,7 @@ def test_policy_objects_agree_with_the_fronts():
         for _ in range(10):
             t_low, t_high = 1.0 - rng.choice(THRESHOLDS), rng.choice(THRESHOLDS)
             policy = ThresholdPolicy(t_low, t_high, evidence=evidence)
-            rates = outcome_rates(policy.predict_action(predictions), predictions, danger)
+            rates = outcome_rates(predict_action(policy, predictions), predictions, danger)
             row = pooled.loc[(method, t_low, t_high)]
             for key, value in rates.items():
                 assert value == pytest.approx(row[key], abs=1e-12), (method, key)
@@ -49,7 +50,7 @@ def test_threshold_policy_actions_and_its_errors():
             "ensemble_std": [0.0, 0.0, 0.3, 0.0],
         }
     )
-    actions = ThresholdPolicy(0.1, 0.9).predict_action(X)
+    actions = predict_action(ThresholdPolicy(0.1, 0.9), X)
     assert actions["action"].tolist() == [
         "retraction",
         "fallback",
@@ -58,7 +59,7 @@ def test_threshold_policy_actions_and_its_errors():
     ]
     assert actions["chain"].tolist() == [0, 0, 2, 0]
     np.testing.assert_allclose(actions["waited"], X["t_since_detection"])
-    gated = ThresholdPolicy(0.1, 0.9, gates=(("ensemble_std", 0.2),)).predict_action(X)
+    gated = predict_action(ThresholdPolicy(0.1, 0.9, gates=(("ensemble_std", 0.2),)), X)
     assert gated["action"].iloc[2] == "fallback"
     with pytest.raises(ValueError, match=r"0 <= t_low <= 0\.5 <= t_high <= 1"):
         ThresholdPolicy(0.6, 0.9)
@@ -79,8 +80,10 @@ def test_sequential_policy_takes_the_first_reaction_or_falls_back_at_the_deadlin
     decided = SequentialPolicy(ThresholdPolicy(0.1, 0.9), deadline=0.1).predict_action(X)
     assert decided.loc[0, "action"] == "structure_opening" and decided.loc[0, "chain"] == 1
     assert decided.loc[0, "waited"] == 0.02 and decided.loc[0, "sample"] == 11
-    # event 1 becomes certain only after the deadline: the fallback, at its last tick in time
-    assert decided.loc[1, "action"] == "fallback" and decided.loc[1, "waited"] == 0.05
+    # event 1 becomes certain only after the deadline: the fallback at the deadline, judged
+    # at its last tick in time
+    assert decided.loc[1, "action"] == "fallback" and decided.loc[1, "waited"] == 0.1
+    assert decided.loc[1, "sample"] == 14
     assert decided.loc[2, "action"] == "retraction" and decided.loc[2, "waited"] == 0.0
 
 
@@ -112,8 +115,8 @@ def test_conformal_p_values_cover_each_class_at_its_level():
         p_chain_2=0.0,
         t_since_detection=0.0,
     )
-    strict = ConformalPolicy(0.01, 0.01).predict_action(X)["action"]
-    loose = ConformalPolicy(0.3, 0.3).predict_action(X)["action"]
+    strict = predict_action(ConformalPolicy(0.01, 0.01), X)["action"]
+    loose = predict_action(ConformalPolicy(0.3, 0.3), X)["action"]
     assert (strict == "fallback").mean() > (loose == "fallback").mean()
     with pytest.raises(ValueError, match="both contact types"):
         conformal_p_values(calibration.assign(contact_type="collision"), test, "p_clamping")
@@ -126,7 +129,7 @@ def test_learn_then_test_certifies_only_what_the_data_support():
     assert point is not None
     t_low, t_high = point
     rates = outcome_rates(
-        ThresholdPolicy(t_low, t_high).predict_action(test.reset_index(drop=True)),
+        predict_action(ThresholdPolicy(t_low, t_high), test.reset_index(drop=True)),
         test.reset_index(drop=True),
         danger,
     )

@@ -42,6 +42,7 @@ from prcontact.monitor.replay import (
 )
 from prcontact.robot.config import load_robot_sets
 from prcontact.robot.model import RobotModel
+from prcontact.safety.decision import SequentialPolicy
 from prcontact.sim.bench import run_scenario
 from prcontact.sim.config import BenchConfig, load_bench
 from prcontact.sim.scenario import load_scenario
@@ -202,6 +203,72 @@ def test_replaying_a_simulated_log_gives_the_same_decisions(sets, models, clampi
     assert len(replayed["t"]) == len(recorded)
     for column in ("action", "reason", "chain", "p_clamping", "evidence", "F_ext_hat_x"):
         np.testing.assert_array_equal(replayed[column], recorded[column], err_msg=column)
+
+
+# every family of policy the monitor runs: the paper's single threshold and class-wise
+# thresholds, on the tick or on the evidence since detection, on one network or an ensemble
+STREAMED = [
+    (0.5, 0.5, False),
+    (0.3, 0.8, False),
+    (0.2, 0.95, True),
+    (0.45, 0.55, True),
+    (0.05, 0.999, True),
+]
+NETWORKS = {
+    "paper network": ("contact_type.json",),
+    "time-course ensemble": MonitorConfig().contact_models,
+}
+
+
+@pytest.mark.parametrize("networks", NETWORKS)
+def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
+    sets, models, clamping_log, networks
+):
+    """The table of the monitor's own probabilities, scored offline by the policy object,
+    gives the monitor's decision: same reaction, chain and tick, or the same fallback."""
+    path, _ = clamping_log
+    collision = simulate(sets, models, "platform_collision", EAGER)
+    collision_path = path.with_name("platform_collision.parquet")
+    collision.write_parquet(collision_path)
+    contact = NETWORKS[networks]
+    outcomes = set()
+    for log in (path, collision_path):
+        # what the monitor's networks say on every classified tick, when it never decides
+        never = MonitorConfig(
+            contact_models=contact, decision=DecisionConfig(t_low=0.0, t_high=1.0, deadline=9.0)
+        )
+        seen = replay(monitor_for(sets, models, never), parquet_measurements(log)).columns()
+        rows = np.isfinite(seen["p_clamping"])
+        table = pd.DataFrame(
+            {
+                "event_id": 0,
+                "t_since_detection": seen["waited"][rows],
+                "p_clamping": seen["p_clamping"][rows],
+                **{f"p_chain_{j}": seen[f"p_chain_{j + 1}"][rows] for j in range(3)},
+            }
+        )
+        for t_low, t_high, evidence in STREAMED:
+            decision = DecisionConfig(t_low=t_low, t_high=t_high, evidence=evidence)
+            offline = SequentialPolicy(decision.policy(), decision.deadline).predict_action(table)
+            config = MonitorConfig(contact_models=contact, decision=decision)
+            d = replay(monitor_for(sets, models, config), parquet_measurements(log)).columns()
+            first = np.flatnonzero(d["action"] != Action.NONE)[0]
+            expected = {
+                "retraction": Action.RETRACTION,
+                "structure_opening": Action.STRUCTURE_OPENING,
+                "fallback": Action.ZERO_G,
+            }[offline["action"].iloc[0]]
+            assert d["action"][first] == expected, (log.name, t_low, t_high, evidence)
+            assert d["chain"][first] + 1 == offline["chain"].iloc[0]
+            waited = offline["waited"].iloc[0]
+            if expected == Action.ZERO_G:  # the first tick past the deadline
+                assert waited == decision.deadline
+                assert d["reason"][first] == MonitorReason.DEADLINE
+                assert decision.deadline < d["waited"][first] <= decision.deadline + 1.5e-3
+            else:
+                assert d["waited"][first] == waited
+            outcomes.add(int(expected))
+    assert len(outcomes) == 3  # the cases cover retraction, opening and fallback
 
 
 def test_an_uncertain_contact_falls_back_at_the_deadline(sets, models):

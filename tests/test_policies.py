@@ -157,7 +157,7 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
 
 
 def test_temporal_evidence_is_causal_and_accumulates():
-    from prcontact.safety.policies import temporal_evidence
+    from prcontact.monitor.policy import running_evidence
 
     predictions = pd.DataFrame(
         {
@@ -166,7 +166,9 @@ def test_temporal_evidence_is_causal_and_accumulates():
             "p_clamping": [expit(3.0), expit(-1.0), expit(1.0), 0.5, 0.5],
         }
     )
-    p = temporal_evidence(predictions)
+    p = running_evidence(
+        predictions["p_clamping"], predictions["event_id"], predictions["t_since_detection"]
+    )
     # event 0 in time order: z = -1, 1, 3 -> running means -1, 0, 1
     np.testing.assert_allclose(p, [expit(1.0), expit(-1.0), expit(0.0), 0.5, 0.5])
 

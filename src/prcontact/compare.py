@@ -39,8 +39,8 @@ import pandas as pd
 
 from prcontact.data.schema import DatasetError
 from prcontact.io import write_json, write_text, write_with
+from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.certify import add_conformal_p_values, certified_points
-from prcontact.safety.decision import ThresholdPolicy
 from prcontact.safety.policies import (
     DEADLINE,
     comparison,
@@ -230,6 +230,7 @@ def _write_monitor_config(table: pd.DataFrame, column: str, path: Path) -> dict 
         f"# configuration); dangerous in the worst configuration: {danger}.\n"
         "# Use with --config; contact_models and [checks] keep their defaults.\n"
         "[decision]\n"
+        'kind = "threshold"\n'
         f"t_low = {row['t_low']}\n"
         f"t_high = {row['t_high']}\n"
         "evidence = true\n"

@@ -7,7 +7,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from prcontact.errors import ConfigError
+from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.tomlio import load_file
+
+# the policies a monitor file can name (prcontact.monitor.policy)
+POLICY_KINDS = ("threshold",)
 
 # a tick at the deadline is still within it: times since detection are differences of
 # time stamps, off by rounding (0.1 s can come out as 0.10000000000000009 s)
@@ -16,16 +20,20 @@ DEADLINE_TOLERANCE = 1e-6
 
 @dataclass(frozen=True)
 class DecisionConfig:
-    """How the monitor turns the classifiers' probabilities into a reaction.
+    """The decision policy the monitor streams, and its deadline.
 
-    From the detection on, each detected tick gives ``p(clamping)``; with ``evidence``
-    the decision uses the running mean of its logits since the detection (the
-    ``temporal`` policies of ``prcontact compare``). A collision below ``t_low``, a
-    clamping above ``t_high``; in between the monitor waits, and falls back to zero-g
-    once ``deadline`` has passed since the detection.
+    A policy is a ``kind`` and its parameters (:meth:`policy` builds the object of
+    :mod:`prcontact.monitor.policy`, the same one ``prcontact compare`` scores). From the
+    detection on, each detected tick gives ``p(clamping)``; with ``evidence`` the
+    decision uses the running mean of its logits since the detection (the ``temporal``
+    policies of ``prcontact compare``). A collision below ``t_low``, a clamping above
+    ``t_high``; in between the monitor waits, and falls back to zero-g once ``deadline``
+    has passed since the detection.
 
     Parameters
     ----------
+    kind : str
+        The policy: ``threshold``.
     t_low : float
         Retract where ``p(clamping) < t_low`` (at most 0.5).
     t_high : float
@@ -46,12 +54,28 @@ class DecisionConfig:
     contact that is not clearly a clamping is retracted from (``t_low = 0.5``).
     """
 
+    kind: str = "threshold"
     t_low: float = 0.5
     t_high: float = 0.999
     evidence: bool = True
     deadline: float = 0.1
 
+    def policy(self) -> ThresholdPolicy:
+        """The policy object the monitor streams (and offline evaluation scores).
+
+        Returns
+        -------
+        ThresholdPolicy
+            A new one, reset.
+        """
+        return ThresholdPolicy(self.t_low, self.t_high, evidence=self.evidence)
+
     def __post_init__(self) -> None:
+        if self.kind not in POLICY_KINDS:
+            raise ConfigError(
+                f"decision.kind = '{self.kind}' is unknown; choose one of "
+                f"{', '.join(POLICY_KINDS)}"
+            )
         if not 0.0 <= self.t_low <= 0.5 <= self.t_high <= 1.0:
             raise ConfigError(
                 "decision thresholds need 0 <= t_low <= 0.5 <= t_high <= 1, got "

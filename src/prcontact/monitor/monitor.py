@@ -103,7 +103,9 @@ class Decision:
     p_clamping : float
         ``p(clamping)`` of this tick (NaN where nothing was classified).
     evidence : float
-        ``p(clamping)`` from the evidence since detection (NaN before a detection).
+        The policy's score, what its thresholds apply to: ``p(clamping)`` from the
+        evidence since detection (or the tick's, for a policy without evidence); NaN
+        before a classification.
     p_chain : numpy.ndarray
         Probabilities of chains 1-3 (NaN where nothing was classified), (3,).
     waited : float
@@ -197,6 +199,7 @@ class ContactMonitor:
         stack: RobotStack | None = None,
     ) -> None:
         self.config = config or MonitorConfig()
+        self._policy = self.config.decision.policy()
         self.stack = stack or RobotStack(params, stack_config)
         self.dt = self.stack.config.dt
         if isinstance(contact_models, ExportedModel):
@@ -286,8 +289,7 @@ class ContactMonitor:
         self._k = 0
         self._t_prev = math.nan
         self._t_detect = math.nan
-        self._z_sum = 0.0
-        self._z_n = 0
+        self._policy.reset()
         self._fault: MonitorReason | None = None
         self._detail = ""
         self._latched: Action | None = None
@@ -430,7 +432,7 @@ class ContactMonitor:
         return d
 
     def _classify(self, F: np.ndarray, x: np.ndarray) -> str:
-        """This tick's probabilities and the evidence; a description if not finite."""
+        """This tick's probabilities; a description if not finite."""
         d = self.decision
         cx = self._contact_x
         cx[:3] = F
@@ -450,23 +452,15 @@ class ContactMonitor:
         if not (math.isfinite(p) and np.isfinite(d.p_chain).all()):
             return f"non-finite probability: p(clamping) = {p}, p(chain) = {d.p_chain}"
         d.p_clamping = p
-        q = min(max(p, 1e-12), 1.0 - 1e-12)  # as prcontact.safety.decision.temporal_evidence
-        self._z_sum += math.log(q / (1.0 - q))
-        self._z_n += 1
-        d.evidence = 1.0 / (1.0 + math.exp(-self._z_sum / self._z_n))
         return ""
 
     def _choose(self) -> None:
-        """React if the score is past a threshold; command the reaction to the stack."""
+        """Stream the tick through the policy; command its reaction to the stack."""
         d = self.decision
-        policy = self.config.decision
-        score = d.evidence if policy.evidence else d.p_clamping
-        d.contact_type = int(score > 0.5)
-        if score < policy.t_low:
-            action, chain = Action.RETRACTION, -1
-        elif score > policy.t_high:
-            action, chain = Action.STRUCTURE_OPENING, int(np.argmax(d.p_chain))
-        else:
+        action, chain = self._policy.update(d.p_clamping, d.p_chain)
+        d.evidence = self._policy.score_
+        d.contact_type = int(d.evidence > 0.5)
+        if action == Action.NONE:
             return
         goal = self.stack.reaction_goal(action, chain)
         if goal is None or goal.fraction <= 0.0:

@@ -30,7 +30,7 @@ import pandas as pd
 from crepes import ConformalClassifier
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
-from prcontact.safety.decision import ThresholdPolicy
+from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.policies import (
     BUDGETS,
     reaction_outcomes,

@@ -1,11 +1,16 @@
-"""Decision-policy objects: from a contact's predictions to a reaction, and the time waited.
+"""Decision policies over tables: from a contact's predictions to a reaction, and the time
+waited.
 
-Every policy has ``predict_action(X)``: for each row of ``X`` (one classified sample:
-the probabilities of :func:`prcontact.learn.evaluate.leave_one_configuration_out`, or of
-the 1 kHz monitor) the action ``retraction``, ``structure_opening`` (with its ``chain``,
-1-3) or ``fallback`` (zero-g), and ``waited``, the time since detection at which the
-decision is taken. :class:`SequentialPolicy` turns a per-sample policy into one decision
-per contact: the first reaction before a deadline, or the fallback at the deadline.
+The threshold policies are the robot side's own objects
+(:class:`prcontact.monitor.policy.ThresholdPolicy`, what the 1 kHz monitor streams tick
+by tick); :class:`ConformalPolicy` is offline only. :func:`predict_action` gives, for
+each row of a table (one classified sample: the probabilities of
+:func:`prcontact.learn.evaluate.leave_one_configuration_out`, or of the monitor), the
+action ``retraction``, ``structure_opening`` (with its ``chain``, 1-3) or ``fallback``
+(zero-g: the policy is not sure at that sample), and ``waited``, the time since detection
+at which the decision is taken. :class:`SequentialPolicy` turns a per-sample policy into
+one decision per contact, as the monitor does: the first reaction before a deadline, or
+the fallback at the deadline.
 
 The fronts of :mod:`prcontact.safety.policies` are the same policies evaluated over a
 grid of parameters at once; :func:`outcome_rates` scores any policy's actions the same
@@ -21,9 +26,9 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
+from prcontact.control.reactions import Action as Reaction
 from prcontact.monitor.config import DEADLINE_TOLERANCE
-
-P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
+from prcontact.monitor.policy import P_CHAIN, ThresholdPolicy
 
 
 class Action(StrEnum):
@@ -34,140 +39,37 @@ class Action(StrEnum):
     FALLBACK = "fallback"
 
 
-def _actions(
-    X: pd.DataFrame, collision: np.ndarray, clamping: np.ndarray, waited: np.ndarray
-) -> pd.DataFrame:
-    chain = X[list(P_CHAIN)].to_numpy().argmax(axis=1) + 1
+def predict_action(policy: ThresholdPolicy | ConformalPolicy, X: pd.DataFrame) -> pd.DataFrame:
+    """The action of a policy for each sample of a table.
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy or ConformalPolicy
+        The policy (its :meth:`~prcontact.monitor.policy.ThresholdPolicy.decide`).
+    X : pandas.DataFrame
+        Samples with the policy's columns and ``t_since_detection``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``action`` (:class:`Action`: a sample where the policy is not sure falls back),
+        ``chain`` (1-3 for a structure opening, else 0) and ``waited`` (s), indexed like
+        ``X``.
+    """
+    code, chain = policy.decide(X)
     action = np.select(
-        [collision & ~clamping, clamping & ~collision],
+        [code == int(Reaction.RETRACTION), code == int(Reaction.STRUCTURE_OPENING)],
         [Action.RETRACTION.value, Action.STRUCTURE_OPENING.value],
         default=Action.FALLBACK.value,
     )
     return pd.DataFrame(
         {
             "action": action,
-            "chain": np.where(action == Action.STRUCTURE_OPENING.value, chain, 0),
-            "waited": waited,
+            "chain": np.where(action == Action.STRUCTURE_OPENING.value, chain + 1, 0),
+            "waited": X["t_since_detection"].to_numpy(dtype=float),
         },
         index=X.index,
     )
-
-
-def temporal_evidence(X: pd.DataFrame, probability: str = "p_clamping") -> np.ndarray:
-    """``p(clamping)`` from all the evidence of the contact so far (causal).
-
-    The running mean of the logits of the event's samples from its detection up to and
-    including each sample: what the robot knows at that tick. Independent samples add up
-    as log-odds do; the mean keeps the scale of one sample.
-
-    Parameters
-    ----------
-    X : pandas.DataFrame
-        Samples with ``event_id``, ``t_since_detection`` and the probability column.
-    probability : str
-        The column holding ``p(clamping)``.
-
-    Returns
-    -------
-    numpy.ndarray
-        The accumulated probability, in the order of ``X``.
-    """
-    p = np.clip(X[probability].to_numpy(dtype=float), 1e-12, 1.0 - 1e-12)
-    frame = pd.DataFrame(
-        {
-            "event": X["event_id"].to_numpy(),
-            "t": X["t_since_detection"].to_numpy(),
-            "z": np.log(p / (1.0 - p)),
-        }
-    )
-    frame = frame.sort_values(["event", "t"], kind="stable")
-    events = frame.groupby("event")
-    running = events["z"].cumsum() / (events.cumcount() + 1)
-    out = np.empty(len(frame))
-    out[frame.index.to_numpy()] = 1.0 / (1.0 + np.exp(-running.to_numpy()))
-    return out
-
-
-@dataclass(frozen=True)
-class ThresholdPolicy:
-    """A collision below ``t_low``, a clamping above ``t_high`` on ``p(clamping)``, the
-    fallback between; optionally on the evidence since detection, and behind gates.
-
-    The paper's single threshold ``p_th`` is ``ThresholdPolicy(1 - p_th, p_th)``.
-
-    Parameters
-    ----------
-    t_low : float
-        Retract where ``p(clamping) < t_low`` (at most 0.5).
-    t_high : float
-        Open the structure where ``p(clamping) > t_high`` (at least 0.5).
-    probability : str
-        The column holding ``p(clamping)``.
-    evidence : bool
-        Decide on :func:`temporal_evidence` of that column instead of the sample alone.
-    gates : tuple of (str, float)
-        ``(column, level)``: fall back wherever the column exceeds the level (for example
-        the ensemble's disagreement or the input's unfamiliarity).
-    """
-
-    t_low: float
-    t_high: float
-    probability: str = "p_clamping"
-    evidence: bool = False
-    gates: tuple[tuple[str, float], ...] = ()
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.t_low <= 0.5 <= self.t_high <= 1.0:
-            raise ValueError(
-                f"thresholds need 0 <= t_low <= 0.5 <= t_high <= 1, got t_low={self.t_low}, "
-                f"t_high={self.t_high}"
-            )
-
-    def score(self, X: pd.DataFrame) -> np.ndarray:
-        """What the thresholds apply to: ``p(clamping)``, or its evidence since detection.
-
-        Parameters
-        ----------
-        X : pandas.DataFrame
-            Samples with the probability column (and ``event_id``, ``t_since_detection``
-            for the evidence).
-
-        Returns
-        -------
-        numpy.ndarray
-            One value per sample; above 0.5 the policy's class is clamping.
-        """
-        if self.evidence:
-            return temporal_evidence(X, self.probability)
-        return X[self.probability].to_numpy(dtype=float)
-
-    def predict_action(self, X: pd.DataFrame) -> pd.DataFrame:
-        """The action for each sample.
-
-        Parameters
-        ----------
-        X : pandas.DataFrame
-            Samples with the probability column, ``p_chain_0`` .. ``p_chain_2``,
-            ``t_since_detection`` (and ``event_id`` for the evidence), and the gates'
-            columns.
-
-        Returns
-        -------
-        pandas.DataFrame
-            ``action``, ``chain`` (1-3 for a structure opening, else 0) and ``waited`` (s),
-            indexed like ``X``.
-        """
-        p = self.score(X)
-        open_gate = np.ones(len(X), bool)
-        for column, level in self.gates:
-            open_gate &= X[column].to_numpy() <= level
-        # NaN compares false on both sides: it falls back
-        return _actions(
-            X,
-            (p < self.t_low) & open_gate,
-            (p > self.t_high) & open_gate,
-            X["t_since_detection"].to_numpy(dtype=float),
-        )
 
 
 @dataclass(frozen=True)
@@ -194,30 +96,37 @@ class ConformalPolicy:
     epsilon_clamping: float
     prefix: str = "conformal"
 
-    def predict_action(self, X: pd.DataFrame) -> pd.DataFrame:
-        """The action for each sample.
+    def decide(self, X: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+        """The reaction for each sample (as :meth:`ThresholdPolicy.decide`).
 
         Parameters
         ----------
         X : pandas.DataFrame
-            Samples with the two p-value columns, ``p_chain_*`` and ``t_since_detection``.
+            Samples with the two p-value columns and ``p_chain_*``.
 
         Returns
         -------
-        pandas.DataFrame
-            As :meth:`ThresholdPolicy.predict_action`.
+        tuple of numpy.ndarray
+            The :class:`~prcontact.control.reactions.Action` value and the chain (0-based,
+            -1 unless an opening) of each sample.
         """
         in_collision = X[f"{self.prefix}_p_collision"].to_numpy() >= self.epsilon_collision
         in_clamping = X[f"{self.prefix}_p_clamping"].to_numpy() >= self.epsilon_clamping
-        return _actions(X, in_collision, in_clamping, X["t_since_detection"].to_numpy(dtype=float))
+        retract, opening = in_collision & ~in_clamping, in_clamping & ~in_collision
+        action = np.select(
+            [retract, opening],
+            [int(Reaction.RETRACTION), int(Reaction.STRUCTURE_OPENING)],
+            default=int(Reaction.NONE),
+        )
+        chain = np.where(opening, X[list(P_CHAIN)].to_numpy().argmax(axis=1), -1)
+        return action, chain
 
 
 @dataclass(frozen=True)
 class SequentialPolicy:
-    """One decision per contact: the first reaction of ``policy`` within ``deadline`` of
-    the detection; the fallback at the deadline if none came (or at the contact's last
-    sample, if it ends sooner). A contact without any sample within the deadline falls
-    back at the deadline.
+    """One decision per contact, as the 1 kHz monitor takes it: the first reaction of
+    ``policy`` within ``deadline`` of the detection; the fallback at the deadline if none
+    came (judged at the contact's last sample within the deadline, or its first).
 
     Parameters
     ----------
@@ -244,7 +153,7 @@ class SequentialPolicy:
             One row per event (indexed by ``event_id``): ``action``, ``chain``,
             ``waited`` (s) and ``sample``, the row label of ``X`` where it was decided.
         """
-        per_sample = self.policy.predict_action(X)
+        per_sample = predict_action(self.policy, X)
         every = per_sample.assign(event_id=X["event_id"].to_numpy(), sample=X.index)
         every = every.sort_values(["event_id", "waited"], kind="stable")
         frame = every[every["waited"].to_numpy() <= self.deadline + DEADLINE_TOLERANCE]
@@ -254,8 +163,12 @@ class SequentialPolicy:
         # events with no sample in time: the fallback at the deadline (on their first row,
         # which only serves to look up the event's truth)
         late = every.groupby("event_id").head(1).set_index("event_id")
-        late = late.drop(index=last.index).assign(waited=self.deadline)
-        out = pd.concat([last, late]).assign(action=Action.FALLBACK.value, chain=0)
+        late = late.drop(index=last.index)
+        # as the monitor: the fallback comes at the deadline, also for a contact whose
+        # classified samples ended sooner (its last sample stands for its truth)
+        out = pd.concat([last, late]).assign(
+            action=Action.FALLBACK.value, chain=0, waited=self.deadline
+        )
         out.loc[first.index] = first[out.columns]
         return out[["action", "chain", "waited", "sample"]].sort_index()
 

@@ -15,7 +15,8 @@ can move it:
 - ``class_wise``: a low and a high threshold on ``p(clamping)``: a collision below
   ``t_low``, a clamping above ``t_high``, the fallback between;
 - ``temporal`` and ``temporal_class_wise``: the same two families on the evidence of
-  the event so far (:func:`temporal_evidence`) instead of the current sample alone;
+  the event so far (:func:`~prcontact.monitor.policy.running_evidence`) instead of the
+  current sample alone;
 - ``ensemble``, ``ensemble_class_wise``: on the mean probability of a deep ensemble;
   ``ensemble_disagreement``: a single threshold on it, and the fallback also where the
   members' standard deviation exceeds ``gate_level``; ``ensemble_temporal_class_wise``:
@@ -44,12 +45,12 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
+from prcontact.monitor.policy import ThresholdPolicy, running_evidence
 from prcontact.safety.decision import (
     Action,
     SequentialPolicy,
-    ThresholdPolicy,
     outcome_rates,
-    temporal_evidence,
+    predict_action,
 )
 from prcontact.safety.sweep import decisions
 
@@ -165,7 +166,12 @@ def policy_points(
             (f"{source}_temporal_class_wise", f"{column}_temporal", "two"),
         ]
         evidence[f"{column}_temporal"] = column
-    preds = preds.assign(**{k: temporal_evidence(preds, v) for k, v in evidence.items()})
+    preds = preds.assign(
+        **{
+            k: running_evidence(preds[v], preds["event_id"], preds["t_since_detection"])
+            for k, v in evidence.items()
+        }
+    )
     gates = {}  # method -> (values, levels): react only where values <= level
     if "p_clamping_ensemble" in preds:
         specs.append(("ensemble_disagreement", "p_clamping_ensemble", "gated"))
@@ -487,7 +493,7 @@ def score_operating_point(
         ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``, ``R_kept`` and ``R_available``
         (the most ``R_opt`` could be).
     """
-    rates = outcome_rates(policy.predict_action(X), X, danger)
+    rates = outcome_rates(predict_action(policy, X), X, danger)
     available = optimal_available(policy, X, danger)
     kept = rates["R_opt"] / available if available > 0 else 0.0
     return {**rates, "R_kept": kept, "R_available": available}
@@ -552,7 +558,7 @@ def tuned_operating_points(
     out-of-fold predictions of its training configurations: the most optimal reactions
     with ``R_danger <= eps`` in the worst training configuration. Those parameters are
     then applied to the held-out configuration through
-    :meth:`ThresholdPolicy.predict_action`; ``held`` says whether its ``R_danger``
+    :func:`~prcontact.safety.decision.predict_action`; ``held`` says whether its ``R_danger``
     stayed within ``eps``.
 
     Parameters
@@ -693,7 +699,7 @@ def paper_ratios(
     X = X.assign(_score=policy.score(X))
     group = decisions(X, "_score")["group"].to_numpy()
     outcome = reaction_outcomes(X, danger, "_score")
-    fallback = (policy.predict_action(X)["action"] == "fallback").to_numpy()
+    fallback = (predict_action(policy, X)["action"] == "fallback").to_numpy()
     out = {}
     for name in ("FCA", "FCB", "WC", "correct_clamping", "correct_collision"):
         here = group == name
