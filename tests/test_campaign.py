@@ -4,11 +4,9 @@ runs (joblib, Dask), bit-identical data, validated loading."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pandas as pd
@@ -116,18 +114,46 @@ def test_a_run_gives_a_detected_event_with_labels_and_counterfactuals(sets):
     assert first.loc["none", "peak_force"] >= first.loc["retraction", "peak_force"]
 
 
+# `prcontact simulate` in a process that SIGKILLs itself while writing its second run: all
+# of that run's files are written into the store's temporary directory, and the rename
+# that would finish it never happens. A fixed point of the campaign, whatever the time
+# the process takes to start or to simulate.
+KILLED_WHILE_WRITING = """
+import os, signal, sys
+
+finished = []
+
+
+def or_die(move):
+    def move_or_die(src, dst, *args, **kwargs):
+        if os.path.basename(os.fspath(src)).startswith(".tmp-"):  # a finished run's move
+            if finished:
+                os.kill(os.getpid(), signal.SIGKILL)
+            finished.append(os.fspath(dst))
+        return move(src, dst, *args, **kwargs)
+
+    return move_or_die
+
+
+os.rename, os.replace = or_die(os.rename), or_die(os.replace)
+from prcontact.cli import main
+
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 @pytest.mark.slow
 def test_campaign_is_resumable_after_a_kill_and_bit_identical(tmp_path):
     campaign = tiny_campaign(tmp_path)
     whole = tmp_path / "whole"
     run_campaign(campaign, whole, n_jobs=1, progress=False)
-    # a second campaign, killed after its first finished run, then resumed
+    # a second campaign, killed while writing its second run, then resumed
     killed = tmp_path / "killed"
-    process = subprocess.Popen(
+    process = subprocess.run(
         [
             sys.executable,
-            "-m",
-            "prcontact",
+            "-c",
+            KILLED_WHILE_WRITING,
             "simulate",
             "--config",
             str(campaign),
@@ -136,31 +162,38 @@ def test_campaign_is_resumable_after_a_kill_and_bit_identical(tmp_path):
             "--n-jobs",
             "1",
         ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
-    deadline = time.time() + 120
-    runs = killed / "runs"
-    while time.time() < deadline and process.poll() is None:
-        done = [p for p in runs.glob("*") if not p.name.startswith(".")] if runs.exists() else []
-        if len(done) >= 1:
-            break
-        time.sleep(0.05)
-    assert process.poll() is None, "the campaign ended before it could be killed"
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
+    assert process.returncode == -signal.SIGKILL, (
+        f"not killed while writing its second run (exit {process.returncode}): "
+        f"{process.stderr[-2000:]}"
+    )
     assert not (killed / "manifest.json").exists()
-    finished = [p for p in runs.glob("*") if not p.name.startswith(".")]
-    assert 1 <= len(finished) < 3
-    for run in finished:  # only whole runs are left behind
-        assert {f.name for f in run.iterdir()} == {
-            "samples.parquet",
-            "counterfactuals.parquet",
-            "event.json",
-        }
+    runs = killed / "runs"
+    finished = [p for p in runs.iterdir() if not p.name.startswith(".")]
+    partial = [p for p in runs.iterdir() if p.name.startswith(".tmp-")]
+    # the first run is finished; the second, written whole but not renamed, is not one
+    assert len(finished) == 1 and len(partial) == 1
+    assert {f.name for f in finished[0].iterdir()} == {
+        "samples.parquet",
+        "counterfactuals.parquet",
+        "event.json",
+    }
+    assert (whole / "runs" / finished[0].name).is_dir()
+    second = [
+        r.name for r in (whole / "runs").iterdir() if partial[0].name.startswith(f".tmp-{r.name}-")
+    ]
+    assert len(second) == 1 and second[0] != finished[0].name
+    assert {f.name for f in partial[0].iterdir()} == {
+        "samples.parquet",
+        "counterfactuals.parquet",
+        "event.json",
+    }
     manifest = run_campaign(campaign, killed, n_jobs=2, progress=False)
-    assert manifest["timing"]["runs_before"] == len(finished)
+    assert manifest["timing"]["runs_before"] == 1 and manifest["timing"]["runs_now"] == 2
+    assert [p.name for p in runs.iterdir() if p.name.startswith(".")] == []  # cleaned up
     assert table_hashes(killed) == table_hashes(whole)
     # and the same seed gives the same data when run from scratch once more
     again = tmp_path / "again"

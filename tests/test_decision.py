@@ -140,18 +140,66 @@ def test_learn_then_test_certifies_only_what_the_data_support():
 
 
 def test_paper_ratios_count_each_group():
-    predictions, danger = synthetic(n=3000, seed=51)
-    ratios = paper_ratios(ThresholdPolicy(0.5, 0.5), predictions, danger)
-    # at p_th = 0.5 nothing falls back and every misclassification is one or the other
-    for group in ("FCA", "FCB"):
-        assert ratios[f"{group}_SFR"] == 0.0
-        assert ratios[f"{group}_DFCR"] + ratios[f"{group}_LDFCR"] == pytest.approx(1.0)
-    strict = paper_ratios(ThresholdPolicy(0.0, 1.0), predictions, danger)
-    assert strict["FCA_SFR"] == 1.0 and strict["correct_collision_SFR"] == 1.0
-    n = sum(
-        ratios[f"{g}_n"] for g in ("FCA", "FCB", "WC", "correct_clamping", "correct_collision")
+    # eleven samples at t_low = 0.3, t_high = 0.7 (retract below 0.3, open the most
+    # probable chain above 0.7); the group comes from the class p > 0.5:
+    # FCA (clamping called collision): 0 retracts, harmful (DFCR); 1 and 3 retract,
+    #   harmless (LDFCR); 2 (0.4) falls back (SFR)
+    # FCB (collision called clamping): 4 opens chain 0, harmful (DFCR); 5 (0.6) falls back
+    # WC (clamping called clamping of the wrong chain): 6 opens chain 2, harmless (LDFCR)
+    # correct clamping: 7 opens its chain 1, harmless; 8 (0.65) falls back
+    # correct collision: 9 retracts, but the table judges that harmful (DFCR); 10 (0.45)
+    #   falls back
+    predictions = pd.DataFrame(
+        {
+            "sample": np.arange(100, 111),
+            "event_id": np.arange(11),
+            "configuration": "a",
+            "t_since_detection": 0.0,
+            "contact_type": ["clamping"] * 4
+            + ["collision"] * 2
+            + ["clamping"] * 3
+            + ["collision"] * 2,
+            "chain": [0, 1, 2, 0, -1, -1, 0, 1, 2, -1, -1],
+            "p_clamping": [0.1, 0.2, 0.4, 0.05, 0.9, 0.6, 0.8, 0.95, 0.65, 0.02, 0.45],
+            "p_chain_0": [0.6, 0.2, 0.2, 0.2, 0.7, 0.2, 0.1, 0.1, 0.1, 0.4, 0.4],
+            "p_chain_1": [0.2, 0.6, 0.2, 0.2, 0.2, 0.7, 0.2, 0.8, 0.1, 0.3, 0.3],
+            "p_chain_2": [0.2, 0.2, 0.6, 0.6, 0.1, 0.1, 0.7, 0.1, 0.8, 0.3, 0.3],
+        },
+        index=np.arange(50, 61),  # any index: the ratios follow the rows
     )
-    assert n == len(predictions)
+    columns = ["retraction", "structure_opening_1", "structure_opening_2", "structure_opening_3"]
+    danger = pd.DataFrame(False, index=np.arange(100, 111), columns=columns)
+    danger.loc[100, "retraction"] = True  # sample 0
+    danger.loc[104, "structure_opening_1"] = True  # sample 4
+    danger.loc[109, "retraction"] = True  # sample 9
+    # harmful only for reactions not chosen: must not count
+    danger.loc[101, "structure_opening_2"] = True
+    danger.loc[106, "structure_opening_1"] = True
+    danger.loc[107, "retraction"] = True
+    ratios = paper_ratios(ThresholdPolicy(0.3, 0.7), predictions, danger)
+    expected = {
+        "FCA": (4, 1 / 4, 2 / 4, 1 / 4),
+        "FCB": (2, 1 / 2, 0.0, 1 / 2),
+        "WC": (1, 0.0, 1.0, 0.0),
+        "correct_clamping": (2, 0.0, 0.0, 1 / 2),
+        "correct_collision": (2, 1 / 2, 0.0, 1 / 2),
+    }
+    for group, (n, dfcr, ldfcr, sfr) in expected.items():
+        got = [ratios[f"{group}_{k}"] for k in ("n", "DFCR", "LDFCR", "SFR")]
+        assert got == pytest.approx([n, dfcr, ldfcr, sfr], abs=1e-12), group
+    # p_th = 0.5 reacts on every sample: the fallbacks 2, 5, 8 and 10 react now; 2
+    # retracts (LDFCR), 5 opens chain 1 (LDFCR), 8 opens its chain 2, 10 retracts
+    ratios = paper_ratios(ThresholdPolicy(0.5, 0.5), predictions, danger)
+    assert [ratios[f"FCA_{k}"] for k in ("DFCR", "LDFCR", "SFR")] == [1 / 4, 3 / 4, 0.0]
+    assert [ratios[f"FCB_{k}"] for k in ("DFCR", "LDFCR", "SFR")] == [1 / 2, 1 / 2, 0.0]
+    assert ratios["correct_clamping_SFR"] == 0.0 and ratios["correct_collision_SFR"] == 0.0
+    # never reacting: every group falls back
+    strict = paper_ratios(ThresholdPolicy(0.0, 1.0), predictions, danger)
+    for group in expected:
+        assert strict[f"{group}_SFR"] == 1.0 and strict[f"{group}_DFCR"] == 0.0
+    # a group with no sample is NaN, not 0
+    alone = paper_ratios(ThresholdPolicy(0.3, 0.7), predictions.iloc[:4], danger)
+    assert alone["FCB_n"] == 0 and np.isnan(alone["FCB_DFCR"]) and alone["FCA_n"] == 4
 
 
 def event_logs(n_events=6, n=200, seed=0):

@@ -219,9 +219,23 @@ def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
     pooled = table[table.configuration == "all"].pivot(
         index="p_th", columns="metric", values="value"
     )
-    # every sample gets exactly one outcome, and fallbacks only grow with p_th
-    total = pooled["R_danger"] + pooled["R_ldanger"] + pooled["R_opt"] + pooled["R_fb"]
-    np.testing.assert_allclose(total, 1.0)
+    # the rates counted directly from the predictions: a sample reacts where its
+    # confidence max(p, 1 - p) exceeds p_th; nothing is dangerous in this table, so a
+    # reaction is optimal where class (and a clamping's most probable chain) are right,
+    # else less dangerous
+    clamping = (p["contact_type"] == "clamping").to_numpy()
+    called_clamping = p["p_clamping"].to_numpy() > 0.5
+    chain = p[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
+    right = np.where(
+        clamping, called_clamping & (chain == p["chain"].to_numpy()), ~called_clamping
+    )
+    confidence = np.maximum(p["p_clamping"], 1.0 - p["p_clamping"]).to_numpy()
+    react = confidence[:, None] > P_TH[None, :]
+    np.testing.assert_allclose(pooled["R_danger"], 0.0)
+    np.testing.assert_allclose(pooled["R_opt"], (react & right[:, None]).mean(axis=0))
+    np.testing.assert_allclose(pooled["R_ldanger"], (react & ~right[:, None]).mean(axis=0))
+    np.testing.assert_allclose(pooled["R_fb"], (~react).mean(axis=0))
+    assert 0.0 < pooled["R_ldanger"].iloc[0] < pooled["R_opt"].iloc[0]  # both kinds occur
     assert np.all(np.diff(pooled["R_fb"].to_numpy()) >= 0)
     worst = table[table.configuration == "worst"].pivot(
         index="p_th", columns="metric", values="value"
@@ -231,6 +245,7 @@ def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
         leave_one_configuration_out(with_history.assign(configuration="a"), robot, config)
 
 
+@pytest.mark.slow
 def test_grid_search_runs_on_a_dask_cluster():
     distributed = pytest.importorskip("distributed")
     from prcontact.learn.evaluate import grid_search

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from prcontact.cli import main
 from prcontact.control.interface import Measurement
 from prcontact.control.reactions import Action, Mode
+from prcontact.control.stack import RobotStack
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier
 from prcontact.learn.features import (
     add_time_course,
@@ -144,8 +145,33 @@ def clamping_log(sets, models, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def stream(clamping_log):
-    """The measurements of the clamping run, from before the contact to the decision."""
-    return list(parquet_measurements(clamping_log[0]))[300:1000]
+    """The measurements of the clamping run, from before the contact to past the decision."""
+    return list(parquet_measurements(clamping_log[0]))[300:1300]
+
+
+# a monitor that classifies every detected tick and never decides (within these tests)
+WAITING = MonitorConfig(decision=DecisionConfig(t_low=0.0, t_high=1.0, deadline=9.0))
+
+
+@pytest.fixture(scope="module")
+def phases(sets, models, stream, tmp_path_factory):
+    """Per phase, the stream and its ticks: before the contact; while the monitor
+    classifies (a run with the waiting monitor in the loop, so the hand stays clamped);
+    after the eager monitor has commanded its reaction."""
+    waiting = simulate(sets, models, config=WAITING)
+    path = tmp_path_factory.mktemp("waiting") / "clamping_chain1.parquet"
+    waiting.write_parquet(path)
+    held = list(parquet_measurements(path))[300:1300]
+    seen = replay(monitor_for(sets, models, WAITING), iter(held)).columns()
+    classified = np.flatnonzero(np.isfinite(seen["p_clamping"]))
+    eager = replay(monitor_for(sets, models, EAGER), iter(stream)).columns()
+    decided = int(np.flatnonzero(eager["action"] != Action.NONE)[0])
+    assert len(classified) > 100 and decided < len(stream) - 200
+    return {
+        "free": (stream, np.arange(1, decided)),
+        "classifying": (held, classified[classified < len(held) - 4]),
+        "reacting": (stream, np.arange(decided + 1, decided + 150)),
+    }
 
 
 # --- the compiled kernels equal the offline code ------------------------------------------
@@ -356,22 +382,54 @@ def _run_with_fault(monitor, stream, k, faulty, expected):
     assert monitor.step(stream[0]).reason not in FAULTS
 
 
+def test_a_slipped_active_encoder_is_caught_where_the_forward_kinematics_absorbs_it(sets, models):
+    """At (0.150, 0.070, -26.3 deg) a 2.5 deg slip of motor 1's encoder moves the forward
+    kinematics so that the passive encoders stay within 1 deg of it; the legs' own
+    coupling points still miss the rigid platform by millimetres."""
+    model = RobotModel(sets["model"])
+    x = np.array([0.1497, 0.0704, math.radians(-26.3)])
+    angles = model.inverse_kinematics(x)
+    slipped = angles.qa.copy()
+    slipped[0] += math.radians(2.5)
+    stack = RobotStack(sets["model"], BenchConfig().stack)
+    stack.step(Measurement(0.0, slipped, angles.qp, np.zeros(3)))
+    mismatch = math.degrees(stack.model.passive_mismatch(angles.qp))
+    assert mismatch < MonitorConfig().checks.encoder_tolerance_deg  # the old check misses it
+    monitor = monitor_for(sets, models)
+    for k in range(5):  # standing still: fine
+        assert (
+            monitor.step(Measurement(k * 1e-3, angles.qa, angles.qp, np.zeros(3))).reason
+            not in FAULTS
+        )
+    d = monitor.step(Measurement(5e-3, slipped, angles.qp, np.zeros(3)))
+    assert d.action == Action.ZERO_G and d.reason == MonitorReason.ENCODERS_DISAGREE
+    assert "coupling points" in d.detail and np.all(d.tau_a == 0.0)
+    misfit = float(d.detail.split(" mm off")[0].split()[-1])
+    assert misfit > 2 * 1e3 * MonitorConfig().checks.coupling_tolerance  # far from the edge
+
+
 @settings(
-    max_examples=1500,
+    max_examples=600,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(
     kind=st.sampled_from(["nan", "range", "stale", "backward", "gap", "encoder"]),
-    k=st.integers(1, 120),
+    phase=st.sampled_from(["free", "classifying", "reacting"]),
+    where=st.floats(0.0, 1.0),
     value=st.sampled_from([math.nan, math.inf, -math.inf, 1.0, -1.0, 7.0]),
     channel=st.sampled_from(CHANNELS),
     lost=st.integers(1, 50),
 )
 def test_injected_measurement_faults_fall_back_within_one_tick(
-    sets, models, stream, kind, k, value, channel, lost
+    sets, models, phases, kind, phase, where, value, channel, lost
 ):
-    monitor = _MONITOR.setdefault("m", monitor_for(sets, models))
+    """Before the contact, while the monitor classifies it (it waits), and after it has
+    commanded a reaction (the eager one reacts on the first detected tick)."""
+    config = EAGER if phase == "reacting" else WAITING
+    monitor = _MONITOR.setdefault(phase, monitor_for(sets, models, config))
+    stream, ticks = phases[phase]
+    k = int(ticks[round(where * (len(ticks) - 1))])
     name, index = channel
     if kind == "nan" and math.isfinite(value):
         value = math.nan

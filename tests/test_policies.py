@@ -11,6 +11,7 @@ from scipy.special import expit
 
 from prcontact.compare import compare, temperature_self_check
 from prcontact.safety.policies import (
+    DEADLINE,
     THRESHOLDS,
     best_at,
     exact_threshold_front,
@@ -62,14 +63,122 @@ def synthetic(n=3000, seed=0):
     return predictions, danger
 
 
-def test_every_sample_gets_one_outcome_at_every_operating_point():
+DANGER_COLUMNS = [
+    "retraction",
+    "structure_opening_1",
+    "structure_opening_2",
+    "structure_opening_3",
+]
+
+
+def hand_case():
+    """Eight samples (one event each) of two configurations, worked out by hand.
+
+    Sample: truth, p(clamping), most probable chain -> what reacting does:
+
+    - 0 (a): collision, 0.05 -> retraction, right and harmless: optimal
+    - 1 (a): collision, 0.3 -> retraction, right but harmful (the table judges correct
+      reactions too): dangerous
+    - 2 (a): clamping of chain 0, 0.95, chain 0 -> opening 1, right: optimal
+    - 3 (a): clamping of chain 1, 0.7, chain 2 -> opening 3 (wrong chain), dangerous
+    - 4 (b): clamping of chain 2, 0.2 -> retraction (FCA), harmless: less dangerous
+    - 5 (b): collision, 0.92, chain 1 -> opening 2 (FCB), dangerous
+    - 6 (b): collision, 0.5 -> not above 0.5: retraction, right: optimal (but no
+      threshold in [0.5, 1] ever reacts on it)
+    - 7 (b): clamping of chain 0, 0.85, chain 1 -> opening 2 (wrong chain), harmless:
+      less dangerous
+
+    The ``sample`` ids (10-17) differ from the row positions, as the danger table's index.
+    """
+    p_chain = [  # rows: samples; the most probable chain as above
+        [1 / 3, 1 / 3, 1 / 3],
+        [1 / 3, 1 / 3, 1 / 3],
+        [0.8, 0.1, 0.1],
+        [0.1, 0.2, 0.7],
+        [0.3, 0.3, 0.4],
+        [0.2, 0.6, 0.2],
+        [1 / 3, 1 / 3, 1 / 3],
+        [0.3, 0.6, 0.1],
+    ]
+    predictions = pd.DataFrame(
+        {
+            "sample": np.arange(10, 18),
+            "event_id": np.arange(8),
+            "configuration": ["a"] * 4 + ["b"] * 4,
+            "t_since_detection": 0.0,
+            "contact_type": [
+                "collision",
+                "collision",
+                "clamping",
+                "clamping",
+                "clamping",
+                "collision",
+                "collision",
+                "clamping",
+            ],
+            "chain": [-1, -1, 0, 1, 2, -1, -1, 0],
+            "p_clamping": [0.05, 0.3, 0.95, 0.7, 0.2, 0.92, 0.5, 0.85],
+            **{f"p_chain_{j}": [row[j] for row in p_chain] for j in range(3)},
+        }
+    )
+    danger = pd.DataFrame(False, index=np.arange(10, 18), columns=DANGER_COLUMNS)
+    danger.loc[11, "retraction"] = True  # sample 1: the right reaction harms
+    danger.loc[13, "structure_opening_3"] = True  # sample 3
+    danger.loc[15, "structure_opening_2"] = True  # sample 5
+    # dangerous only for reactions that p_clamping never picks: must not count
+    danger.loc[10, "structure_opening_1"] = True
+    danger.loc[14, ["structure_opening_1", "structure_opening_2", "structure_opening_3"]] = True
+    danger.loc[17, "structure_opening_1"] = True
+    return predictions, danger
+
+
+def test_operating_points_count_each_outcome_as_worked_out_by_hand():
+    predictions, danger = hand_case()
+    points = policy_points(predictions, danger, thresholds=np.array([0.6, 0.9]))
+
+    def rates(method, config, t_low, t_high):
+        row = points[
+            (points.method == method)
+            & (points.configuration == config)
+            & np.isclose(points.t_low, t_low)
+            & np.isclose(points.t_high, t_high)
+        ]
+        assert len(row) == 1, (method, config, t_low, t_high)
+        return row[["R_opt", "R_danger", "R_ldanger", "R_fb"]].iloc[0].tolist()
+
+    # p_th = 0.6 retracts below 0.4 (0, 1, 4) and opens above 0.6 (2, 3, 5, 7); 6 falls
+    # back: optimal 0, 2; dangerous 1, 3, 5; less dangerous 4, 7
+    assert rates("baseline", "all", 0.4, 0.6) == [2 / 8, 3 / 8, 2 / 8, 1 / 8]
+    # per configuration: a = {0, 2 optimal; 1, 3 dangerous}; b = {5 dangerous; 4, 7 less
+    # dangerous; 6 falls back}
+    assert rates("baseline", "a", 0.4, 0.6) == [0.5, 0.5, 0.0, 0.0]
+    assert rates("baseline", "b", 0.4, 0.6) == [0.0, 0.25, 0.5, 0.25]
+    # worst: each rate's worst configuration, not one configuration's rates
+    assert rates("baseline", "worst", 0.4, 0.6) == [0.0, 0.5, 0.5, 0.25]
+    # p_th = 0.9 reacts only on 0 (optimal), 2 (optimal) and 5 (dangerous)
+    assert rates("baseline", "all", 0.1, 0.9) == [2 / 8, 1 / 8, 0.0, 5 / 8]
+    # class-wise, retract below 0.4, open above 0.9: 0, 2 optimal; 1, 5 dangerous; 4 less
+    # dangerous; 3, 6, 7 fall back
+    assert rates("class_wise", "all", 0.4, 0.9) == [2 / 8, 2 / 8, 1 / 8, 3 / 8]
+    # retract below 0.1, open above 0.6: 0, 2 optimal; 3, 5 dangerous; 7 less dangerous
+    assert rates("class_wise", "all", 0.1, 0.6) == [2 / 8, 2 / 8, 1 / 8, 3 / 8]
+    assert rates("class_wise", "b", 0.1, 0.6) == [0.0, 0.25, 0.25, 0.5]
+    # one sample per event: the evidence is the sample's own probability
+    assert rates("temporal_class_wise", "all", 0.4, 0.9) == [2 / 8, 2 / 8, 1 / 8, 3 / 8]
+    # R_kept: optimal kept over the optimal available (0, 2 and 6 classified right and
+    # harmless): 2 of 3
+    kept = points[(points.method == "baseline") & (points.configuration == "all")]
+    assert kept.loc[np.isclose(kept.t_high, 0.6), "R_kept"].item() == pytest.approx(2 / 3)
+
+
+def test_fallbacks_only_grow_with_the_threshold():
     predictions, danger = synthetic()
     points = policy_points(predictions, danger)
-    total = points[["R_opt", "R_danger", "R_ldanger", "R_fb"]].sum(axis=1)
-    np.testing.assert_allclose(total[points.configuration != "worst"], 1.0)
     baseline = points[(points.method == "baseline") & (points.configuration == "all")]
     assert len(baseline) == len(THRESHOLDS)
     assert np.all(np.diff(baseline.sort_values("t_high")["R_fb"].to_numpy()) >= 0)
+    # p_th = 1.0 never reacts
+    assert baseline.loc[baseline.t_high == 1.0, "R_fb"].item() == 1.0
 
 
 def test_temperature_scaling_keeps_every_configurations_front():
@@ -174,11 +283,25 @@ def test_temporal_evidence_is_causal_and_accumulates():
 
 
 def test_reaction_outcomes_follow_the_decision():
-    predictions, danger = synthetic(n=200)
-    o = reaction_outcomes(predictions, danger)
-    assert (o[["optimal", "dangerous", "less_dangerous"]].sum(axis=1) == 1).all()
-    right_class = (predictions["p_clamping"] > 0.5) == (predictions["contact_type"] == "clamping")
-    assert not (o["optimal"] & ~right_class).any()
+    predictions, danger = hand_case()
+    # in the order of the predictions, whatever it is
+    order = [5, 0, 7, 2, 4, 1, 6, 3]
+    o = reaction_outcomes(predictions.iloc[order], danger)
+    # labels of hand_case, per sample: O optimal, D dangerous, L less dangerous
+    expected = dict(enumerate("ODODLDOL"))
+    labels = [expected[i] for i in order]
+    assert o["optimal"].tolist() == [label == "O" for label in labels]
+    assert o["dangerous"].tolist() == [label == "D" for label in labels]
+    assert o["less_dangerous"].tolist() == [label == "L" for label in labels]
+    assert o["configuration"].tolist() == predictions["configuration"].iloc[order].tolist()
+    # decided on another column: sample 4 (a clamping of chain 2, now 0.8) gets the right
+    # opening 3, but the table judges it harmful: dangerous, not optimal; sample 1 (a
+    # collision, now 0.7) is opened at chain 0 (a tie: the first): less dangerous
+    other = predictions.assign(p_other=[0.05, 0.7, 0.95, 0.7, 0.8, 0.92, 0.5, 0.85])
+    o = reaction_outcomes(other, danger, "p_other")
+    assert o["optimal"].tolist() == [True, False, True, False, False, False, True, False]
+    assert o["dangerous"].tolist() == [False, False, False, True, True, True, False, False]
+    assert o["less_dangerous"].tolist() == [False, True, False, False, False, False, False, True]
 
 
 def test_tuned_operating_points_are_chosen_on_training_configurations_only():
@@ -278,14 +401,56 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     certified = pd.read_parquet(out / "certified.parquet")
     assert {"class_wise", "temporal_class_wise"} <= set(certified["method"])
     assert set(certified["configuration"]) == {"a", "b", "all", "worst"}
-    # an uncertified point always falls back
-    never = certified[~certified["certified"] & certified["configuration"].isin(["a", "b"])]
-    assert (never["R_fb"] == 1.0).all()
+    # each held-out configuration calibrates on every tenth of its 3000 inner samples:
+    # 300. Even a point with no dangerous reaction in calibration has a Hoeffding-Bentkus
+    # p-value of (1 - eps)^300 >= 0.99^300 = 0.049, above delta / 144 = 0.1 / 144 (the
+    # first Bonferroni-Holm step over the 12 x 12 grid): no budget can be certified
+    per_config = certified[certified["configuration"].isin(["a", "b"])]
+    assert (per_config["calibration_samples"] == 300).all()
+    assert (per_config["delta"] == 0.1).all()
+    assert ((1.0 - per_config["eps"]) ** 300 > 0.1 / 144).all()
+    assert not certified["certified"].any()
     sequential = pd.read_parquet(out / "sequential.parquet")
     assert (sequential["latency_max"].dropna() <= 0.1 + 1e-12).all()
-    np.testing.assert_allclose(
-        sequential[["E_opt", "E_danger", "E_ldanger", "E_fb"]].sum(axis=1), 1.0
-    )
+    # the per-sample families' contacts, decided again by hand from the tuned thresholds
+    tuned = pd.read_parquet(out / "tuned.parquet")
+    tuned = tuned[tuned["definition"] == "geometric"].set_index(["method", "eps", "configuration"])
+    geometric = sequential[sequential["definition"] == "geometric"]
+    checked = 0
+    for method, column in (("baseline", "p_clamping"), ("class_wise", "p_clamping")):
+        for eps in (0.01, 0.005, 0.001):
+            totals = np.zeros(4)
+            for config in ("a", "b"):
+                point = tuned.loc[(method, eps, config)]
+                held_out = predictions[predictions["configuration"] == config]
+                counts = first_reactions_by_hand(
+                    held_out, danger, column, point["t_low"], point["t_high"]
+                )
+                row = geometric[
+                    (geometric["method"] == method)
+                    & (geometric["eps"] == eps)
+                    & (geometric["configuration"] == config)
+                ].iloc[0]
+                assert row["events"] == counts.sum()
+                np.testing.assert_allclose(
+                    row[["E_opt", "E_danger", "E_ldanger", "E_fb"]].to_numpy(dtype=float),
+                    counts / counts.sum(),
+                    atol=1e-12,
+                    err_msg=f"{method} {eps} {config}",
+                )
+                totals += counts
+                checked += 1
+            pooled = geometric[
+                (geometric["method"] == method)
+                & (geometric["eps"] == eps)
+                & (geometric["configuration"] == "all")
+            ].iloc[0]
+            np.testing.assert_allclose(
+                pooled[["E_opt", "E_danger", "E_ldanger", "E_fb"]].to_numpy(dtype=float),
+                totals / totals.sum(),
+                atol=1e-12,
+            )
+    assert checked == 12
     ratios = pd.read_parquet(out / "ratios.parquet")
     assert ratios["method"].iloc[0] == "baseline" and len(ratios) == 3 * 6  # definitions
     # the baseline at p_th = 0.5 never falls back
@@ -312,6 +477,38 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
 
 def table_methods(out):
     return pd.read_parquet(out / "comparison.parquet")["method"].unique()
+
+
+def first_reactions_by_hand(held_out, danger, column, t_low, t_high):
+    """Optimal, dangerous, less dangerous and fallback contacts of a per-sample threshold
+    policy, one decision per contact: each contact's first sample in time that is below
+    ``t_low`` (retraction) or above ``t_high`` (opening of its most probable chain), its
+    own truth and danger entry judging it; no such sample: the fallback."""
+    counts = np.zeros(4)
+    for _, event in held_out.groupby("event_id"):
+        event = event.sort_values("t_since_detection", kind="stable")
+        for s in event.itertuples():
+            if s.t_since_detection > DEADLINE + 1e-9:
+                continue
+            p = getattr(s, column)
+            chain = int(np.argmax([s.p_chain_0, s.p_chain_1, s.p_chain_2]))
+            if p < t_low:
+                reaction, right = "retraction", s.contact_type == "collision"
+            elif p > t_high:
+                reaction = f"structure_opening_{chain + 1}"
+                right = s.contact_type == "clamping" and chain == s.chain
+            else:
+                continue
+            if danger.loc[s.sample, reaction]:
+                counts[1] += 1
+            elif right:
+                counts[0] += 1
+            else:
+                counts[2] += 1
+            break
+        else:
+            counts[3] += 1
+    return counts
 
 
 def test_harm_of_the_correct_reactions_is_the_floor_the_monitor_is_judged_beyond():

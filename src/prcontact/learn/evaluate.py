@@ -71,8 +71,12 @@ class TrainingConfig:
 
 
 def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:
-    """The samples that enter classification: detected (``|F_ext_hat,i| > eps_i``) while
-    the contact lasts.
+    """The samples that enter classification: those the robot detects as contact
+    (``|F_ext_hat,i| > eps_i``), as the 1 kHz monitor classifies them.
+
+    The robot's own detection decides, not the truth: a detected tick where the body part
+    has let go already (no contact point) is classified by the monitor, so it is scored
+    too, with its own outcome (its labels judge a reaction from that state).
 
     Parameters
     ----------
@@ -84,7 +88,7 @@ def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:
     pandas.DataFrame
         Those rows (index kept).
     """
-    return samples[samples["contact_detected"] & (samples["contact_points"] > 0)]
+    return samples[samples["contact_detected"]]
 
 
 @contextlib.contextmanager

@@ -102,8 +102,14 @@ class CheckConfig:
         Largest time-stamp step, in sample times: above it ticks were lost.
     encoder_tolerance_deg : float
         Largest difference between the passive encoders and the passive angles of the
-        forward kinematics of the active ones (deg). In the default campaign's runs it
-        stays below 0.08 deg (model error and 14-bit encoders).
+        forward kinematics of the active ones (deg); model error and the 14-bit encoders
+        keep it far below.
+    coupling_tolerance : float
+        Largest misfit of the coupling points that each leg's own two encoders place
+        (``C_i = B_i + l1 u(qa_i) + l2 u(qa_i + qp_i)``) against the platform's rigid
+        triangle: the largest error of a side ``|C_i - C_j|`` (m). It does not depend on
+        the forward kinematics, so it also sees a slipped active encoder at poses where
+        the forward kinematics absorbs the slip (``benchmarks/encoder_checks.py``).
     """
 
     active_range_deg: tuple[float, float] = (-180.0, 180.0)
@@ -111,6 +117,7 @@ class CheckConfig:
     torque_limit: float = 60.0
     max_tick_gap: float = 1.5
     encoder_tolerance_deg: float = 1.0
+    coupling_tolerance: float = 0.003
 
     def __post_init__(self) -> None:
         for name in ("active_range_deg", "passive_range_deg"):
@@ -125,11 +132,15 @@ class CheckConfig:
             raise ConfigError(
                 f"checks.encoder_tolerance_deg = {self.encoder_tolerance_deg} must be > 0 deg"
             )
+        if not self.coupling_tolerance > 0.0:
+            raise ConfigError(
+                f"checks.coupling_tolerance = {self.coupling_tolerance} must be > 0 m"
+            )
 
 
 @dataclass(frozen=True)
 class MonitorConfig:
-    """The monitor's settings (its stack's are the bench file's ``[stack]``).
+    """The monitor's settings (its stack's are ``configs/stack.toml``).
 
     Parameters
     ----------

@@ -139,6 +139,31 @@ def line_of_action_distances(F, x, coupling, out):
 
 
 @njit(cache=True)
+def coupling_misfit(legs, sides, qa, qp):
+    """The largest error of a side of the platform's triangle ``|C_i - C_j|`` when each
+    coupling point ``C_i`` is placed by its own leg's encoders (m).
+
+    ``legs`` holds per leg the base ``B_i``, the offset ``psi_i`` and the lengths
+    ``l1_i``, ``l2_i``, (3, 5); ``sides`` the sides ``|b_i - b_j|`` for the pairs
+    (1, 2), (2, 3), (3, 1).
+    """
+    cx = np.empty(3)
+    cy = np.empty(3)
+    for i in range(3):
+        t1 = legs[i, 2] + qa[i]
+        t2 = t1 + qp[i]
+        cx[i] = legs[i, 0] + legs[i, 3] * math.cos(t1) + legs[i, 4] * math.cos(t2)
+        cy[i] = legs[i, 1] + legs[i, 3] * math.sin(t1) + legs[i, 4] * math.sin(t2)
+    worst = 0.0
+    for i in range(3):
+        j = (i + 1) % 3
+        err = abs(math.hypot(cx[i] - cx[j], cy[i] - cy[j]) - sides[i])
+        if not err <= worst:  # NaN propagates
+            worst = err
+    return worst
+
+
+@njit(cache=True)
 def window_rates(ring, k, lag, t, F, qp, out):
     """Rates of ``F_ext_hat`` and ``qp`` over the last ``lag`` ticks, as
     :func:`prcontact.learn.features.add_time_course` (from the first tick until the

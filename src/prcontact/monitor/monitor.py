@@ -34,6 +34,7 @@ from prcontact.monitor.kernels import (
     CHECK_OK,
     PackedNetwork,
     check_measurement,
+    coupling_misfit,
     line_of_action_distances,
     window_rates,
 )
@@ -44,7 +45,7 @@ from prcontact.monitor.networks import (
     ExportedModel,
     load_model,
 )
-from prcontact.robot.parameters import BPX, BPY, RobotParameters, pack
+from prcontact.robot.parameters import BPX, BPY, BX, BY, L1, L2, PSI, RobotParameters, pack
 from prcontact.robot.realtime import ModelStatus
 
 
@@ -211,7 +212,11 @@ class ContactMonitor:
         self._qp_range = np.radians(np.array(checks.passive_range_deg, dtype=float))
         self._max_gap = checks.max_tick_gap * self.dt
         self._encoder_tolerance = math.radians(checks.encoder_tolerance_deg)
-        self._coupling = np.ascontiguousarray(pack(params).legs[:, [BPX, BPY]])
+        legs = pack(params).legs
+        self._coupling = np.ascontiguousarray(legs[:, [BPX, BPY]])
+        self._legs = np.ascontiguousarray(legs[:, [BX, BY, PSI, L1, L2]])
+        b = self._coupling
+        self._sides = np.array([math.dist(b[i], b[(i + 1) % 3]) for i in range(3)])
         self.time_course = False
         if not self.unavailable:
             self._contact = [PackedNetwork(m) for m in contact_models]
@@ -392,6 +397,14 @@ class ContactMonitor:
                 MonitorReason.ENCODERS_DISAGREE,
                 f"passive encoders {math.degrees(mismatch):.2f} deg off the forward kinematics "
                 f"of the active ones (allowed {checks.encoder_tolerance_deg} deg)",
+            )
+        misfit = coupling_misfit(self._legs, self._sides, qa, qp)
+        if not misfit <= checks.coupling_tolerance:
+            return self._enter_fault(
+                MonitorReason.ENCODERS_DISAGREE,
+                f"the legs' encoders place the coupling points {misfit * 1e3:.2f} mm off the "
+                f"rigid platform (allowed {checks.coupling_tolerance * 1e3:.1f} mm): an "
+                "encoder slipped",
             )
         d.F_ext_hat[:] = out.F_ext_hat
         d.x_hat[:] = out.x_hat

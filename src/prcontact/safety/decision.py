@@ -29,6 +29,7 @@ from prcontact.control.reactions import OPENINGS, RETRACTION
 from prcontact.control.reactions import Action as Reaction
 from prcontact.monitor.config import DEADLINE_TOLERANCE
 from prcontact.monitor.policy import P_CHAIN, ThresholdPolicy
+from prcontact.safety.labels import judge
 
 
 class Action(StrEnum):
@@ -197,20 +198,17 @@ def outcome_rates(
     rows = actions["sample"].to_numpy() if "sample" in actions else actions.index.to_numpy()
     truth = predictions.loc[rows]
     action = actions["action"].to_numpy()
-    retract = action == Action.RETRACTION.value
-    opening = action == Action.STRUCTURE_OPENING.value
-    clamping = (truth["contact_type"] == "clamping").to_numpy()
     chain = actions["chain"].to_numpy()
-    correct = (retract & ~clamping) | (opening & clamping & (chain == truth["chain"] + 1))
-    table = danger.loc[truth["sample"].to_numpy()]
-    column = np.where(opening, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)], RETRACTION)
-    chosen = table.to_numpy()[np.arange(len(table)), table.columns.get_indexer(column)]
-    reacted = retract | opening
-    dangerous = reacted & chosen.astype(bool)  # a table may judge correct reactions (harm)
+    reaction = np.select(
+        [action == Action.RETRACTION.value, action == Action.STRUCTURE_OPENING.value],
+        [RETRACTION, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)]],
+        default="",
+    )
+    o = judge(truth, danger.loc[truth["sample"].to_numpy()], reaction)
     n = max(len(actions), 1)
     return {
-        "R_opt": float((correct & ~dangerous).sum() / n),
-        "R_danger": float(dangerous.sum() / n),
-        "R_ldanger": float((reacted & ~correct & ~dangerous).sum() / n),
-        "R_fb": float((~reacted).sum() / n),
+        "R_opt": float(o.optimal.sum() / n),
+        "R_danger": float(o.dangerous.sum() / n),
+        "R_ldanger": float(o.less_dangerous.sum() / n),
+        "R_fb": float(o.fallback.sum() / n),
     }

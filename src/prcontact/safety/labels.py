@@ -28,7 +28,7 @@ counted in :func:`unknown_counts`.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -56,6 +56,64 @@ def _true_reaction(samples: pd.DataFrame) -> np.ndarray:
     chain = samples["chain"].to_numpy().astype(int)
     opening = np.char.add("structure_opening_", (np.maximum(chain, 0) + 1).astype(str))
     return np.where(clamping, opening, "retraction")
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """What executed reactions do to samples, by one danger table: each sample is exactly
+    one of optimal, dangerous, less dangerous or a fallback (no reaction).
+
+    Attributes
+    ----------
+    optimal : numpy.ndarray
+        The reaction of the true class (and chain), and the table does not judge it
+        dangerous.
+    dangerous : numpy.ndarray
+        A reaction the table judges dangerous (a correct one too, for ``harm``).
+    less_dangerous : numpy.ndarray
+        A wrong reaction the table does not judge dangerous.
+    fallback : numpy.ndarray
+        No reaction.
+    """
+
+    optimal: np.ndarray
+    dangerous: np.ndarray
+    less_dangerous: np.ndarray
+    fallback: np.ndarray
+
+
+def judge(truth: pd.DataFrame, table: pd.DataFrame, reaction: np.ndarray) -> Outcomes:
+    """The one outcome scorer: what executing ``reaction`` does to each sample.
+
+    Every rate of the evaluation (the paper's ratios, the policy fronts, the operating
+    points, the decisions per contact) counts these outcomes.
+
+    Parameters
+    ----------
+    truth : pandas.DataFrame
+        The samples' true ``contact_type`` and ``chain``.
+    table : pandas.DataFrame
+        Their rows of a danger table (same order; columns of
+        :data:`REACTION_COLUMNS`).
+    reaction : numpy.ndarray
+        The executed reaction of each sample, a column name of the table, or ``""`` for
+        none (the fallback).
+
+    Returns
+    -------
+    Outcomes
+        Boolean arrays in the order of the samples.
+    """
+    reaction = np.asarray(reaction).astype(str)
+    reacted = reaction != ""
+    columns = table.columns.get_indexer(np.where(reacted, reaction, REACTION_COLUMNS[0]))
+    if (columns < 0).any():
+        unknown = sorted(set(reaction[columns < 0]))
+        raise ValueError(f"no danger column for the reactions {unknown}")
+    chosen = table.to_numpy()[np.arange(len(table)), columns].astype(bool)
+    dangerous = reacted & chosen
+    correct = reacted & (reaction == _true_reaction(truth))
+    return Outcomes(correct & ~dangerous, dangerous, reacted & ~correct & ~dangerous, ~reacted)
 
 
 def commanded_velocity(samples: pd.DataFrame) -> np.ndarray:

@@ -52,6 +52,7 @@ from prcontact.safety.decision import (
     outcome_rates,
     predict_action,
 )
+from prcontact.safety.labels import judge
 from prcontact.safety.sweep import decisions
 
 # budgets on R_danger that the comparison reports (0.5 %: the issue's target)
@@ -90,15 +91,12 @@ def reaction_outcomes(
     predictions = predictions.reset_index(drop=True)
     d = decisions(predictions, probability)
     table = danger.loc[predictions["sample"].to_numpy()].reset_index(drop=True)
-    chosen = table.to_numpy()[np.arange(len(d)), table.columns.get_indexer(d["reaction"])]
-    correct = d["group"].isin(["correct_collision", "correct_clamping"]).to_numpy()
-    # a table may judge correct reactions too (harm): then they are not optimal
-    dangerous = chosen.astype(bool)
+    o = judge(predictions, table, d["reaction"].to_numpy())
     return pd.DataFrame(
         {
-            "optimal": correct & ~dangerous,
-            "dangerous": dangerous,
-            "less_dangerous": ~correct & ~dangerous,
+            "optimal": o.optimal,
+            "dangerous": o.dangerous,
+            "less_dangerous": o.less_dangerous,
             "configuration": predictions["configuration"].astype(str).to_numpy(),
         }
     )
@@ -265,14 +263,14 @@ def class_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> np.ndarra
         [optimal, dangerous, less dangerous].
     """
     table = danger.loc[predictions["sample"].to_numpy()]
-    clamping = (predictions["contact_type"] == "clamping").to_numpy()
     chain = predictions[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
-    opening = table[list(OPENINGS)]
-    correct = np.column_stack([~clamping, clamping & (chain == predictions["chain"].to_numpy())])
-    dangerous = np.column_stack(
-        [table[RETRACTION].to_numpy(), opening.to_numpy()[np.arange(len(table)), chain]]
-    ).astype(bool)
-    return np.stack([correct & ~dangerous, dangerous, ~correct & ~dangerous], axis=2)
+    by_class = [
+        judge(predictions, table, np.full(len(table), RETRACTION)),
+        judge(predictions, table, np.array(OPENINGS)[chain]),
+    ]
+    return np.stack(
+        [np.column_stack([o.optimal, o.dangerous, o.less_dangerous]) for o in by_class], axis=1
+    )
 
 
 def _conformal_points(prefix, config, preds, danger, n) -> pd.DataFrame:

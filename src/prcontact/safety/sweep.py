@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
+from prcontact.safety.labels import judge
 
 P_TH = np.round(np.arange(0.50, 0.995, 0.01), 2)
 RATIOS = (
@@ -103,20 +104,16 @@ def _event_counts(events: np.ndarray, values: np.ndarray) -> np.ndarray:
 def _counts(predictions: pd.DataFrame, danger: pd.DataFrame, p_th: np.ndarray) -> dict:
     """Per event and threshold: numerators and denominators of every metric."""
     d = decisions(predictions)
-    danger_of_choice = danger.to_numpy()[
-        np.arange(len(d)), danger.columns.get_indexer(d["reaction"])
-    ].astype(bool)
+    o = judge(predictions, danger, d["reaction"].to_numpy())  # if it reacts as it classifies
     fallback = d["confidence"].to_numpy()[:, None] <= p_th[None, :]
     act = ~fallback
     g = d["group"].to_numpy()[:, None]
     ev = predictions["event_id"].to_numpy()
-    dang = danger_of_choice[:, None]
-    wrong = np.isin(g, ["FCA", "FCB", "WC"])
-    # a table may judge correct reactions too (harm): a harmful one is not optimal
+    dang = o.dangerous[:, None]
     num = {
         "R_danger": act & dang,
-        "R_ldanger": wrong & act & ~dang,
-        "R_opt": np.isin(g, ["correct_collision", "correct_clamping"]) & act & ~dang,
+        "R_ldanger": act & o.less_dangerous[:, None],
+        "R_opt": act & o.optimal[:, None],
         "R_fb": fallback,
     }
     den = {name: np.ones_like(fallback) for name in RATES}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import time
 from collections.abc import Callable, Iterable
@@ -78,10 +79,13 @@ def load_inputs(path: str | Path, quick: bool = False) -> CampaignInputs:
         if name not in sets:
             raise ConfigError(f"{robot_path}: needs a '{name}' parameter set for a campaign")
     bench = load_bench(bench_path)
+    # the bench's settings as loaded, the stack's file included (not the files' bytes: a
+    # comment is no other campaign, a changed stack.toml is)
+    settings = json.dumps(dataclasses.asdict(bench), sort_keys=True).encode()
     definition = {
         "campaign": json.loads(json.dumps(dataclasses.asdict(config))),
         "robot_file_sha256": sha256(robot_path),
-        "bench_file_sha256": sha256(bench_path),
+        "bench_sha256": hashlib.sha256(settings).hexdigest(),
     }
     return CampaignInputs(config, sets["model"], sets["plant"], bench, definition)
 
