@@ -36,8 +36,13 @@ format: $(VENV)/.installed-dev
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# every benchmark (monitor.py needs the models of make reproduce)
 bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/robot_model.py
+	$(BIN)/python benchmarks/closed_loop.py
+	$(BIN)/python benchmarks/encoder_checks.py
+	$(BIN)/python benchmarks/reactions.py
+	$(BIN)/python benchmarks/monitor.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis

@@ -1,7 +1,8 @@
 """Latency and soak of the 1 kHz contact monitor's ``step`` on one core.
 
-Run: ``.venv/bin/python benchmarks/monitor.py [MODELS_DIR]`` after ``make reproduce``
-(default ``results/models``). Prints:
+Run: ``.venv/bin/python benchmarks/monitor.py [MODELS_DIR] [--no-soak]`` after
+``make reproduce`` (default ``results/models``; ``--no-soak`` leaves out section 4).
+Prints:
 
 1. the latency of ``ContactMonitor.step`` over 10^5 ticks in closed loop with the
    simulated robot (MuJoCo plant, a random point-to-point motion every 1.5 s, no
@@ -12,7 +13,11 @@ Run: ``.venv/bin/python benchmarks/monitor.py [MODELS_DIR]`` after ``make reprod
 3. the latency of the ticks that classify: a clamping run replayed with a policy that
    never decides, so every detected tick runs every network;
 4. a soak of 10^6 closed-loop ticks: latency and memory (resident set, Python's
-   allocated blocks) at the start and at the end.
+   allocated blocks) at the start and at the end;
+5. the monitor process as a robot PC runs it: a fresh Python process that imports the
+   robot side alone (no simulator, pandas or scikit-learn) and steps the monitor through
+   the clamping run's measurements (read from a ``.npy`` file): the latency of ticks with
+   and without contact, its resident set, and which offline libraries it loaded (none).
 """
 
 from __future__ import annotations
@@ -92,7 +97,8 @@ def split(us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def main() -> None:
-    models = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "results" / "models"
+    given = [a for a in sys.argv[1:] if not a.startswith("--")]
+    models = Path(given[0]) if given else ROOT / "results" / "models"
     sets = load_robot_sets(ROOT / "configs" / "imes_3rrr.toml")
     bench = load_bench(ROOT / "configs" / "bench.toml")
     rng = np.random.default_rng(0)
@@ -132,6 +138,10 @@ def main() -> None:
         f"3. step, {len(classified)} ticks that classify (every network, collector off): "
         f"{percentiles(np.array(classified))}"
     )
+    gc.enable()
+    if "--no-soak" in sys.argv:
+        robot_side_process(ticks, models)
+        return
 
     n = 1_000_000
     us, marks = closed_loop_latency(sets, bench, models, n, rng, report_every=100_000)
@@ -141,6 +151,61 @@ def main() -> None:
     print(f"   last 10^5 ticks:  {percentiles(last)}")
     for k, rss, blocks in marks:
         print(f"   after {k:>7d} ticks: resident {rss:7.1f} MiB, Python blocks {blocks}")
+    robot_side_process(ticks, models)
+
+
+ROBOT_SIDE = """
+import gc, os, sys, time
+from pathlib import Path
+import numpy as np
+from prcontact.control.config import load_stack
+from prcontact.control.interface import Measurement
+from prcontact.monitor.config import DecisionConfig, MonitorConfig
+from prcontact.monitor.monitor import ContactMonitor
+from prcontact.robot import load_robot
+
+root, models, ticks_file = sys.argv[1:4]
+ticks = np.load(ticks_file)
+stream = [Measurement(float(r[0]), r[1:4].copy(), r[4:7].copy(), r[7:10].copy()) for r in ticks]
+never = MonitorConfig(decision=DecisionConfig(t_low=0.0, t_high=1.0, deadline=1e9))
+robot = load_robot(Path(root) / "configs" / "imes_3rrr.toml", "model")
+stack = load_stack(Path(root) / "configs" / "stack.toml")
+monitor = ContactMonitor.from_files(robot, stack, models, never)
+free, classify = [], []
+for repeat in range(60):
+    monitor.reset()
+    if repeat == 2:  # compiled and warm: measure from here, as a 1 kHz loop runs
+        gc.collect(); gc.freeze(); gc.disable()
+    for m in stream:
+        t0 = time.perf_counter_ns()
+        d = monitor.step(m)
+        us = (time.perf_counter_ns() - t0) / 1e3
+        if repeat >= 2:
+            (classify if d.contact else free).append(us)
+pages = int(Path("/proc/self/statm").read_text().split()[1])
+rss = pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+offline = [m for m in ("pandas", "sklearn", "mujoco", "matplotlib", "pyarrow") if m in sys.modules]
+for name, us in (("without contact", free), ("classifying", classify)):
+    p50, p99, p999 = np.percentile(us, [50, 99, 99.9])
+    print(f"   {name:16s} ({len(us):6d} ticks): p50 {p50:6.1f} us   p99 {p99:6.1f} us   "
+          f"p99.9 {p999:6.1f} us")
+print(f"   resident {rss:.1f} MiB; offline libraries loaded: {offline or 'none'}")
+"""
+
+
+def robot_side_process(ticks, models: Path) -> None:
+    """Section 5: the monitor in a process of its own with the robot side alone."""
+    import subprocess
+    import tempfile
+
+    rows = np.array([[m.t, *m.qa, *m.qp, *m.tau_a] for m in ticks])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "ticks.npy"
+        np.save(path, rows)
+        print("5. the monitor process with the robot side alone (collector off)")
+        subprocess.run(
+            [sys.executable, "-c", ROBOT_SIDE, str(ROOT), str(models), str(path)], check=True
+        )
 
 
 def parquet_log(log):
