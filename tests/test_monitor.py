@@ -469,7 +469,7 @@ def test_missing_incompatible_or_broken_models_fall_back(sets, models, stream, t
     d = swapped.step(stream[0])
     assert d.reason == MonitorReason.MODEL_UNAVAILABLE and "contact-type model" in d.detail
     broken = monitor_for(sets, models)
-    broken._contact[0].params[:] = np.nan  # weights that give no probability
+    broken._contact.params[:5] = np.nan  # the first member's weights give no probability
     reasons = {broken.step(m).reason for m in stream}
     assert MonitorReason.CLASSIFIER_FAILURE in reasons
     assert broken.decision.action == Action.ZERO_G

@@ -81,6 +81,86 @@ class PackedNetwork:
         return self.out
 
 
+class PackedEnsemble:
+    """The members of an ensemble of contact-type networks in one set of arrays, so that
+    one compiled call evaluates them all and returns their mean ``p(clamping)``.
+
+    Parameters
+    ----------
+    models : list of ExportedModel
+        The members (same inputs; two classes each).
+    """
+
+    def __init__(self, models: list[ExportedModel]) -> None:
+        members = [PackedNetwork(m) for m in models]
+        depth = max(len(m.layout) for m in members)
+        self.layouts = np.zeros((len(members), depth, 4), dtype=np.int64)
+        self.n_layers = np.array([len(m.layout) for m in members], dtype=np.int64)
+        parts, offset = [], 0
+        for k, m in enumerate(members):
+            shifted = m.layout.copy()
+            shifted[:, 2:] += offset
+            self.layouts[k, : len(shifted)] = shifted
+            parts.append(m.params)
+            offset += m.params.size
+        self.params = np.ascontiguousarray(np.concatenate(parts))
+        self.means = np.ascontiguousarray(np.stack([m.mean for m in members]))
+        self.scales = np.ascontiguousarray(np.stack([m.scale for m in members]))
+        self.softmax = np.array([m.softmax for m in members])
+        width = max(len(m.work_a) for m in members)
+        self.work_a = np.zeros(width)
+        self.work_b = np.zeros(width)
+        self.out = np.zeros(2)
+
+    def __call__(self, x: np.ndarray) -> float:
+        """The members' mean ``p(clamping)`` of one input.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Unscaled features, (n_features,).
+
+        Returns
+        -------
+        float
+            The mean of the members' second-class probabilities.
+        """
+        return ensemble_mean(
+            x,
+            self.means,
+            self.scales,
+            self.params,
+            self.layouts,
+            self.n_layers,
+            self.softmax,
+            self.work_a,
+            self.work_b,
+            self.out,
+        )
+
+
+@njit(cache=True)
+def ensemble_mean(x, means, scales, params, layouts, n_layers, softmax, work_a, work_b, out):
+    """The mean of :func:`forward`'s ``out[1]`` over the members of a
+    :class:`PackedEnsemble`."""
+    total = 0.0
+    members = layouts.shape[0]
+    for k in range(members):
+        forward(
+            x,
+            means[k],
+            scales[k],
+            params,
+            layouts[k, : n_layers[k]],
+            softmax[k],
+            work_a,
+            work_b,
+            out,
+        )
+        total += out[1]
+    return total / members
+
+
 @njit(cache=True)
 def forward(x, mean, scale, params, layout, softmax, work_a, work_b, out):
     """Scaler, tanh hidden layers and a logistic or softmax output, as scikit-learn's

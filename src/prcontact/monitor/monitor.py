@@ -32,6 +32,7 @@ from prcontact.monitor.config import DEADLINE_TOLERANCE, MonitorConfig
 from prcontact.monitor.kernels import (
     CHECK_NON_FINITE,
     CHECK_OK,
+    PackedEnsemble,
     PackedNetwork,
     check_measurement,
     coupling_misfit,
@@ -219,7 +220,7 @@ class ContactMonitor:
         self._sides = np.array([math.dist(b[i], b[(i + 1) % 3]) for i in range(3)])
         self.time_course = False
         if not self.unavailable:
-            self._contact = [PackedNetwork(m) for m in contact_models]
+            self._contact = PackedEnsemble(contact_models)
             self._chain = PackedNetwork(chain_model)
             self._chain_classes = self._chain.classes.astype(np.int64)
             self.time_course = contact_models[0].features == _TIME_COURSE
@@ -451,10 +452,7 @@ class ContactMonitor:
         cx[:3] = F
         if self.time_course:
             cx[3:] = self._rates
-        p = 0.0
-        for network in self._contact:  # the mean of an ensemble's members
-            p += network(cx)[1]
-        p = float(p / len(self._contact))
+        p = self._contact(cx)  # the mean of an ensemble's members
         self._chain_x[:3] = F
         line_of_action_distances(F, x, self._coupling, self._distances)
         self._chain_x[3:] = self._distances
