@@ -19,7 +19,8 @@ from prcontact.safety.decision import (
     outcome_rates,
     predict_action,
 )
-from prcontact.safety.policies import THRESHOLDS, paper_ratios, policy_points
+from prcontact.safety.fronts import THRESHOLDS, policy_points
+from prcontact.safety.operating_points import paper_ratios
 from test_policies import synthetic
 
 

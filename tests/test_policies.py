@@ -10,17 +10,15 @@ import pytest
 from scipy.special import expit
 
 from prcontact.compare import compare, temperature_self_check
-from prcontact.safety.policies import (
-    DEADLINE,
+from prcontact.safety.fronts import (
     THRESHOLDS,
     best_at,
     exact_threshold_front,
     front,
-    monitor_thresholds,
-    oracle_summary,
     policy_points,
     reaction_outcomes,
 )
+from prcontact.safety.per_contact import DEADLINE, monitor_thresholds, oracle_summary
 
 
 def synthetic(n=3000, seed=0):
@@ -305,7 +303,7 @@ def test_reaction_outcomes_follow_the_decision():
 
 
 def test_tuned_operating_points_are_chosen_on_training_configurations_only():
-    from prcontact.safety.policies import tuned_operating_points
+    from prcontact.safety.operating_points import tuned_operating_points
 
     predictions, danger = synthetic(n=4000, seed=2)
     # inner predictions: the same kind of data, but not the held-out samples themselves

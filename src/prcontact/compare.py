@@ -3,7 +3,7 @@
 Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
 
     points.parquet      every operating point of every policy family
-                        (prcontact.safety.policies), per danger definition and
+                        (prcontact.safety.fronts), per danger definition and
                         configuration (names, all, worst)
     comparison.parquet  R_opt at R_danger <= 1 %, 0.5 % and 0.1 % per family and
                         configuration (best points in hindsight: the fronts)
@@ -41,20 +41,21 @@ from prcontact.data.schema import DatasetError
 from prcontact.io import write_json, write_text, write_with
 from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.certify import add_conformal_p_values, certified_points
-from prcontact.safety.policies import (
-    DEADLINE,
+from prcontact.safety.fronts import (
     comparison,
     exact_threshold_front,
     front,
     is_threshold_family,
-    monitor_thresholds,
-    oracle_summary,
-    paper_ratios,
     policy_points,
     reaction_outcomes,
-    sequential_summary,
     threshold_policy,
-    tuned_operating_points,
+)
+from prcontact.safety.operating_points import paper_ratios, tuned_operating_points
+from prcontact.safety.per_contact import (
+    DEADLINE,
+    monitor_thresholds,
+    oracle_summary,
+    sequential_summary,
 )
 
 # the budget of the target, on R_danger

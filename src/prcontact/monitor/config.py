@@ -41,7 +41,7 @@ class DecisionConfig:
     evidence : bool
         Decide on the evidence since detection instead of the tick alone.
     deadline : float
-        Longest wait after detection (s); ``prcontact.safety.policies.DEADLINE`` gives
+        Longest wait after detection (s); ``prcontact.safety.per_contact.DEADLINE`` gives
         the reason for 100 ms.
 
     Notes

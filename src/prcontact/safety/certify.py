@@ -31,12 +31,8 @@ from crepes import ConformalClassifier
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
 from prcontact.monitor.policy import ThresholdPolicy
-from prcontact.safety.policies import (
-    BUDGETS,
-    reaction_outcomes,
-    score_operating_point,
-    summarise_operating_points,
-)
+from prcontact.safety.fronts import BUDGETS, reaction_outcomes
+from prcontact.safety.operating_points import score_operating_point, summarise_operating_points
 
 # thresholds of the Learn-then-Test grid on each side (12 x 12 = 144 hypotheses: a finer
 # grid pays for itself in the Bonferroni-Holm correction)

@@ -12,7 +12,7 @@ at which the decision is taken. :class:`SequentialPolicy` turns a per-sample pol
 one decision per contact, as the monitor does: the first reaction before a deadline, or
 the fallback at the deadline.
 
-The fronts of :mod:`prcontact.safety.policies` are the same policies evaluated over a
+The fronts of :mod:`prcontact.safety.fronts` are the same policies evaluated over a
 grid of parameters at once; :func:`outcome_rates` scores any policy's actions the same
 way (tested to agree).
 """
@@ -134,7 +134,7 @@ class SequentialPolicy:
     policy : ThresholdPolicy or ConformalPolicy
         The per-sample policy (with ``evidence=True``, a sequential test on the evidence).
     deadline : float
-        Longest wait after detection (s): see :data:`prcontact.safety.policies.DEADLINE`.
+        Longest wait after detection (s): see :data:`prcontact.safety.per_contact.DEADLINE`.
     """
 
     policy: ThresholdPolicy | ConformalPolicy

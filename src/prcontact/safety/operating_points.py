@@ -1,0 +1,223 @@
+"""Operating points of the policy families: one parameter value, chosen on the training
+configurations and scored on the held-out one, and the paper's ratios at a point."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+
+from prcontact.monitor.policy import ThresholdPolicy
+from prcontact.safety.decision import (
+    outcome_rates,
+    predict_action,
+)
+from prcontact.safety.fronts import (
+    BUDGETS,
+    best_at,
+    is_threshold_family,
+    policy_points,
+    reaction_outcomes,
+    threshold_policy,
+)
+from prcontact.safety.sweep import decisions
+
+
+def optimal_available(policy: ThresholdPolicy, X: pd.DataFrame, danger) -> float:
+    """The share of samples the policy's classification gets right (class and chain): the
+    most ``R_opt`` can be.
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The policy (its column and evidence choose the class).
+    X : pandas.DataFrame
+        The samples it decided on.
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    float
+        In [0, 1].
+    """
+    optimal = reaction_outcomes(X.assign(_score=policy.score(X)), danger, "_score")["optimal"]
+    return float(optimal.mean()) if len(optimal) else 0.0
+
+
+def score_operating_point(
+    policy: ThresholdPolicy, X: pd.DataFrame, danger: pd.DataFrame
+) -> dict[str, float]:
+    """Rates of one operating point on samples, through the policy's ``predict_action``.
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The operating point.
+    X : pandas.DataFrame
+        Predictions.
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    dict
+        ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``, ``R_kept`` and ``R_available``
+        (the most ``R_opt`` could be).
+    """
+    rates = outcome_rates(predict_action(policy, X), X, danger)
+    available = optimal_available(policy, X, danger)
+    kept = rates["R_opt"] / available if available > 0 else 0.0
+    return {**rates, "R_kept": kept, "R_available": available}
+
+
+def summarise_operating_points(table: pd.DataFrame) -> pd.DataFrame:
+    """Add the pooled (``all``) and ``worst`` rows to per-configuration operating points.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per ``method``, ``eps`` and held-out configuration, with the rates,
+        ``samples`` and ``held``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``table`` and, per method and budget, ``all`` (sample-weighted rates; ``held`` if
+        the pooled danger is within ``eps``) and ``worst`` (the smallest ``R_opt`` and
+        ``R_kept``, the largest other rates; ``held`` if it held everywhere).
+    """
+    rates = [
+        c
+        for c in ("R_opt", "R_danger", "R_ldanger", "R_fb", "R_kept", "R_available")
+        if c in table
+    ]
+    summary = []
+    for (method, e), group in table.groupby(["method", "eps"], sort=False):
+        w = group["samples"].to_numpy(dtype=float)
+        base = {c: group[c].iloc[0] for c in table.columns if c not in rates}
+        base.update(method=method, eps=e, t_low=np.nan, t_high=np.nan, samples=int(w.sum()))
+        for flag in ("certified",):
+            if flag in group:
+                base[flag] = bool(group[flag].all())
+        if "calibration_samples" in group:
+            base["calibration_samples"] = int(group["calibration_samples"].sum())
+        pooled = {c: float(np.average(group[c], weights=w)) for c in rates}
+        if "R_available" in group:  # pooled optimal over pooled available, not a mean
+            available = float(np.average(group["R_available"], weights=w))
+            pooled["R_kept"] = pooled["R_opt"] / available if available > 0 else 0.0
+        summary.append({**base, "configuration": "all", **pooled, "held": pooled["R_danger"] <= e})
+        worst = {
+            c: float(group[c].min() if c in ("R_opt", "R_kept", "R_available") else group[c].max())
+            for c in rates
+        }
+        summary.append(
+            {**base, "configuration": "worst", **worst, "held": bool(group["held"].all())}
+        )
+    return pd.concat([table, pd.DataFrame(summary, columns=table.columns)], ignore_index=True)
+
+
+def tuned_operating_points(
+    inner_predictions: pd.DataFrame,
+    predictions: pd.DataFrame,
+    danger: pd.DataFrame,
+    eps: tuple[float, ...] = BUDGETS,
+    methods: tuple[str, ...] | None = None,
+) -> pd.DataFrame:
+    """Operating points chosen on the training configurations, scored on the held-out one.
+
+    For each held-out configuration, each family's parameters are chosen on the
+    out-of-fold predictions of its training configurations: the most optimal reactions
+    with ``R_danger <= eps`` in the worst training configuration. Those parameters are
+    then applied to the held-out configuration through
+    :func:`~prcontact.safety.decision.predict_action`; ``held`` says whether its ``R_danger``
+    stayed within ``eps``.
+
+    Parameters
+    ----------
+    inner_predictions : pandas.DataFrame
+        Out-of-fold predictions inside the training configurations, with ``outer``.
+    predictions : pandas.DataFrame
+        Held-out predictions.
+    danger : pandas.DataFrame
+        A danger table covering both.
+    eps : tuple of float
+        Danger budgets.
+    methods : tuple of str, optional
+        Threshold families to tune (:func:`threshold_policy`); by default every one the
+        inner predictions have.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``method``, ``eps``, ``configuration`` (the held-out one, ``all``, ``worst``),
+        ``t_low``, ``t_high``, ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``,
+        ``R_kept``, ``samples``, ``held``.
+    """
+    rows = []
+    for outer, inner in inner_predictions.groupby("outer"):
+        chosen_on = policy_points(inner.drop(columns="outer"), danger)
+        chosen_on = chosen_on[chosen_on["configuration"] == "worst"]
+        held_out = predictions[predictions["configuration"] == outer]
+        found = [m for m in chosen_on["method"].unique() if is_threshold_family(m)]
+        for method in methods or found:
+            for e in eps:
+                best = best_at(chosen_on[chosen_on["method"] == method], e)
+                # nothing safe enough in training: always fall back
+                t_low, t_high = (0.0, 1.0) if best is None else (best["t_low"], best["t_high"])
+                policy = replace(threshold_policy(method), t_low=t_low, t_high=t_high)
+                rates = score_operating_point(policy, held_out, danger)
+                rows.append(
+                    {
+                        "method": method,
+                        "eps": e,
+                        "configuration": str(outer),
+                        "t_low": t_low,
+                        "t_high": t_high,
+                        **rates,
+                        "samples": len(held_out),
+                        "held": rates["R_danger"] <= e,
+                    }
+                )
+    return summarise_operating_points(pd.DataFrame(rows))
+
+
+def paper_ratios(
+    policy: ThresholdPolicy, predictions: pd.DataFrame, danger: pd.DataFrame
+) -> dict[str, float]:
+    """The paper's ratios at one operating point: per group of (mis)classification, the
+    shares of dangerous (DFCR) and less dangerous (LDFCR) reactions and of fallbacks (SFR).
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The operating point (its column and evidence choose the class and the group).
+    predictions : pandas.DataFrame
+        Predictions.
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    dict
+        ``{group}_{ratio}`` for the groups ``FCA``, ``FCB``, ``WC``, ``correct_clamping``,
+        ``correct_collision`` (NaN for an empty group), and ``{group}_n``, its samples.
+    """
+    X = predictions.reset_index(drop=True)
+    X = X.assign(_score=policy.score(X))
+    group = decisions(X, "_score")["group"].to_numpy()
+    outcome = reaction_outcomes(X, danger, "_score")
+    fallback = (predict_action(policy, X)["action"] == "fallback").to_numpy()
+    out = {}
+    for name in ("FCA", "FCB", "WC", "correct_clamping", "correct_collision"):
+        here = group == name
+        n = int(here.sum())
+        out[f"{name}_n"] = n
+        for ratio, hit in (
+            ("DFCR", outcome["dangerous"].to_numpy() & ~fallback),
+            ("LDFCR", outcome["less_dangerous"].to_numpy() & ~fallback),
+            ("SFR", fallback),
+        ):
+            out[f"{name}_{ratio}"] = float(hit[here].mean()) if n else np.nan
+    return out

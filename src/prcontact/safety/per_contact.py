@@ -1,0 +1,177 @@
+"""One decision per contact, as the 1 kHz monitor takes it: the per-contact rates of a
+policy, what a perfect classifier would do, and the monitor's thresholds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from prcontact.monitor.policy import ThresholdPolicy
+from prcontact.safety.decision import (
+    Action,
+    SequentialPolicy,
+    outcome_rates,
+)
+
+# The longest wait for evidence after detection: the counterfactual reactions of the
+# dataset start at most 100 ms after detection (campaign.toml), so later reactions have
+# no simulated outcome to be scored by; and a clamping must not reach its ISO/TS 15066
+# quasi-static limit while the robot waits (the issue notes give the measured margins).
+DEADLINE = 0.1
+
+
+def sequential_summary(
+    policy: ThresholdPolicy, predictions: pd.DataFrame, danger: pd.DataFrame, deadline: float
+) -> dict[str, float]:
+    """One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`):
+    what it does to the contacts, and how long it waits.
+
+    Parameters
+    ----------
+    policy : ThresholdPolicy
+        The per-sample operating point.
+    predictions : pandas.DataFrame
+        Predictions of whole contacts.
+    danger : pandas.DataFrame
+        A danger table.
+    deadline : float
+        Longest wait (s).
+
+    Returns
+    -------
+    dict
+        ``events``; ``E_opt``, ``E_danger``, ``E_ldanger``, ``E_fb`` (shares of the
+        contacts); ``latency_p50``, ``latency_p95``, ``latency_max`` (s, over the
+        contacts it reacted to; NaN if none).
+    """
+    decided = SequentialPolicy(policy, deadline).predict_action(predictions)
+    rates = outcome_rates(decided, predictions, danger)
+    reacted = decided.loc[decided["action"] != "fallback", "waited"].to_numpy()
+    latency = np.percentile(reacted, [50, 95, 100]) if len(reacted) else np.full(3, np.nan)
+    return {
+        "events": len(decided),
+        **{k.replace("R_", "E_"): v for k, v in rates.items()},
+        "latency_p50": float(latency[0]),
+        "latency_p95": float(latency[1]),
+        "latency_max": float(latency[2]),
+    }
+
+
+# the grid the monitor's thresholds are chosen on
+MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
+MONITOR_T_HIGH = (0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
+
+
+def oracle_summary(
+    predictions: pd.DataFrame, danger: pd.DataFrame, per_contact: bool = True
+) -> dict[str, float]:
+    """What a perfect classifier would do: the true class's (and chain's) reaction, at
+    detection (each event's first sample) or at every sample.
+
+    Its ``R_danger`` is the floor of a table that judges correct reactions too (harm): a
+    reaction that is itself harmful in some contacts is dangerous there whoever chooses it,
+    so no policy that reacts meets a budget below it.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Predictions (true ``contact_type`` and ``chain``, ``sample``).
+    danger : pandas.DataFrame
+        A danger table.
+    per_contact : bool
+        One decision per contact (rates named ``E_``), else one per sample (``R_``).
+
+    Returns
+    -------
+    dict
+        As :func:`prcontact.safety.decision.outcome_rates`.
+    """
+    rows = predictions
+    if per_contact:
+        rows = rows.sort_values(["event_id", "t_since_detection"], kind="stable")
+        rows = rows.groupby("event_id").head(1)
+    clamping = (rows["contact_type"] == "clamping").to_numpy()
+    actions = pd.DataFrame(
+        {
+            "action": np.where(clamping, Action.STRUCTURE_OPENING.value, Action.RETRACTION.value),
+            "chain": np.where(clamping, rows["chain"].to_numpy() + 1, 0),
+            "sample": rows.index,
+        }
+    )
+    rates = outcome_rates(actions, predictions, danger)
+    return {k.replace("R_", "E_"): v for k, v in rates.items()} if per_contact else rates
+
+
+def monitor_thresholds(
+    predictions: pd.DataFrame,
+    dangers: dict[str, pd.DataFrame],
+    probability: str,
+    deadline: float = DEADLINE,
+    eps: float = 0.005,
+) -> pd.DataFrame:
+    """Thresholds for the 1 kHz monitor, chosen one decision per contact.
+
+    For every ``(t_low, t_high)`` of a grid, the sequential policy on the evidence since
+    detection (what :class:`prcontact.monitor.monitor.ContactMonitor` runs) is scored on
+    each held-out configuration. A point is admissible where no configuration has more
+    than ``eps`` of its contacts with a dangerous reaction by any definition, beyond what
+    the reactions of a perfect classifier do there (:func:`oracle_summary`: 0 for the
+    paper's definitions, the correct reactions' own harm for ``harm``); the
+    recommendation is the admissible point with the most optimal reactions pooled.
+    Chosen on leave-one-configuration-out predictions, it suits networks trained on every
+    configuration and deployed on new ones; it is a choice in hindsight on these data,
+    not a held-out result.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions of whole contacts.
+    dangers : dict of str to pandas.DataFrame
+        Danger tables by definition.
+    probability : str
+        The column holding the monitor's ``p(clamping)`` (its ensemble's mean).
+    deadline : float
+        The monitor's deadline (s).
+    eps : float
+        Largest share of contacts, in any configuration, with a dangerous reaction beyond
+        the perfect classifier's.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per grid point: ``t_low``, ``t_high``, pooled ``E_opt`` and worst
+        ``E_opt`` (optimal by every definition: the least over them), the worst
+        ``E_danger`` per definition (``worst_E_danger_{name}``) and the most it exceeds
+        the perfect classifier's in any configuration (``worst_excess_{name}``),
+        ``admissible`` and ``recommended`` (one row, if any point is admissible).
+    """
+    groups = [g for _, g in predictions.groupby("configuration")]
+    floors = {
+        name: [oracle_summary(g, danger)["E_danger"] for g in groups]
+        for name, danger in dangers.items()
+    }
+    rows = []
+    for t_low in MONITOR_T_LOW:
+        for t_high in MONITOR_T_HIGH:
+            policy = ThresholdPolicy(t_low, t_high, probability, evidence=True)
+            row = {"t_low": t_low, "t_high": t_high, "E_opt": 1.0, "worst_E_opt": 1.0}
+            worst = 0.0
+            for name, danger in dangers.items():
+                per = [sequential_summary(policy, g, danger, deadline) for g in groups]
+                row[f"worst_E_danger_{name}"] = max(s["E_danger"] for s in per)
+                excess = max(s["E_danger"] - f for s, f in zip(per, floors[name], strict=True))
+                row[f"worst_excess_{name}"] = excess
+                worst = max(worst, excess)
+                weights = [s["events"] for s in per]
+                pooled = float(np.average([s["E_opt"] for s in per], weights=weights))
+                row["E_opt"] = min(row["E_opt"], pooled)
+                row["worst_E_opt"] = min(row["worst_E_opt"], *(s["E_opt"] for s in per))
+            row["admissible"] = worst <= eps
+            rows.append(row)
+    table = pd.DataFrame(rows)
+    table["recommended"] = False
+    admissible = table[table["admissible"]]
+    if len(admissible):
+        best = admissible.sort_values(["E_opt", "t_high"], ascending=[False, True]).index[0]
+        table.loc[best, "recommended"] = True
+    return table
