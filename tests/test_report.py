@@ -11,14 +11,16 @@ import pandas as pd
 import pytest
 
 from prcontact.evaluation import accuracies
-from prcontact.report import document
-from prcontact.report.document import pct, sweep_value, write_report
+from prcontact.report import dataset_sections
+from prcontact.report.blocks import pct
+from prcontact.report.document import write_report
 from prcontact.report.evaluation_figures import (
     FIGURES,
     reliability_table,
     risk_coverage,
     save_evaluation_figures,
 )
+from prcontact.report.paper_sections import sweep_value
 from prcontact.safety.sweep import agreement, sweep
 
 CONFIGURATIONS = ("left", "right")
@@ -158,7 +160,7 @@ def report(evaluation_dir, tmp_path_factory):
     manifest = {"campaign": {"campaign": {"counterfactuals": {"margin": 2.0}}}}
     data = SimpleNamespace(events=events, counterfactuals=counterfactuals, manifest=manifest)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(document, "load_dataset", lambda root: data)
+        mp.setattr(dataset_sections, "load_dataset", lambda root: data)
         written = write_report(evaluation_dir, out, dataset_dir="synthetic-dataset")
     return out, written
 

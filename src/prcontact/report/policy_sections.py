@@ -1,0 +1,321 @@
+"""Report sections on the decision policies beyond the paper: fronts, what each
+ingredient buys, tuned and certified operating points, one decision per contact and the
+monitor's thresholds."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from prcontact.io import write_with
+from prcontact.report.blocks import _Block, pct
+from prcontact.report.paper_sections import DEFINITIONS
+
+
+def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
+    """Beyond the paper: the decision policies of ``prcontact compare``."""
+    table = pd.read_parquet(compare_dir / "comparison.parquet")
+    budgets = sorted(table["eps"].unique(), reverse=True)
+    blocks = [
+        _Block("h2", "Beyond the paper: other decision policies"),
+        _Block(
+            "p",
+            "Optimal reactions (R_opt, among all samples) that each policy family keeps "
+            "while its dangerous reactions (R_danger) stay within a budget, best over its "
+            "parameters on the held-out configurations (the fronts, in hindsight); pooled "
+            "and in the worst configuration. R_kept: the optimal reactions as a share of "
+            "the samples the family classifies right.",
+        ),
+    ]
+    header = (
+        "policy",
+        *(f"pooled, <= {pct(e, 1)}" for e in budgets),
+        *(f"worst, <= {pct(e, 1)}" for e in budgets),
+        "worst R_kept, <= 0.5 %",
+    )
+    for definition in DEFINITIONS:
+        sel = table[table["definition"] == definition]
+        if sel.empty:
+            continue
+        rows = []
+        for method, group in sel.groupby("method"):
+            opt = group.set_index(["configuration", "eps"])["R_opt"]
+            kept = group.set_index(["configuration", "eps"])["R_kept"]
+            rows.append(
+                (
+                    str(method),
+                    *(
+                        pct(opt.get((c, e), float("nan")))
+                        for c in ("all", "worst")
+                        for e in budgets
+                    ),
+                    pct(kept.get(("worst", 0.005), float("nan"))),
+                )
+            )
+        blocks.append(_Block("p", f"By the {definition} definition of danger:"))
+        blocks.append(_Block("table", header=header, rows=tuple(rows)))
+    blocks += _ladder_blocks(compare_dir)
+    blocks += _operating_point_blocks(compare_dir)
+    fronts = compare_dir / "fronts.png"
+    if fronts.is_file():
+        target = figure_dir / "fronts.png"
+        write_with(target, lambda tmp: shutil.copyfile(fronts, tmp))
+        blocks.append(
+            _Block("figure", text="Trade-off fronts of the decision policies.", path=target)
+        )
+    return blocks
+
+
+def _ladder_blocks(compare_dir: Path) -> list[_Block]:
+    """What each ingredient buys, and the target check."""
+    path = compare_dir / "ladder.parquet"
+    if not path.is_file():
+        return []
+    ladder = pd.read_parquet(path)
+    rows = tuple(
+        (
+            str(r["definition"]),
+            str(r["adds"]),
+            pct(r["hindsight_R_opt"]),
+            pct(r["hindsight_R_kept"]),
+            pct(r["tuned_R_opt"]),
+            pct(r["tuned_R_danger"]),
+            "yes" if r["tuned_held"] else "no",
+            pct(r["oracle_R_danger"]),
+        )
+        for _, r in ladder.iterrows()
+    )
+    floors = ladder.groupby("definition")["oracle_R_danger"].first()
+    floor_text = " ".join(
+        f"By the {d} definition even a perfect classifier's reactions are dangerous in "
+        f"{pct(v)} of the worst configuration's samples (the correct reactions' own harm), "
+        "so no policy that reacts can stay within a smaller budget there."
+        for d, v in floors.items()
+        if v > 0.005
+    )
+    best = ladder.groupby("definition")["hindsight_R_kept"].max()
+    verdict = "; ".join(
+        f"by the {d} definition the best policy keeps {pct(v)} of the optimal reactions "
+        f"({'meets' if v >= 0.8 else 'misses'} the 80 % target)"
+        for d, v in best.items()
+    )
+    held_steps = ladder[ladder["tuned_held"]]
+    held = (
+        "Tuned on the training configurations, the budget held in the worst configuration "
+        f"for: {', '.join(sorted(set(held_steps['adds'])))}."
+        if len(held_steps)
+        else "Tuned on the training configurations, no step kept the budget in the worst "
+        "configuration: the shift to an unseen configuration is larger than the training "
+        "folds show."
+    )
+    return [
+        _Block(
+            "p",
+            "One ingredient at a time, in the worst held-out configuration at R_danger <= "
+            f"0.5 % (the target: <= 0.5 % dangerous reactions while >= 80 % of the correctly "
+            f"classified samples keep their optimal reaction). In hindsight, {verdict}. "
+            f"{held} {floor_text}",
+        ),
+        _Block(
+            "table",
+            header=(
+                "danger",
+                "ingredient",
+                "R_opt (front)",
+                "R_kept (front)",
+                "R_opt (tuned)",
+                "R_danger (tuned)",
+                "budget held",
+                "R_danger of a perfect classifier",
+            ),
+            rows=rows,
+        ),
+    ]
+
+
+# the certified families shown per configuration in the report (all are in the tables)
+CERTIFIED_SHOWN = (
+    "class_wise",
+    "time_course_ensemble_class_wise",
+    "time_course_ensemble_temporal_class_wise",
+)
+
+
+def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
+    """Tuned and certified operating points, sequential decisions, the paper's ratios."""
+    blocks = []
+    summary_rows = ("all", "worst")
+    for name, intro in (
+        (
+            "tuned",
+            "Chosen on the training configurations only and applied to the held-out one "
+            "(the honest operating points), at R_danger <= 0.5 %: did the budget hold?",
+        ),
+        (
+            "certified",
+            "Learn-then-Test (MAPIE) points certified on the training configurations' "
+            "out-of-fold predictions (90 % confidence, samples treated as exchangeable), "
+            "at R_danger <= 0.5 %: did the certified bound hold on the unseen "
+            "configuration?",
+        ),
+    ):
+        path = compare_dir / f"{name}.parquet"
+        if not path.is_file():
+            continue
+        t = pd.read_parquet(path)
+        t = t[np.isclose(t["eps"], 0.005)]
+        if name == "certified":  # every configuration, for the families of the ladder
+            t = t[t["method"].isin(CERTIFIED_SHOWN)]
+        else:
+            t = t[t["configuration"].isin(summary_rows)]
+        rows = tuple(
+            (
+                str(r["definition"]),
+                str(r["method"]),
+                str(r["configuration"]),
+                *((("yes" if r["certified"] else "no"),) if name == "certified" else ()),
+                pct(r["R_opt"]),
+                pct(r["R_danger"]),
+                pct(r["R_fb"]),
+                "yes" if r["held"] else "no",
+            )
+            for _, r in t.iterrows()
+        )
+        header = (
+            "danger",
+            "policy",
+            "configuration",
+            *(("certified",) if name == "certified" else ()),
+            "R_opt",
+            "R_danger",
+            "R_fb",
+            "held",
+        )
+        blocks += [_Block("p", intro), _Block("table", header=header, rows=rows)]
+    path = compare_dir / "sequential.parquet"
+    if path.is_file():
+        t = pd.read_parquet(path)
+        t = t[(t["configuration"] == "all") & np.isclose(t["eps"], 0.005)]
+        deadline = t["deadline"].iloc[0] if len(t) else float("nan")
+        rows = tuple(
+            (
+                str(r["definition"]),
+                str(r["method"]),
+                pct(r["E_opt"]),
+                pct(r["E_danger"]),
+                pct(r["E_fb"]),
+                f"{1e3 * r['latency_p50']:.0f}",
+                f"{1e3 * r['latency_p95']:.0f}",
+                f"{1e3 * r['latency_max']:.0f}",
+            )
+            for _, r in t.iterrows()
+        )
+        blocks += [
+            _Block(
+                "p",
+                "The tuned points (R_danger <= 0.5 %) as one decision per contact: the first "
+                f"reaction within {1e3 * deadline:.0f} ms of detection, else the fallback. "
+                "Shares of contacts, and the decision latency of the contacts reacted to "
+                "(ms; worst configuration's percentile).",
+            ),
+            _Block(
+                "table",
+                header=(
+                    "danger",
+                    "policy",
+                    "optimal",
+                    "dangerous",
+                    "fallback",
+                    "latency p50",
+                    "p95",
+                    "max",
+                ),
+                rows=rows,
+            ),
+        ]
+    path = compare_dir / "monitor.parquet"
+    if path.is_file():
+        t = pd.read_parquet(path)
+        best = t[t["admissible"]].sort_values("E_opt", ascending=False).head(5)
+        definitions = [
+            c.removeprefix("worst_E_danger_") for c in t if c.startswith("worst_E_danger_")
+        ]
+        rows = tuple(
+            (
+                f"{r['t_low']:g}",
+                f"{r['t_high']:g}",
+                pct(r["E_opt"]),
+                pct(r["worst_E_opt"]),
+                *(pct(r[f"worst_E_danger_{d}"]) for d in definitions),
+                "yes" if r["recommended"] else "",
+            )
+            for _, r in best.iterrows()
+        )
+        blocks += [
+            _Block(
+                "p",
+                "Thresholds for the 1 kHz monitor (evidence since detection, one decision per "
+                "contact, 100 ms deadline), chosen on these held-out predictions: the points "
+                "where no configuration has more than 0.5 % of its contacts with a dangerous "
+                "reaction beyond those a perfect classifier's reactions would harm there "
+                "(by harm, the correct reactions harm some contacts themselves), by the most "
+                "optimal contacts (compare/monitor.toml holds the recommended one). A choice "
+                "in hindsight on these data.",
+            ),
+            _Block(
+                "table",
+                header=(
+                    "t_low",
+                    "t_high",
+                    "optimal contacts",
+                    "worst configuration",
+                    *(f"dangerous ({d}), worst" for d in definitions),
+                    "recommended",
+                ),
+                rows=rows,
+            ),
+        ]
+    path = compare_dir / "ratios.parquet"
+    if path.is_file():
+        t = pd.read_parquet(path)
+        columns = (
+            ("FCA", "DFCR"),
+            ("FCA", "LDFCR"),
+            ("FCA", "SFR"),
+            ("FCB", "DFCR"),
+            ("FCB", "LDFCR"),
+            ("FCB", "SFR"),
+            ("correct_clamping", "SFR"),
+            ("correct_collision", "SFR"),
+        )
+        rows = tuple(
+            (
+                str(r["definition"]),
+                str(r["method"]),
+                str(r["operating_point"]),
+                *(pct(r[f"{g}_{m}"]) for g, m in columns),
+            )
+            for _, r in t.iterrows()
+        )
+        blocks += [
+            _Block(
+                "p",
+                "The paper's ratios, pooled over the held-out configurations: the baseline at "
+                "the paper's thresholds beside the best family (largest worst-configuration "
+                "R_opt at 0.5 % in hindsight) at its tuned points.",
+            ),
+            _Block(
+                "table",
+                header=(
+                    "danger",
+                    "policy",
+                    "operating point",
+                    *(f"{g.replace('correct_', 'correct ')} {m}" for g, m in columns),
+                ),
+                rows=rows,
+            ),
+        ]
+    return blocks
