@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from scipy.special import expit
 
-from prcontact.compare import compare, temperature_self_check
+from prcontact.pipeline.compare import compare, temperature_self_check
 from prcontact.safety.fronts import (
     THRESHOLDS,
     best_at,

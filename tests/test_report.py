@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from prcontact.evaluation import accuracies
+from prcontact.pipeline.evaluation import accuracies
 from prcontact.report import dataset_sections
 from prcontact.report.blocks import pct
 from prcontact.report.document import write_report
@@ -244,7 +244,7 @@ def test_the_report_compares_the_policies(evaluation_dir, tmp_path):
     sequential points and the paper's ratios of the best family."""
     import shutil
 
-    from prcontact.compare import compare
+    from prcontact.pipeline.compare import compare
 
     rng = np.random.default_rng(5)
     root = tmp_path / "evaluation"

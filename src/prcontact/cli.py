@@ -16,7 +16,8 @@ import numpy as np
 import typer
 
 from prcontact.errors import ConfigError, PrcontactError
-from prcontact.io import write_json, write_with
+from prcontact.pipeline.home import format_summary, pose_summary
+from prcontact.pipeline.scenarios import require_models, simulate_and_write
 from prcontact.robot import RobotModel, load_robot, load_robot_sets
 
 # the default configurations ship inside the package (the repository's configs/ is a link
@@ -56,74 +57,6 @@ ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parame
 SetOption = Annotated[
     str, typer.Option("--set", "-s", help="Parameter set in the file: model or plant.")
 ]
-
-
-def pose_summary(model: RobotModel, x: np.ndarray) -> dict:
-    """Joint angles, clamping angles, conditioning, ``J_x,qa`` and ``M_x`` at one pose.
-
-    Parameters
-    ----------
-    model : RobotModel
-        The robot.
-    x : array_like
-        Platform pose ``[x, y, phi]`` (m, m, rad).
-
-    Returns
-    -------
-    dict
-        JSON-serialisable; angles in degrees (keys end in ``_deg``).
-    """
-    x = np.asarray(x, dtype=float)
-    angles = model.inverse_kinematics(x)
-    measure = model.singularity_measure(x)
-    return {
-        "x": [float(x[0]), float(x[1])],
-        "phi_deg": float(np.rad2deg(x[2])),
-        "qa_deg": np.rad2deg(angles.qa).tolist(),
-        "qp_deg": np.rad2deg(angles.qp).tolist(),
-        "qc_deg": np.rad2deg(angles.qc).tolist(),
-        "q_cl_deg": np.rad2deg(angles.q_cl).tolist(),
-        "singularity_measure": {
-            "platform": float(measure.platform),
-            "legs": float(measure.legs),
-        },
-        "J_x_qa": model.jacobian_x_qa(x).tolist(),
-        "M_x": model.mass_matrix(x).tolist(),
-    }
-
-
-def format_summary(summary: dict) -> str:
-    """Human-readable text of :func:`pose_summary`.
-
-    Parameters
-    ----------
-    summary : dict
-        Output of :func:`pose_summary`.
-
-    Returns
-    -------
-    str
-        Several lines of text.
-    """
-
-    def row(values: list[float], fmt: str = "10.4f") -> str:
-        return " ".join(f"{v:{fmt}}" for v in values)
-
-    s = summary
-    lines = [
-        f"pose        x = {s['x'][0]:.4f} m, y = {s['x'][1]:.4f} m, phi = {s['phi_deg']:.3f} deg",
-        f"qa  (deg) {row(s['qa_deg'])}",
-        f"qp  (deg) {row(s['qp_deg'])}",
-        f"qc  (deg) {row(s['qc_deg'])}",
-        f"q_cl(deg) {row(s['q_cl_deg'])}",
-        f"singularity measure: platform {s['singularity_measure']['platform']:.3f}, "
-        f"legs {s['singularity_measure']['legs']:.3f} (0 = singular)",
-        "J_x,qa (m/rad, rad/rad):",
-        *(f"          {row(r, '10.5f')}" for r in s["J_x_qa"]),
-        "M_x (kg, kg m, kg m^2):",
-        *(f"          {row(r, '10.5f')}" for r in s["M_x"]),
-    ]
-    return "\n".join(lines)
 
 
 @robot_app.command("pose")
@@ -179,43 +112,6 @@ def robot_params(config: ConfigOption = DEFAULT_ROBOT, set_name: SetOption = "mo
             )
 
 
-def _simulate_and_write(
-    scenario, reaction, sets: dict, bench_config, out: Path, monitor=None
-) -> dict:
-    """Run one scenario and write OUT/<name>.parquet, .png and .json (and the monitor's
-    decisions, OUT/<name>_decisions.parquet); return its summary."""
-    from prcontact.report.scenario_figure import save_scenario_figure
-    from prcontact.sim.bench import policy_for, run_scenario, summarize
-
-    policy = None if monitor is not None else policy_for(reaction, bench_config.stack.dt)
-    log = run_scenario(
-        scenario, sets["model"], sets["plant"], bench_config, policy, monitor=monitor
-    )
-    summary = summarize(log)
-    log.write_parquet(out / f"{scenario.name}.parquet")
-    if log.decisions is not None:
-        frame = log.decisions
-        write_with(
-            out / f"{scenario.name}_decisions.parquet",
-            lambda tmp: frame.to_parquet(tmp, index=False),
-        )
-        decided = frame[frame["action"] != 0]
-        summary["monitor_decision"] = (
-            f"{decided['action_name'].iloc[0]} ({decided['reason_name'].iloc[0]}) at "
-            f"{decided['t'].iloc[0]:.3f} s"
-            if len(decided)
-            else "none"
-        )
-    save_scenario_figure(
-        log,
-        RobotModel(sets["plant"]),
-        out / f"{scenario.name}.png",
-        bench_config.stack.detection.threshold,
-    )
-    write_json(out / f"{scenario.name}.json", summary)
-    return summary
-
-
 def _bench_sets(robot: Path) -> dict:
     sets = load_robot_sets(robot)
     for name in ("model", "plant"):
@@ -267,12 +163,12 @@ def simulate_one(
         from prcontact.monitor.monitor import ContactMonitor
 
         config = load_monitor_config(monitor_config)
-        _require_models(monitor, config)
+        require_models(monitor, config)
 
         def make(stack):
             return ContactMonitor.from_files(sets["model"], stack.config, monitor, config, stack)
 
-    summary = _simulate_and_write(spec, reaction_spec, sets, load_bench(bench), out, make)
+    summary = simulate_and_write(spec, reaction_spec, sets, load_bench(bench), out, make)
     for key, value in summary.items():
         typer.echo(f"{key:32s} {value}")
     typer.echo(f"wrote {spec.name}.parquet, .png and .json in {out}")
@@ -342,7 +238,7 @@ def train(
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
 ) -> None:
     """Fit both classifiers on every configuration; write their model files (JSON)."""
-    from prcontact.evaluation import train as train_models
+    from prcontact.pipeline.evaluation import train as train_models
 
     result = train_models(
         data, load_robot(robot, "model"), _training(grid, n_jobs, scheduler), out
@@ -368,7 +264,7 @@ def evaluate(
     n_boot: Annotated[int, typer.Option(help="Bootstrap resamples of events.")] = 200,
 ) -> None:
     """Leave one configuration out; label dangerous reactions; sweep p_th."""
-    from prcontact.evaluation import evaluate as run_evaluation
+    from prcontact.pipeline.evaluation import evaluate as run_evaluation
     from prcontact.sim.config import load_bench
 
     reactions = load_bench(bench).stack.reactions
@@ -419,7 +315,7 @@ def compare(
     """Trade-off fronts of every decision policy, tuned and certified operating points."""
     import pandas as pd
 
-    from prcontact.compare import compare as run_compare
+    from prcontact.pipeline.compare import compare as run_compare
 
     result = run_compare(evaluation, out)
     table = pd.DataFrame(result["comparison"])
@@ -465,16 +361,6 @@ def compare(
     typer.echo(f"written to {out}")
 
 
-def _require_models(models: Path, config) -> None:
-    """At the command line a missing model file is an error (the monitor itself would
-    only fall back at every tick)."""
-    for name in (*config.contact_models, config.chain_model):
-        if not (models / name).is_file():
-            raise ConfigError(
-                f"{models / name}: no model file; train one with prcontact train --out {models}"
-            )
-
-
 @monitor_app.command("replay")
 def monitor_replay(
     log: Annotated[Path, typer.Argument(help="A 1 kHz log (.parquet) or a ROS 2 bag (.mcap).")],
@@ -514,7 +400,7 @@ def monitor_replay(
     )
 
     monitor_config = load_monitor_config(config)
-    _require_models(models, monitor_config)
+    require_models(models, monitor_config)
     names = {}
     for option, value in (
         ("--active-joints", active_joints),
@@ -610,141 +496,19 @@ def reproduce(
     (OUT/compare/); last, the example scenarios again with the contact monitor deciding,
     each replayed from its log (OUT/monitor/).
     """
-    from prcontact.report.robot_figure import save_robot_figure
-    from prcontact.sim.config import load_bench
-    from prcontact.sim.scenario import load_scenario
+    from prcontact.pipeline.reproduce import reproduce as run_reproduce
 
-    sets = load_robot_sets(config)
-    home = np.zeros(3)
-    results = {"config": str(config), "sets": {}}
-    for name, params in sets.items():
-        model = RobotModel(params)
-        summary = pose_summary(model, home)
-        results["sets"][name] = summary
-        typer.echo(f"--- {name} ---\n{format_summary(summary)}")
-    if "model" in sets and "plant" in sets:
-        M_model = np.array(results["sets"]["model"]["M_x"])
-        M_plant = np.array(results["sets"]["plant"]["M_x"])
-        error = float(np.abs(M_plant - M_model).max() / np.abs(M_model).max())
-        results["model_error_M_x_relative"] = error
-        typer.echo(f"model error at home: max |M_x,plant - M_x,model| / max |M_x| = {error:.2%}")
-    write_json(out / "home_pose.json", results)
-    first = next(iter(sets))
-    model_set = sets["model" if "model" in sets else first]
-    save_robot_figure(RobotModel(model_set), home, out / "robot_home.png")
-    typer.echo(f"wrote {out / 'home_pose.json'} and {out / 'robot_home.png'}")
-
-    if not {"model", "plant"} <= set(sets):
-        typer.echo("no model and plant sets: the bench scenarios are skipped")
-        return
-    bench_config = load_bench(bench)
-    paths = sorted(scenarios.glob("*.toml"))
-    if not paths:
-        raise ConfigError(f"{scenarios}: holds no scenario files (*.toml)")
-    target = out / "scenarios"
-    for path in paths:
-        scenario, reaction = load_scenario(path)
-        summary = _simulate_and_write(scenario, reaction, sets, bench_config, target)
-        typer.echo(
-            f"{scenario.name}: peak contact force {summary['peak_contact_force_N']:.1f} N "
-            f"({summary['peak_iso_ratio']:.0%} of the ISO/TS 15066 limit), detected "
-            f"{(summary['detection_s'] - summary['first_contact_s']) * 1e3:.0f} ms after the "
-            f"first contact; written to {target}"
-        )
-
-    from prcontact.data.store import load_dataset
-    from prcontact.report.dataset_figures import counts, save_summary_figure
-    from prcontact.sim.runner import realism, run_campaign
-
-    if n_jobs == 0 or n_jobs < -1:
-        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
-    manifest = run_campaign(campaign, out / "campaign", n_jobs=n_jobs, quick=quick)
-    data = load_dataset(out / "campaign")
-    typer.echo(counts(data).to_string())
-    save_summary_figure(data, out / "campaign" / "summary.png")
-    figures = realism(data.events, data.samples)
-    write_json(out / "campaign" / "realism.json", figures)
-    typer.echo(
-        f"campaign: {manifest['tables']['events']['rows']} events, "
-        f"{int(data.events['n_detected_samples'].sum())} detected samples in contact, "
-        f"{manifest['timing']['seconds']:.0f} s; summary.png and realism.json in "
-        f"{out / 'campaign'}"
+    run_reproduce(
+        config,
+        bench,
+        scenarios,
+        campaign,
+        out,
+        _training(grid, n_jobs, None),
+        monitor_config,
+        quick,
+        typer.echo,
     )
-
-    from prcontact.evaluation import evaluate as run_evaluation
-    from prcontact.evaluation import train as train_models
-    from prcontact.report.document import write_report
-
-    training = _training(grid, n_jobs, None)
-    trained = train_models(out / "campaign", sets["model"], training, out / "models")
-    typer.echo(
-        f"models: {len(trained['files'])} files in {out / 'models'} ({trained['seconds']:.0f} s)"
-    )
-    reactions = bench_config.stack.reactions
-    summary = run_evaluation(
-        out / "campaign",
-        sets["model"],
-        training,
-        out / "evaluation",
-        reactions,
-    )
-    for name, acc in summary["accuracy"].items():
-        typer.echo(
-            f"held out {name:12s} clamping {acc['clamping']:.1%} collision {acc['collision']:.1%}"
-        )
-    from prcontact.compare import compare as run_compare
-
-    compared = run_compare(out / "evaluation", out / "compare")
-    for row in compared["ladder"]:
-        typer.echo(
-            f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "
-            f"R_opt {row['hindsight_R_opt']:.1%} in hindsight; tuned: R_opt "
-            f"{row['tuned_R_opt']:.1%}, R_danger {row['tuned_R_danger']:.2%} (a perfect "
-            f"classifier: {row['oracle_R_danger']:.2%})"
-        )
-    typer.echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
-    files = write_report(out / "evaluation", out / "report", out / "campaign", out / "compare")
-    typer.echo(f"report: {out / 'report' / 'report.html'} ({len(files)} files)")
-    _monitor_runs(paths, sets, bench_config, out / "models", monitor_config, out / "monitor")
-
-
-def _monitor_runs(paths, sets, bench_config, models: Path, config_path: Path, target: Path):
-    """The example scenarios with the contact monitor deciding, each replayed from its log
-    through a fresh monitor: the decisions must be the same."""
-    from prcontact.monitor.config import load_monitor_config
-    from prcontact.monitor.monitor import ContactMonitor
-    from prcontact.monitor.replay import (
-        parquet_measurements,
-        read_decisions,
-        replay,
-        same_decisions,
-    )
-    from prcontact.report.monitor_figure import save_decision_figure
-    from prcontact.sim.scenario import load_scenario
-
-    config = load_monitor_config(config_path)
-    _require_models(models, config)
-
-    def make(stack):
-        return ContactMonitor.from_files(sets["model"], stack.config, models, config, stack)
-
-    for path in paths:
-        scenario, reaction = load_scenario(path)
-        summary = _simulate_and_write(scenario, reaction, sets, bench_config, target, make)
-        recorded = read_decisions(target / f"{scenario.name}_decisions.parquet")
-        monitor = ContactMonitor.from_files(sets["model"], bench_config.stack, models, config)
-        replayed = replay(monitor, parquet_measurements(target / f"{scenario.name}.parquet"))
-        same = same_decisions(recorded, replayed.columns())
-        save_decision_figure(
-            recorded, target / f"{scenario.name}_decisions.png", config.decision, scenario.name
-        )
-        typer.echo(
-            f"monitor, {scenario.name}: {summary['monitor_decision']}; peak contact force "
-            f"{summary['peak_contact_force_N']:.1f} N; replayed from the log: "
-            f"{'same decisions' if same else 'DIFFERENT decisions'}"
-        )
-        if not same:
-            raise PrcontactError(f"{scenario.name}: the replay did not repeat the decisions")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,6 @@
 """The evaluation report: one Markdown file and one self-contained HTML file.
 
-:func:`write_report` reads an evaluation directory (see :mod:`prcontact.evaluation`),
+:func:`write_report` reads an evaluation directory (see :mod:`prcontact.pipeline.evaluation`),
 draws its figures (:mod:`prcontact.report.evaluation_figures`) and writes::
 
     OUT/report.md        text and tables; figures linked from OUT/figures/
@@ -48,7 +48,7 @@ def write_report(
     Parameters
     ----------
     evaluation_dir : str or Path
-        Output directory of :func:`prcontact.evaluation.evaluate`.
+        Output directory of :func:`prcontact.pipeline.evaluation.evaluate`.
     out_dir : str or Path
         Where ``report.md``, ``report.html`` and ``figures/`` go.
     dataset_dir : str or Path, optional

@@ -1,7 +1,7 @@
 """Figures of an evaluation directory: the paper's Figures 4-6 and what stands behind them.
 
-Reads the files that :func:`prcontact.evaluation.evaluate` writes (``predictions.parquet``,
-``sweep.parquet``, ``evaluation.json``, ...) and draws:
+Reads the files that :func:`prcontact.pipeline.evaluation.evaluate` writes
+(``predictions.parquet``, ``sweep.parquet``, ``evaluation.json``, ...) and draws:
 
 - ``fig4_fca``, ``fig5_fcb``, ``fig6_correct``: the seed paper's Figures 4, 5 and 6,
   the shares of the reaction outcomes over ``p_th`` (pooled over the held-out
@@ -118,7 +118,7 @@ def load_evaluation(evaluation_dir: str | Path) -> Evaluation:
     Parameters
     ----------
     evaluation_dir : str or Path
-        Output directory of :func:`prcontact.evaluation.evaluate`.
+        Output directory of :func:`prcontact.pipeline.evaluation.evaluate`.
 
     Returns
     -------
@@ -493,7 +493,7 @@ def save_evaluation_figures(
     Parameters
     ----------
     evaluation_dir : str, Path or Evaluation
-        Output directory of :func:`prcontact.evaluation.evaluate` (or its loaded content).
+        Output directory of :func:`prcontact.pipeline.evaluation.evaluate` (or its loaded content).
     out_dir : str or Path
         Where the figures go (created if missing).
     definition : str

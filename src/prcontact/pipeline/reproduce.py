@@ -1,0 +1,125 @@
+"""The main job on the default configuration, step by step: the robot at home, the
+example scenarios, the campaign, the classifiers, their evaluation, the policy
+comparison, the report, and the example scenarios with the contact monitor deciding."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from prcontact.errors import ConfigError
+from prcontact.io import write_json
+from prcontact.learn.evaluate import TrainingConfig
+from prcontact.pipeline.home import home_pose
+from prcontact.pipeline.scenarios import monitor_runs, simulate_and_write
+from prcontact.robot import load_robot_sets
+
+
+def reproduce(
+    config: Path,
+    bench: Path,
+    scenarios: Path,
+    campaign: Path,
+    out: Path,
+    training: TrainingConfig,
+    monitor_config: Path,
+    quick: bool = False,
+    echo=print,
+) -> None:
+    """Run every step into ``out``; an interrupted run resumes the campaign.
+
+    Parameters
+    ----------
+    config : Path
+        Robot file (``model`` and ``plant`` sets).
+    bench : Path
+        Bench file (it includes the stack's).
+    scenarios : Path
+        Directory of scenario files.
+    campaign : Path
+        Campaign file.
+    out : Path
+        Output directory: ``home_pose.json``, ``robot_home.png``, ``scenarios/``,
+        ``campaign/``, ``models/``, ``evaluation/``, ``compare/``, ``report/``,
+        ``monitor/``.
+    training : TrainingConfig
+        Grid and workers of the training (its ``n_jobs`` runs the campaign too).
+    monitor_config : Path
+        The monitor's configuration.
+    quick : bool
+        The quick campaign (smoke runs).
+    echo : callable
+        Where the progress text goes.
+    """
+    from prcontact.sim.config import load_bench
+    from prcontact.sim.scenario import load_scenario
+
+    sets = load_robot_sets(config)
+    home_pose(sets, config, out, echo)
+
+    if not {"model", "plant"} <= set(sets):
+        echo("no model and plant sets: the bench scenarios are skipped")
+        return
+    bench_config = load_bench(bench)
+    paths = sorted(scenarios.glob("*.toml"))
+    if not paths:
+        raise ConfigError(f"{scenarios}: holds no scenario files (*.toml)")
+    target = out / "scenarios"
+    for path in paths:
+        scenario, reaction = load_scenario(path)
+        summary = simulate_and_write(scenario, reaction, sets, bench_config, target)
+        echo(
+            f"{scenario.name}: peak contact force {summary['peak_contact_force_N']:.1f} N "
+            f"({summary['peak_iso_ratio']:.0%} of the ISO/TS 15066 limit), detected "
+            f"{(summary['detection_s'] - summary['first_contact_s']) * 1e3:.0f} ms after the "
+            f"first contact; written to {target}"
+        )
+
+    from prcontact.data.store import load_dataset
+    from prcontact.report.dataset_figures import counts, save_summary_figure
+    from prcontact.sim.runner import realism, run_campaign
+
+    manifest = run_campaign(campaign, out / "campaign", n_jobs=training.n_jobs, quick=quick)
+    data = load_dataset(out / "campaign")
+    echo(counts(data).to_string())
+    save_summary_figure(data, out / "campaign" / "summary.png")
+    figures = realism(data.events, data.samples)
+    write_json(out / "campaign" / "realism.json", figures)
+    echo(
+        f"campaign: {manifest['tables']['events']['rows']} events, "
+        f"{int(data.events['n_detected_samples'].sum())} detected samples in contact, "
+        f"{manifest['timing']['seconds']:.0f} s; summary.png and realism.json in "
+        f"{out / 'campaign'}"
+    )
+
+    from prcontact.pipeline.evaluation import evaluate as run_evaluation
+    from prcontact.pipeline.evaluation import train as train_models
+    from prcontact.report.document import write_report
+
+    trained = train_models(out / "campaign", sets["model"], training, out / "models")
+    echo(f"models: {len(trained['files'])} files in {out / 'models'} ({trained['seconds']:.0f} s)")
+    reactions = bench_config.stack.reactions
+    summary = run_evaluation(
+        out / "campaign",
+        sets["model"],
+        training,
+        out / "evaluation",
+        reactions,
+    )
+    for name, acc in summary["accuracy"].items():
+        echo(
+            f"held out {name:12s} clamping {acc['clamping']:.1%} collision {acc['collision']:.1%}"
+        )
+    from prcontact.pipeline.compare import compare as run_compare
+
+    compared = run_compare(out / "evaluation", out / "compare")
+    for row in compared["ladder"]:
+        echo(
+            f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "
+            f"R_opt {row['hindsight_R_opt']:.1%} in hindsight; tuned: R_opt "
+            f"{row['tuned_R_opt']:.1%}, R_danger {row['tuned_R_danger']:.2%} (a perfect "
+            f"classifier: {row['oracle_R_danger']:.2%})"
+        )
+    echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
+    files = write_report(out / "evaluation", out / "report", out / "campaign", out / "compare")
+    echo(f"report: {out / 'report' / 'report.html'} ({len(files)} files)")
+    monitor_runs(paths, sets, bench_config, out / "models", monitor_config, out / "monitor", echo)
