@@ -37,8 +37,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from prcontact.data.schema import DatasetError
-from prcontact.io import write_json, write_text, write_with
+from prcontact.data.results import ResultFolder
+from prcontact.io import write_text, write_with
 from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.certify import add_conformal_p_values, certified_points
 from prcontact.safety.fronts import (
@@ -97,13 +97,6 @@ STYLES = {
 }
 
 
-def _read(evaluation_dir: Path, name: str) -> pd.DataFrame:
-    path = evaluation_dir / f"{name}.parquet"
-    if not path.is_file():
-        raise DatasetError(f"{path}: missing; run prcontact evaluate --out {evaluation_dir}")
-    return pd.read_parquet(path)
-
-
 def temperature_self_check(predictions: pd.DataFrame, danger: pd.DataFrame) -> dict:
     """Largest gap between each configuration's single-threshold fronts before and after
     temperature scaling (zero up to rounding: a monotone rescaling cannot move them).
@@ -152,17 +145,17 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
         ``comparison``, ``tuned``, ``certified``, ``ladder`` (records), ``self_check``,
         ``best`` (the best tuned method at the target budget) and the figure files.
     """
-    evaluation_dir, out = Path(evaluation_dir), Path(out)
-    predictions = _read(evaluation_dir, "predictions")
-    inner_path = evaluation_dir / "inner_predictions.parquet"
-    inner = pd.read_parquet(inner_path) if inner_path.is_file() else None
+    evaluation, out = ResultFolder(evaluation_dir, "evaluation"), Path(out)
+    results = ResultFolder(out, "compare")
+    predictions = evaluation.table("predictions")
+    inner = evaluation.table("inner_predictions") if evaluation.has("inner_predictions") else None
     if inner is not None:
         sources = {k: v for k, v in CONFORMAL_SOURCES.items() if v in inner and v in predictions}
         predictions = add_conformal_p_values(predictions, inner, sources)
     frames = {name: [] for name in ("points", "comparison", "tuned", "certified")}
     frames.update(sequential=[], ratios=[], ladder=[])
     checks = {}
-    dangers = {d: _read(evaluation_dir, f"danger_{d}").set_index("sample") for d in DEFINITIONS}
+    dangers = {d: evaluation.table(f"danger_{d}").set_index("sample") for d in DEFINITIONS}
     for definition, danger in dangers.items():
         points = policy_points(predictions, danger)
         table = comparison(points)
@@ -193,8 +186,8 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
     tables["monitor"] = monitor_thresholds(predictions, dangers, column)
     recommended = _write_monitor_config(tables["monitor"], column, out / "monitor.toml")
     for name, frame in tables.items():
-        write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
-    write_json(out / "self_check.json", checks)
+        results.write_table(name, frame)
+    results.write_json("self_check", checks)
     figures = save_front_figure(tables["points"], out / "fronts")
 
     def records(name):

@@ -27,8 +27,8 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.config import ReactionConfig
+from prcontact.data.results import ResultFolder
 from prcontact.data.store import load_dataset, package_versions
-from prcontact.io import write_json, write_with
 from prcontact.learn.evaluate import (
     TrainingConfig,
     classified_samples,
@@ -231,8 +231,9 @@ def evaluate(
     ]
     if result.inner_predictions is not None:
         tables.append(("inner_predictions", result.inner_predictions))
+    folder = ResultFolder(out, "evaluation")
     for name, frame in tables:
-        write_with(out / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
+        folder.write_table(name, frame)
     summary = {
         "dataset": str(dataset_dir),
         "dataset_sha256": _dataset_fingerprint(data.manifest),
@@ -247,5 +248,5 @@ def evaluate(
         },
         "packages": package_versions(),
     }
-    write_json(out / "evaluation.json", json.loads(json.dumps(summary)))
+    folder.write_json("evaluation", json.loads(json.dumps(summary)))
     return summary

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from prcontact.data.results import ResultFolder
 from prcontact.io import write_text
 from prcontact.report.blocks import _Block, _html, _markdown
 from prcontact.report.dataset_sections import _events
@@ -100,7 +101,7 @@ def write_report(
     blocks += _wrong_chain(ev)
     blocks += _rates(ev, figures)
     blocks += _agreement(ev)
-    if compare_dir is not None and (Path(compare_dir) / "comparison.parquet").is_file():
+    if compare_dir is not None and ResultFolder(compare_dir, "compare").has("comparison"):
         blocks += _policies(Path(compare_dir), figure_dir)
     written: dict[str, Path] = {
         "report.md": write_text(out / "report.md", _markdown(blocks, out)),

@@ -15,7 +15,6 @@ Reads the files that :func:`prcontact.pipeline.evaluation.evaluate` writes
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import PercentFormatter
 
+from prcontact.data.results import ResultFolder
 from prcontact.io import write_with
 from prcontact.safety.sweep import decisions
 
@@ -125,13 +125,11 @@ def load_evaluation(evaluation_dir: str | Path) -> Evaluation:
     Evaluation
         Its tables and ``evaluation.json``.
     """
-    root = Path(evaluation_dir)
+    folder = ResultFolder(evaluation_dir, "evaluation")
     tables = {
-        name: pd.read_parquet(root / f"{name}.parquet")
-        for name in ("predictions", "sweep", "agreement", "searches")
+        name: folder.table(name) for name in ("predictions", "sweep", "agreement", "searches")
     }
-    summary = json.loads((root / "evaluation.json").read_text())
-    return Evaluation(**tables, summary=summary, root=root)
+    return Evaluation(**tables, summary=folder.json("evaluation"), root=folder.root)
 
 
 def reliability_table(

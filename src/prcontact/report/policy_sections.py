@@ -8,8 +8,8 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
+from prcontact.data.results import ResultFolder
 from prcontact.io import write_with
 from prcontact.report.blocks import _Block, pct
 from prcontact.report.paper_sections import DEFINITIONS
@@ -17,7 +17,7 @@ from prcontact.report.paper_sections import DEFINITIONS
 
 def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
     """Beyond the paper: the decision policies of ``prcontact compare``."""
-    table = pd.read_parquet(compare_dir / "comparison.parquet")
+    table = ResultFolder(compare_dir, "compare").table("comparison")
     budgets = sorted(table["eps"].unique(), reverse=True)
     blocks = [
         _Block("h2", "Beyond the paper: other decision policies"),
@@ -71,10 +71,10 @@ def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
 
 def _ladder_blocks(compare_dir: Path) -> list[_Block]:
     """What each ingredient buys, and the target check."""
-    path = compare_dir / "ladder.parquet"
-    if not path.is_file():
+    results = ResultFolder(compare_dir, "compare")
+    if not results.has("ladder"):
         return []
-    ladder = pd.read_parquet(path)
+    ladder = results.table("ladder")
     rows = tuple(
         (
             str(r["definition"]),
@@ -146,6 +146,7 @@ CERTIFIED_SHOWN = (
 
 def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
     """Tuned and certified operating points, sequential decisions, the paper's ratios."""
+    results = ResultFolder(compare_dir, "compare")
     blocks = []
     summary_rows = ("all", "worst")
     for name, intro in (
@@ -162,10 +163,9 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
             "configuration?",
         ),
     ):
-        path = compare_dir / f"{name}.parquet"
-        if not path.is_file():
+        if not results.has(name):
             continue
-        t = pd.read_parquet(path)
+        t = results.table(name)
         t = t[np.isclose(t["eps"], 0.005)]
         if name == "certified":  # every configuration, for the families of the ladder
             t = t[t["method"].isin(CERTIFIED_SHOWN)]
@@ -195,9 +195,8 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
             "held",
         )
         blocks += [_Block("p", intro), _Block("table", header=header, rows=rows)]
-    path = compare_dir / "sequential.parquet"
-    if path.is_file():
-        t = pd.read_parquet(path)
+    if results.has("sequential"):
+        t = results.table("sequential")
         t = t[(t["configuration"] == "all") & np.isclose(t["eps"], 0.005)]
         deadline = t["deadline"].iloc[0] if len(t) else float("nan")
         rows = tuple(
@@ -236,9 +235,8 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                 rows=rows,
             ),
         ]
-    path = compare_dir / "monitor.parquet"
-    if path.is_file():
-        t = pd.read_parquet(path)
+    if results.has("monitor"):
+        t = results.table("monitor")
         best = t[t["admissible"]].sort_values("E_opt", ascending=False).head(5)
         definitions = [
             c.removeprefix("worst_E_danger_") for c in t if c.startswith("worst_E_danger_")
@@ -278,9 +276,8 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                 rows=rows,
             ),
         ]
-    path = compare_dir / "ratios.parquet"
-    if path.is_file():
-        t = pd.read_parquet(path)
+    if results.has("ratios"):
+        t = results.table("ratios")
         columns = (
             ("FCA", "DFCR"),
             ("FCA", "LDFCR"),
