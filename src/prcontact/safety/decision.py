@@ -20,24 +20,25 @@ way (tested to agree).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 
 import numpy as np
 import pandas as pd
 
-from prcontact.control.reactions import OPENINGS, RETRACTION
-from prcontact.control.reactions import Action as Reaction
+from prcontact.control.reactions import OPENINGS, RETRACTION, Action
 from prcontact.monitor.config import DEADLINE_TOLERANCE
 from prcontact.monitor.policy import P_CHAIN, ThresholdPolicy
 from prcontact.safety.labels import judge
 
-
-class Action(StrEnum):
-    """What the robot does about a detected contact."""
-
-    RETRACTION = "retraction"
-    STRUCTURE_OPENING = "structure_opening"
-    FALLBACK = "fallback"
+# how the tables name the actions (control.reactions.Action): where a policy does not react
+# at a sample, it falls back to zero-g
+LABELS = {
+    Action.RETRACTION: "retraction",
+    Action.STRUCTURE_OPENING: "structure_opening",
+    Action.ZERO_G: "fallback",
+}
+RETRACT = LABELS[Action.RETRACTION]
+OPEN = LABELS[Action.STRUCTURE_OPENING]
+FALLBACK = LABELS[Action.ZERO_G]
 
 
 def predict_action(policy: ThresholdPolicy | ConformalPolicy, X: pd.DataFrame) -> pd.DataFrame:
@@ -53,20 +54,20 @@ def predict_action(policy: ThresholdPolicy | ConformalPolicy, X: pd.DataFrame) -
     Returns
     -------
     pandas.DataFrame
-        ``action`` (:class:`Action`: a sample where the policy is not sure falls back),
+        ``action`` (:data:`LABELS`: a sample where the policy is not sure falls back),
         ``chain`` (1-3 for a structure opening, else 0) and ``waited`` (s), indexed like
         ``X``.
     """
     code, chain = policy.decide(X)
     action = np.select(
-        [code == int(Reaction.RETRACTION), code == int(Reaction.STRUCTURE_OPENING)],
-        [Action.RETRACTION.value, Action.STRUCTURE_OPENING.value],
-        default=Action.FALLBACK.value,
+        [code == int(Action.RETRACTION), code == int(Action.STRUCTURE_OPENING)],
+        [RETRACT, OPEN],
+        default=FALLBACK,
     )
     return pd.DataFrame(
         {
             "action": action,
-            "chain": np.where(action == Action.STRUCTURE_OPENING.value, chain + 1, 0),
+            "chain": np.where(action == OPEN, chain + 1, 0),
             "waited": X["t_since_detection"].to_numpy(dtype=float),
         },
         index=X.index,
@@ -116,8 +117,8 @@ class ConformalPolicy:
         retract, opening = in_collision & ~in_clamping, in_clamping & ~in_collision
         action = np.select(
             [retract, opening],
-            [int(Reaction.RETRACTION), int(Reaction.STRUCTURE_OPENING)],
-            default=int(Reaction.NONE),
+            [int(Action.RETRACTION), int(Action.STRUCTURE_OPENING)],
+            default=int(Action.NONE),
         )
         chain = np.where(opening, X[list(P_CHAIN)].to_numpy().argmax(axis=1), -1)
         return action, chain
@@ -158,7 +159,7 @@ class SequentialPolicy:
         every = per_sample.assign(event_id=X["event_id"].to_numpy(), sample=X.index)
         every = every.sort_values(["event_id", "waited"], kind="stable")
         frame = every[every["waited"].to_numpy() <= self.deadline + DEADLINE_TOLERANCE]
-        reacted = frame[frame["action"] != Action.FALLBACK.value]
+        reacted = frame[frame["action"] != FALLBACK]
         first = reacted.groupby("event_id").head(1).set_index("event_id")
         last = frame.groupby("event_id").tail(1).set_index("event_id")
         # events with no sample in time: the fallback at the deadline (on their first row,
@@ -167,9 +168,7 @@ class SequentialPolicy:
         late = late.drop(index=last.index)
         # as the monitor: the fallback comes at the deadline, also for a contact whose
         # classified samples ended sooner (its last sample stands for its truth)
-        out = pd.concat([last, late]).assign(
-            action=Action.FALLBACK.value, chain=0, waited=self.deadline
-        )
+        out = pd.concat([last, late]).assign(action=FALLBACK, chain=0, waited=self.deadline)
         out.loc[first.index] = first[out.columns]
         return out[["action", "chain", "waited", "sample"]].sort_index()
 
@@ -200,7 +199,7 @@ def outcome_rates(
     action = actions["action"].to_numpy()
     chain = actions["chain"].to_numpy()
     reaction = np.select(
-        [action == Action.RETRACTION.value, action == Action.STRUCTURE_OPENING.value],
+        [action == RETRACT, action == OPEN],
         [RETRACTION, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)]],
         default="",
     )

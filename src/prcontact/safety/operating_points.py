@@ -10,6 +10,7 @@ import pandas as pd
 
 from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.decision import (
+    FALLBACK,
     outcome_rates,
     predict_action,
 )
@@ -208,7 +209,7 @@ def paper_ratios(
     X = X.assign(_score=policy.score(X))
     group = decisions(X, "_score")["group"].to_numpy()
     outcome = reaction_outcomes(X, danger, "_score")
-    fallback = (predict_action(policy, X)["action"] == "fallback").to_numpy()
+    fallback = (predict_action(policy, X)["action"] == FALLBACK).to_numpy()
     out = {}
     for name in ("FCA", "FCB", "WC", "correct_clamping", "correct_collision"):
         here = group == name

@@ -8,7 +8,9 @@ import pandas as pd
 
 from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.decision import (
-    Action,
+    FALLBACK,
+    OPEN,
+    RETRACT,
     SequentialPolicy,
     outcome_rates,
 )
@@ -46,7 +48,7 @@ def sequential_summary(
     """
     decided = SequentialPolicy(policy, deadline).predict_action(predictions)
     rates = outcome_rates(decided, predictions, danger)
-    reacted = decided.loc[decided["action"] != "fallback", "waited"].to_numpy()
+    reacted = decided.loc[decided["action"] != FALLBACK, "waited"].to_numpy()
     latency = np.percentile(reacted, [50, 95, 100]) if len(reacted) else np.full(3, np.nan)
     return {
         "events": len(decided),
@@ -93,7 +95,7 @@ def oracle_summary(
     clamping = (rows["contact_type"] == "clamping").to_numpy()
     actions = pd.DataFrame(
         {
-            "action": np.where(clamping, Action.STRUCTURE_OPENING.value, Action.RETRACTION.value),
+            "action": np.where(clamping, OPEN, RETRACT),
             "chain": np.where(clamping, rows["chain"].to_numpy() + 1, 0),
             "sample": rows.index,
         }
