@@ -56,7 +56,7 @@ class DecisionConfig:
 
     kind: str = "threshold"
     t_low: float = 0.5
-    t_high: float = 0.999
+    t_high: float = 0.995
     evidence: bool = True
     deadline: float = 0.1
 
