@@ -223,6 +223,28 @@ def test_a_directory_of_another_campaign_is_refused(tmp_path):
         run_campaign(other, out, progress=False)
 
 
+def test_a_changed_stack_file_is_another_campaign_and_a_comment_is_not(tmp_path):
+    """The campaign's identity is the loaded bench, the stack's own file included."""
+    for name in ("bench.toml", "stack.toml"):
+        (tmp_path / name).write_text((ROOT / "configs" / name).read_text())
+    campaign = tiny_campaign(tmp_path, cases='["platform"]')
+    campaign.write_text(
+        campaign.read_text().replace(str(ROOT / "configs" / "bench.toml"), "bench.toml")
+    )
+    out = tmp_path / "out"
+    run_campaign(campaign, out, progress=False)
+    bench = tmp_path / "bench.toml"
+    bench.write_text("# a comment changes no setting\n" + bench.read_text())
+    again = run_campaign(campaign, out, progress=False)  # resumed: nothing to run
+    assert again["timing"]["runs_now"] == 0 and again["timing"]["runs_before"] == 2
+    stack = tmp_path / "stack.toml"
+    stack.write_text(
+        stack.read_text().replace("threshold = [10.0, 10.0, 1.0]", "threshold = [8.0, 8.0, 1.0]")
+    )
+    with pytest.raises(DatasetError, match="holds another campaign"):
+        run_campaign(campaign, out, progress=False)
+
+
 @pytest.fixture(scope="module")
 def dataset_dir(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("dataset")
