@@ -40,6 +40,7 @@ from prcontact.monitor.replay import (
     mcap_measurements,
     parquet_measurements,
     replay,
+    same_decisions,
 )
 from prcontact.robot.config import load_robot_sets
 from prcontact.robot.model import RobotModel
@@ -542,12 +543,12 @@ def test_a_ros2_bag_replays_like_the_parquet_log(sets, models, clamping_log, tmp
     read = list(mcap_measurements(bag, mapping))
     assert len(read) == len(ticks)
     np.testing.assert_array_equal(read[500].qp, ticks[500].qp)
-    assert read[0].t == 0.0  # seconds since the first message
-    assert read[500].t == pytest.approx(ticks[500].t - ticks[0].t, abs=1e-9)
+    # seconds since the first message, from integer nanoseconds as the bench's clock counts
+    assert read[0].t == 0.0 and [m.t for m in read] == [m.t for m in ticks]
     from_bag = replay(monitor_for(sets, models, EAGER), iter(read)).columns()
-    for column in ("action", "reason", "chain"):
+    assert same_decisions(from_bag, log.decisions)  # bit for bit, probabilities included
+    for column in ("action", "reason", "chain", "p_clamping", "evidence", "F_ext_hat_x"):
         np.testing.assert_array_equal(from_bag[column], log.decisions[column], err_msg=column)
-    np.testing.assert_allclose(from_bag["p_clamping"], log.decisions["p_clamping"], atol=1e-9)
     with pytest.raises(ReplayError, match=r"no joint \['qa_1', 'qa_2', 'qa_3', 'qp_1'"):
         list(mcap_measurements(bag))
     with pytest.raises(ReplayError, match="no message on /robot/joints"):

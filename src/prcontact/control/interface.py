@@ -14,6 +14,26 @@ from prcontact.control.reactions import Mode
 from prcontact.robot.realtime import ModelStatus
 
 
+def seconds(ns: int) -> float:
+    """A time stamp in seconds from a clock's integer nanoseconds.
+
+    Robot clocks count integer nanoseconds (a ROS 2 header stamp, the bench's tick
+    counter); converting them in one way makes a replay's time stamps, and so its
+    decisions, bit for bit those of the recording.
+
+    Parameters
+    ----------
+    ns : int
+        Nanoseconds since the clock's start.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    return 1e-9 * ns
+
+
 class Reason(IntEnum):
     """Why the stack is in its mode (for the log)."""
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prcontact.control.interface import Measurement
+from prcontact.control.interface import Measurement, seconds
 from prcontact.control.reactions import Action
 from prcontact.errors import PrcontactError
 from prcontact.io import write_with
@@ -266,7 +266,7 @@ def mcap_measurements(
         ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         ns0 = ns if ns0 is None else ns0
         yield Measurement(
-            1e-9 * (ns - ns0),
+            seconds(ns - ns0),
             position[rows[:3]],
             position[rows[3:]],
             effort[rows[:3]],

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from prcontact.control.interface import Measurement
+from prcontact.control.interface import Measurement, seconds
 from prcontact.errors import PrcontactError
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
@@ -216,6 +216,8 @@ class Plant:
         self.contact_point = np.zeros((nh, 2))
         self.contact_geom = np.full(nh, -1, dtype=np.int64)
         self.contact_points = np.zeros(nh, dtype=np.int64)
+        self._tick_ns = round(self.model.opt.timestep * 1e9)
+        self._ns = 0
         self.t = 0.0
         self.loop_gap = 0.0
 
@@ -238,6 +240,7 @@ class Plant:
         mujoco.mj_forward(self.model, d)
         self._tau_meas[:] = 0.0
         self._clear_contacts()
+        self._ns = 0
         self.t = 0.0
 
     def fork(self) -> Plant:
@@ -350,7 +353,9 @@ class Plant:
         elif self._had_contact:
             self._clear_contacts()
         np.add(self._F_contact, wrench, out=self.F_ext_true)
-        self.t += m.opt.timestep
+        # a clock of integer nanoseconds, as a robot's (the time does not drift by rounding)
+        self._ns += self._tick_ns
+        self.t = seconds(self._ns)
         self._check_warnings()
 
     # --- truth and watchdogs -------------------------------------------------------------
