@@ -37,7 +37,9 @@ from prcontact.control.config import ReactionConfig
 from prcontact.control.reactions import (
     CLASS_REACTIONS,
     FALLBACK,
+    OPENINGS,
     REACTIONS_BY_NAME,
+    RETRACTION,
     Action,
     Mode,
     reaction_target,
@@ -104,16 +106,30 @@ def judge(truth: pd.DataFrame, table: pd.DataFrame, reaction: np.ndarray) -> Out
     Outcomes
         Boolean arrays in the order of the samples.
     """
-    reaction = np.asarray(reaction).astype(str)
-    reacted = reaction != ""
-    columns = table.columns.get_indexer(np.where(reacted, reaction, REACTION_COLUMNS[0]))
-    if (columns < 0).any():
-        unknown = sorted(set(reaction[columns < 0]))
-        raise ValueError(f"no danger column for the reactions {unknown}")
-    chosen = table.to_numpy()[np.arange(len(table)), columns].astype(bool)
+    # by column number, not by string: a few distinct names over many samples
+    names, inverse = np.unique(np.asarray(reaction).astype(str), return_inverse=True)
+    inverse = inverse.reshape(-1)
+    lookup = np.array([-1 if n == "" else table.columns.get_loc(n) for n in _known(names, table)])
+    column = lookup[inverse]
+    reacted = column >= 0
+    chosen = table.to_numpy()[np.arange(len(table)), np.maximum(column, 0)].astype(bool)
     dangerous = reacted & chosen
-    correct = reacted & (reaction == _true_reaction(truth))
+    clamping = (truth["contact_type"] == "clamping").to_numpy()
+    chain = truth["chain"].to_numpy().astype(int)
+    openings = np.array([table.columns.get_loc(o) for o in OPENINGS])
+    true_column = np.where(
+        clamping, openings[np.clip(chain, 0, 2)], table.columns.get_loc(RETRACTION)
+    )
+    correct = reacted & (column == true_column)
     return Outcomes(correct & ~dangerous, dangerous, reacted & ~correct & ~dangerous, ~reacted)
+
+
+def _known(names: np.ndarray, table: pd.DataFrame) -> np.ndarray:
+    """``names``, each a column of the table or ``""``; else a clear error."""
+    unknown = sorted(set(names) - set(table.columns) - {""})
+    if unknown:
+        raise ValueError(f"no danger column for the reactions {unknown}")
+    return names
 
 
 def commanded_velocity(samples: pd.DataFrame) -> np.ndarray:

@@ -47,6 +47,13 @@ def sequential_summary(
         contacts it reacted to; NaN if none).
     """
     decided = SequentialPolicy(policy, deadline).predict_action(predictions)
+    return _per_contact_rates(decided, predictions, danger)
+
+
+def _per_contact_rates(
+    decided: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
+) -> dict[str, float]:
+    """:func:`sequential_summary` of decisions already taken."""
     rates = outcome_rates(decided, predictions, danger)
     reacted = decided.loc[decided["action"] != FALLBACK, "waited"].to_numpy()
     latency = np.percentile(reacted, [50, 95, 100]) if len(reacted) else np.full(3, np.nan)
@@ -152,14 +159,23 @@ def monitor_thresholds(
         name: [oracle_summary(g, danger)["E_danger"] for g in groups]
         for name, danger in dangers.items()
     }
+    # the evidence since detection once per configuration; the decisions once per point,
+    # scored by every definition
+    groups = [
+        g.assign(_evidence=ThresholdPolicy(0.5, 0.5, probability, evidence=True).score(g))
+        for g in groups
+    ]
     rows = []
     for t_low in MONITOR_T_LOW:
         for t_high in MONITOR_T_HIGH:
-            policy = ThresholdPolicy(t_low, t_high, probability, evidence=True)
+            policy = ThresholdPolicy(t_low, t_high, "_evidence")
+            decided = [SequentialPolicy(policy, deadline).predict_action(g) for g in groups]
             row = {"t_low": t_low, "t_high": t_high, "E_opt": 1.0, "worst_E_opt": 1.0}
             worst = 0.0
             for name, danger in dangers.items():
-                per = [sequential_summary(policy, g, danger, deadline) for g in groups]
+                per = [
+                    _per_contact_rates(d, g, danger) for d, g in zip(decided, groups, strict=True)
+                ]
                 row[f"worst_E_danger_{name}"] = max(s["E_danger"] for s in per)
                 excess = max(s["E_danger"] - f for s, f in zip(per, floors[name], strict=True))
                 row[f"worst_excess_{name}"] = excess
