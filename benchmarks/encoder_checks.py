@@ -28,10 +28,9 @@ import numpy as np
 from prcontact.control.config import ReactionConfig
 from prcontact.control.reactions import feasible
 from prcontact.monitor.config import CheckConfig
-from prcontact.monitor.kernels import coupling_misfit
+from prcontact.monitor.kernels import coupling_geometry, coupling_misfit
 from prcontact.robot import RobotModel
 from prcontact.robot.config import load_robot_sets
-from prcontact.robot.parameters import BPX, BPY, BX, BY, L1, L2, PSI
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
 from prcontact.sim.config import load_bench
 
@@ -48,9 +47,7 @@ def main() -> None:
     checks = CheckConfig()
     model, plant = RobotModel(sets["model"]), RobotModel(sets["plant"])
     realtime = RealtimeModel(sets["model"])
-    legs = np.ascontiguousarray(model.packed.legs[:, [BX, BY, PSI, L1, L2]])
-    b = model.packed.legs[:, [BPX, BPY]]
-    sides = np.array([math.dist(b[i], b[(i + 1) % 3]) for i in range(3)])
+    legs, sides = coupling_geometry(sets["model"])
     rng = np.random.default_rng(0)
     n = args.poses
     x = np.column_stack(

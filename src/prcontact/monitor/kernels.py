@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit
 
 from prcontact.monitor.networks import ExportedModel
+from prcontact.robot.parameters import BPX, BPY, BX, BY, L1, L2, PSI, RobotParameters, pack
 
 
 class PackedNetwork:
@@ -216,6 +217,26 @@ def line_of_action_distances(F, x, coupling, out):
         cx = x[0] + c * coupling[i, 0] - s * coupling[i, 1]
         cy = x[1] + s * coupling[i, 0] + c * coupling[i, 1]
         out[i] = abs((cx - r0x) * uy - (cy - r0y) * ux)
+
+
+def coupling_geometry(params: RobotParameters) -> tuple[np.ndarray, np.ndarray]:
+    """The arguments of :func:`coupling_misfit` for a robot.
+
+    Parameters
+    ----------
+    params : RobotParameters
+        The robot (the model's parameter set).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Per leg ``B_i``, ``psi_i``, ``l1_i``, ``l2_i`` (3, 5); the platform triangle's
+        sides ``|b_i - b_j|`` for the pairs (1, 2), (2, 3), (3, 1).
+    """
+    packed = pack(params).legs
+    b = packed[:, [BPX, BPY]]
+    sides = np.array([math.dist(b[i], b[(i + 1) % 3]) for i in range(3)])
+    return np.ascontiguousarray(packed[:, [BX, BY, PSI, L1, L2]]), sides
 
 
 @njit(cache=True)

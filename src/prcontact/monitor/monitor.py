@@ -35,6 +35,7 @@ from prcontact.monitor.kernels import (
     PackedEnsemble,
     PackedNetwork,
     check_measurement,
+    coupling_geometry,
     coupling_misfit,
     line_of_action_distances,
     window_rates,
@@ -46,7 +47,7 @@ from prcontact.monitor.networks import (
     ExportedModel,
     load_model,
 )
-from prcontact.robot.parameters import BPX, BPY, BX, BY, L1, L2, PSI, RobotParameters, pack
+from prcontact.robot.parameters import BPX, BPY, RobotParameters, pack
 from prcontact.robot.realtime import ModelStatus
 
 
@@ -213,11 +214,8 @@ class ContactMonitor:
         self._qp_range = np.radians(np.array(checks.passive_range_deg, dtype=float))
         self._max_gap = checks.max_tick_gap * self.dt
         self._encoder_tolerance = math.radians(checks.encoder_tolerance_deg)
-        legs = pack(params).legs
-        self._coupling = np.ascontiguousarray(legs[:, [BPX, BPY]])
-        self._legs = np.ascontiguousarray(legs[:, [BX, BY, PSI, L1, L2]])
-        b = self._coupling
-        self._sides = np.array([math.dist(b[i], b[(i + 1) % 3]) for i in range(3)])
+        self._coupling = np.ascontiguousarray(pack(params).legs[:, [BPX, BPY]])
+        self._legs, self._sides = coupling_geometry(params)
         self.time_course = False
         if not self.unavailable:
             self._contact = PackedEnsemble(contact_models)

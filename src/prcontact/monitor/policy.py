@@ -26,9 +26,15 @@ P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
 _P_MIN = 1e-12
 
 
-def _logit(p: np.ndarray | float) -> np.ndarray | float:
+def _logit(p: np.ndarray) -> np.ndarray:
     q = np.clip(p, _P_MIN, 1.0 - _P_MIN)
     return np.log(q / (1.0 - q))
+
+
+def _logit_scalar(p: float) -> float:
+    """:func:`_logit` of one tick, with math (numpy's scalar path costs microseconds)."""
+    q = min(max(p, _P_MIN), 1.0 - _P_MIN)
+    return math.log(q / (1.0 - q))
 
 
 def running_evidence(p: np.ndarray, event: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -108,8 +114,6 @@ class ThresholdPolicy:
     _z_sum: float = field(default=0.0, init=False, compare=False, repr=False)
     _z_n: int = field(default=0, init=False, compare=False, repr=False)
 
-    kind = "threshold"
-
     def __post_init__(self) -> None:
         if not 0.0 <= self.t_low <= 0.5 <= self.t_high <= 1.0:
             raise ValueError(
@@ -140,7 +144,7 @@ class ThresholdPolicy:
             chain to open (0-based; -1 otherwise).
         """
         if self.evidence:
-            self._z_sum += float(_logit(p_clamping))
+            self._z_sum += _logit_scalar(p_clamping)
             self._z_n += 1
             self.score_ = 1.0 / (1.0 + math.exp(-self._z_sum / self._z_n))
         else:
@@ -203,5 +207,5 @@ class ThresholdPolicy:
             default=int(Action.NONE),
         )
         p_chain = np.column_stack([np.asarray(X[c], dtype=float) for c in P_CHAIN])
-        chain = np.where(opening & ~retract, p_chain.argmax(axis=1), -1)
+        chain = np.where(opening, p_chain.argmax(axis=1), -1)
         return action, chain

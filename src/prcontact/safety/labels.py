@@ -52,12 +52,20 @@ REACTION_COLUMNS = CLASS_REACTIONS
 JUDGES_CORRECT = ("harm",)
 
 
-def _true_reaction(samples: pd.DataFrame) -> np.ndarray:
-    """The reaction of the true class (and chain) of each sample, as a column name."""
+# the reaction of the true class: the retraction, or the opening of the clamped chain
+_TRUE_CHOICES = (RETRACTION, *OPENINGS)
+
+
+def _true_choice(samples: pd.DataFrame) -> np.ndarray:
+    """Index into ``_TRUE_CHOICES`` of each sample's true class (and chain) reaction."""
     clamping = (samples["contact_type"] == "clamping").to_numpy()
     chain = samples["chain"].to_numpy().astype(int)
-    opening = np.char.add("structure_opening_", (np.maximum(chain, 0) + 1).astype(str))
-    return np.where(clamping, opening, "retraction")
+    return np.where(clamping, 1 + np.clip(chain, 0, 2), 0)
+
+
+def _true_reaction(samples: pd.DataFrame) -> np.ndarray:
+    """The reaction of the true class (and chain) of each sample, as a column name."""
+    return np.array(_TRUE_CHOICES)[_true_choice(samples)]
 
 
 @dataclass(frozen=True)
@@ -108,28 +116,17 @@ def judge(truth: pd.DataFrame, table: pd.DataFrame, reaction: np.ndarray) -> Out
     """
     # by column number, not by string: a few distinct names over many samples
     names, inverse = np.unique(np.asarray(reaction).astype(str), return_inverse=True)
-    inverse = inverse.reshape(-1)
-    lookup = np.array([-1 if n == "" else table.columns.get_loc(n) for n in _known(names, table)])
-    column = lookup[inverse]
-    reacted = column >= 0
-    chosen = table.to_numpy()[np.arange(len(table)), np.maximum(column, 0)].astype(bool)
-    dangerous = reacted & chosen
-    clamping = (truth["contact_type"] == "clamping").to_numpy()
-    chain = truth["chain"].to_numpy().astype(int)
-    openings = np.array([table.columns.get_loc(o) for o in OPENINGS])
-    true_column = np.where(
-        clamping, openings[np.clip(chain, 0, 2)], table.columns.get_loc(RETRACTION)
-    )
-    correct = reacted & (column == true_column)
-    return Outcomes(correct & ~dangerous, dangerous, reacted & ~correct & ~dangerous, ~reacted)
-
-
-def _known(names: np.ndarray, table: pd.DataFrame) -> np.ndarray:
-    """``names``, each a column of the table or ``""``; else a clear error."""
     unknown = sorted(set(names) - set(table.columns) - {""})
     if unknown:
         raise ValueError(f"no danger column for the reactions {unknown}")
-    return names
+    lookup = np.array([-1 if n == "" else table.columns.get_loc(n) for n in names])
+    column = lookup[inverse.reshape(-1)]
+    reacted = column >= 0
+    chosen = table.to_numpy()[np.arange(len(table)), np.maximum(column, 0)].astype(bool)
+    dangerous = reacted & chosen
+    true_column = table.columns.get_indexer(_TRUE_CHOICES)[_true_choice(truth)]
+    correct = reacted & (column == true_column)
+    return Outcomes(correct & ~dangerous, dangerous, reacted & ~correct & ~dangerous, ~reacted)
 
 
 def commanded_velocity(samples: pd.DataFrame) -> np.ndarray:
