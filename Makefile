@@ -5,7 +5,11 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: reproduce test test-fast lint format bench clean
+.PHONY: reproduce test test-fast lint format bench kernels clean
+
+# the robot side's kernels, built ahead of time (src/prcontact/compiled.py lists the sources)
+KERNEL_SOURCES := $(addprefix src/prcontact/,compiled.py robot/buffers.py robot/parameters.py \
+	robot/realtime.py control/reactions.py control/kernels.py monitor/kernels.py)
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,13 +22,19 @@ $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $@ $(VENV)/.installed
 
-reproduce: $(VENV)/.installed
+$(VENV)/.kernels: $(KERNEL_SOURCES) | $(VENV)/.installed
+	PRCONTACT_JIT=1 $(BIN)/python -m prcontact.compiled
+	touch $@
+
+kernels: $(VENV)/.kernels
+
+reproduce: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/prcontact reproduce
 
-test: $(VENV)/.installed-dev lint
+test: $(VENV)/.installed-dev $(VENV)/.kernels lint
 	$(BIN)/python -m pytest
 
-test-fast: $(VENV)/.installed-dev
+test-fast: $(VENV)/.installed-dev $(VENV)/.kernels
 	$(BIN)/python -m pytest -m "not slow"
 
 lint: $(VENV)/.installed-dev
@@ -37,7 +47,7 @@ format: $(VENV)/.installed-dev
 	$(BIN)/ruff check --fix .
 
 # every benchmark (monitor.py needs the models of make reproduce)
-bench: $(VENV)/.installed
+bench: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/python benchmarks/robot_model.py
 	$(BIN)/python benchmarks/closed_loop.py
 	$(BIN)/python benchmarks/encoder_checks.py
@@ -45,5 +55,5 @@ bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/monitor.py
 
 clean:
-	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis src/prcontact/_kernels_*
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -290,6 +290,12 @@ def test_a_forked_loop_continues_exactly_as_the_original(sets):
         loop.step()
     assert loop.plant.contact_points[0] > 0
     branch = loop.fork()
+    # the copy's named views are views of its own buffers (what the compiled tick writes)
+    mine, theirs = branch.stack, loop.stack
+    assert np.shares_memory(mine.output.x_hat, mine.model.buffer)
+    assert np.shares_memory(mine.output.tau_a, mine._state)
+    assert not np.shares_memory(mine.model.buffer, theirs.model.buffer)
+    assert not np.shares_memory(mine._state, theirs._state)
     for _ in range(100):
         a, b = loop.step(), branch.step()
         np.testing.assert_array_equal(a.tau_a, b.tau_a)

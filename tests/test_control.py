@@ -13,7 +13,7 @@ import pytest
 
 from prcontact.control.config import MotionLimits, ObserverConfig
 from prcontact.control.interface import Measurement, Reason
-from prcontact.control.kernels import differentiate_lowpass
+from prcontact.control.kernels import differentiate_lowpass, symmetric_sqrt3
 from prcontact.control.reactions import Action, Mode
 from prcontact.control.stack import RobotStack
 from prcontact.control.trajectory import PointToPoint
@@ -126,6 +126,49 @@ def test_trajectories_are_jerk_limited_and_end_at_rest(xd0):
     assert np.all(jerk <= np.array(limits.jerk) * (1 + 1e-6))
     if xd0 is None:
         assert np.all(np.abs(xd) <= np.array(limits.velocity) * (1 + 1e-9))
+
+
+@pytest.mark.parametrize("xd0", [None, [0.9, -0.6, 2.5]], ids=["from-rest", "braking"])
+def test_the_compiled_sampler_follows_ruckig(xd0):
+    """The tick samples the trajectory's table of constant-jerk segments; Ruckig's own
+    evaluation gives the same states (a start beyond the limits brakes first)."""
+    limits = MotionLimits((0.3, 0.3, 1.0), (2.0, 2.0, 6.0), (40.0, 40.0, 120.0))
+    traj = PointToPoint(np.array([0.0, 0.05, 0.1]), np.array([0.2, -0.1, -0.2]), limits, xd0=xd0)
+    assert xd0 is None or any(p.brake.duration > 0 for p in traj._trajectory.profiles[0])
+    x, xd, xdd = np.zeros(3), np.zeros(3), np.zeros(3)
+    for t in np.linspace(0.0, traj.duration, 997):
+        traj.sample(t, x, xd, xdd)
+        p, v, a = (np.array(s) for s in traj._trajectory.at_time(t))
+        np.testing.assert_allclose(x, p, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(xd, v, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(xdd, a, rtol=0, atol=1e-11)
+    traj.sample(traj.duration + 1.0, x, xd, xdd)
+    np.testing.assert_array_equal(x, traj.segments[:, -1, 1])  # the end state holds
+    np.testing.assert_array_equal(xdd, traj.segments[:, -1, 3])
+
+
+def test_the_symmetric_square_root_squares_to_the_matrix():
+    # M = V diag(1, 4, 9) V^T with V a rotation: the root is V diag(1, 2, 3) V^T
+    c, s = math.cos(0.4), math.sin(0.4)
+    V = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.array(
+        [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+    )
+    M = V @ np.diag([1.0, 4.0, 9.0]) @ V.T
+    root = np.zeros((3, 3))
+    symmetric_sqrt3(M, root)
+    np.testing.assert_allclose(root, V @ np.diag([1.0, 2.0, 3.0]) @ V.T, atol=1e-14)
+    symmetric_sqrt3(np.diag([4.0, 0.25, 1e-6]), root)  # already diagonal
+    np.testing.assert_array_equal(root, np.diag([2.0, 0.5, 1e-3]))
+
+
+def test_a_repeated_encoder_value_filters_to_exactly_zero():
+    """At rest a quantised encoder repeats itself: the rate decays to zero, never through
+    subnormal numbers (each product on them costs about a hundred cycles)."""
+    q, q_prev, q_dot = np.full(3, 0.3), np.full(3, 0.3), np.array([1e-3, -2.0, 5.0])
+    for _ in range(20_000):
+        differentiate_lowpass(q, q_prev, q_dot, 0.27, 1e-3)
+        assert not np.any((q_dot != 0.0) & (np.abs(q_dot) < np.finfo(float).tiny))
+    np.testing.assert_array_equal(q_dot, 0.0)
 
 
 def test_factorization_damping_gives_a_critically_damped_response(model_params):

@@ -4,6 +4,7 @@ behaviour under injected faults, replay of Parquet logs and ROS 2 bags (MCAP).""
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import tracemalloc
@@ -15,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from prcontact import compiled
 from prcontact.cli import main
 from prcontact.control.interface import Measurement
 from prcontact.control.reactions import Action, Mode
@@ -480,10 +482,10 @@ def test_any_internal_error_falls_back_and_step_never_raises(sets, models, strea
     monitor = monitor_for(sets, models)
     monitor.step(stream[0])
 
-    def fail(m):
+    def fail(*args):
         raise RuntimeError("solver exploded")
 
-    monitor.stack.step = fail
+    monitor.stack.after_tick = fail  # the Python part of the stack's tick
     d = monitor.step(stream[1])
     assert d.reason == MonitorReason.INTERNAL_ERROR and "solver exploded" in d.detail
     monitor = monitor_for(sets, models)
@@ -650,3 +652,87 @@ def test_the_stack_moves_to_the_set_point_the_monitor_reports(clamping_log, sets
     np.testing.assert_array_equal(
         goal, decided[["setpoint_x", "setpoint_y", "setpoint_phi"]].to_numpy(dtype=float)
     )
+
+
+# --- the kernels built ahead of time --------------------------------------------------------
+
+
+def replay_in_a_process(models, clamping_log, tmp_path, env: dict, script: str = ""):
+    """``prcontact monitor replay`` of the clamping run in a fresh process; then
+    ``script`` (which sees the ``sys`` module) in the same process."""
+    config = tmp_path / "eager.toml"
+    config.write_text("[decision]\nt_low = 0.5\nt_high = 0.5\n")
+    args = [
+        *("monitor", "replay", str(clamping_log[0]), "--models", str(models)),
+        *("--config", str(config), "--robot", str(IMES_TOML)),
+        *("--stack", str(ROOT / "configs" / "stack.toml"), "--out", str(tmp_path / "out")),
+    ]
+    code = (
+        "import sys\nfrom prcontact.cli import main\n"
+        f"try:\n    main({args!r})\nexcept SystemExit:\n    pass\n{script}"
+    )
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, **env},
+    )
+
+
+def test_the_built_kernels_decide_bit_for_bit_as_numbas_jit(models, clamping_log, tmp_path):
+    """The log was recorded by this process, with the built kernels; a process on numba's
+    JIT replays it with the same decisions, probabilities and torques."""
+    assert compiled.BUILT is not None, (
+        "the kernels are not built for these sources: run make kernels "
+        "(PRCONTACT_JIT=1 python -m prcontact.compiled)"
+    )
+    done = replay_in_a_process(
+        models, clamping_log, tmp_path, {"PRCONTACT_JIT": "1"}, "print('numba' in sys.modules)"
+    )
+    assert done.returncode == 0, done.stderr
+    assert "same decisions as recorded in clamping_chain1_decisions.parquet: yes" in done.stdout
+    assert done.stdout.strip().endswith("True")  # it did run on the JIT
+
+
+def test_a_monitor_with_the_built_kernels_never_imports_numba(models, clamping_log, tmp_path):
+    assert compiled.BUILT is not None, "the kernels are not built: run make kernels"
+    done = replay_in_a_process(
+        models,
+        clamping_log,
+        tmp_path,
+        {"PRCONTACT_JIT": "0"},
+        "print(sorted({'numba', 'llvmlite'} & set(sys.modules)))",
+    )
+    assert done.returncode == 0, done.stderr
+    assert "same decisions as recorded" in done.stdout and ": yes" in done.stdout
+    assert done.stdout.strip().endswith("[]")
+
+
+def test_a_stale_build_is_not_used(tmp_path, monkeypatch):
+    """The build's name holds the sources' hash: another source is another name."""
+    before = compiled.source_hash()
+    copy = tmp_path / "prcontact"
+    for name in compiled.SOURCES:
+        (copy / name).parent.mkdir(parents=True, exist_ok=True)
+        (copy / name).write_bytes((compiled.PACKAGE / name).read_bytes())
+    monkeypatch.setattr(compiled, "PACKAGE", copy)
+    assert compiled.source_hash() == before
+    kernels = copy / "control" / "kernels.py"
+    kernels.write_text(kernels.read_text() + "\n# a change\n")
+    assert compiled.source_hash() != before
+
+
+def test_kernel_inputs_of_the_wrong_kind_raise_instead_of_crashing(sets):
+    """The built kernels do not check their arguments: the Python side does."""
+    rt = RobotStack(sets["model"], BenchConfig().stack).model
+    with pytest.raises(ValueError, match="qa must be 3 numbers, got shape"):
+        rt.forward_kinematics([0.1, 0.2])
+    with pytest.raises(ValueError, match="x must be 3 numbers"):
+        rt.update_jacobians("pose")
+    rt.update_jacobians(np.zeros(3))
+    with pytest.raises(TypeError, match=r"out must be a writable float64 array .* int64"):
+        rt.actuator_torques(np.ones(3), np.zeros(3, dtype=np.int64))
+    out = np.zeros(3)
+    rt.actuator_torques([1, 2, 3], out)  # integers are converted
+    np.testing.assert_allclose(out, rt.J_x_qa.T @ [1.0, 2.0, 3.0], rtol=1e-14)

@@ -17,11 +17,15 @@ import numpy as np
 from prcontact.control.config import MotionLimits, StackConfig
 from prcontact.control.interface import Measurement, Reason, StackOutput
 from prcontact.control.kernels import (
-    differentiate_lowpass,
-    exceeds,
-    impedance_force,
-    observer_step,
-    saturated_torques,
+    FLAG_CONTACT,
+    FLAG_HARD,
+    FLAG_STATUS,
+    SETTINGS_FIELDS,
+    SETTINGS_SIZE,
+    STATE_FIELDS,
+    STATE_SIZE,
+    stack_control,
+    stack_tick,
 )
 from prcontact.control.reactions import (
     Action,
@@ -31,6 +35,7 @@ from prcontact.control.reactions import (
     reaction_target,
 )
 from prcontact.control.trajectory import PointToPoint
+from prcontact.robot.buffers import as_vector, bind, copy_with_views
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
@@ -52,37 +57,44 @@ class RobotStack:
         self.config = config
         self.model = RealtimeModel(params)
         self.batch_model = RobotModel(params)  # the reactions' goals (once per reaction)
-        dt = config.dt
         fc = config.velocity_cutoff_hz
-        self._alpha = 1.0 if fc is None else 1.0 - math.exp(-2.0 * math.pi * fc * dt)
-        self._K = np.array(config.impedance.stiffness, dtype=float)
-        self._K_reaction = np.array(config.reactions.stiffness, dtype=float)
-        self._k_o = np.array(config.observer.gain, dtype=float)
-        self._eps = np.array(config.detection.threshold, dtype=float)
-        self._hard = np.array(config.detection.hard_limit, dtype=float)
-        self._zero_g_damping = np.array(config.reactions.zero_g_damping, dtype=float)
+        reactions = config.reactions
+        self._settings = np.zeros(SETTINGS_SIZE)
+        bind(self, self._settings, SETTINGS_FIELDS)
+        self.K[:] = config.impedance.stiffness
+        self.K_reaction[:] = reactions.stiffness
+        self.k_o[:] = config.observer.gain
+        self.eps[:] = config.detection.threshold
+        self.hard[:] = config.detection.hard_limit
+        self.zero_g_damping[:] = reactions.zero_g_damping
+        self.scalars[:] = (
+            1.0 if fc is None else 1.0 - math.exp(-2.0 * math.pi * fc * config.dt),
+            config.dt,
+            config.impedance.damping_ratio,
+            config.torque_limit,
+            float(reactions.zero_g_friction_compensation),
+        )
+        self._state = np.zeros(STATE_SIZE)
+        bind(self, self._state, STATE_FIELDS)
+        self._flags = np.zeros(3, dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
         """Forget all state: the next step starts the filters and the observer afresh."""
         self._first = True
-        self._qa_prev = np.zeros(3)
-        self._qa_dot = np.zeros(3)
-        self._integral = np.zeros(3)
-        self._beta = np.zeros(3)
-        self._xd_d = np.zeros(3)
-        self._xdd_d = np.zeros(3)
-        self._F_m = np.zeros(3)
+        self._state[:] = 0.0
         self._trajectory: PointToPoint | None = None
-        self._t0 = 0.0
         self._pending: tuple | None = None
         self.output = StackOutput(
-            tau_a=np.zeros(3),
-            F_ext_hat=np.zeros(3),
+            tau_a=self._tau_a,
+            F_ext_hat=self._F_ext_hat,
             x_hat=self.model.x,
             xd_hat=self.model.xd,
-            x_d=np.zeros(3),
+            x_d=self._x_d,
         )
+
+    def __deepcopy__(self, memo: dict) -> RobotStack:
+        return copy_with_views(self, memo, {"_settings": SETTINGS_FIELDS, "_state": STATE_FIELDS})
 
     def fork(self) -> RobotStack:
         """An independent copy of the stack in its current state (filters, observer,
@@ -149,69 +161,67 @@ class RobotStack:
         StackOutput
             The command and estimates (buffers overwritten by the next step).
         """
-        out = self.output
-        cfg = self.config
-        if self._first:
-            self._qa_prev[:] = m.qa
-        differentiate_lowpass(m.qa, self._qa_prev, self._qa_dot, self._alpha, cfg.dt)
         rt = self.model
-        out.model_status = rt.update(m.qa, self._qa_dot, m.qp)
+        controlled = stack_tick(
+            float(m.t),
+            as_vector(m.qa, "qa"),
+            as_vector(m.qp, "qp"),
+            as_vector(m.tau_a, "tau_a"),
+            rt._L,
+            rt._Pf,
+            rt.settings,
+            rt.buffer,
+            rt._info,
+            self._state,
+            self._settings,
+            self._first,
+            int(self.output.mode),  # numba takes an IntEnum member slowly (about 8 us)
+            self._pending is not None,
+            self._flags,
+        )
+        return self.after_tick(m, controlled)
+
+    def after_tick(self, m: Measurement, controlled: bool) -> StackOutput:
+        """The rest of a tick after the compiled :func:`~prcontact.control.kernels.stack_tick`
+        (which the monitor's own compiled tick calls): the flags, and on a tick that
+        changes the mode, the change and the control law.
+
+        Parameters
+        ----------
+        m : Measurement
+            This tick's measurement.
+        controlled : bool
+            What ``stack_tick`` returned.
+
+        Returns
+        -------
+        StackOutput
+            The command and estimates.
+        """
+        out = self.output
+        rt = self.model
+        flags = self._flags
+        out.contact, out.hard_limit = bool(flags[FLAG_CONTACT]), bool(flags[FLAG_HARD])
+        if controlled:
+            if out.model_status:  # a failed tick before
+                rt.status = out.model_status = ModelStatus.OK
+            return out
+        rt.status = out.model_status = ModelStatus(int(flags[FLAG_STATUS]))
         if out.model_status != ModelStatus.OK:
             # Fail safe: without a valid model no torque can be computed; zero-g (no torque).
             self._enter_zero_g(Reason.MODEL_FAILURE)
             out.tau_a[:] = 0.0
             return out
-
-        observer_step(
-            rt.M_x,
-            rt.C_x,
-            rt.F_fr_x,
-            rt.J_qa_x,
-            rt.xd,
-            m.tau_a,
-            self._k_o,
-            cfg.dt,
-            self._first,
-            self._integral,
-            self._beta,
-            out.F_ext_hat,
-        )
-        F = out.F_ext_hat
-        out.contact = exceeds(F, self._eps)
-        out.hard_limit = exceeds(F, self._hard)
         if self._first:
             self._first = False
-            self._start_motion(rt.x, rt.x.copy(), cfg.motion, m.t, from_rest=True)
+            self._start_motion(rt.x, rt.x.copy(), self.config.motion, m.t, from_rest=True)
         if out.hard_limit and out.mode != Mode.ZERO_G:
             self._enter_zero_g(Reason.HARD_LIMIT)
         if self._pending is not None:
             if self._trajectory is not None:  # the desired state now, to plan a move from
-                self._trajectory.sample(m.t - self._t0, out.x_d, self._xd_d, self._xdd_d)
+                self._trajectory.sample(m.t - self._t0[0], out.x_d, self._xd_d, self._xdd_d)
             self._apply_pending(m.t)
-
-        if out.mode == Mode.ZERO_G:
-            np.multiply(self._zero_g_damping, rt.xd, out=self._F_m)
-            np.negative(self._F_m, out=self._F_m)
-            if cfg.reactions.zero_g_friction_compensation:
-                self._F_m += rt.F_fr_x
-            out.x_d[:] = rt.x
-        else:
-            self._trajectory.sample(m.t - self._t0, out.x_d, self._xd_d, self._xdd_d)
-            reacting = out.mode in (Mode.RETRACTION, Mode.STRUCTURE_OPENING)
-            impedance_force(
-                rt.M_x,
-                rt.c_x,
-                rt.F_fr_x,
-                rt.x,
-                rt.xd,
-                out.x_d,
-                self._xd_d,
-                self._xdd_d,
-                self._K_reaction if reacting else self._K,
-                cfg.impedance.damping_ratio,
-                self._F_m,
-            )
-        saturated_torques(rt.J_x_qa, self._F_m, cfg.torque_limit, out.tau_a)
+        stack_control(m.t, rt.buffer, self._state, self._settings, int(out.mode))
         return out
 
     # --- mode changes ----------------------------------------------------------------------
@@ -226,11 +236,16 @@ class RobotStack:
 
     def _start_motion(self, x0, x_goal, limits, t, from_rest=False, mode=Mode.MOVE, chain=-1):
         xd0 = None if from_rest else self.model.xd
-        self._trajectory = PointToPoint(x0, x_goal, limits, xd0=xd0)
-        self._t0 = t
+        self._follow(PointToPoint(x0, x_goal, limits, xd0=xd0), t)
         self.output.mode = mode
         self.output.chain = chain
         self.output.reaction_fraction = math.nan
+
+    def _follow(self, trajectory: PointToPoint, t: float) -> None:
+        """Follow ``trajectory`` from time ``t``: the compiled tick samples its table."""
+        self._trajectory = trajectory
+        self._segments[:] = trajectory.segments
+        self._t0[0] = t
 
     def _apply_pending(self, t: float) -> None:
         kind, what, extra = self._pending
@@ -245,8 +260,7 @@ class RobotStack:
         if kind == "move":
             x0 = out.x_d.copy() if self._trajectory is not None else rt.x.copy()
             xd0 = self._xd_d.copy() if self._trajectory is not None else None
-            self._trajectory = PointToPoint(x0, what, extra, xd0=xd0, xdd0=self._xdd_d.copy())
-            self._t0 = t
+            self._follow(PointToPoint(x0, what, extra, xd0=xd0, xdd0=self._xdd_d.copy()), t)
             out.mode, out.chain, out.reason = Mode.MOVE, -1, Reason.COMMANDED
             out.reaction_fraction = math.nan
             return

@@ -3,6 +3,10 @@
 Ruckig computes the time-optimal trajectory with bounded velocity, acceleration and jerk
 from any current state (also a moving one, as at the start of a reaction) to a target at
 rest, with all axes synchronised so that the path is a straight line where possible.
+Such a trajectory is piecewise constant jerk per axis: an optional braking part (a start
+beyond the limits) and seven phases. :func:`jerk_segments` lays them out as one table,
+which the stack's compiled tick samples (:func:`prcontact.control.kernels.sample_segments`)
+without calling back into Ruckig.
 """
 
 from __future__ import annotations
@@ -11,6 +15,8 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from prcontact.control.config import MotionLimits
+from prcontact.control.kernels import SEGMENTS, sample_segments
+from prcontact.robot.buffers import check_output
 
 
 class PointToPoint:
@@ -67,6 +73,7 @@ class PointToPoint:
             )
         self.duration = float(self._trajectory.duration)
         self.x_goal = np.array(x_goal, dtype=float)
+        self.segments = jerk_segments(self._trajectory)
 
     def __deepcopy__(self, memo: dict) -> PointToPoint:
         # immutable once computed (sampling reads it only): copies may share it
@@ -82,7 +89,42 @@ class PointToPoint:
         x, xd, xdd : numpy.ndarray
             Output buffers, (3,).
         """
-        p, v, a = self._trajectory.at_time(min(max(t, 0.0), self.duration))
-        x[:] = p
-        xd[:] = v
-        xdd[:] = a
+        for name, out in (("x", x), ("xd", xd), ("xdd", xdd)):
+            check_output(out, name)
+        sample_segments(self.segments, float(t), x, xd, xdd)
+
+
+def jerk_segments(trajectory: Trajectory) -> np.ndarray:
+    """A Ruckig trajectory without intermediate waypoints as a table of constant-jerk
+    segments.
+
+    Parameters
+    ----------
+    trajectory : ruckig.Trajectory
+        A calculated trajectory of 3 axes.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, :data:`SEGMENTS`, 5): per axis and segment the start time (s from the
+        trajectory's start) and the position, velocity, acceleration and jerk at that
+        start; the last used row is the end state (jerk 0), unused rows repeat it.
+    """
+    table = np.zeros((3, SEGMENTS, 5))
+    for axis, profile in enumerate(trajectory.profiles[0]):
+        rows, start = [], 0.0
+        brake = profile.brake
+        if brake.duration > 0.0:
+            for i in range(2):
+                if brake.t[i] > 0.0:
+                    rows.append((start, brake.p[i], brake.v[i], brake.a[i], brake.j[i]))
+                    start += brake.t[i]
+        if profile.accel.duration > 0.0:  # only for a target acceleration beyond the limits
+            raise ValueError("a trajectory to a target at rest has no acceleration phase")
+        for i in range(7):
+            rows.append((start, profile.p[i], profile.v[i], profile.a[i], profile.j[i]))
+            start += profile.t[i]
+        rows.append((start, profile.p[7], profile.v[7], profile.a[7], 0.0))
+        table[axis, : len(rows)] = rows
+        table[axis, len(rows) :] = rows[-1]
+    return table

@@ -8,14 +8,54 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from prcontact.compiled import kernel
+from prcontact.control.kernels import FLAG_CONTACT, STACK_TICK_TYPES, STATE_FIELDS, stack_tick
 from prcontact.monitor.networks import ExportedModel
+from prcontact.robot.buffers import as_vector, offsets
 from prcontact.robot.parameters import BPX, BPY, BX, BY, L1, L2, PSI, RobotParameters, pack
+from prcontact.robot.realtime import AT_X, buffer_passive_mismatch
+
+
+def pack_networks(models: list[ExportedModel]) -> tuple[np.ndarray, np.ndarray, int]:
+    """Networks in the arrays of :func:`network_forward`.
+
+    Parameters
+    ----------
+    models : list of ExportedModel
+        Loaded model files (the members of an ensemble, or one network).
+
+    Returns
+    -------
+    params : numpy.ndarray
+        Per network its scaler's mean and scale, then every layer's weights (row-major,
+        ``n_in x n_out``) and biases.
+    layouts : numpy.ndarray
+        ``(networks, layers + 1, 4)`` int64: per network a header row (number of
+        layers, softmax output 0 or 1, offsets of the mean and of the scale), then per
+        layer ``n_in``, ``n_out`` and the offsets of its weights and biases.
+    width : int
+        The widest layer (at least 3): the size of each row of the work buffer, (3,
+        width): two rows for the layers, one for the output.
+    """
+    depth = max(len(m.weights) for m in models)
+    layouts = np.zeros((len(models), depth + 1, 4), dtype=np.int64)
+    parts, offset, width = [], 0, 3
+    for k, model in enumerate(models):
+        n = len(model.mean)
+        layouts[k, 0] = (len(model.weights), model.output == "softmax", offset, offset + n)
+        parts += [model.mean, model.scale]
+        offset += 2 * n
+        for layer, (W, b) in enumerate(zip(model.weights, model.biases, strict=True)):
+            layouts[k, 1 + layer] = (W.shape[0], W.shape[1], offset, offset + W.size)
+            parts += [W.ravel(), b]
+            offset += W.size + b.size
+            width = max(width, *W.shape)
+    return np.ascontiguousarray(np.concatenate(parts), dtype=float), layouts, width
 
 
 class PackedNetwork:
-    """An exported network's weights in one flat array, for :func:`forward`.
+    """One exported network in the arrays of :func:`network_forward`.
 
     Parameters
     ----------
@@ -24,35 +64,20 @@ class PackedNetwork:
 
     Attributes
     ----------
-    params : numpy.ndarray
-        Every layer's weights (row-major, ``n_in x n_out``) then biases.
-    layout : numpy.ndarray
-        ``(layers, 4)``: ``n_in``, ``n_out``, offset of the weights, offset of the biases.
-    softmax : bool
-        Softmax output (several classes) rather than one logistic unit.
-    mean, scale : numpy.ndarray
-        The scaler.
+    params, layouts : numpy.ndarray
+        See :func:`pack_networks` (one network).
     classes : numpy.ndarray
         The class labels of the outputs.
+    work : numpy.ndarray
+        Work buffer, (3, width).
     out : numpy.ndarray
-        The class probabilities of the last :func:`forward` (one per class).
+        The class probabilities of the last call (one per class, at least 2).
     """
 
     def __init__(self, model: ExportedModel) -> None:
-        parts, layout, offset = [], [], 0
-        for W, b in zip(model.weights, model.biases, strict=True):
-            layout.append((W.shape[0], W.shape[1], offset, offset + W.size))
-            parts += [W.ravel(), b]
-            offset += W.size + b.size
-        self.params = np.ascontiguousarray(np.concatenate(parts))
-        self.layout = np.array(layout, dtype=np.int64)
-        self.softmax = model.output == "softmax"
-        self.mean = np.ascontiguousarray(model.mean)
-        self.scale = np.ascontiguousarray(model.scale)
+        self.params, self.layouts, self.width = pack_networks([model])
         self.classes = np.asarray(model.classes)
-        width = int(max(self.layout[:, 0].max(), self.layout[:, 1].max()))
-        self.work_a = np.zeros(width)
-        self.work_b = np.zeros(width)
+        self.work = np.zeros((3, self.width))
         self.out = np.zeros(max(len(self.classes), 2))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -68,17 +93,8 @@ class PackedNetwork:
         numpy.ndarray
             :attr:`out`.
         """
-        forward(
-            x,
-            self.mean,
-            self.scale,
-            self.params,
-            self.layout,
-            self.softmax,
-            self.work_a,
-            self.work_b,
-            self.out,
-        )
+        x = as_vector(x, "x", self.layouts[0, 1, 0])
+        network_forward(x, self.params, self.layouts[0], self.work, self.out)
         return self.out
 
 
@@ -93,24 +109,8 @@ class PackedEnsemble:
     """
 
     def __init__(self, models: list[ExportedModel]) -> None:
-        members = [PackedNetwork(m) for m in models]
-        depth = max(len(m.layout) for m in members)
-        self.layouts = np.zeros((len(members), depth, 4), dtype=np.int64)
-        self.n_layers = np.array([len(m.layout) for m in members], dtype=np.int64)
-        parts, offset = [], 0
-        for k, m in enumerate(members):
-            shifted = m.layout.copy()
-            shifted[:, 2:] += offset
-            self.layouts[k, : len(shifted)] = shifted
-            parts.append(m.params)
-            offset += m.params.size
-        self.params = np.ascontiguousarray(np.concatenate(parts))
-        self.means = np.ascontiguousarray(np.stack([m.mean for m in members]))
-        self.scales = np.ascontiguousarray(np.stack([m.scale for m in members]))
-        self.softmax = np.array([m.softmax for m in members])
-        width = max(len(m.work_a) for m in members)
-        self.work_a = np.zeros(width)
-        self.work_b = np.zeros(width)
+        self.params, self.layouts, self.width = pack_networks(models)
+        self.work = np.zeros((3, self.width))
         self.out = np.zeros(2)
 
     def __call__(self, x: np.ndarray) -> float:
@@ -126,51 +126,34 @@ class PackedEnsemble:
         float
             The mean of the members' second-class probabilities.
         """
-        return ensemble_mean(
-            x,
-            self.means,
-            self.scales,
-            self.params,
-            self.layouts,
-            self.n_layers,
-            self.softmax,
-            self.work_a,
-            self.work_b,
-            self.out,
-        )
+        x = as_vector(x, "x", self.layouts[0, 1, 0])
+        return ensemble_mean(x, self.params, self.layouts, self.work, self.out)
 
 
-@njit(cache=True)
-def ensemble_mean(x, means, scales, params, layouts, n_layers, softmax, work_a, work_b, out):
-    """The mean of :func:`forward`'s ``out[1]`` over the members of a
-    :class:`PackedEnsemble`."""
+@kernel("f8", "f8[:]", "f8[:]", "i8[:, :, :]", "f8[:, :]", "f8[:]")
+def ensemble_mean(x, params, layouts, work, out):
+    """The mean of :func:`network_forward`'s ``out[1]`` over the networks of
+    ``layouts``."""
     total = 0.0
     members = layouts.shape[0]
     for k in range(members):
-        forward(
-            x,
-            means[k],
-            scales[k],
-            params,
-            layouts[k, : n_layers[k]],
-            softmax[k],
-            work_a,
-            work_b,
-            out,
-        )
+        network_forward(x, params, layouts[k], work, out)
         total += out[1]
     return total / members
 
 
-@njit(cache=True)
-def forward(x, mean, scale, params, layout, softmax, work_a, work_b, out):
+@kernel("void", "f8[:]", "f8[:]", "i8[:, :]", "f8[:, :]", "f8[:]")
+def network_forward(x, params, layout, work, out):
     """Scaler, tanh hidden layers and a logistic or softmax output, as scikit-learn's
-    ``MLPClassifier.predict_proba`` (``out[0], out[1]`` = 1 - p, p for one unit)."""
-    for i in range(x.shape[0]):
-        work_a[i] = (x[i] - mean[i]) / scale[i]
-    src, dst = work_a, work_b
-    n_layers = layout.shape[0]
-    for layer in range(n_layers):
+    ``MLPClassifier.predict_proba`` (``out[0], out[1]`` = 1 - p, p for one unit).
+
+    ``layout`` is one network's table of :func:`pack_networks`; ``x`` may be longer than
+    the network's inputs (the first ones are used)."""
+    n_layers, softmax, mean, scale = layout[0, 0], layout[0, 1], layout[0, 2], layout[0, 3]
+    src, dst = work[0], work[1]
+    for i in range(layout[1, 0]):
+        src[i] = (x[i] - params[mean + i]) / params[scale + i]
+    for layer in range(1, n_layers + 1):
         n_in, n_out, w0, b0 = (
             layout[layer, 0],
             layout[layer, 1],
@@ -181,9 +164,9 @@ def forward(x, mean, scale, params, layout, softmax, work_a, work_b, out):
             s = params[b0 + j]
             for i in range(n_in):
                 s += src[i] * params[w0 + i * n_out + j]
-            dst[j] = math.tanh(s) if layer < n_layers - 1 else s
+            dst[j] = math.tanh(s) if layer < n_layers else s
         src, dst = dst, src
-    n_out = layout[n_layers - 1, 1]
+    n_out = layout[n_layers, 1]
     if softmax:
         top = src[0]
         for j in range(1, n_out):
@@ -200,7 +183,7 @@ def forward(x, mean, scale, params, layout, softmax, work_a, work_b, out):
         out[1] = p
 
 
-@njit(cache=True)
+@kernel("void", "f8[:]", "f8[:]", "f8[:, :]", "f8[:]")
 def line_of_action_distances(F, x, coupling, out):
     """Distances of the force's line of action from the three coupling points (ROBOT.md),
     as :func:`prcontact.learn.features.line_of_action_distances` for one sample.
@@ -239,7 +222,7 @@ def coupling_geometry(params: RobotParameters) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(packed[:, [BX, BY, PSI, L1, L2]]), sides
 
 
-@njit(cache=True)
+@kernel("f8", "f8[:, :]", "f8[:]", "f8[:]", "f8[:]")
 def coupling_misfit(legs, sides, qa, qp):
     """The largest error of a side of the platform's triangle ``|C_i - C_j|`` when each
     coupling point ``C_i`` is placed by its own leg's encoders (m).
@@ -264,8 +247,8 @@ def coupling_misfit(legs, sides, qa, qp):
     return worst
 
 
-@njit(cache=True)
-def window_rates(ring, k, lag, t, F, qp, out):
+@kernel()
+def _window_rates(ring, k, lag, t, F, qp, out):
     """Rates of ``F_ext_hat`` and ``qp`` over the last ``lag`` ticks, as
     :func:`prcontact.learn.features.add_time_course` (from the first tick until the
     window is full). ``ring`` is (lag + 1, 7): time, ``F_ext_hat`` and ``qp`` per tick."""
@@ -285,8 +268,8 @@ def window_rates(ring, k, lag, t, F, qp, out):
 CHECK_OK, CHECK_NON_FINITE, CHECK_RANGE = 0, 1, 2
 
 
-@njit(cache=True)
-def check_measurement(t, qa, qp, tau, qa_range, qp_range, torque_limit):
+@kernel()
+def _check_measurement(t, qa, qp, tau, qa_range, qp_range, torque_limit):
     """0 if the measurement is usable, 1 if some value is NaN or infinite, 2 if some value
     is outside its range."""
     if not math.isfinite(t):
@@ -302,3 +285,199 @@ def check_measurement(t, qa, qp, tau, qa_range, qp_range, torque_limit):
         if abs(tau[i]) > torque_limit:
             return CHECK_RANGE
     return CHECK_OK
+
+
+# The monitor's buffer (:class:`prcontact.monitor.monitor.ContactMonitor`): settings,
+# geometry and the per-tick values, with their offsets for the compiled tick.
+MONITOR_FIELDS = (
+    ("_ranges", (4,)),  # active, passive angle range (rad): low, high each
+    ("_limits", (5,)),  # see _TORQUE_LIMIT ...
+    ("_coupling", (3, 2)),  # coupling points in the platform frame (m)
+    ("_legs", (3, 5)),  # the legs' geometry of coupling_misfit
+    ("_sides", (3,)),  # the platform triangle's sides (m)
+    ("_clock", (2,)),  # time of the last tick, of the detection (s)
+    ("_found", (3,)),  # p(clamping) (NaN if not classified), passive mismatch, misfit
+    ("_p_chain", (3,)),  # p of chains 1-3 (NaN if not classified)
+    ("_rates", (6,)),
+    ("_distances", (3,)),
+    ("_contact_x", (9,)),  # F_ext_hat and, for the time-course inputs, the rates
+    ("_chain_x", (6,)),  # F_ext_hat and the distances
+)
+(_RANGES, _LIMITS, _COUPLING, _LEGS, _SIDES, _CLOCK, _FOUND, _P_CHAIN, _RATES) = offsets(
+    MONITOR_FIELDS
+)[:9]
+_DISTANCES, _CONTACT_X, _CHAIN_X, MONITOR_SIZE = offsets(MONITOR_FIELDS)[9:]
+# the limits: torque limit (N m), largest time step (s), passive encoder tolerance
+# (rad), coupling tolerance (m), deadline after detection with its tolerance (s)
+_TORQUE, _MAX_GAP, _ENCODER_TOL, _COUPLING_TOL, _DEADLINE = range(_LIMITS, _LIMITS + 5)
+_T_PREV, _T_DETECT = _CLOCK, _CLOCK + 1
+_P, _MISMATCH, _MISFIT = _FOUND, _FOUND + 1, _FOUND + 2
+_F_HAT, _TAU = offsets(STATE_FIELDS)[8:10]
+
+# numba's types of the monitor's own arguments of monitor_tick
+_MONITOR_TYPES = (
+    *("f8[::1]", "f8[:, :]", "i8", "b1", "b1"),  # buffer, ring, tick, time course, may classify
+    *("f8[:]", "i8[:, :, :]", "f8[:]", "i8[:, :]", "i8[:]", "f8[:, :]"),  # the networks
+)
+
+# what a monitor tick found: 0 a tick to decide on; the faults; or the stack changes mode
+# and Python continues (RobotStack.after_tick, then monitor_after_stack)
+(
+    TICK_OK,
+    TICK_NON_FINITE,
+    TICK_OUT_OF_RANGE,
+    TICK_NOT_ADVANCING,
+    TICK_GAP,
+    TICK_STACK,
+    TICK_NON_FINITE_OUTPUT,
+    TICK_ENCODERS,
+    TICK_COUPLING,
+) = range(9)
+
+
+@kernel("i8", *STACK_TICK_TYPES, *_MONITOR_TYPES)
+def monitor_tick(
+    t,
+    qa,
+    qp,
+    tau_m,
+    L,
+    Pf,
+    model_settings,
+    model,
+    info,
+    state,
+    settings,
+    first,
+    mode,
+    pending,
+    flags,
+    m,
+    ring,
+    k,
+    time_course,
+    may_classify,
+    contact_params,
+    contact_layouts,
+    chain_params,
+    chain_layout,
+    chain_classes,
+    work,
+):
+    """The monitor's whole tick in one call: the input checks, the stack's tick
+    (:func:`prcontact.control.kernels.stack_tick`, same arguments up to ``flags``), then
+    :func:`monitor_after_stack`. ``m`` is the monitor's buffer (:data:`MONITOR_FIELDS`);
+    returns a ``TICK_*`` code."""
+    found = _check_measurement(
+        t, qa, qp, tau_m, m[_RANGES : _RANGES + 2], m[_RANGES + 2 : _LIMITS], m[_TORQUE]
+    )
+    if found == CHECK_NON_FINITE:
+        return TICK_NON_FINITE
+    if found == CHECK_RANGE:
+        return TICK_OUT_OF_RANGE
+    if k > 0:
+        gap = t - m[_T_PREV]
+        if not gap > 0.0:
+            return TICK_NOT_ADVANCING
+        if gap > m[_MAX_GAP]:
+            return TICK_GAP
+    m[_T_PREV] = t
+    controlled = stack_tick(
+        t,
+        qa,
+        qp,
+        tau_m,
+        L,
+        Pf,
+        model_settings,
+        model,
+        info,
+        state,
+        settings,
+        first,
+        mode,
+        pending,
+        flags,
+    )
+    if not controlled:
+        return TICK_STACK
+    return monitor_after_stack(
+        t,
+        qa,
+        qp,
+        model,
+        state,
+        flags,
+        m,
+        ring,
+        k,
+        time_course,
+        may_classify,
+        contact_params,
+        contact_layouts,
+        chain_params,
+        chain_layout,
+        chain_classes,
+        work,
+    )
+
+
+@kernel("i8", "f8", "f8[:]", "f8[:]", "f8[::1]", "f8[::1]", "i8[:]", *_MONITOR_TYPES)
+def monitor_after_stack(
+    t,
+    qa,
+    qp,
+    model,
+    state,
+    flags,
+    m,
+    ring,
+    k,
+    time_course,
+    may_classify,
+    contact_params,
+    contact_layouts,
+    chain_params,
+    chain_layout,
+    chain_classes,
+    work,
+):
+    """The monitor's tick after the stack's: the output and encoder checks, the rates,
+    the detection time, and, on a detected tick within the deadline while no reaction is
+    latched (``may_classify``), both networks."""
+    F, tau = state[_F_HAT : _F_HAT + 3], state[_TAU : _TAU + 3]
+    for i in range(3):
+        if not (math.isfinite(F[i]) and math.isfinite(tau[i])):
+            return TICK_NON_FINITE_OUTPUT
+    m[_MISMATCH] = buffer_passive_mismatch(model, qp)
+    if m[_MISMATCH] > m[_ENCODER_TOL]:
+        return TICK_ENCODERS
+    legs = m[_LEGS:_SIDES].reshape((3, 5))
+    m[_MISFIT] = coupling_misfit(legs, m[_SIDES:_CLOCK], qa, qp)
+    if not m[_MISFIT] <= m[_COUPLING_TOL]:
+        return TICK_COUPLING
+    rates = m[_RATES:_DISTANCES]
+    if time_course:
+        _window_rates(ring, k, ring.shape[0] - 1, t, F, qp, rates)
+    m[_P] = np.nan
+    m[_P_CHAIN : _P_CHAIN + 3] = np.nan
+    contact = flags[FLAG_CONTACT] != 0
+    if contact and math.isnan(m[_T_DETECT]):
+        m[_T_DETECT] = t
+    if not (contact and may_classify and t - m[_T_DETECT] <= m[_DEADLINE]):
+        return TICK_OK
+    cx = m[_CONTACT_X:_CHAIN_X]
+    cx[:3] = F
+    cx[3:] = rates
+    p = ensemble_mean(cx, contact_params, contact_layouts, work, work[2])
+    chain_x = m[_CHAIN_X:MONITOR_SIZE]
+    chain_x[:3] = F
+    x = model[AT_X : AT_X + 3]
+    line_of_action_distances(F, x, m[_COUPLING:_LEGS].reshape((3, 2)), m[_DISTANCES:_CONTACT_X])
+    chain_x[3:] = m[_DISTANCES:_CONTACT_X]
+    network_forward(chain_x, chain_params, chain_layout, work, work[2])
+    m[_P_CHAIN : _P_CHAIN + 3] = 0.0
+    for j in range(chain_classes.shape[0]):
+        m[_P_CHAIN + chain_classes[j]] = work[2, j]
+    m[_P] = p
+    return TICK_OK

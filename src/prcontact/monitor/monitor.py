@@ -30,15 +30,20 @@ from prcontact.control.reactions import Action, Mode
 from prcontact.control.stack import RobotStack
 from prcontact.monitor.config import DEADLINE_TOLERANCE, MonitorConfig
 from prcontact.monitor.kernels import (
-    CHECK_NON_FINITE,
-    CHECK_OK,
+    MONITOR_FIELDS,
+    MONITOR_SIZE,
+    TICK_ENCODERS,
+    TICK_NON_FINITE,
+    TICK_NON_FINITE_OUTPUT,
+    TICK_NOT_ADVANCING,
+    TICK_OK,
+    TICK_OUT_OF_RANGE,
+    TICK_STACK,
     PackedEnsemble,
     PackedNetwork,
-    check_measurement,
     coupling_geometry,
-    coupling_misfit,
-    line_of_action_distances,
-    window_rates,
+    monitor_after_stack,
+    monitor_tick,
 )
 from prcontact.monitor.networks import (
     CHAIN_INPUTS,
@@ -47,6 +52,7 @@ from prcontact.monitor.networks import (
     ExportedModel,
     load_model,
 )
+from prcontact.robot.buffers import bind, copy_with_views
 from prcontact.robot.parameters import BPX, BPY, RobotParameters, pack
 from prcontact.robot.realtime import ModelStatus
 
@@ -210,26 +216,32 @@ class ContactMonitor:
         contact_models = [m for m in (contact_models or []) if m is not None]
         self.unavailable = _check_models(contact_models, chain_model)
         checks = self.config.checks
-        self._qa_range = np.radians(np.array(checks.active_range_deg, dtype=float))
-        self._qp_range = np.radians(np.array(checks.passive_range_deg, dtype=float))
-        self._max_gap = checks.max_tick_gap * self.dt
-        self._encoder_tolerance = math.radians(checks.encoder_tolerance_deg)
-        self._coupling = np.ascontiguousarray(pack(params).legs[:, [BPX, BPY]])
-        self._legs, self._sides = coupling_geometry(params)
+        self._buffer = np.zeros(MONITOR_SIZE)
+        bind(self, self._buffer, MONITOR_FIELDS)
+        self._ranges[:] = np.radians([*checks.active_range_deg, *checks.passive_range_deg])
+        self._limits[:] = (
+            checks.torque_limit,
+            checks.max_tick_gap * self.dt,
+            math.radians(checks.encoder_tolerance_deg),
+            checks.coupling_tolerance,
+            self.config.decision.deadline + DEADLINE_TOLERANCE,
+        )
+        self._coupling[:] = pack(params).legs[:, [BPX, BPY]]
+        self._legs[:], self._sides[:] = coupling_geometry(params)
         self.time_course = False
         if not self.unavailable:
             self._contact = PackedEnsemble(contact_models)
             self._chain = PackedNetwork(chain_model)
             self._chain_classes = self._chain.classes.astype(np.int64)
+            self._work = np.zeros((3, max(self._contact.width, self._chain.width)))
             self.time_course = contact_models[0].features == _TIME_COURSE
-        self._lag = max(round(TIME_COURSE_WINDOW / self.dt), 1)
-        self._ring = np.zeros((self._lag + 1, 7))
-        self._contact_x = np.zeros(len(_TIME_COURSE) if self.time_course else len(_PAPER))
-        self._chain_x = np.zeros(len(_CHAIN))
-        self._rates = np.zeros(6)
-        self._distances = np.zeros(3)
+        lag = max(round(TIME_COURSE_WINDOW / self.dt), 1)
+        self._ring = np.zeros((lag + 1, 7))
         self.decision = Decision()
         self._clear()  # not the stack: a given stack may hold a command already
+
+    def __deepcopy__(self, memo: dict) -> ContactMonitor:
+        return copy_with_views(self, memo, {"_buffer": MONITOR_FIELDS})
 
     @classmethod
     def from_files(
@@ -291,8 +303,7 @@ class ContactMonitor:
 
     def _clear(self) -> None:
         self._k = 0
-        self._t_prev = math.nan
-        self._t_detect = math.nan
+        self._clock[:] = math.nan  # the last tick's time, the detection's
         self._policy.reset()
         self._fault: MonitorReason | None = None
         self._detail = ""
@@ -336,7 +347,6 @@ class ContactMonitor:
             return d
         if self.unavailable:
             return self._enter_fault(MonitorReason.MODEL_UNAVAILABLE, self.unavailable)
-        checks = self.config.checks
         try:  # float64 and contiguous, as the compiled kernels expect (no copy if they are)
             t = float(m.t)
             qa = np.ascontiguousarray(m.qa, dtype=np.float64)
@@ -353,75 +363,78 @@ class ContactMonitor:
                 f"a measurement needs 3 values each of qa, qp, tau_a; got shapes "
                 f"{qa.shape}, {qp.shape}, {tau.shape}",
             )
-        found = check_measurement(
-            d.t, qa, qp, tau, self._qa_range, self._qp_range, checks.torque_limit
-        )
-        if found != CHECK_OK:
-            reason = (
-                MonitorReason.NON_FINITE
-                if found == CHECK_NON_FINITE
-                else MonitorReason.OUT_OF_RANGE
-            )
-            return self._enter_fault(reason, _describe(t, qa, qp, tau, checks, reason))
-        if self._k > 0:
-            gap = d.t - self._t_prev
-            if not gap > 0.0:
-                return self._enter_fault(
-                    MonitorReason.TIMING,
-                    f"time stamp {d.t} s does not advance on {self._t_prev} s",
-                )
-            if gap > self._max_gap:
-                return self._enter_fault(
-                    MonitorReason.TIMING,
-                    f"time stamp jumped by {gap * 1e3:.3f} ms ({gap / self.dt - 1:.0f} ticks "
-                    f"missing; at most {checks.max_tick_gap} sample times allowed)",
-                )
-        self._t_prev = d.t
         if t is not m.t or qa is not m.qa or qp is not m.qp or tau is not m.tau_a:
             m = Measurement(t, qa, qp, tau)
-        out = self.stack.step(m)
-        if out.model_status != ModelStatus.OK:
-            status = ModelStatus(out.model_status)
-            return self._enter_fault(_MODEL_FAULTS[status], f"model: {status.name}")
-        F, tau_cmd = out.F_ext_hat, out.tau_a
-        if not all(
-            math.isfinite(v) for v in (F[0], F[1], F[2], tau_cmd[0], tau_cmd[1], tau_cmd[2])
-        ):
-            return self._enter_fault(
-                MonitorReason.NON_FINITE, "the observer or the controller gave a non-finite value"
+        stack, rt = self.stack, self.stack.model
+        found = monitor_tick(
+            t,
+            qa,
+            qp,
+            tau,
+            rt._L,
+            rt._Pf,
+            rt.settings,
+            rt.buffer,
+            rt._info,
+            stack._state,
+            stack._settings,
+            stack._first,
+            int(stack.output.mode),  # numba takes an IntEnum member slowly
+            stack._pending is not None,
+            stack._flags,
+            self._buffer,
+            self._ring,
+            self._k,
+            self.time_course,
+            self._latched is None,
+            self._contact.params,
+            self._contact.layouts,
+            self._chain.params,
+            self._chain.layouts[0],
+            self._chain_classes,
+            self._work,
+        )
+        if TICK_OK < found < TICK_STACK:  # the input checks
+            return self._input_fault(found, t, qa, qp, tau)
+        out = stack.after_tick(m, found != TICK_STACK)
+        if found == TICK_STACK:
+            if out.model_status != ModelStatus.OK:
+                status = ModelStatus(out.model_status)
+                return self._enter_fault(_MODEL_FAULTS[status], f"model: {status.name}")
+            found = monitor_after_stack(
+                t,
+                qa,
+                qp,
+                rt.buffer,
+                stack._state,
+                stack._flags,
+                self._buffer,
+                self._ring,
+                self._k,
+                self.time_course,
+                self._latched is None,
+                self._contact.params,
+                self._contact.layouts,
+                self._chain.params,
+                self._chain.layouts[0],
+                self._chain_classes,
+                self._work,
             )
-        mismatch = self.stack.model.passive_mismatch(qp)
-        if mismatch > self._encoder_tolerance:
-            return self._enter_fault(
-                MonitorReason.ENCODERS_DISAGREE,
-                f"passive encoders {math.degrees(mismatch):.2f} deg off the forward kinematics "
-                f"of the active ones (allowed {checks.encoder_tolerance_deg} deg)",
-            )
-        misfit = coupling_misfit(self._legs, self._sides, qa, qp)
-        if not misfit <= checks.coupling_tolerance:
-            return self._enter_fault(
-                MonitorReason.ENCODERS_DISAGREE,
-                f"the legs' encoders place the coupling points {misfit * 1e3:.2f} mm off the "
-                f"rigid platform (allowed {checks.coupling_tolerance * 1e3:.1f} mm): an "
-                "encoder slipped",
-            )
+        if found != TICK_OK:
+            return self._output_fault(found)
         d.F_ext_hat[:] = out.F_ext_hat
         d.x_hat[:] = out.x_hat
         d.tau_a[:] = out.tau_a
-        d.contact = bool(out.contact)
-        if self.time_course:
-            window_rates(self._ring, self._k, self._lag, d.t, out.F_ext_hat, qp, self._rates)
+        d.contact = out.contact
         self._k += 1
         d.p_clamping = math.nan
         d.p_chain[:] = np.nan
-        if out.contact and math.isnan(self._t_detect):
-            self._t_detect = d.t
-        d.waited = d.t - self._t_detect
+        d.waited = t - self._clock[1]
         if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
             self._latch(Action.ZERO_G, MonitorReason.HARD_LIMIT, -1)
         if self._latched is not None:
             return self._latched_decision()
-        if math.isnan(self._t_detect):
+        if math.isnan(d.waited):  # no detection yet
             d.action, d.reason, d.chain, d.evidence = (
                 Action.NONE,
                 MonitorReason.NOMINAL,
@@ -434,34 +447,58 @@ class ContactMonitor:
             self._latch(Action.ZERO_G, MonitorReason.DEADLINE, -1)
             return self._latched_decision()
         if out.contact:
-            fault = self._classify(out.F_ext_hat, out.x_hat)
-            if fault:
-                return self._enter_fault(MonitorReason.CLASSIFIER_FAILURE, fault)
+            p = self._found[0]  # classified in the compiled tick
+            d.p_chain[:] = self._p_chain
+            if not (math.isfinite(p) and np.isfinite(d.p_chain).all()):
+                return self._enter_fault(
+                    MonitorReason.CLASSIFIER_FAILURE,
+                    f"non-finite probability: p(clamping) = {p}, p(chain) = {d.p_chain}",
+                )
+            d.p_clamping = float(p)
             self._choose()
         if self._latched is not None:
             return self._latched_decision()
         d.action, d.reason, d.chain = Action.NONE, MonitorReason.CLASSIFYING, -1
         return d
 
-    def _classify(self, F: np.ndarray, x: np.ndarray) -> str:
-        """This tick's probabilities; a description if not finite."""
-        d = self.decision
-        cx = self._contact_x
-        cx[:3] = F
-        if self.time_course:
-            cx[3:] = self._rates
-        p = self._contact(cx)  # the mean of an ensemble's members
-        self._chain_x[:3] = F
-        line_of_action_distances(F, x, self._coupling, self._distances)
-        self._chain_x[3:] = self._distances
-        probabilities = self._chain(self._chain_x)
-        d.p_chain[:] = 0.0
-        for j, c in enumerate(self._chain_classes):
-            d.p_chain[c] = probabilities[j]
-        if not (math.isfinite(p) and np.isfinite(d.p_chain).all()):
-            return f"non-finite probability: p(clamping) = {p}, p(chain) = {d.p_chain}"
-        d.p_clamping = p
-        return ""
+    def _input_fault(self, found: int, t: float, qa, qp, tau) -> Decision:
+        checks = self.config.checks
+        if found in (TICK_NON_FINITE, TICK_OUT_OF_RANGE):
+            reason = (
+                MonitorReason.NON_FINITE
+                if found == TICK_NON_FINITE
+                else MonitorReason.OUT_OF_RANGE
+            )
+            return self._enter_fault(reason, _describe(t, qa, qp, tau, checks, reason))
+        t_prev = self._clock[0]
+        if found == TICK_NOT_ADVANCING:
+            detail = f"time stamp {t} s does not advance on {t_prev} s"
+        else:
+            gap = t - t_prev
+            detail = (
+                f"time stamp jumped by {gap * 1e3:.3f} ms ({gap / self.dt - 1:.0f} ticks "
+                f"missing; at most {checks.max_tick_gap} sample times allowed)"
+            )
+        return self._enter_fault(MonitorReason.TIMING, detail)
+
+    def _output_fault(self, found: int) -> Decision:
+        checks = self.config.checks
+        if found == TICK_NON_FINITE_OUTPUT:
+            return self._enter_fault(
+                MonitorReason.NON_FINITE, "the observer or the controller gave a non-finite value"
+            )
+        if found == TICK_ENCODERS:
+            return self._enter_fault(
+                MonitorReason.ENCODERS_DISAGREE,
+                f"passive encoders {math.degrees(self._found[1]):.2f} deg off the forward "
+                f"kinematics of the active ones (allowed {checks.encoder_tolerance_deg} deg)",
+            )
+        return self._enter_fault(  # TICK_COUPLING
+            MonitorReason.ENCODERS_DISAGREE,
+            f"the legs' encoders place the coupling points {self._found[2] * 1e3:.2f} mm off "
+            f"the rigid platform (allowed {checks.coupling_tolerance * 1e3:.1f} mm): an "
+            "encoder slipped",
+        )
 
     def _choose(self) -> None:
         """Stream the tick through the policy; command its reaction to the stack."""

@@ -17,9 +17,10 @@ import math
 from enum import IntEnum
 
 import numpy as np
-from numba import njit
 
+from prcontact.compiled import kernel
 from prcontact.errors import ForwardKinematicsError, SingularPoseError, UnreachablePoseError
+from prcontact.robot.buffers import as_vector, bind, check_output, copy_with_views, offsets
 from prcontact.robot.parameters import (
     BPX,
     BPY,
@@ -69,6 +70,35 @@ class ModelStatus(IntEnum):
 _TH1, _TH2, _QA, _QP, _QC, _RBX, _RBY, _COSQP, _SINQP = range(9)
 _N_WS = 9
 
+# Every float array of a RealtimeModel lies in one buffer, so that a compiled tick takes
+# the whole model in one argument (:func:`update_buffer`); the attributes so named are
+# views of it.
+BUFFER_FIELDS = (
+    ("x", (3,)),
+    ("xd", (3,)),
+    ("_ws", (3, _N_WS)),
+    ("G", (3, 2, 3)),
+    ("G_dot", (3, 2, 3)),
+    ("qd", (3, 2)),
+    ("J_qa_x", (3, 3)),
+    ("J_x_qa", (3, 3)),
+    ("M_x", (3, 3)),
+    ("C_x", (3, 3)),
+    ("c_x", (3,)),
+    ("F_fr_x", (3,)),
+    ("measure", (2,)),
+    ("_residual", (1,)),
+    ("_scratch", (4, 3)),
+    ("_A", (3, 3)),
+)
+_OFFSETS = offsets(BUFFER_FIELDS)
+# the start of each field in the buffer, in the order of BUFFER_FIELDS
+(AT_X, AT_XD, AT_WS, AT_G, AT_G_DOT, AT_QD, AT_J_QA_X, AT_J_X_QA, AT_M_X, AT_C_X) = _OFFSETS[:10]
+(AT_C_VEC, AT_F_FR, AT_MEASURE, AT_RESIDUAL, AT_SCRATCH, AT_A, BUFFER_SIZE) = _OFFSETS[10:]
+# the model's settings, one float array: reference length, singularity tolerance, most
+# Newton iterations, loop-closure tolerance
+_L_REF, _SING_TOL, _MAX_IT, _FK_TOL = range(4)
+
 _OK = 0
 _NON_FINITE = 1
 _UNREACHABLE = 2
@@ -78,12 +108,12 @@ _FK_NOT_CONVERGED = 5
 _FK_WORKING_MODE = 6
 
 
-@njit(cache=True)
+@kernel()
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True)
+@kernel("i8", "f8[:, :]", "f8[:]", "f8", "f8[:, :]", "i8[:]")
 def _ik(L, x, sing_tol, ws, info):
     """Leg angles of pose x into ws; info[1] = failing leg. Returns a status."""
     if not (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2])):
@@ -120,7 +150,7 @@ def _ik(L, x, sing_tol, ws, info):
     return _OK
 
 
-@njit(cache=True)
+@kernel()
 def _solve3(A, b, out):
     """Solve the 3x3 system A out = b by Cramer's rule; returns det(A)."""
     c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
@@ -146,7 +176,7 @@ def _solve3(A, b, out):
     return det
 
 
-@njit(cache=True)
+@kernel()
 def _invert3(A, out):
     """Inverse of a 3x3 matrix into out; returns det(A) (out untouched if 0)."""
     c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
@@ -168,7 +198,7 @@ def _invert3(A, out):
     return det
 
 
-@njit(cache=True)
+@kernel("void", "f8[:, :]", "f8[:]", "f8[:]", "f8[:]", "f8[:, :]")
 def _start_from_encoders(L, qa, qp, x, scratch):
     """Pose from active and passive angles: rigid fit of b_i to the chains' C_i (Kabsch).
     ``scratch`` (4, 3) is workspace."""
@@ -200,7 +230,7 @@ def _start_from_encoders(L, qa, qp, x, scratch):
     x[2] = phi
 
 
-@njit(cache=True)
+@kernel("i8", "f8[:, :]", "f8[:]", "f8[:]", "i8", "f8", "i8[:]", "f8[:]", "f8[:, :]", "f8[:, :]")
 def _fk(L, qa, x, max_iterations, tolerance, info, residual, scratch, A):
     """Newton-Raphson on delta_red from the start pose in x (in place); info[2] = iterations.
     ``scratch`` (4, 3) and ``A`` (3, 3) are workspace."""
@@ -252,7 +282,7 @@ def _fk(L, qa, x, max_iterations, tolerance, info, residual, scratch, A):
     return _OK
 
 
-@njit(cache=True)
+@kernel()
 def _jacobians(L, ws, G):
     """Leg Jacobians G_i = J_leg,i^-1 K_i, (3, 2, 3)."""
     for i in range(3):
@@ -275,7 +305,7 @@ def _jacobians(L, ws, G):
         G[i, 1, 2] = -j10 * ws[i, _RBY] + j11 * ws[i, _RBX]
 
 
-@njit(cache=True)
+@kernel()
 def _rates(L, ws, G, xd, G_dot, qd):
     """Leg rates qd = G xd (3, 2) and G_dot = J_leg^-1 (K_dot - J_leg_dot G), (3, 2, 3)."""
     w = xd[2]
@@ -310,7 +340,7 @@ def _rates(L, ws, G, xd, G_dot, qd):
             G_dot[i, 1, j] = j10 * t0 + j11 * t1
 
 
-@njit(cache=True)
+@kernel()
 def _dynamics(L, Pf, ws, x, xd, G, G_dot, qd, M_x, C_x, c_x, F_fr):
     """M_x, C_x, c_x = C_x xd and F_fr,x by the subsystem method."""
     m = Pf[MP]
@@ -375,7 +405,7 @@ def _dynamics(L, Pf, ws, x, xd, G, G_dot, qd, M_x, C_x, c_x, F_fr):
         c_x[j] = C_x[j, 0] * xd[0] + C_x[j, 1] * xd[1] + C_x[j, 2] * xd[2]
 
 
-@njit(cache=True)
+@kernel()
 def _platform_measure(L, ws, l_ref, A):
     """|det| of the row-normalised d delta_red / dx (see SingularityMeasure); ``A`` (3, 3)
     is workspace."""
@@ -392,7 +422,20 @@ def _platform_measure(L, ws, l_ref, A):
     )
 
 
-@njit(cache=True)
+@kernel(
+    "i8",
+    "f8[:, :]",
+    "f8",
+    "f8",
+    "f8[:]",
+    "f8[:, :]",
+    "f8[:, :, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:]",
+    "i8[:]",
+    "f8[:, :]",
+)
 def _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info, A):
     """IK, singularity measures, leg Jacobians and J_x,qa at pose x; returns a status.
     ``A`` (3, 3) is workspace."""
@@ -411,7 +454,28 @@ def _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info, A):
     return _OK
 
 
-@njit(cache=True)
+@kernel(
+    "i8",
+    "f8[:, :]",
+    "f8[:]",
+    "f8",
+    "f8",
+    "f8[:]",
+    "f8[:]",
+    "f8[:, :]",
+    "f8[:, :, :]",
+    "f8[:, :, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:]",
+    "f8[:]",
+    "f8[:]",
+    "i8[:]",
+    "f8[:, :]",
+)
 def _terms_at_pose(
     L,
     Pf,
@@ -444,7 +508,36 @@ def _terms_at_pose(
     return _OK
 
 
-@njit(cache=True)
+@kernel(
+    "i8",
+    "f8[:, :]",
+    "f8[:]",
+    "f8",
+    "f8",
+    "i8",
+    "f8",
+    "f8[:]",
+    "f8[:]",
+    "f8[:]",
+    "b1",
+    "f8[:]",
+    "f8[:]",
+    "f8[:, :]",
+    "f8[:, :, :]",
+    "f8[:, :, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:, :]",
+    "f8[:]",
+    "f8[:]",
+    "f8[:]",
+    "i8[:]",
+    "f8[:]",
+    "f8[:, :]",
+    "f8[:, :]",
+)
 def _update(
     L,
     Pf,
@@ -493,6 +586,83 @@ def _update(
     _rates(L, ws, G, xd, G_dot, qd)
     _dynamics(L, Pf, ws, x, xd, G, G_dot, qd, M_x, C_x, c_x, F_fr)
     return _OK
+
+
+@kernel()
+def update_buffer(L, Pf, settings, qa, qp, qad, use_encoders, buf, info):
+    """One tick of the model from measurements, on a model's buffer.
+
+    Parameters
+    ----------
+    L, Pf : numpy.ndarray
+        The packed legs (3, n) and platform parameters (:func:`pack`).
+    settings : numpy.ndarray
+        :attr:`RealtimeModel.settings`.
+    qa, qp, qad : numpy.ndarray
+        Active and passive encoder angles, active joint rates, (3,).
+    use_encoders : bool
+        Start the forward kinematics from the passive encoders (else from the pose).
+    buf : numpy.ndarray
+        :attr:`RealtimeModel.buffer` (see :data:`BUFFER_FIELDS`), written.
+    info : numpy.ndarray
+        The model's int64 diagnostics (3,), written.
+
+    Returns
+    -------
+    int
+        A :class:`ModelStatus` code.
+    """
+    return _update(
+        L,
+        Pf,
+        settings[_L_REF],
+        settings[_SING_TOL],
+        int(settings[_MAX_IT]),
+        settings[_FK_TOL],
+        qa,
+        qp,
+        qad,
+        use_encoders,
+        buf[AT_X:AT_XD],
+        buf[AT_XD:AT_WS],
+        buf[AT_WS:AT_G].reshape((3, _N_WS)),
+        buf[AT_G:AT_G_DOT].reshape((3, 2, 3)),
+        buf[AT_G_DOT:AT_QD].reshape((3, 2, 3)),
+        buf[AT_QD:AT_J_QA_X].reshape((3, 2)),
+        buf[AT_J_QA_X:AT_J_X_QA].reshape((3, 3)),
+        buf[AT_J_X_QA:AT_M_X].reshape((3, 3)),
+        buf[AT_M_X:AT_C_X].reshape((3, 3)),
+        buf[AT_C_X:AT_C_VEC].reshape((3, 3)),
+        buf[AT_C_VEC:AT_F_FR],
+        buf[AT_F_FR:AT_MEASURE],
+        buf[AT_MEASURE:AT_RESIDUAL],
+        info,
+        buf[AT_RESIDUAL:AT_SCRATCH],
+        buf[AT_SCRATCH:AT_A].reshape((4, 3)),
+        buf[AT_A:BUFFER_SIZE].reshape((3, 3)),
+    )
+
+
+@kernel()
+def buffer_passive_mismatch(buf, qp):
+    """:meth:`RealtimeModel.passive_mismatch` on a model's buffer.
+
+    Parameters
+    ----------
+    buf : numpy.ndarray
+        :attr:`RealtimeModel.buffer` after a tick.
+    qp : numpy.ndarray
+        Measured passive joint angles (rad), (3,).
+
+    Returns
+    -------
+    float
+        ``max_i |qp_i - qp_i(x)|`` (rad).
+    """
+    worst = 0.0
+    for i in range(3):
+        worst = max(worst, abs(buf[AT_WS + i * _N_WS + _QP] - qp[i]))
+    return worst
 
 
 class RealtimeModel:
@@ -552,29 +722,45 @@ class RealtimeModel:
         self._L = np.ascontiguousarray(packed.legs)
         self._Pf = np.ascontiguousarray(packed.platform)
         self._l_ref = float(np.mean(np.hypot(self._L[:, BPX], self._L[:, BPY])))
-        self.fk_max_iterations = int(fk_max_iterations)
-        self.fk_tolerance = float(fk_tolerance)
-        self.singular_tolerance = float(singular_tolerance)
-        self.x = np.zeros(3)
-        self.xd = np.zeros(3)
-        self._ws = np.zeros((3, _N_WS))
-        self.G = np.zeros((3, 2, 3))
-        self.G_dot = np.zeros((3, 2, 3))
-        self.qd = np.zeros((3, 2))
-        self.J_qa_x = np.zeros((3, 3))
-        self.J_x_qa = np.zeros((3, 3))
-        self.M_x = np.zeros((3, 3))
-        self.C_x = np.zeros((3, 3))
-        self.c_x = np.zeros(3)
-        self.F_fr_x = np.zeros(3)
-        self.measure = np.zeros(2)
+        # the compiled tick reads the settings from this array (see the properties)
+        self.settings = np.array(
+            [self._l_ref, singular_tolerance, fk_max_iterations, fk_tolerance], dtype=float
+        )
+        self.buffer = np.zeros(BUFFER_SIZE)
+        bind(self, self.buffer, BUFFER_FIELDS)
         self._info = np.zeros(3, dtype=np.int64)
-        self._residual = np.zeros(1)
         self._qp_unused = np.zeros(3)
-        # workspace of the kernels, so that a tick allocates nothing
-        self._scratch = np.zeros((4, 3))
-        self._A = np.zeros((3, 3))
         self.status = ModelStatus.OK
+
+    @property
+    def fk_max_iterations(self) -> int:
+        """Most Newton-Raphson iterations of the forward kinematics."""
+        return int(self.settings[_MAX_IT])
+
+    @fk_max_iterations.setter
+    def fk_max_iterations(self, value: int) -> None:
+        self.settings[_MAX_IT] = int(value)
+
+    @property
+    def fk_tolerance(self) -> float:
+        """Loop-closure tolerance of the forward kinematics (m)."""
+        return float(self.settings[_FK_TOL])
+
+    @fk_tolerance.setter
+    def fk_tolerance(self, value: float) -> None:
+        self.settings[_FK_TOL] = value
+
+    @property
+    def singular_tolerance(self) -> float:
+        """Smallest allowed singularity measure."""
+        return float(self.settings[_SING_TOL])
+
+    @singular_tolerance.setter
+    def singular_tolerance(self, value: float) -> None:
+        self.settings[_SING_TOL] = value
+
+    def __deepcopy__(self, memo: dict) -> RealtimeModel:
+        return copy_with_views(self, memo, {"buffer": BUFFER_FIELDS})
 
     @property
     def q(self) -> np.ndarray:
@@ -641,6 +827,8 @@ class RealtimeModel:
             ``OK``, or why the terms could not be computed (then the outputs are stale).
         """
         use_encoders = qp is not None
+        qa, qa_dot = as_vector(qa, "qa"), as_vector(qa_dot, "qa_dot")
+        qp = as_vector(qp, "qp") if use_encoders else None
         code = _update(
             self._L,
             self._Pf,
@@ -688,8 +876,8 @@ class RealtimeModel:
         ModelStatus
             ``OK`` or the reason of failure.
         """
-        self.x[:] = x
-        self.xd[:] = xd
+        self.x[:] = as_vector(x, "x")
+        self.xd[:] = as_vector(xd, "xd")
         code = _terms_at_pose(
             self._L,
             self._Pf,
@@ -727,7 +915,7 @@ class RealtimeModel:
         ModelStatus
             ``OK``, ``UNREACHABLE``, ``LEG_SINGULAR`` or ``NON_FINITE_INPUT``.
         """
-        self.x[:] = x
+        self.x[:] = as_vector(x, "x")
         self.status = ModelStatus(
             _ik(self._L, self.x, self.singular_tolerance, self._ws, self._info)
         )
@@ -748,8 +936,9 @@ class RealtimeModel:
         ModelStatus
             ``OK``, ``FK_NOT_CONVERGED`` or ``FK_WORKING_MODE``.
         """
+        qa = as_vector(qa, "qa")
         if qp is not None:
-            _start_from_encoders(self._L, qa, qp, self.x, self._scratch)
+            _start_from_encoders(self._L, qa, as_vector(qp, "qp"), self.x, self._scratch)
         self.status = ModelStatus(
             _fk(
                 self._L,
@@ -775,7 +964,8 @@ class RealtimeModel:
         out : numpy.ndarray
             Output buffer for ``F_m``, (3,).
         """
-        _inverse_dynamics(self.M_x, self.c_x, self.F_fr_x, xdd, out)
+        check_output(out, "out")
+        _inverse_dynamics(self.M_x, self.c_x, self.F_fr_x, as_vector(xdd, "xdd"), out)
 
     def actuator_torques(self, F_m: np.ndarray, out: np.ndarray) -> None:
         """``tau_a = J_x,qa^T F_m`` at the pose of the last update.
@@ -787,7 +977,8 @@ class RealtimeModel:
         out : numpy.ndarray
             Output buffer for ``tau_a`` (N m), (3,).
         """
-        _transpose_times(self.J_x_qa, F_m, out)
+        check_output(out, "out")
+        _transpose_times(self.J_x_qa, as_vector(F_m, "F_m"), out)
 
     def platform_forces(self, tau_a: np.ndarray, out: np.ndarray) -> None:
         """``F_m = J_qa,x^T tau_a`` at the pose of the last update.
@@ -799,7 +990,8 @@ class RealtimeModel:
         out : numpy.ndarray
             Output buffer for ``F_m``, (3,).
         """
-        _transpose_times(self.J_qa_x, tau_a, out)
+        check_output(out, "out")
+        _transpose_times(self.J_qa_x, as_vector(tau_a, "tau_a"), out)
 
     def forward_dynamics(self, tau_a: np.ndarray, F_ext: np.ndarray, out: np.ndarray) -> None:
         """``x'' = M_x^-1 (J_qa,x^T tau_a + F_ext - c_x - F_fr,x)`` with the last update's terms.
@@ -813,6 +1005,8 @@ class RealtimeModel:
         out : numpy.ndarray
             Output buffer for ``x''``, (3,).
         """
+        check_output(out, "out")
+        tau_a, F_ext = as_vector(tau_a, "tau_a"), as_vector(F_ext, "F_ext")
         _forward_dynamics(
             self.M_x, self.c_x, self.F_fr_x, self.J_qa_x, tau_a, F_ext, out, self._scratch[0]
         )
@@ -830,7 +1024,7 @@ class RealtimeModel:
         ModelStatus
             ``OK`` or the reason of failure.
         """
-        self.x[:] = x
+        self.x[:] = as_vector(x, "x")
         code = _pose_terms(
             self._L,
             self._l_ref,
@@ -889,19 +1083,19 @@ class RealtimeModel:
         )
 
 
-@njit(cache=True)
+@kernel("void", "f8[:, :]", "f8[:]", "f8[:]", "f8[:]", "f8[:]")
 def _inverse_dynamics(M_x, c_x, F_fr, xdd, out):
     for j in range(3):
         out[j] = M_x[j, 0] * xdd[0] + M_x[j, 1] * xdd[1] + M_x[j, 2] * xdd[2] + c_x[j] + F_fr[j]
 
 
-@njit(cache=True)
+@kernel("void", "f8[:, :]", "f8[:]", "f8[:]")
 def _transpose_times(J, v, out):
     for j in range(3):
         out[j] = J[0, j] * v[0] + J[1, j] * v[1] + J[2, j] * v[2]
 
 
-@njit(cache=True)
+@kernel("void", "f8[:, :]", "f8[:]", "f8[:]", "f8[:, :]", "f8[:]", "f8[:]", "f8[:]", "f8[:]")
 def _forward_dynamics(M_x, c_x, F_fr, J_qa_x, tau_a, F_ext, out, rhs):
     for j in range(3):
         F_m = J_qa_x[0, j] * tau_a[0] + J_qa_x[1, j] * tau_a[1] + J_qa_x[2, j] * tau_a[2]
