@@ -17,7 +17,11 @@ Prints:
 5. the monitor process as a robot PC runs it: a fresh Python process that imports the
    robot side alone (no simulator, pandas or scikit-learn) and steps the monitor through
    the clamping run's measurements (read from a ``.npy`` file): the latency of ticks with
-   and without contact, its resident set, and which offline libraries it loaded (none).
+   and without contact, its resident set, which offline libraries it loaded (none), and
+   whether its kernels were built ahead of time (``make kernels``) or compiled by numba's
+   JIT; then this machine's own jitter: one fixed compiled call (the contact-type
+   networks on one input, a few microseconds of arithmetic) timed the same way, whose
+   p99 is the floor under any tick's p99 here.
 """
 
 from __future__ import annotations
@@ -185,11 +189,21 @@ for repeat in range(60):
 pages = int(Path("/proc/self/statm").read_text().split()[1])
 rss = pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 offline = [m for m in ("pandas", "sklearn", "mujoco", "matplotlib", "pyarrow") if m in sys.modules]
-for name, us in (("without contact", free), ("classifying", classify)):
+networks = monitor._contact
+x = np.full(networks.layouts[0, 1, 0], 3.0)
+fixed = []
+for k in range(100_000):
+    t0 = time.perf_counter_ns()
+    networks(x)
+    fixed.append((time.perf_counter_ns() - t0) / 1e3)
+for name, us in (("without contact", free), ("classifying", classify), ("fixed call", fixed)):
     p50, p99, p999 = np.percentile(us, [50, 99, 99.9])
     print(f"   {name:16s} ({len(us):6d} ticks): p50 {p50:6.1f} us   p99 {p99:6.1f} us   "
           f"p99.9 {p999:6.1f} us")
-print(f"   resident {rss:.1f} MiB; offline libraries loaded: {offline or 'none'}")
+from prcontact import compiled
+kernels = compiled.BUILT.__name__ if compiled.BUILT else "numba's JIT (run make kernels)"
+print(f"   resident {rss:.1f} MiB; offline libraries loaded: {offline or 'none'}; "
+      f"numba imported: {'numba' in sys.modules}; kernels: {kernels}")
 """
 
 

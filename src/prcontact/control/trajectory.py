@@ -113,18 +113,19 @@ def jerk_segments(trajectory: Trajectory) -> np.ndarray:
     table = np.zeros((3, SEGMENTS, 5))
     for axis, profile in enumerate(trajectory.profiles[0]):
         rows, start = [], 0.0
-        brake = profile.brake
+        brake = profile.brake  # each attribute read converts a whole list: read each once
         if brake.duration > 0.0:
-            for i in range(2):
-                if brake.t[i] > 0.0:
-                    rows.append((start, brake.p[i], brake.v[i], brake.a[i], brake.j[i]))
-                    start += brake.t[i]
+            for row in zip(brake.t, brake.p, brake.v, brake.a, brake.j, strict=True):
+                if row[0] > 0.0:
+                    rows.append((start, *row[1:]))
+                    start += row[0]
         if profile.accel.duration > 0.0:  # only for a target acceleration beyond the limits
             raise ValueError("a trajectory to a target at rest has no acceleration phase")
-        for i in range(7):
-            rows.append((start, profile.p[i], profile.v[i], profile.a[i], profile.j[i]))
-            start += profile.t[i]
-        rows.append((start, profile.p[7], profile.v[7], profile.a[7], 0.0))
+        p, v, a = profile.p, profile.v, profile.a
+        for i, (t, j) in enumerate(zip(profile.t, profile.j, strict=True)):
+            rows.append((start, p[i], v[i], a[i], j))
+            start += t
+        rows.append((start, p[7], v[7], a[7], 0.0))
         table[axis, : len(rows)] = rows
         table[axis, len(rows) :] = rows[-1]
     return table

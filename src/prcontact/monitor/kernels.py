@@ -302,11 +302,14 @@ MONITOR_FIELDS = (
     ("_distances", (3,)),
     ("_contact_x", (9,)),  # F_ext_hat and, for the time-course inputs, the rates
     ("_chain_x", (6,)),  # F_ext_hat and the distances
+    ("_F_ext_hat", (3,)),  # the decision's copies of the stack's estimates and command
+    ("_x_hat", (3,)),
+    ("_tau_a", (3,)),
 )
 (_RANGES, _LIMITS, _COUPLING, _LEGS, _SIDES, _CLOCK, _FOUND, _P_CHAIN, _RATES) = offsets(
     MONITOR_FIELDS
 )[:9]
-_DISTANCES, _CONTACT_X, _CHAIN_X, MONITOR_SIZE = offsets(MONITOR_FIELDS)[9:]
+_DISTANCES, _CONTACT_X, _CHAIN_X, _D_F, _D_X, _D_TAU, MONITOR_SIZE = offsets(MONITOR_FIELDS)[9:]
 # the limits: torque limit (N m), largest time step (s), passive encoder tolerance
 # (rad), coupling tolerance (m), deadline after detection with its tolerance (s)
 _TORQUE, _MAX_GAP, _ENCODER_TOL, _COUPLING_TOL, _DEADLINE = range(_LIMITS, _LIMITS + 5)
@@ -332,7 +335,8 @@ _MONITOR_TYPES = (
     TICK_NON_FINITE_OUTPUT,
     TICK_ENCODERS,
     TICK_COUPLING,
-) = range(9)
+    TICK_NON_FINITE_PROBABILITY,
+) = range(10)
 
 
 @kernel("i8", *STACK_TICK_TYPES, *_MONITOR_TYPES)
@@ -442,9 +446,10 @@ def monitor_after_stack(
     chain_classes,
     work,
 ):
-    """The monitor's tick after the stack's: the output and encoder checks, the rates,
-    the detection time, and, on a detected tick within the deadline while no reaction is
-    latched (``may_classify``), both networks."""
+    """The monitor's tick after the stack's: the output and encoder checks, the
+    decision's copies of the estimates, the rates, the detection time, and, on a detected
+    tick within the deadline while no reaction is latched (``may_classify``), both
+    networks."""
     F, tau = state[_F_HAT : _F_HAT + 3], state[_TAU : _TAU + 3]
     for i in range(3):
         if not (math.isfinite(F[i]) and math.isfinite(tau[i])):
@@ -456,6 +461,10 @@ def monitor_after_stack(
     m[_MISFIT] = coupling_misfit(legs, m[_SIDES:_CLOCK], qa, qp)
     if not m[_MISFIT] <= m[_COUPLING_TOL]:
         return TICK_COUPLING
+    x = model[AT_X : AT_X + 3]
+    m[_D_F:_D_X] = F
+    m[_D_X:_D_TAU] = x
+    m[_D_TAU:MONITOR_SIZE] = tau
     rates = m[_RATES:_DISTANCES]
     if time_course:
         _window_rates(ring, k, ring.shape[0] - 1, t, F, qp, rates)
@@ -470,9 +479,8 @@ def monitor_after_stack(
     cx[:3] = F
     cx[3:] = rates
     p = ensemble_mean(cx, contact_params, contact_layouts, work, work[2])
-    chain_x = m[_CHAIN_X:MONITOR_SIZE]
+    chain_x = m[_CHAIN_X:_D_F]
     chain_x[:3] = F
-    x = model[AT_X : AT_X + 3]
     line_of_action_distances(F, x, m[_COUPLING:_LEGS].reshape((3, 2)), m[_DISTANCES:_CONTACT_X])
     chain_x[3:] = m[_DISTANCES:_CONTACT_X]
     network_forward(chain_x, chain_params, chain_layout, work, work[2])
@@ -480,4 +488,7 @@ def monitor_after_stack(
     for j in range(chain_classes.shape[0]):
         m[_P_CHAIN + chain_classes[j]] = work[2, j]
     m[_P] = p
-    return TICK_OK
+    finite = math.isfinite(p)
+    for j in range(3):
+        finite = finite and math.isfinite(m[_P_CHAIN + j])
+    return TICK_OK if finite else TICK_NON_FINITE_PROBABILITY

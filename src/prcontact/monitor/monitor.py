@@ -35,6 +35,7 @@ from prcontact.monitor.kernels import (
     TICK_ENCODERS,
     TICK_NON_FINITE,
     TICK_NON_FINITE_OUTPUT,
+    TICK_NON_FINITE_PROBABILITY,
     TICK_NOT_ADVANCING,
     TICK_OK,
     TICK_OUT_OF_RANGE,
@@ -237,7 +238,10 @@ class ContactMonitor:
             self.time_course = contact_models[0].features == _TIME_COURSE
         lag = max(round(TIME_COURSE_WINDOW / self.dt), 1)
         self._ring = np.zeros((lag + 1, 7))
-        self.decision = Decision()
+        # the compiled tick writes the decision's arrays
+        self.decision = Decision(
+            p_chain=self._p_chain, F_ext_hat=self._F_ext_hat, x_hat=self._x_hat, tau_a=self._tau_a
+        )
         self._clear()  # not the stack: a given stack may hold a command already
 
     def __deepcopy__(self, memo: dict) -> ContactMonitor:
@@ -304,6 +308,7 @@ class ContactMonitor:
     def _clear(self) -> None:
         self._k = 0
         self._clock[:] = math.nan  # the last tick's time, the detection's
+        self._p_chain[:] = math.nan
         self._policy.reset()
         self._fault: MonitorReason | None = None
         self._detail = ""
@@ -422,17 +427,14 @@ class ContactMonitor:
             )
         if found != TICK_OK:
             return self._output_fault(found)
-        d.F_ext_hat[:] = out.F_ext_hat
-        d.x_hat[:] = out.x_hat
-        d.tau_a[:] = out.tau_a
         d.contact = out.contact
         self._k += 1
         d.p_clamping = math.nan
-        d.p_chain[:] = np.nan
         d.waited = t - self._clock[1]
         if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
             self._latch(Action.ZERO_G, MonitorReason.HARD_LIMIT, -1)
         if self._latched is not None:
+            d.p_chain[:] = np.nan  # the tick may have classified before the hard limit
             return self._latched_decision()
         if math.isnan(d.waited):  # no detection yet
             d.action, d.reason, d.chain, d.evidence = (
@@ -447,14 +449,7 @@ class ContactMonitor:
             self._latch(Action.ZERO_G, MonitorReason.DEADLINE, -1)
             return self._latched_decision()
         if out.contact:
-            p = self._found[0]  # classified in the compiled tick
-            d.p_chain[:] = self._p_chain
-            if not (math.isfinite(p) and np.isfinite(d.p_chain).all()):
-                return self._enter_fault(
-                    MonitorReason.CLASSIFIER_FAILURE,
-                    f"non-finite probability: p(clamping) = {p}, p(chain) = {d.p_chain}",
-                )
-            d.p_clamping = float(p)
+            d.p_clamping = float(self._found[0])  # classified in the compiled tick
             self._choose()
         if self._latched is not None:
             return self._latched_decision()
@@ -483,6 +478,12 @@ class ContactMonitor:
 
     def _output_fault(self, found: int) -> Decision:
         checks = self.config.checks
+        if found == TICK_NON_FINITE_PROBABILITY:
+            return self._enter_fault(
+                MonitorReason.CLASSIFIER_FAILURE,
+                f"non-finite probability: p(clamping) = {self._found[0]}, p(chain) = "
+                f"{self._p_chain}",
+            )
         if found == TICK_NON_FINITE_OUTPUT:
             return self._enter_fault(
                 MonitorReason.NON_FINITE, "the observer or the controller gave a non-finite value"
