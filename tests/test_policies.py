@@ -240,6 +240,7 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     evaluation = tmp_path / "evaluation"
     evaluation.mkdir()
     predictions.to_parquet(evaluation / "predictions.parquet")
+    (evaluation / "evaluation.json").write_text(json.dumps({"training": {"ensemble_members": 3}}))
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
     result = compare(evaluation, tmp_path / "out")
@@ -252,6 +253,18 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
         "temporal_class_wise",
     }
     assert set(table["eps"]) == {0.01, 0.005, 0.001}
+    # the monitor runs the threshold families on the paper's network; temperature scaling
+    # is scored offline only
+    runs = table.groupby("method")["monitor_models"].first()
+    assert runs["class_wise"] == runs["temporal"] == "contact_type.json"
+    assert runs["temperature"] == ""
+    from prcontact.pipeline.evaluation import monitor_models
+
+    assert monitor_models("p_clamping_time_course_ensemble", 2) == [
+        "contact_type_time_course_member_1.json",
+        "contact_type_time_course_member_2.json",
+    ]
+    assert monitor_models("p_clamping_ensemble", 5) is None  # the paper network's: not exported
     # without inner predictions nothing is tuned or certified
     assert not (tmp_path / "out" / "certified.parquet").exists()
     assert (tmp_path / "out" / "fronts.png").read_bytes()[:4] == b"\x89PNG"
@@ -391,6 +404,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     evaluation = tmp_path / "evaluation"
     evaluation.mkdir()
     predictions.to_parquet(evaluation / "predictions.parquet")
+    (evaluation / "evaluation.json").write_text(json.dumps({"training": {"ensemble_members": 3}}))
     inner.to_parquet(evaluation / "inner_predictions.parquet")
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
@@ -461,6 +475,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
 
         config = load_monitor_config(out / "monitor.toml")
         assert config.decision.t_high == chosen["t_high"].iloc[0]
+        assert config.contact_models == ("contact_type.json",)  # the synthetic p_clamping
         assert (chosen[[c for c in monitor if c.startswith("worst_excess")]] <= 0.005).all(
             axis=None
         )

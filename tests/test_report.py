@@ -105,7 +105,7 @@ def evaluation_dir(tmp_path_factory):
     summary = {
         "dataset": "synthetic",
         "dataset_sha256": {"samples": "ab" * 32, "events": "cd" * 32},
-        "training": {"grid": "small", "decimate": 1, "random_state": 0},
+        "training": {"grid": "small", "decimate": 1, "random_state": 0, "ensemble_members": 5},
         "reactions": {"retraction_distance": 0.05, "opening_angle_rad": 0.1745},
         "accuracy": accuracies(predictions),
         "seconds": {

@@ -6,7 +6,9 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
                         (prcontact.safety.fronts), per danger definition and
                         configuration (names, all, worst)
     comparison.parquet  R_opt at R_danger <= 1 %, 0.5 % and 0.1 % per family and
-                        configuration (best points in hindsight: the fronts)
+                        configuration (best points in hindsight: the fronts), and the
+                        model files with which the monitor runs the family
+                        (``monitor_models``; empty: scored offline only)
     tuned.parquet       operating points chosen on the training configurations only,
                         scored on the held-out one (did the budget hold?)
     certified.parquet   Learn-then-Test operating points (prcontact.safety.certify),
@@ -40,6 +42,7 @@ import pandas as pd
 from prcontact.data.results import ResultFolder
 from prcontact.io import write_text, write_with
 from prcontact.monitor.policy import ThresholdPolicy
+from prcontact.pipeline.evaluation import monitor_models
 from prcontact.safety.certify import add_conformal_p_values, certified_points
 from prcontact.safety.fronts import (
     comparison,
@@ -182,9 +185,15 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
             frame.insert(0, "definition", definition)
             frames[name].append(frame)
     tables = {k: pd.concat(v, ignore_index=True) for k, v in frames.items() if v}
+    members = evaluation.json("evaluation")["training"]["ensemble_members"]
+    tables["comparison"]["monitor_models"] = tables["comparison"]["method"].map(
+        lambda method: ", ".join(_monitor_models(method, members) or [])
+    )
     column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
     tables["monitor"] = monitor_thresholds(predictions, dangers, column)
-    recommended = _write_monitor_config(tables["monitor"], column, out / "monitor.toml")
+    recommended = _write_monitor_config(
+        tables["monitor"], column, monitor_models(column, members), out / "monitor.toml"
+    )
     for name, frame in tables.items():
         results.write_table(name, frame)
     results.write_json("self_check", checks)
@@ -205,8 +214,19 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
     }
 
 
-def _write_monitor_config(table: pd.DataFrame, column: str, path: Path) -> dict | None:
-    """The recommended thresholds as the ``[decision]`` table of a monitor file."""
+def _monitor_models(method: str, members: int) -> list[str] | None:
+    """The model files with which the monitor runs a family (None: scored offline only:
+    a gate, a conformal set, temperature scaling, the paper network's ensemble)."""
+    if not is_threshold_family(method):
+        return None
+    return monitor_models(threshold_policy(method).probability, members)
+
+
+def _write_monitor_config(
+    table: pd.DataFrame, column: str, models: list[str], path: Path
+) -> dict | None:
+    """The recommended thresholds as a monitor file: the networks of ``column`` and the
+    ``[decision]`` table."""
     chosen = table[table["recommended"]]
     if chosen.empty:
         path.unlink(missing_ok=True)
@@ -222,7 +242,8 @@ def _write_monitor_config(table: pd.DataFrame, column: str, path: Path) -> dict 
         f"# predictions of {column}, one decision per contact:\n"
         f"# {row['E_opt']:.1%} of the contacts optimal ({row['worst_E_opt']:.1%} in the worst\n"
         f"# configuration); dangerous in the worst configuration: {danger}.\n"
-        "# Use with --config; contact_models and [checks] keep their defaults.\n"
+        "# Use with --config; chain_model and [checks] keep their defaults.\n"
+        f"contact_models = {json.dumps(models)}\n\n"
         "[decision]\n"
         'kind = "threshold"\n'
         f"t_low = {row['t_low']}\n"

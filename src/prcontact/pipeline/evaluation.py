@@ -47,6 +47,38 @@ def _dataset_fingerprint(manifest: dict) -> dict:
     return {name: entry["sha256"] for name, entry in manifest["tables"].items()}
 
 
+# the file of each network prcontact train writes, by the probability column it gives
+CONTACT_MODEL_FILES = {
+    "p_clamping": "contact_type.json",
+    "p_clamping_time_course": "contact_type_time_course.json",
+}
+_MEMBER = "contact_type_time_course_member_{}.json"
+
+
+def monitor_models(probability: str, members: int) -> list[str] | None:
+    """The contact-type model files of :func:`train` that give a probability column on the
+    robot (the monitor's ``contact_models``), or None where the monitor has none.
+
+    Parameters
+    ----------
+    probability : str
+        A column of the held-out predictions: ``p_clamping``, ``p_clamping_time_course``
+        or ``p_clamping_time_course_ensemble`` (its members). The ensemble of the paper's
+        network (``p_clamping_ensemble``) is evaluated but not exported.
+    members : int
+        ``ensemble_members`` of the training.
+
+    Returns
+    -------
+    list of str or None
+        File names in the models directory.
+    """
+    if probability == "p_clamping_time_course_ensemble":
+        return [_MEMBER.format(m) for m in range(1, members + 1)]
+    found = CONTACT_MODEL_FILES.get(probability)
+    return None if found is None else [found]
+
+
 def train(
     dataset_dir: str | Path,
     robot: RobotParameters,
@@ -99,7 +131,7 @@ def train(
     members = fit_ensemble(contact_time_course.best_estimator_, train_set, config)
     for m, member in enumerate(members, start=1):
         meta = dict(metadata, ensemble_member=m, of=len(members))
-        name = f"contact_type_time_course_member_{m}"
+        name = _MEMBER.format(m).removesuffix(".json")
         files[name] = str(save_model(out / f"{name}.json", member, "contact_type", meta))
     for name, search in searches.items():
         meta = dict(

@@ -27,7 +27,10 @@ def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
             "while its dangerous reactions (R_danger) stay within a budget, best over its "
             "parameters on the held-out configurations (the fronts, in hindsight); pooled "
             "and in the worst configuration. R_kept: the optimal reactions as a share of "
-            "the samples the family classifies right.",
+            "the samples the family classifies right. On the robot: whether the 1 kHz "
+            "monitor runs the family with the trained model files (a gate, a conformal "
+            "set, temperature scaling and the paper network's ensemble are scored "
+            "offline only).",
         ),
     ]
     header = (
@@ -35,6 +38,7 @@ def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
         *(f"pooled, <= {pct(e, 1)}" for e in budgets),
         *(f"worst, <= {pct(e, 1)}" for e in budgets),
         "worst R_kept, <= 0.5 %",
+        "on the robot",
     )
     for definition in DEFINITIONS:
         sel = table[table["definition"] == definition]
@@ -53,6 +57,7 @@ def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
                         for e in budgets
                     ),
                     pct(kept.get(("worst", 0.005), float("nan"))),
+                    _on_robot(group),
                 )
             )
         blocks.append(_Block("p", f"By the {definition} definition of danger:"))
@@ -67,6 +72,11 @@ def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
             _Block("figure", text="Trade-off fronts of the decision policies.", path=target)
         )
     return blocks
+
+
+def _on_robot(group) -> str:
+    """'yes' where the monitor runs a family (its model files), 'offline only' else."""
+    return "yes" if group["monitor_models"].iloc[0] else "offline only"
 
 
 def _ladder_blocks(compare_dir: Path) -> list[_Block]:
