@@ -235,6 +235,15 @@ class ContactMonitor:
             self._chain = PackedNetwork(chain_model)
             self._chain_classes = self._chain.classes.astype(np.int64)
             self._work = np.zeros((3, max(self._contact.width, self._chain.width)))
+            # the networks' arguments of the compiled tick
+            self._networks = (
+                self._contact.params,
+                self._contact.layouts,
+                self._chain.params,
+                self._chain.layouts[0],
+                self._chain_classes,
+                self._work,
+            )
             self.time_course = contact_models[0].features == _TIME_COURSE
         lag = max(round(TIME_COURSE_WINDOW / self.dt), 1)
         self._ring = np.zeros((lag + 1, 7))
@@ -392,12 +401,7 @@ class ContactMonitor:
             self._k,
             self.time_course,
             self._latched is None,
-            self._contact.params,
-            self._contact.layouts,
-            self._chain.params,
-            self._chain.layouts[0],
-            self._chain_classes,
-            self._work,
+            *self._networks,
         )
         if TICK_OK < found < TICK_STACK:  # the input checks
             return self._input_fault(found, t, qa, qp, tau)
@@ -418,12 +422,7 @@ class ContactMonitor:
                 self._k,
                 self.time_course,
                 self._latched is None,
-                self._contact.params,
-                self._contact.layouts,
-                self._chain.params,
-                self._chain.layouts[0],
-                self._chain_classes,
-                self._work,
+                *self._networks,
             )
         if found != TICK_OK:
             return self._output_fault(found)

@@ -95,6 +95,9 @@ _OFFSETS = offsets(BUFFER_FIELDS)
 # the start of each field in the buffer, in the order of BUFFER_FIELDS
 (AT_X, AT_XD, AT_WS, AT_G, AT_G_DOT, AT_QD, AT_J_QA_X, AT_J_X_QA, AT_M_X, AT_C_X) = _OFFSETS[:10]
 (AT_C_VEC, AT_F_FR, AT_MEASURE, AT_RESIDUAL, AT_SCRATCH, AT_A, BUFFER_SIZE) = _OFFSETS[10:]
+# numba's types of the model's buffers ws, G, G_dot, qd, J_qa_x, J_x_qa, M_x, C_x, c_x,
+# F_fr, measure, in the kernels' order of arguments
+_TERM_TYPES = ("f8[:, :]", *("f8[:, :, :]",) * 2, *("f8[:, :]",) * 5, *("f8[:]",) * 3)
 # the model's settings, one float array: reference length, singularity tolerance, most
 # Newton iterations, loop-closure tolerance
 _L_REF, _SING_TOL, _MAX_IT, _FK_TOL = range(4)
@@ -454,28 +457,7 @@ def _pose_terms(L, l_ref, sing_tol, x, ws, G, J_qa_x, J_x_qa, measure, info, A):
     return _OK
 
 
-@kernel(
-    "i8",
-    "f8[:, :]",
-    "f8[:]",
-    "f8",
-    "f8",
-    "f8[:]",
-    "f8[:]",
-    "f8[:, :]",
-    "f8[:, :, :]",
-    "f8[:, :, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:]",
-    "f8[:]",
-    "f8[:]",
-    "i8[:]",
-    "f8[:, :]",
-)
+@kernel("i8", "f8[:, :]", "f8[:]", "f8", "f8", "f8[:]", "f8[:]", *_TERM_TYPES, "i8[:]", "f8[:, :]")
 def _terms_at_pose(
     L,
     Pf,
@@ -509,34 +491,8 @@ def _terms_at_pose(
 
 
 @kernel(
-    "i8",
-    "f8[:, :]",
-    "f8[:]",
-    "f8",
-    "f8",
-    "i8",
-    "f8",
-    "f8[:]",
-    "f8[:]",
-    "f8[:]",
-    "b1",
-    "f8[:]",
-    "f8[:]",
-    "f8[:, :]",
-    "f8[:, :, :]",
-    "f8[:, :, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:, :]",
-    "f8[:]",
-    "f8[:]",
-    "f8[:]",
-    "i8[:]",
-    "f8[:]",
-    "f8[:, :]",
-    "f8[:, :]",
+    *("i8", "f8[:, :]", "f8[:]", "f8", "f8", "i8", "f8", "f8[:]", "f8[:]", "f8[:]", "b1"),
+    *("f8[:]", "f8[:]", *_TERM_TYPES, "i8[:]", "f8[:]", "f8[:, :]", "f8[:, :]"),
 )
 def _update(
     L,
