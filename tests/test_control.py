@@ -154,10 +154,10 @@ def test_the_symmetric_square_root_squares_to_the_matrix():
         [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
     )
     M = V @ np.diag([1.0, 4.0, 9.0]) @ V.T
-    root = np.zeros((3, 3))
-    symmetric_sqrt3(M, root)
+    root, work = np.zeros((3, 3)), np.zeros((2, 3, 3))
+    symmetric_sqrt3(M, root, work)
     np.testing.assert_allclose(root, V @ np.diag([1.0, 2.0, 3.0]) @ V.T, atol=1e-14)
-    symmetric_sqrt3(np.diag([4.0, 0.25, 1e-6]), root)  # already diagonal
+    symmetric_sqrt3(np.diag([4.0, 0.25, 1e-6]), root, work)  # already diagonal
     np.testing.assert_array_equal(root, np.diag([2.0, 0.5, 1e-3]))
 
 

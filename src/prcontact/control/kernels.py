@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from prcontact.compiled import kernel
 from prcontact.control.reactions import Mode
 from prcontact.robot.buffers import offsets
@@ -107,7 +105,7 @@ def observer_step(M_x, C_x, F_fr, J_qa_x, xd, tau_a, k_o, dt, first, integral, b
 
 
 @kernel()
-def impedance_force(M_x, c_x, F_fr, x, xd, x_d, xd_d, xdd_d, K, zeta, F_m):
+def impedance_force(M_x, c_x, F_fr, x, xd, x_d, xd_d, xdd_d, K, zeta, F_m, work):
     """Cartesian impedance law with model feed-forward and factorization damping.
 
     ``F_m = M_x xdd_d + K_d (x_d - x) + D_d (xd_d - xd) + c_x + F_fr,x`` with
@@ -131,8 +129,8 @@ def impedance_force(M_x, c_x, F_fr, x, xd, x_d, xd_d, xdd_d, K, zeta, F_m):
     F_m : numpy.ndarray
         Output: the commanded platform wrench, (3,).
     """
-    M_half = np.empty((3, 3))
-    symmetric_sqrt3(M_x, M_half)
+    M_half = work[0]
+    symmetric_sqrt3(M_x, M_half, work[1:])
     for i in range(3):
         acc = c_x[i] + F_fr[i] + K[i] * (x_d[i] - x[i])
         for j in range(3):
@@ -141,14 +139,18 @@ def impedance_force(M_x, c_x, F_fr, x, xd, x_d, xd_d, xdd_d, K, zeta, F_m):
         F_m[i] = acc
 
 
-@kernel("void", "f8[:, :]", "f8[:, :]")
-def symmetric_sqrt3(M, out):
+@kernel("void", "f8[:, :]", "f8[:, :]", "f8[:, :, :]")
+def symmetric_sqrt3(M, out, work):
     """The symmetric square root of a symmetric positive definite 3x3 matrix, ``out @ out
     = M``, from its eigen-decomposition by cyclic Jacobi rotations (Golub and Van Loan,
-    *Matrix Computations*, sec. 8.5), in scalar code: no LAPACK, no allocation but 3x3.
+    *Matrix Computations*, sec. 8.5), in scalar code: no LAPACK, no allocation (``work``
+    is (2, 3, 3)).
     """
-    A = M.copy()
-    V = np.eye(3)
+    A, V = work[0], work[1]
+    A[:] = M
+    V[:] = 0.0
+    for i in range(3):
+        V[i, i] = 1.0
     for _sweep in range(50):
         off = A[0, 1] * A[0, 1] + A[0, 2] * A[0, 2] + A[1, 2] * A[1, 2]
         if off <= 1e-36 * (A[0, 0] * A[0, 0] + A[1, 1] * A[1, 1] + A[2, 2] * A[2, 2]):
@@ -255,11 +257,12 @@ STATE_FIELDS = (
     ("_tau_a", (3,)),
     ("_t0", (1,)),  # start time of the trajectory (s)
     ("_segments", (3, SEGMENTS, 5)),  # the trajectory (jerk_segments)
+    ("_work", (3, 3, 3)),  # the control law's
 )
 (_QA_PREV, _QA_DOT, _INTEGRAL, _BETA, _X_D, _XD_D, _XDD_D, _F_M, _F_HAT, _TAU, _T0) = offsets(
     STATE_FIELDS
 )[:11]
-_SEGMENTS, STATE_SIZE = offsets(STATE_FIELDS)[11:]
+_SEGMENTS, _WORK, STATE_SIZE = offsets(STATE_FIELDS)[11:]
 # The stack's settings buffer.
 SETTINGS_FIELDS = (
     ("K", (3,)),  # impedance stiffness
@@ -345,7 +348,7 @@ def stack_control(t, model, s, c, mode):
                 F_m[i] += F_fr[i]
         x_d[:] = x
     else:
-        segments = s[_SEGMENTS:STATE_SIZE].reshape((3, SEGMENTS, 5))
+        segments = s[_SEGMENTS:_WORK].reshape((3, SEGMENTS, 5))
         sample_segments(segments, t - s[_T0], x_d, s[_XD_D:_XDD_D], s[_XDD_D:_F_M])
         reacting = mode == _REACTING[0] or mode == _REACTING[1]
         impedance_force(
@@ -360,6 +363,7 @@ def stack_control(t, model, s, c, mode):
             c[_K_REACTION:_K_O] if reacting else c[_K:_K_REACTION],
             c[_ZETA],
             F_m,
+            s[_WORK:STATE_SIZE].reshape((3, 3, 3)),
         )
     saturated_torques(
         model[AT_J_X_QA : AT_J_X_QA + 9].reshape((3, 3)), F_m, c[_TORQUE_LIMIT], s[_TAU:_T0]

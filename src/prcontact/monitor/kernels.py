@@ -222,6 +222,17 @@ def coupling_geometry(params: RobotParameters) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(packed[:, [BX, BY, PSI, L1, L2]]), sides
 
 
+@kernel()
+def _coupling_point(legs, i, qa, qp):
+    """Leg i's coupling point ``C_i`` from its own encoders (see coupling_misfit)."""
+    t1 = legs[i, 2] + qa
+    t2 = t1 + qp
+    return (
+        legs[i, 0] + legs[i, 3] * math.cos(t1) + legs[i, 4] * math.cos(t2),
+        legs[i, 1] + legs[i, 3] * math.sin(t1) + legs[i, 4] * math.sin(t2),
+    )
+
+
 @kernel("f8", "f8[:, :]", "f8[:]", "f8[:]", "f8[:]")
 def coupling_misfit(legs, sides, qa, qp):
     """The largest error of a side of the platform's triangle ``|C_i - C_j|`` when each
@@ -231,17 +242,15 @@ def coupling_misfit(legs, sides, qa, qp):
     ``l1_i``, ``l2_i``, (3, 5); ``sides`` the sides ``|b_i - b_j|`` for the pairs
     (1, 2), (2, 3), (3, 1).
     """
-    cx = np.empty(3)
-    cy = np.empty(3)
-    for i in range(3):
-        t1 = legs[i, 2] + qa[i]
-        t2 = t1 + qp[i]
-        cx[i] = legs[i, 0] + legs[i, 3] * math.cos(t1) + legs[i, 4] * math.cos(t2)
-        cy[i] = legs[i, 1] + legs[i, 3] * math.sin(t1) + legs[i, 4] * math.sin(t2)
+    points = (  # scalars, not an array: the tick allocates nothing
+        _coupling_point(legs, 0, qa[0], qp[0]),
+        _coupling_point(legs, 1, qa[1], qp[1]),
+        _coupling_point(legs, 2, qa[2], qp[2]),
+    )
     worst = 0.0
     for i in range(3):
-        j = (i + 1) % 3
-        err = abs(math.hypot(cx[i] - cx[j], cy[i] - cy[j]) - sides[i])
+        (ax, ay), (bx, by) = points[i], points[(i + 1) % 3]
+        err = abs(math.hypot(ax - bx, ay - by) - sides[i])
         if not err <= worst:  # NaN propagates
             worst = err
     return worst
