@@ -128,6 +128,8 @@ def impedance_force(M_x, c_x, F_fr, x, xd, x_d, xd_d, xdd_d, K, zeta, F_m, work)
         Damping ratio ``D_xi``.
     F_m : numpy.ndarray
         Output: the commanded platform wrench, (3,).
+    work : numpy.ndarray
+        Workspace, (3, 3, 3).
     """
     M_half = work[0]
     symmetric_sqrt3(M_x, M_half, work[1:])
