@@ -155,6 +155,7 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
     if inner is not None:
         sources = {k: v for k, v in CONFORMAL_SOURCES.items() if v in inner and v in predictions}
         predictions = add_conformal_p_values(predictions, inner, sources)
+    members = evaluation.json("evaluation")["training"]["ensemble_members"]
     frames = {name: [] for name in ("points", "comparison", "tuned", "certified")}
     frames.update(sequential=[], ratios=[], ladder=[])
     checks = {}
@@ -175,7 +176,7 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
             found["tuned"] = tuned
             found["certified"] = certified_points(inner, predictions, danger, methods)
             found["sequential"] = _sequential(tuned, predictions, danger)
-            found["ratios"] = _ratios(predictions, danger, tuned, _best(table))
+            found["ratios"] = _ratios(predictions, danger, tuned, _best(table, members))
             floor = max(
                 oracle_summary(g, danger, per_contact=False)["R_danger"]
                 for _, g in predictions.groupby("configuration")
@@ -185,7 +186,6 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
             frame.insert(0, "definition", definition)
             frames[name].append(frame)
     tables = {k: pd.concat(v, ignore_index=True) for k, v in frames.items() if v}
-    members = evaluation.json("evaluation")["training"]["ensemble_members"]
     tables["comparison"]["monitor_models"] = tables["comparison"]["method"].map(
         lambda method: ", ".join(_monitor_models(method, members) or [])
     )
@@ -207,7 +207,7 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
         "tuned": records("tuned"),
         "certified": records("certified"),
         "ladder": records("ladder"),
-        "best": {d: _best(g) for d, g in tables["comparison"].groupby("definition")},
+        "best": {d: _best(g, members) for d, g in tables["comparison"].groupby("definition")},
         "self_check": checks,
         "monitor": recommended,
         "figures": [str(f) for f in figures],
@@ -255,10 +255,11 @@ def _write_monitor_config(
     return {k: float(row[k]) for k in ("t_low", "t_high", "E_opt", "worst_E_opt")}
 
 
-def _best(table: pd.DataFrame, eps: float = TARGET_EPS) -> str:
-    """The threshold family with the most optimal reactions in the worst configuration at
-    the budget, on its front (ties: the pooled share)."""
-    at = table[np.isclose(table["eps"], eps) & table["method"].map(is_threshold_family)]
+def _best(table: pd.DataFrame, members: int, eps: float = TARGET_EPS) -> str:
+    """The family the monitor runs with the most optimal reactions in the worst
+    configuration at the budget, on its front (ties: the pooled share)."""
+    on_robot = table["method"].map(lambda m: _monitor_models(m, members) is not None)
+    at = table[np.isclose(table["eps"], eps) & on_robot]
     wide = at.pivot_table(index="method", columns="configuration", values="R_opt")
     return str(wide.sort_values(["worst", "all"], ascending=False).index[0])
 
