@@ -5,10 +5,21 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from prcontact.cli import main
+from prcontact.data.schema import DatasetError
+from prcontact.data.store import load_dataset
+from prcontact.learn.evaluate import classified_samples
+from prcontact.learn.features import add_time_course
+from prcontact.learn.model_file import model_inputs
+from prcontact.monitor.kernels import PackedEnsemble
+from prcontact.monitor.networks import load_model
+from prcontact.robot import load_robot
 
 from conftest import IMES_TOML, ROOT
 
@@ -92,6 +103,35 @@ def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys, monkeypatch):
     assert "data:image/png;base64" in html
     assert "Beyond the paper: other decision policies" in html
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
+    # trained models scored on a dataset (here their own: the summary and the CLI say so)
+    capsys.readouterr()
+    scored = tmp_path / "scored"
+    models, campaign = str(tmp_path / "models"), str(tmp_path / "campaign")
+    assert main(["evaluate", "--models", models, "--data", campaign, "--out", str(scored)]) == 0
+    assert "not held out" in capsys.readouterr().out
+    summary = json.loads((scored / "evaluation.json").read_text())
+    assert summary["models"]["trained_on_this_dataset"] is True
+    assert summary["training"]["ensemble_members"] == 5
+    # the ensemble's column is what the monitor's compiled ensemble computes
+    members = [load_model(p) for p in sorted(Path(models).glob("*_member_*.json"))]
+    samples = classified_samples(add_time_course(load_dataset(campaign).samples)).iloc[::500]
+    predictions = pd.read_parquet(scored / "predictions.parquet").set_index("sample")
+    ensemble = PackedEnsemble(members)
+    np.testing.assert_allclose(
+        [ensemble(x) for x in model_inputs(members[0], samples)],
+        predictions.loc[samples.index, "p_clamping_time_course_ensemble"],
+        rtol=0,
+        atol=1e-12,
+    )
+    assert main(["compare", "--evaluation", str(scored), "--out", str(tmp_path / "c2")]) == 0
+    assert (tmp_path / "c2" / "comparison.parquet").exists()
+
+
+def test_scoring_model_files_names_a_missing_one(tmp_path):
+    from prcontact.pipeline.evaluation import apply_models
+
+    with pytest.raises(DatasetError, match=r"contact_type.json is missing; prcontact train"):
+        apply_models(pd.DataFrame(), load_robot(IMES_TOML, "model"), tmp_path)
 
 
 def test_installed_entry_point_runs_as_a_program():

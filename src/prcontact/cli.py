@@ -262,8 +262,16 @@ def evaluate(
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
     n_boot: Annotated[int, typer.Option(help="Bootstrap resamples of events.")] = 200,
+    models: Annotated[
+        Path | None,
+        typer.Option(
+            help="Score these model files (prcontact train --out) instead of leaving one "
+            "configuration out: no training."
+        ),
+    ] = None,
 ) -> None:
-    """Leave one configuration out; label dangerous reactions; sweep p_th."""
+    """Leave one configuration out, or score trained models on --data; label dangerous
+    reactions; sweep p_th."""
     from prcontact.pipeline.evaluation import evaluate as run_evaluation
     from prcontact.sim.config import load_bench
 
@@ -275,10 +283,17 @@ def evaluate(
         out,
         reactions,
         n_boot,
+        models,
     )
+    if summary.get("models", {}).get("trained_on_this_dataset"):
+        typer.echo(
+            f"note: the models in {models} were trained on this dataset: these figures are "
+            "not held out"
+        )
+    label = "held out" if models is None else "scored"
     for name, acc in summary["accuracy"].items():
         typer.echo(
-            f"held out {name:12s} clamping {acc['clamping']:.1%} collision "
+            f"{label} {name:12s} clamping {acc['clamping']:.1%} collision "
             f"{acc['collision']:.1%} (balanced {acc['balanced']:.1%}), "
             f"{acc['samples']} samples"
         )

@@ -28,6 +28,7 @@ import pandas as pd
 
 from prcontact.control.config import ReactionConfig
 from prcontact.data.results import ResultFolder
+from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset, package_versions
 from prcontact.learn.evaluate import (
     TrainingConfig,
@@ -37,7 +38,8 @@ from prcontact.learn.evaluate import (
     leave_one_configuration_out,
 )
 from prcontact.learn.features import add_time_course, check_time_course_history
-from prcontact.learn.model_file import save_model
+from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.monitor.networks import load_model
 from prcontact.robot.parameters import RobotParameters
 from prcontact.safety.labels import danger_tables
 from prcontact.safety.sweep import agreement, decisions, sweep
@@ -53,6 +55,8 @@ CONTACT_MODEL_FILES = {
     "p_clamping_time_course": "contact_type_time_course.json",
 }
 _MEMBER = "contact_type_time_course_member_{}.json"
+# the columns of searches.parquet
+SEARCH_COLUMNS = ("held_out", "model", "alpha", "hidden", "mean_score", "chosen")
 
 
 def monitor_models(probability: str, members: int) -> list[str] | None:
@@ -77,6 +81,71 @@ def monitor_models(probability: str, members: int) -> list[str] | None:
         return [_MEMBER.format(m) for m in range(1, members + 1)]
     found = CONTACT_MODEL_FILES.get(probability)
     return None if found is None else [found]
+
+
+def apply_models(
+    samples: pd.DataFrame, robot: RobotParameters, models: str | Path
+) -> tuple[pd.DataFrame, dict]:
+    """Predictions of a dataset's classified samples by trained model files, as the
+    monitor computes them (no training): the columns of the held-out predictions that
+    the model files give.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        A dataset's samples (all of them: the rates need each event's history).
+    robot : RobotParameters
+        The robot's model (the chain network's distances).
+    models : str or Path
+        A directory of :func:`train`: ``contact_type.json``,
+        ``contact_type_time_course.json``, its ensemble's members and ``chain.json``.
+
+    Returns
+    -------
+    predictions : pandas.DataFrame
+        ``p_clamping``, ``p_clamping_time_course``, ``p_clamping_time_course_ensemble``
+        and ``ensemble_time_course_std`` (the members' mean and spread), ``p_chain_*``,
+        with the samples' event, configuration, time and truth.
+    metadata : dict
+        The time-course ensemble's first member's metadata (training settings, the
+        dataset it was trained on), and ``members``.
+
+    Raises
+    ------
+    DatasetError
+        If a model file is missing (naming it and the command that writes it).
+    """
+    models = Path(models)
+    members = sorted(models.glob(_MEMBER.format("*")))
+    needed = [models / f for f in (*CONTACT_MODEL_FILES.values(), "chain.json")]
+    for path in [*needed, *([] if members else [models / _MEMBER.format(1)])]:
+        if not path.is_file():
+            raise DatasetError(f"{path} is missing; prcontact train --out {models} writes it")
+    classified = classified_samples(add_time_course(samples))
+
+    def proba(path: Path) -> np.ndarray:
+        model = load_model(path)
+        return model.predict_proba_features(model_inputs(model, classified, robot))
+
+    chain = load_model(models / "chain.json")
+    p_chain = np.zeros((len(classified), 3))
+    p_chain[:, np.asarray(chain.classes, dtype=int)] = proba(models / "chain.json")
+    member_p = np.column_stack([proba(path)[:, 1] for path in members])
+    table = pd.DataFrame(
+        {
+            "sample": classified.index.to_numpy(),
+            "event_id": classified["event_id"].to_numpy(),
+            "configuration": classified["configuration"].astype(str).to_numpy(),
+            "t_since_detection": classified["t_since_detection"].to_numpy(),
+            "contact_type": classified["contact_type"].astype(str).to_numpy(),
+            "chain": classified["chain"].to_numpy(),
+            **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
+            **{column: proba(models / name)[:, 1] for column, name in CONTACT_MODEL_FILES.items()},
+            "p_clamping_time_course_ensemble": member_p.mean(axis=1),
+            "ensemble_time_course_std": member_p.std(axis=1),
+        }
+    )
+    return table, {**load_model(members[0]).metadata, "members": len(members)}
 
 
 def train(
@@ -206,8 +275,10 @@ def evaluate(
     out: str | Path,
     reactions: ReactionConfig,
     n_boot: int = 200,
+    models: str | Path | None = None,
 ) -> dict:
-    """Leave-one-configuration-out evaluation, danger labels and ``p_th`` sweeps.
+    """Leave-one-configuration-out evaluation, or the scores of trained model files on
+    another dataset; danger labels and ``p_th`` sweeps.
 
     Parameters
     ----------
@@ -224,6 +295,11 @@ def evaluate(
         campaign branched are labelled too (``danger_<definition>_<variant>``).
     n_boot : int
         Bootstrap resamples of events.
+    models : str or Path, optional
+        Model files of :func:`train` (for example trained on another campaign): their
+        predictions of every sample are scored, with no training and no grid search
+        (``config`` is then unused); ``evaluation.json`` names the models and whether
+        they were trained on this very dataset (then the figures are not held out).
 
     Returns
     -------
@@ -233,7 +309,18 @@ def evaluate(
     data = load_dataset(dataset_dir)
     out = Path(out)
     t0 = time.perf_counter()
-    result = leave_one_configuration_out(data.samples, robot, config)
+    if models is None:
+        result = leave_one_configuration_out(data.samples, robot, config)
+        predictions, searches, inner = (
+            result.predictions,
+            result.searches,
+            result.inner_predictions,
+        )
+        training, seconds = dataclasses.asdict(config), result.seconds
+    else:
+        predictions, metadata = apply_models(data.samples, robot, models)
+        searches, inner, seconds = pd.DataFrame(columns=list(SEARCH_COLUMNS)), None, {}
+        training = {**metadata["training"], "ensemble_members": metadata["members"]}
     t_train = time.perf_counter() - t0
     samples = classified_samples(data.samples)
     counterfactuals = data.manifest["campaign"]["campaign"]["counterfactuals"]
@@ -250,35 +337,41 @@ def evaluate(
         counterfactuals["margin"],
         tuple(variants),
     )
-    table = sweep(result.predictions, danger, n_boot=n_boot)
-    agree = agreement(result.predictions, danger)
+    table = sweep(predictions, danger, n_boot=n_boot)
+    agree = agreement(predictions, danger)
     tables = [
-        ("predictions", result.predictions),
+        ("predictions", predictions),
         ("sweep", table),
         ("agreement", agree),
-        ("searches", result.searches),
+        ("searches", searches),
     ]
     tables += [
         (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
     ]
-    if result.inner_predictions is not None:
-        tables.append(("inner_predictions", result.inner_predictions))
+    if inner is not None:
+        tables.append(("inner_predictions", inner))
     folder = ResultFolder(out, "evaluation")
     for name, frame in tables:
         folder.write_table(name, frame)
     summary = {
         "dataset": str(dataset_dir),
         "dataset_sha256": _dataset_fingerprint(data.manifest),
-        "training": dataclasses.asdict(config),
+        "training": training,
         "reactions": dataclasses.asdict(reactions),
         "unknown_labels": {"samples": len(samples), **unknown},
-        "accuracy": accuracies(result.predictions),
+        "accuracy": accuracies(predictions),
         "seconds": {
-            "grid_searches": result.seconds,
+            "grid_searches": seconds,
             "train_total": t_train,
             "total": time.perf_counter() - t0,
         },
         "packages": package_versions(),
     }
+    if models is not None:
+        summary["models"] = {
+            "directory": str(models),
+            "dataset": metadata["dataset"],
+            "trained_on_this_dataset": metadata["dataset_sha256"] == summary["dataset_sha256"],
+        }
     folder.write_json("evaluation", json.loads(json.dumps(summary)))
     return summary

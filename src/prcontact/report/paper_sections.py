@@ -115,6 +115,12 @@ def _inputs(ev: Evaluation) -> list[_Block]:
     rows = [("evaluation directory", str(ev.root)), ("dataset", str(s.get("dataset", "n/a")))]
     rows += [(f"SHA-256 of {k}", f"`{v}`") for k, v in s.get("dataset_sha256", {}).items()]
     rows += [(f"training: {k}", str(v)) for k, v in s.get("training", {}).items()]
+    if "models" in s:  # prcontact evaluate --models: scored, not trained here
+        models = s["models"]
+        held = "no: trained on this dataset" if models["trained_on_this_dataset"] else "yes"
+        rows.append(("model files (not trained here)", str(models["directory"])))
+        rows.append(("models trained on", str(models["dataset"])))
+        rows.append(("held out from the models' training", held))
     reactions = s.get("reactions", {})
     if "retraction_distance" in reactions:
         rows.append(("retraction distance d_react", f"{reactions['retraction_distance']:g} m"))
@@ -207,6 +213,8 @@ def _accuracy(ev: Evaluation, figures: dict[str, list[Path]]) -> list[_Block]:
 
 def _searches(ev: Evaluation) -> list[_Block]:
     s = ev.searches
+    if s.empty:  # model files trained elsewhere: no grid search here
+        return []
     rows = []
     for (held_out, model), group in s.groupby(["held_out", "model"], sort=True):
         chosen = group[group["chosen"]]
