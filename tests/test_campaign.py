@@ -16,7 +16,7 @@ from prcontact.cli import main
 from prcontact.data.schema import TABLES, DatasetError
 from prcontact.data.store import load_dataset
 from prcontact.errors import ConfigError
-from prcontact.robot import load_robot
+from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.campaign import (
     CampaignConfig,
     Counterfactuals,
@@ -26,7 +26,7 @@ from prcontact.sim.campaign import (
 )
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.episode import run_event
-from prcontact.sim.runner import run_campaign
+from prcontact.sim.runner import load_inputs, run_campaign
 
 from conftest import IMES_TOML, ROOT, tiny_campaign
 
@@ -320,3 +320,49 @@ def test_dataset_summary_and_simulate_commands(dataset_dir, tmp_path, capsys):
     assert main(["simulate", "--n-jobs", "0"]) == 2
     assert "--n-jobs must be" in capsys.readouterr().err
     assert main(["dataset", "summary", str(tmp_path / "nothing")]) == 2
+
+
+def workspace_campaign(tmp_path, table: str, name: str = "ws.toml"):
+    path = tiny_campaign(tmp_path, name)
+    text = path.read_text()
+    start = text.index("[[configurations]]")
+    end = text.index("[ranges]")
+    path.write_text(text[:start] + table + "\n" + text[end:])
+    return path
+
+
+def test_a_workspace_campaign_draws_its_configurations(tmp_path):
+    """Space-filling poses within the bounds, away from singularities by the plant's own
+    measure, each taking every contact; the same on every load; recorded in the
+    campaign's definition."""
+    table = "[workspace]\ncount = 4\nseed = 3\nradius = 0.1\nphi_deg = [-10.0, 10.0]\n"
+    inputs = load_inputs(workspace_campaign(tmp_path, table))
+    drawn = inputs.config.configurations
+    assert [c.name for c in drawn] == ["w00", "w01", "w02", "w03"]
+    poses = np.array([c.pose for c in drawn])
+    assert np.all(np.hypot(poses[:, 0], poses[:, 1]) <= 0.1)
+    assert np.all(np.abs(np.degrees(poses[:, 2])) <= 10.0)
+    assert len({tuple(p) for p in poses.round(4)}) == 4
+    measure = RobotModel(inputs.plant).singularity_measure(poses)
+    assert np.all(measure.platform >= 0.5) and np.all(measure.legs >= 0.3)
+    assert len(catalogue(inputs.config, inputs.plant, inputs.bench)) == 4 * 3  # every case
+    assert load_inputs(workspace_campaign(tmp_path, table)).config.configurations == drawn
+    recorded = inputs.definition["campaign"]["configurations"]
+    assert [c["name"] for c in recorded] == ["w00", "w01", "w02", "w03"]
+    other = load_inputs(workspace_campaign(tmp_path, table.replace("seed = 3", "seed = 4")))
+    assert other.config.configurations != drawn
+
+
+def test_a_workspace_that_cannot_be_met_says_which_keys_to_change(tmp_path):
+    impossible = "[workspace]\ncount = 2\nmin_platform_measure = 50.0\n"
+    with pytest.raises(ConfigError, match=r"only 0 of 2 configurations .* lower count"):
+        load_inputs(workspace_campaign(tmp_path, impossible))
+    both = tiny_campaign(tmp_path, "both.toml")
+    both.write_text(both.read_text() + "\n[workspace]\ncount = 2\n")
+    with pytest.raises(ConfigError, match="not both"):
+        load_campaign(both)
+
+
+def test_the_workspace_campaign_file_loads():
+    config = load_campaign(ROOT / "configs" / "workspace.toml")
+    assert config.workspace.count == 24 and config.repetitions == 1

@@ -39,6 +39,7 @@ from prcontact.sim.scenario import (
     place_body_part,
     planned_motion,
 )
+from prcontact.sim.workspace import Workspace
 from prcontact.tomlio import Table, load_dataclass, read_toml
 
 COLLISION_TARGETS = tuple(robot_geoms())
@@ -208,6 +209,10 @@ class CampaignConfig:
         Robot bodies met by collisions (:func:`~prcontact.sim.mjcf.robot_geoms`).
     clampings : tuple of str
         Chains clamped (``leg1`` ... ``leg3``).
+    workspace : Workspace, optional
+        Draw the configurations over the workspace instead
+        (:mod:`prcontact.sim.workspace`; :func:`prcontact.sim.runner.load_inputs` draws
+        them, and the campaign records them).
     ranges, recording, counterfactuals : dataclass
         See the classes.
     """
@@ -223,6 +228,7 @@ class CampaignConfig:
     ranges: Ranges = field(default_factory=Ranges)
     recording: Recording = field(default_factory=Recording)
     counterfactuals: Counterfactuals = field(default_factory=Counterfactuals)
+    workspace: Workspace | None = None
 
     def __post_init__(self) -> None:
         if self.repetitions < 1:
@@ -305,7 +311,24 @@ def load_campaign(path: str | Path) -> CampaignConfig:
     """
     path = Path(path)
     data = dict(read_toml(path))
-    configurations = None
+    configurations = workspace = None
+    if "workspace" in data:
+        if "configurations" in data:
+            raise ConfigError(
+                f"{path}: give [[configurations]] or [workspace], not both (a workspace "
+                "draws its own configurations)"
+            )
+        t = Table({"workspace": data.pop("workspace")}, "", str(path)).table("workspace")
+        workspace = t.build(
+            Workspace,
+            count=t.integer("count", Workspace.count),
+            seed=t.integer("seed", Workspace.seed),
+            radius=t.number("radius", Workspace.radius),
+            phi_deg=t.vector("phi_deg", 2, Workspace.phi_deg),
+            min_platform_measure=t.number("min_platform_measure", Workspace.min_platform_measure),
+            min_leg_measure=t.number("min_leg_measure", Workspace.min_leg_measure),
+        )
+        t.finish()
     if "configurations" in data:
         table = Table({"configurations": data.pop("configurations")}, "", str(path))
         configurations = []
@@ -324,6 +347,8 @@ def load_campaign(path: str | Path) -> CampaignConfig:
         config = Table({}, "configurations", str(path)).build(
             functools.partial(replace, config), configurations=tuple(configurations)
         )
+    if workspace is not None:
+        config = replace(config, workspace=workspace)
     return config
 
 

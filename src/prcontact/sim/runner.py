@@ -23,6 +23,7 @@ from prcontact.sim.config import BenchConfig, load_bench
 from prcontact.sim.episode import failed_event, run_event
 from prcontact.sim.plant import PlantError
 from prcontact.sim.scenario import Scenario
+from prcontact.sim.workspace import draw_configurations
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,8 +71,6 @@ def load_inputs(path: str | Path, quick: bool = False) -> CampaignInputs:
     """
     path = Path(path)
     config = load_campaign(path)
-    if quick:
-        config = config.quick()
     robot_path = path.parent / config.robot
     bench_path = path.parent / config.bench
     sets = load_robot_sets(robot_path)
@@ -79,6 +78,11 @@ def load_inputs(path: str | Path, quick: bool = False) -> CampaignInputs:
         if name not in sets:
             raise ConfigError(f"{robot_path}: needs a '{name}' parameter set for a campaign")
     bench = load_bench(bench_path)
+    if config.workspace is not None:
+        drawn = draw_configurations(config.workspace, config, sets["plant"], bench)
+        config = dataclasses.replace(config, configurations=drawn)
+    if quick:
+        config = config.quick()
     # the bench's settings as loaded, the stack's file included (not the files' bytes: a
     # comment is no other campaign, a changed stack.toml is)
     settings = json.dumps(dataclasses.asdict(bench), sort_keys=True).encode()
