@@ -4,6 +4,7 @@ runs (joblib, Dask), bit-identical data, validated loading."""
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -195,6 +196,7 @@ def test_campaign_is_resumable_after_a_kill_and_bit_identical(tmp_path):
     assert manifest["timing"]["runs_before"] == 1 and manifest["timing"]["runs_now"] == 2
     assert [p.name for p in runs.iterdir() if p.name.startswith(".")] == []  # cleaned up
     assert table_hashes(killed) == table_hashes(whole)
+    assert "warnings" not in manifest and len(manifest["code"]) == 1  # the same code
     # and the same seed gives the same data when run from scratch once more
     again = tmp_path / "again"
     run_campaign(campaign, again, n_jobs=1, progress=False)
@@ -366,3 +368,20 @@ def test_a_workspace_that_cannot_be_met_says_which_keys_to_change(tmp_path):
 def test_the_workspace_campaign_file_loads():
     config = load_campaign(ROOT / "configs" / "workspace.toml")
     assert config.workspace.count == 24 and config.repetitions == 1
+
+
+def test_runs_of_other_code_are_named_on_resume(tmp_path):
+    """A kept campaign simulated by other code (a fingerprint of the simulating sources
+    is recorded) is reused with a warning, and a resume mixing two versions says so."""
+    from prcontact.sim.runner import code_fingerprint
+
+    campaign, out = tiny_campaign(tmp_path, cases='["platform"]'), tmp_path / "c"
+    assert "warnings" not in run_campaign(campaign, out, progress=False)
+    (out / "code.json").write_text(json.dumps({"fingerprints": ["0" * 16]}))
+    manifest = run_campaign(campaign, out, progress=False)
+    assert manifest["code"] == ["0" * 16]
+    assert "simulated by other code than this" in manifest["warnings"][0]
+    shutil.rmtree(next((out / "runs").iterdir()))  # one run to simulate again
+    manifest = run_campaign(campaign, out, progress=False)
+    assert manifest["code"] == ["0" * 16, code_fingerprint()]
+    assert "2 versions of the code" in manifest["warnings"][0]

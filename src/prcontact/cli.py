@@ -205,6 +205,8 @@ def simulate(
         f"{tables['samples']['rows']} samples ({detected} detected in contact), "
         f"{tables['counterfactuals']['rows']} counterfactual outcomes in {out}"
     )
+    for warning in manifest.get("warnings", []):
+        typer.echo(f"warning: {warning}")
     typer.echo(json.dumps(realism(data.events, data.samples), indent=1))
 
 

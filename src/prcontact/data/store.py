@@ -3,6 +3,8 @@
 Layout of ``DIR``::
 
     campaign.json           the campaign definition this directory belongs to
+    code.json               fingerprints of the code that simulated the runs (one, unless
+                            the code changed between a start and a resume)
     runs/<scenario>/        one finished run: samples.parquet, counterfactuals.parquet,
                             event.json (the directory appears by an atomic rename)
     samples.parquet         all samples, in catalogue order
@@ -114,6 +116,37 @@ class CampaignStore:
                 )
         else:
             write_json(path, definition)
+
+    def record_code(self, fingerprint: str) -> list[str]:
+        """Record that the code of ``fingerprint`` simulates runs here.
+
+        Parameters
+        ----------
+        fingerprint : str
+            A hash of the code that makes the data.
+
+        Returns
+        -------
+        list of str
+            Every fingerprint that simulated runs in this directory, in order.
+        """
+        codes = self.codes()
+        if fingerprint not in codes:
+            codes.append(fingerprint)
+            write_json(self.root / "code.json", {"fingerprints": codes})
+        return codes
+
+    def codes(self) -> list[str]:
+        """The fingerprints of :meth:`record_code`.
+
+        Returns
+        -------
+        list of str
+            In order; empty before the first run (or in a directory from before they were
+            recorded).
+        """
+        path = self.root / "code.json"
+        return list(json.loads(path.read_text())["fingerprints"]) if path.exists() else []
 
     def run_dir(self, scenario: str) -> Path:
         """Directory of a finished run.

@@ -90,6 +90,8 @@ def reproduce(
         f"{manifest['timing']['seconds']:.0f} s; summary.png and realism.json in "
         f"{out / 'campaign'}"
     )
+    for warning in manifest.get("warnings", []):
+        echo(f"warning: {warning}")
 
     from prcontact.pipeline.evaluation import evaluate as run_evaluation
     from prcontact.pipeline.evaluation import train as train_models

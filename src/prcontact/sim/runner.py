@@ -150,6 +150,8 @@ def run_campaign(
     store.prepare(inputs.definition)
     runs = catalogue(inputs.config, inputs.plant, inputs.bench)
     todo = [r for r in runs if not store.is_done(r.scenario.name)]
+    code, known = code_fingerprint(), store.codes()
+    codes = store.record_code(code) if todo else known
     args = (inputs.model, inputs.plant, inputs.bench, inputs.config)
     if todo:
         _warm_up(inputs.model, inputs.plant, inputs.bench)
@@ -173,7 +175,41 @@ def run_campaign(
         "runs_now": len(todo),
         "runs_before": len(runs) - len(todo),
     }
+    manifest["code"] = codes
+    if len(codes) > 1:
+        why = f"{len(codes)} versions of the code (it changed between a start and a resume)"
+    elif (codes and codes[-1] != code) or (len(runs) > len(todo) and not known):
+        why = "other code than this (its sources changed since, or were not recorded)"
+    else:
+        why = ""
+    if why:
+        manifest["warnings"] = [
+            f"the runs in {store.root} were simulated by {why}: delete the directory and "
+            "run again for data of this code"
+        ]
     return manifest
+
+
+# the packages whose code makes a campaign's data
+SIMULATION_SOURCES = ("compiled.py", "robot", "control", "monitor", "sim")
+
+
+def code_fingerprint() -> str:
+    """A hash of the source files that simulate a campaign (bench, stack, monitor, model).
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits; any edit of those files changes it.
+    """
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for name in SIMULATION_SOURCES:
+        path = package / name
+        for source in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
+            digest.update(source.relative_to(package).as_posix().encode())
+            digest.update(source.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def _execute(
