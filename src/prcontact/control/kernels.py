@@ -267,13 +267,13 @@ STATE_FIELDS = (
 _SEGMENTS, _WORK, STATE_SIZE = offsets(STATE_FIELDS)[11:]
 # The stack's settings buffer.
 SETTINGS_FIELDS = (
-    ("K", (3,)),  # impedance stiffness
-    ("K_reaction", (3,)),  # stiffness during a reaction
-    ("k_o", (3,)),  # observer gains
-    ("eps", (3,)),  # detection thresholds
-    ("hard", (3,)),  # hard limits
-    ("zero_g_damping", (3,)),
-    ("scalars", (5,)),  # see _ALPHA ...
+    ("_K", (3,)),  # impedance stiffness
+    ("_K_reaction", (3,)),  # stiffness during a reaction
+    ("_k_o", (3,)),  # observer gains
+    ("_eps", (3,)),  # detection thresholds
+    ("_hard", (3,)),  # hard limits
+    ("_zero_g_damping", (3,)),
+    ("_scalars", (5,)),  # see _ALPHA ...
 )
 _K, _K_REACTION, _K_O, _EPS, _HARD, _ZERO_G_D, _SCALARS, SETTINGS_SIZE = offsets(SETTINGS_FIELDS)
 # the scalars: filter coefficient, sample time, damping ratio, torque limit, friction

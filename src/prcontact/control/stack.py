@@ -61,13 +61,13 @@ class RobotStack:
         reactions = config.reactions
         self._settings = np.zeros(SETTINGS_SIZE)
         bind(self, self._settings, SETTINGS_FIELDS)
-        self.K[:] = config.impedance.stiffness
-        self.K_reaction[:] = reactions.stiffness
-        self.k_o[:] = config.observer.gain
-        self.eps[:] = config.detection.threshold
-        self.hard[:] = config.detection.hard_limit
-        self.zero_g_damping[:] = reactions.zero_g_damping
-        self.scalars[:] = (
+        self._K[:] = config.impedance.stiffness
+        self._K_reaction[:] = reactions.stiffness
+        self._k_o[:] = config.observer.gain
+        self._eps[:] = config.detection.threshold
+        self._hard[:] = config.detection.hard_limit
+        self._zero_g_damping[:] = reactions.zero_g_damping
+        self._scalars[:] = (
             1.0 if fc is None else 1.0 - math.exp(-2.0 * math.pi * fc * config.dt),
             config.dt,
             config.impedance.damping_ratio,
