@@ -11,7 +11,12 @@ from sklearn.base import clone
 from sklearn.model_selection import GridSearchCV
 
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier, paper_grid
-from prcontact.learn.evaluate import TrainingConfig, leave_one_configuration_out
+from prcontact.learn.evaluate import (
+    TrainingConfig,
+    grid_search,
+    leave_one_configuration_out,
+    spatial_blocks,
+)
 from prcontact.learn.features import line_of_action_distances
 from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.monitor.networks import ModelFileError, load_model
@@ -270,3 +275,45 @@ def test_grid_search_runs_on_a_dask_cluster():
     np.testing.assert_allclose(
         remote.cv_results_["mean_test_score"], local.cv_results_["mean_test_score"]
     )
+
+
+def test_spatial_blocks_group_nearby_configurations():
+    # six configurations: three around (-0.1, 0), three around (+0.1, 0.05, 10 deg)
+    centres = {
+        "a": (-0.1, 0.0, 0.0),
+        "b": (-0.09, 0.01, 0.02),
+        "c": (-0.11, -0.01, -0.02),
+        "d": (0.1, 0.05, 0.17),
+        "e": (0.11, 0.06, 0.19),
+        "f": (0.09, 0.04, 0.15),
+    }
+    rng = np.random.default_rng(0)
+    configuration = np.repeat(list(centres), 50)
+    poses = np.array([centres[c] for c in configuration]) + rng.normal(0.0, 0.002, (300, 3))
+    samples = pd.DataFrame(poses, columns=["x_hat_x", "x_hat_y", "x_hat_phi"])
+    blocks = spatial_blocks(samples, configuration, 2)
+    by_configuration = pd.Series(blocks).groupby(configuration).unique()
+    assert all(len(b) == 1 for b in by_configuration)  # a configuration stays whole
+    left, right = {by_configuration[c][0] for c in "abc"}, {by_configuration[c][0] for c in "def"}
+    assert len(left) == len(right) == 1 and left != right
+
+
+def test_grid_search_folds_by_block_when_asked(robot):
+    samples = synthetic_samples(n=600, configurations=("a", "b", "c", "d", "e", "f"))
+    config = TrainingConfig(n_jobs=1, cv_blocks=3)
+    search = grid_search(
+        contact_type_classifier(),
+        samples,
+        samples["contact_type"] == "clamping",
+        samples["configuration"].to_numpy(),
+        config,
+    )
+    assert search.n_splits_ == 3
+    search = grid_search(
+        contact_type_classifier(),
+        samples,
+        samples["contact_type"] == "clamping",
+        samples["configuration"].to_numpy(),
+        TrainingConfig(n_jobs=1),
+    )
+    assert search.n_splits_ == 6  # one fold per configuration, as the paper

@@ -214,16 +214,27 @@ GridOption = Annotated[
     str, typer.Option(help="Hyper-parameter grid: small (12 points) or paper (200 points).")
 ]
 DataOption = Annotated[Path, typer.Option("--data", help="Campaign (dataset) directory.")]
+CvBlocksOption = Annotated[
+    int,
+    typer.Option(
+        help="Grid-search folds: 0 for one per configuration, K for K spatial blocks of "
+        "configurations (for campaigns over the workspace)."
+    ),
+]
 
 
-def _training(grid: str, n_jobs: int, scheduler: str | None):
+def _training(grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int = 0):
     from prcontact.learn.evaluate import GRIDS, TrainingConfig
 
     if grid not in GRIDS:
         raise ConfigError(f"unknown grid '{grid}'; choose one of: {', '.join(GRIDS)}")
     if n_jobs == 0 or n_jobs < -1:
         raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
-    return TrainingConfig(grid=grid, n_jobs=n_jobs, scheduler=scheduler)
+    if cv_blocks < 0 or cv_blocks == 1:
+        raise ConfigError(
+            f"--cv-blocks must be 0 (one fold per configuration) or >= 2, got {cv_blocks}"
+        )
+    return TrainingConfig(grid=grid, n_jobs=n_jobs, scheduler=scheduler, cv_blocks=cv_blocks)
 
 
 @app.command()
@@ -238,12 +249,13 @@ def train(
     grid: GridOption = "small",
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
+    cv_blocks: CvBlocksOption = 0,
 ) -> None:
     """Fit both classifiers on every configuration; write their model files (JSON)."""
     from prcontact.pipeline.evaluation import train as train_models
 
     result = train_models(
-        data, load_robot(robot, "model"), _training(grid, n_jobs, scheduler), out
+        data, load_robot(robot, "model"), _training(grid, n_jobs, scheduler, cv_blocks), out
     )
     typer.echo(json.dumps(result, indent=1))
 
@@ -264,6 +276,7 @@ def evaluate(
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
     n_boot: Annotated[int, typer.Option(help="Bootstrap resamples of events.")] = 200,
+    cv_blocks: CvBlocksOption = 0,
     models: Annotated[
         Path | None,
         typer.Option(
@@ -281,7 +294,7 @@ def evaluate(
     summary = run_evaluation(
         data,
         load_robot(robot, "model"),
-        _training(grid, n_jobs, scheduler),
+        _training(grid, n_jobs, scheduler, cv_blocks),
         out,
         reactions,
         n_boot,

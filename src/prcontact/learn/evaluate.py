@@ -60,6 +60,12 @@ class TrainingConfig:
     ensemble_members : int
         Members of the deep ensemble of contact-type networks (the chosen architecture,
         each with its own seed and a bootstrap sample of the training events); 0 for none.
+    cv_blocks : int
+        Folds of the grid searches' cross-validation: 0 for one per configuration (the
+        paper's); ``K`` for ``K`` spatial blocks of configurations
+        (:func:`spatial_blocks`) once there are more configurations than that, so that a
+        campaign over the workspace is not cross-validated in one fold per pose, and its
+        validation poses lie away from the training ones.
     """
 
     grid: str = "small"
@@ -68,6 +74,7 @@ class TrainingConfig:
     n_jobs: int = -1
     scheduler: str | None = None
     ensemble_members: int = 5
+    cv_blocks: int = 0
 
 
 def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:
@@ -129,6 +136,8 @@ def grid_search(
     sklearn.model_selection.GridSearchCV
         Fitted; ``best_estimator_`` is refitted on all of ``X``.
     """
+    if 0 < config.cv_blocks < len(np.unique(groups)):
+        groups = spatial_blocks(X, groups, config.cv_blocks, config.random_state)
     search = GridSearchCV(
         clone(pipeline),
         GRIDS[config.grid](),
@@ -143,6 +152,52 @@ def grid_search(
     with _backend(config.scheduler):
         search.fit(X, y, groups=groups)
     return search
+
+
+# a platform rotation counts with the coupling radius (m/rad), as the retraction's path
+_ROTATION_RADIUS = 0.107
+
+
+def spatial_blocks(
+    samples: pd.DataFrame, configuration: np.ndarray, k: int, random_state: int = 0
+) -> np.ndarray:
+    """Group configurations into ``k`` blocks of nearby poses.
+
+    Each configuration's pose is the median of the robot's own pose estimate over its
+    samples (``x_hat_*``, the rotation scaled by the coupling radius, 0.107 m); k-means
+    (scikit-learn) groups the poses, so a block's configurations lie near each other and
+    away from the other blocks'.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        Samples with ``x_hat_x``, ``x_hat_y``, ``x_hat_phi``.
+    configuration : numpy.ndarray
+        The configuration of each sample.
+    k : int
+        Blocks (at most the number of configurations).
+    random_state : int
+        Seed of k-means.
+
+    Returns
+    -------
+    numpy.ndarray
+        The block (``block_0`` ...) of each sample.
+    """
+    from sklearn.cluster import KMeans
+
+    frame = pd.DataFrame(
+        {
+            "configuration": np.asarray(configuration),
+            "x": samples["x_hat_x"].to_numpy(),
+            "y": samples["x_hat_y"].to_numpy(),
+            "phi": _ROTATION_RADIUS * samples["x_hat_phi"].to_numpy(),
+        }
+    )
+    poses = frame.groupby("configuration", sort=True)[["x", "y", "phi"]].median()
+    labels = KMeans(n_clusters=k, n_init=10, random_state=random_state).fit_predict(poses)
+    block = dict(zip(poses.index, (f"block_{b}" for b in labels), strict=True))
+    return frame["configuration"].map(block).to_numpy()
 
 
 @dataclass
