@@ -317,3 +317,22 @@ def test_grid_search_folds_by_block_when_asked(robot):
         TrainingConfig(n_jobs=1),
     )
     assert search.n_splits_ == 6  # one fold per configuration, as the paper
+
+
+def test_held_out_blocks_keep_each_samples_configuration(robot):
+    """With cv_blocks the held-out unit is a block of nearby configurations: each block
+    is predicted by models that saw none of its configurations."""
+    configurations = {"a": -0.1, "b": -0.09, "c": -0.11, "d": 0.1, "e": 0.09, "f": 0.11}
+    samples = synthetic_samples(n=900, configurations=tuple(configurations))
+    samples["x_hat_x"] = samples["configuration"].map(configurations) + 0.001 * np.sin(
+        np.arange(len(samples))
+    )
+    events = samples.groupby("event_id").head(1)
+    history = events.assign(t=events["t"] - 0.1, contact_detected=False, contact_points=0)
+    with_history = pd.concat([history, samples]).reset_index(drop=True)
+    config = TrainingConfig(decimate=1, n_jobs=1, ensemble_members=0, cv_blocks=2)
+    p = leave_one_configuration_out(with_history, robot, config).predictions
+    assert set(p["configuration"]) == {"block_0", "block_1"}
+    members = p.groupby("configuration")["pose_configuration"].unique().map(set)
+    assert sorted(map(sorted, members)) == [["a", "b", "c"], ["d", "e", "f"]]
+    assert p["p_clamping"].between(0, 1).all()

@@ -452,7 +452,10 @@ CONTACT_MODELS = {"": False, "_time_course": True}
 def leave_one_configuration_out(
     samples: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
 ) -> Evaluation:
-    """Train on all configurations but one and predict it, for each in turn.
+    """Train on all configurations but one and predict it, for each in turn; with
+    ``config.cv_blocks``, the same over spatial blocks of configurations
+    (:func:`spatial_blocks`): then ``configuration`` names the held-out block and
+    ``pose_configuration`` each sample's configuration.
 
     Two contact-type networks are evaluated side by side: the paper's (``F_ext_hat``
     only: ``p_clamping``) and one with the contact's time course
@@ -476,6 +479,11 @@ def leave_one_configuration_out(
     """
     data = classified_samples(add_time_course(samples))
     check_time_course_history(samples, data.index)
+    if 0 < config.cv_blocks < data["configuration"].nunique():
+        # held-out blocks of nearby configurations: the block is the unit held out,
+        # tuned on and reported ("configuration"); each sample keeps its own
+        blocks = spatial_blocks(data, data["configuration"].to_numpy(), config.cv_blocks)
+        data = data.assign(pose_configuration=data["configuration"], configuration=blocks)
     configurations = sorted(data["configuration"].astype(str).unique())
     if len(configurations) < 2:
         raise ValueError(
@@ -555,6 +563,8 @@ def _prediction_table(
             **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
         }
     )
+    if "pose_configuration" in samples:  # held out by blocks: each sample's own
+        table["pose_configuration"] = samples["pose_configuration"].astype(str).to_numpy()
     for suffix, model in contact.items():
         table[f"p_clamping{suffix}"] = model.predict_proba(samples)[:, 1]
         if config.ensemble_members:
