@@ -196,7 +196,8 @@ def _shorten(model, x, path, config) -> ReactionTarget:
     ``path(s)`` gives the poses ``(..., 3)`` for a fraction ``s``, a scalar or one per pose.
     """
     fractions = np.linspace(1.0, 0.0, config.reach_checks + 1)[::-1][1:]  # (0, 1], ascending
-    poses = np.stack([path(s) for s in fractions], 0)  # (K, ..., 3)
+    # all fractions in one call, broadcast against the poses: (K, ..., 3)
+    poses = path(fractions.reshape((-1,) + (1,) * (np.ndim(x) - 1)))
     ok = feasible(model, poses, config)
     # the path is feasible up to the first infeasible check
     upto = np.cumprod(ok, axis=0).astype(bool)
@@ -280,10 +281,10 @@ def retraction_target(
     )
 
 
-def _chain_joint_pose(model, x, chain, dqa, dqp, keep):
-    """The pose after chain ``chain``'s joints moved by ``dqa``, ``dqp`` (batched)."""
+def _chain_joint_pose(model, x, chain, angles, dqa, dqp, keep):
+    """The pose after chain ``chain``'s joints moved by ``dqa``, ``dqp`` from their
+    ``angles`` at ``x`` (batched)."""
     L = model.packed.legs[chain]  # (..., ncol) per pose
-    angles = model.inverse_kinematics(x)
     qa = np.take_along_axis(angles.qa, chain[..., None], -1)[..., 0] + dqa
     qp = np.take_along_axis(angles.qp, chain[..., None], -1)[..., 0] + dqp
     t1 = L[..., PSI] + qa
@@ -309,7 +310,7 @@ def _chain_joint_pose(model, x, chain, dqa, dqp, keep):
         )
         phi = x[..., 2] + (turn + np.pi) % (2.0 * np.pi) - np.pi
     p = C_new - _rot(b, phi)
-    return np.concatenate([p, phi[..., None]], -1)
+    return np.concatenate([p, np.broadcast_to(phi, p.shape[:-1])[..., None]], -1)
 
 
 def opening_target(
@@ -360,8 +361,12 @@ def opening_target(
         dqa = config.opening_active_angle * np.sign(tau_i)
     dqp = -config.opening_passive_angle
     keep = config.opening_keep
+    angles = model.inverse_kinematics(x)  # once: every fraction starts from them
     return _shorten(
-        model, x, lambda s: _chain_joint_pose(model, x, chain, s * dqa, s * dqp, keep), config
+        model,
+        x,
+        lambda s: _chain_joint_pose(model, x, chain, angles, s * dqa, s * dqp, keep),
+        config,
     )
 
 
