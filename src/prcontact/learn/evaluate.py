@@ -541,18 +541,28 @@ def leave_one_configuration_out(
     )
 
 
-def _prediction_table(
-    samples: pd.DataFrame,
-    configuration: str,
-    contact: dict[str, Pipeline],
-    chain: Pipeline,
-    train: pd.DataFrame,
-    config: TrainingConfig,
+def prediction_frame(
+    samples: pd.DataFrame, configuration: str | np.ndarray, p_chain: np.ndarray
 ) -> pd.DataFrame:
-    """Predictions of ``samples`` by fitted models, and by deep ensembles fitted on
-    ``train`` with each contact-type model's hyper-parameters."""
-    p_chain = chain_probabilities(chain, samples)
-    table = pd.DataFrame(
+    """The columns every table of predictions starts with: each sample's identity, truth
+    and chain probabilities (the contact-type probabilities are added to it).
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        Classified samples.
+    configuration : str or numpy.ndarray
+        The held-out configuration (or block), or each sample's.
+    p_chain : numpy.ndarray
+        Probabilities of chains 0, 1, 2, (N, 3).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``sample``, ``event_id``, ``configuration``, ``t_since_detection``,
+        ``contact_type``, ``chain``, ``p_chain_0`` .. ``p_chain_2``.
+    """
+    return pd.DataFrame(
         {
             "sample": samples.index.to_numpy(),
             "event_id": samples["event_id"].to_numpy(),
@@ -563,6 +573,19 @@ def _prediction_table(
             **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
         }
     )
+
+
+def _prediction_table(
+    samples: pd.DataFrame,
+    configuration: str,
+    contact: dict[str, Pipeline],
+    chain: Pipeline,
+    train: pd.DataFrame,
+    config: TrainingConfig,
+) -> pd.DataFrame:
+    """Predictions of ``samples`` by fitted models, and by deep ensembles fitted on
+    ``train`` with each contact-type model's hyper-parameters."""
+    table = prediction_frame(samples, configuration, chain_probabilities(chain, samples))
     if "pose_configuration" in samples:  # held out by blocks: each sample's own
         table["pose_configuration"] = samples["pose_configuration"].astype(str).to_numpy()
     for suffix, model in contact.items():

@@ -36,6 +36,7 @@ from prcontact.learn.evaluate import (
     fit_ensemble,
     fit_models,
     leave_one_configuration_out,
+    prediction_frame,
 )
 from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import model_inputs, save_model
@@ -131,20 +132,13 @@ def apply_models(
     p_chain = np.zeros((len(classified), 3))
     p_chain[:, np.asarray(chain.classes, dtype=int)] = proba(models / "chain.json")
     member_p = np.column_stack([proba(path)[:, 1] for path in members])
-    table = pd.DataFrame(
-        {
-            "sample": classified.index.to_numpy(),
-            "event_id": classified["event_id"].to_numpy(),
-            "configuration": classified["configuration"].astype(str).to_numpy(),
-            "t_since_detection": classified["t_since_detection"].to_numpy(),
-            "contact_type": classified["contact_type"].astype(str).to_numpy(),
-            "chain": classified["chain"].to_numpy(),
-            **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
-            **{column: proba(models / name)[:, 1] for column, name in CONTACT_MODEL_FILES.items()},
-            "p_clamping_time_course_ensemble": member_p.mean(axis=1),
-            "ensemble_time_course_std": member_p.std(axis=1),
-        }
+    table = prediction_frame(
+        classified, classified["configuration"].astype(str).to_numpy(), p_chain
     )
+    for column, name in CONTACT_MODEL_FILES.items():
+        table[column] = proba(models / name)[:, 1]
+    table["p_clamping_time_course_ensemble"] = member_p.mean(axis=1)
+    table["ensemble_time_course_std"] = member_p.std(axis=1)
     return table, {**load_model(members[0]).metadata, "members": len(members)}
 
 
