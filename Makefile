@@ -9,7 +9,7 @@ BIN := $(VENV)/bin
 
 # the robot side's kernels, built ahead of time (src/prcontact/compiled.py lists the sources)
 KERNEL_SOURCES := $(addprefix src/prcontact/,compiled.py robot/buffers.py robot/parameters.py \
-	robot/realtime.py control/reactions.py control/kernels.py monitor/kernels.py)
+	robot/realtime.py control/reactions.py control/kernels.py monitor/kernels.py sim/kernels.py)
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)

@@ -1,8 +1,11 @@
 """Real-time factor of the closed loop (MuJoCo plant + robot-side stack) on one core.
 
 Run: ``.venv/bin/python benchmarks/closed_loop.py``. Prints, per scenario, the simulated
-time over the wall time (aim >= 20x real time) and the time per 1 kHz tick, and splits a
-tick into plant (MuJoCo and sensors) and stack (model, observer, control).
+time over the wall time and the time per 1 kHz tick; splits a tick into plant (MuJoCo and
+sensors) and stack (model, observer, control); and times campaign events as a campaign
+runs them, counterfactual branches included (the figure that sets a campaign's time; aim
+>= 50x real time), beside MuJoCo's own step on the same core at the same moment (this
+shared machine's speed varies by up to 1.7x from minute to minute).
 """
 
 from __future__ import annotations
@@ -11,14 +14,18 @@ import os
 import platform
 import time
 
+import mujoco
 import numpy as np
 
 from prcontact.control.reactions import Action
 from prcontact.control.stack import RobotStack
 from prcontact.robot import RobotModel, load_robot
-from prcontact.sim.bench import react_on_detection, run_scenario
+from prcontact.sim.bench import ClosedLoop, react_on_detection, run_scenario
+from prcontact.sim.campaign import catalogue
 from prcontact.sim.config import BenchConfig
+from prcontact.sim.episode import run_event
 from prcontact.sim.plant import Plant
+from prcontact.sim.runner import load_inputs
 from prcontact.sim.scenario import ContactSpec, Scenario, closing_direction
 
 
@@ -66,9 +73,58 @@ def scenarios(plant_model: RobotModel) -> list[tuple[Scenario, object]]:
     ]
 
 
+def campaign_events(n: int = 12) -> None:
+    """Events of the default campaign spread over its cases, as its workers run them."""
+    inputs = load_inputs("configs/campaign.toml")
+    runs = catalogue(inputs.config, inputs.plant, inputs.bench)
+    chosen = runs[:: max(1, len(runs) // n)][:n]
+    ticks = 0
+    step, run_ticks = ClosedLoop.step, ClosedLoop.run
+
+    def counted_step(loop: ClosedLoop) -> object:
+        nonlocal ticks
+        ticks += 1
+        return step(loop)
+
+    def counted_run(loop: ClosedLoop, n: int, *args: object) -> None:
+        nonlocal ticks
+        ticks += n
+        run_ticks(loop, n, *args)
+
+    ClosedLoop.step, ClosedLoop.run = counted_step, counted_run
+    try:
+        t0 = time.perf_counter()
+        for run in chosen:
+            run_event(run, inputs.model, inputs.plant, inputs.bench, inputs.config)
+        wall = time.perf_counter() - t0
+    finally:
+        ClosedLoop.step, ClosedLoop.run = step, run_ticks
+    simulated = ticks * inputs.bench.stack.dt
+    print(
+        f"  campaign events ({len(chosen)} runs, branches included): "
+        f"{simulated / wall:5.1f}x real time ({wall / ticks * 1e6:5.1f} us per tick, "
+        f"{wall / len(chosen):.2f} s per event)"
+    )
+
+
+def mujoco_step_time(plant_params, bench: BenchConfig) -> float:
+    """Seconds per ``mj_step`` of the plant (no body part) at rest, best of 5."""
+    p = Plant(plant_params, bench)
+    p.reset(np.zeros(3))
+    best = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(2000):
+            mujoco.mj_step(p.model, p.data)
+        best = min(best, (time.perf_counter() - t0) / 2000)
+    return best
+
+
 def main() -> None:
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+        os.sched_setaffinity(
+            0, {int(os.environ.get("BENCH_CPU", min(os.sched_getaffinity(0))))}
+        )  # one core
     model = load_robot("configs/imes_3rrr.toml", "model")
     plant = load_robot("configs/imes_3rrr.toml", "plant")
     bench = BenchConfig()
@@ -108,6 +164,9 @@ def main() -> None:
         f"  per tick: plant (MuJoCo, drives, sensors, truth) {t_plant / n * 1e6:5.1f} us, "
         f"stack (FK, model, observer, trajectory, control) {t_stack / n * 1e6:5.1f} us"
     )
+    print(f"  MuJoCo's mj_step alone: {mujoco_step_time(plant, bench) * 1e6:5.1f} us")
+    campaign_events()
+    print(f"  MuJoCo's mj_step alone: {mujoco_step_time(plant, bench) * 1e6:5.1f} us")
 
 
 if __name__ == "__main__":

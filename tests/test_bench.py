@@ -307,3 +307,99 @@ def test_a_forked_loop_continues_exactly_as_the_original(sets):
         branch.step()
     assert branch.plant.contact_force[0] < loop.plant.contact_force[0]
     assert loop.plant.contact_points[0] > 0
+
+
+def _loop_state(loop):
+    p, s = loop.plant, loop.stack
+    return (
+        p.data.qpos.copy(),
+        p.data.qvel.copy(),
+        p.t,
+        p.contact_force.copy(),
+        s.output.tau_a.copy(),
+        s.output.F_ext_hat.copy(),
+        int(s.output.mode),
+        s.output.contact,
+        s.output.hard_limit,
+        loop.hard_limit_seen,
+        loop.k,
+    )
+
+
+@pytest.mark.parametrize("reaction", [None, Action.RETRACTION, Action.ZERO_G])
+def test_compiled_ticks_run_as_the_steps_bit_for_bit(sets, reaction):
+    """ClosedLoop.run (the plant and the stack in one compiled call per stretch of ticks
+    that keeps the mode) gives what tick-by-tick steps give, exactly: over a reaction's
+    start, a hard limit that switches to zero-g, and a new block of sensor noise."""
+    from prcontact.sim.bench import ClosedLoop
+
+    model, plant = sets
+    bench = BenchConfig()
+    low = replace(bench.stack.detection, hard_limit=(30.0, 11.0, 1.5))
+    bench = replace(bench, stack=replace(bench.stack, detection=low))
+    loop = ClosedLoop(_clamping(sets), model, plant, bench)
+    for _ in range(650):  # the hand is touched, not yet squeezed to the hard limit
+        loop.step()
+    assert loop.plant.contact_points[0] > 0 and not loop.hard_limit_seen
+    stepped, compiled = loop.fork(), loop.fork()
+    if reaction is not None:
+        stepped.stack.command(reaction)
+        compiled.stack.command(reaction)
+    n = 1200
+    by_step = np.zeros(n)
+    for k in range(n):
+        stepped.step()
+        by_step[k] = stepped.plant.contact_force[0]
+    by_run = np.zeros(n)
+    compiled.run(n, by_run)
+    np.testing.assert_array_equal(by_run, by_step)
+    for a, b in zip(_loop_state(compiled), _loop_state(stepped), strict=True):
+        np.testing.assert_array_equal(a, b)
+    if reaction is None:  # the squeeze went on until the hard limit switched to zero-g
+        assert stepped.hard_limit_seen and stepped.stack.output.reason.name == "HARD_LIMIT"
+
+
+def test_compiled_ticks_stop_at_a_watchdog_as_the_steps_do(sets):
+    from prcontact.sim.bench import ClosedLoop
+
+    model, plant = sets
+    loop = ClosedLoop(_clamping(sets), model, plant, BenchConfig())
+    for _ in range(50):
+        loop.step()
+    errors = []
+    for branch in (loop.fork(), loop.fork()):
+        branch.plant._sensing[4] = 2e-9  # the largest loop gap (m): the motion opens more
+        with pytest.raises(PlantError, match="a kinematic loop opened") as e:
+            if not errors:
+                for _ in range(1000):
+                    branch.step()
+            else:
+                branch.run(1000)
+        errors.append((str(e.value), branch.k))
+    assert errors[0] == errors[1]
+
+
+def test_contact_truth_is_mujocos_contact_force(sets):
+    """The contact sensors' truth equals MuJoCo's own contact forces of the step taken."""
+    from prcontact.sim.bench import ClosedLoop
+
+    model, plant = sets
+    loop = ClosedLoop(_clamping(sets), model, plant, BenchConfig())
+    seen = 0
+    for _ in range(1200):
+        loop.step()
+        p = loop.plant
+        m, d = p.model, p.data
+        human = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "human_hand")
+        forces = []
+        for i in range(d.ncon):
+            if human in d.contact.geom[i]:
+                f = np.zeros(6)
+                mujoco.mj_contactForce(m, d, i, f)
+                forces.append(np.linalg.norm(f[:3]))
+        assert p.contact_points[0] == len(forces)
+        if forces:
+            seen += 1
+            assert p.contact_force[0] == pytest.approx(max(forces), rel=1e-12)
+            assert p.contact_force_total[0] == pytest.approx(sum(forces), rel=1e-12)
+    assert seen > 300

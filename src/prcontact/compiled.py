@@ -1,4 +1,5 @@
-"""The robot side's compiled kernels: built ahead of time where they are, else numba's JIT.
+"""The compiled kernels (the robot side's, and the plant's of the bench): built ahead of
+time where they are, else numba's JIT.
 
 Every kernel is decorated with :func:`kernel`. Those called from Python carry their
 signature; ``python -m prcontact.compiled`` (``make kernels``, part of the install)
@@ -34,6 +35,7 @@ SOURCES = (
     "control/reactions.py",
     "control/kernels.py",
     "monitor/kernels.py",
+    "sim/kernels.py",
 )
 _PREFIX = "_kernels_"
 

@@ -148,6 +148,31 @@ class RobotStack:
 
     # --- the tick --------------------------------------------------------------------------
 
+    @property
+    def steady(self) -> bool:
+        """The first tick is done and no command is pending: until a tick changes the mode,
+        each tick is :func:`~prcontact.control.kernels.stack_tick` alone, which a compiled
+        loop may call (the bench's, with :meth:`tick_arguments`)."""
+        return not self._first and self._pending is None
+
+    def tick_arguments(self) -> tuple:
+        """The arguments of :func:`~prcontact.control.kernels.stack_tick` after the
+        measurement for a steady stack: the realtime model's buffers, the stack's state
+        and settings (without ``first``), then the mode (without ``pending``), the flags
+        and the torque command it writes.
+
+        Returns
+        -------
+        tuple
+            ``(L, Pf, model settings, model buffer, info, state, settings, mode, flags,
+            tau_a)``.
+        """
+        rt = self.model
+        return (
+            *(rt._L, rt._Pf, rt.settings, rt.buffer, rt._info, self._state, self._settings),
+            *(int(self.output.mode), self._flags, self.output.tau_a),
+        )
+
     def step(self, m: Measurement) -> StackOutput:
         """Process one measurement; return the torque command and the estimates.
 

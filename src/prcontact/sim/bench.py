@@ -26,6 +26,7 @@ from prcontact.monitor.replay import DecisionLog
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
+from prcontact.sim.kernels import NEEDS_PYTHON
 from prcontact.sim.mjcf import HumanBody
 from prcontact.sim.plant import Plant
 from prcontact.sim.scenario import CONTACT_KINDS, ReactionSpec, Scenario, place_body_part
@@ -375,6 +376,7 @@ class ClosedLoop:
         self.output: StackOutput | None = None
         self.monitor: ContactMonitor | None = None
         self.decision: Decision | None = None
+        self.hard_limit_seen = False
 
     def attach(self, monitor: Callable[[RobotStack], ContactMonitor]) -> ContactMonitor:
         """Put a contact monitor in the loop: from now on it steps the stack and decides.
@@ -410,8 +412,56 @@ class ClosedLoop:
             self.output = self.stack.output
             tau = self.decision.tau_a
         self.plant.apply(tau)
+        self.hard_limit_seen |= self.output.hard_limit
         self.k += 1
         return self.output
+
+    def run(self, n: int, contact_force: np.ndarray | None = None) -> None:
+        """``n`` ticks, as ``n`` calls of :meth:`step` run them (bit for bit), but each
+        stretch of ticks that keeps the stack's mode in one compiled call; for ticks that
+        are not logged (a what-if branch): only the last tick's truth is kept.
+
+        Parameters
+        ----------
+        n : int
+            Ticks.
+        contact_force : numpy.ndarray, optional
+            Gets the largest contact force of the body part after each tick (N), (n,).
+
+        Raises
+        ------
+        PlantError
+            As :meth:`step`; :attr:`hard_limit_seen` includes the ticks before.
+        """
+        forces = np.zeros(n) if contact_force is None else contact_force
+        plant, stack = self.plant, self.stack
+        stepwise = self.monitor is not None or plant.external_wrench.any()
+        k = 0
+        while k < n:
+            if not stepwise and stack.steady:
+                try:
+                    done, why = plant.run_with(stack, n - k, forces[k:])
+                finally:
+                    self.hard_limit_seen |= plant.hard_limit_seen
+                self.k += done
+                k += done
+                plant.raise_for(why)
+                if why != NEEDS_PYTHON:
+                    if done:  # the stack's flags and status of the last tick
+                        self.measurement = plant.measurement()
+                        self.output = stack.after_tick(self.measurement, True)
+                    continue
+                # tick k is measured and ticked; the stack changes its mode in Python
+                self.measurement = plant.measurement()
+                self.output = stack.after_tick(self.measurement, False)
+                plant.apply(self.output.tau_a)
+                self.hard_limit_seen |= self.output.hard_limit
+                self.k += 1
+            else:
+                self.step()
+            if plant.humans:
+                forces[k] = plant.contact_force[0]
+            k += 1
 
     def fork(self) -> ClosedLoop:
         """An independent copy at this tick (plant and stack), for a what-if branch.

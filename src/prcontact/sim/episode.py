@@ -179,6 +179,8 @@ def run_branch(
         ``failure``.
     """
     branch = loop.fork()
+    branch.plant.true_wrench = False  # scored by its contact forces alone
+    branch.hard_limit_seen = False
     stack = branch.stack
     if variant is not None and variant != stack.config.reactions.opening_variant:
         stack.config = replace(
@@ -187,21 +189,18 @@ def run_branch(
     force = float(loop.plant.contact_force[0])
     ticks = round(cf.duration / stack.config.dt)
     forces = np.zeros(ticks)
-    hard = False
     if reaction is not None:
         stack.command(reaction.action, reaction.chain)
     try:
-        for j in range(ticks):
-            out = branch.step()
-            hard |= out.hard_limit
-            if j == 0:  # the reaction starts on the first tick (0 where none of it is in reach)
-                fraction = 0.0 if out.reason == Reason.OUT_OF_REACH else out.reaction_fraction
-            forces[j] = branch.plant.contact_force[0]
+        out = branch.step()  # the reaction starts (0 where none of it is in reach)
+        fraction = 0.0 if out.reason == Reason.OUT_OF_REACH else out.reaction_fraction
+        forces[0] = branch.plant.contact_force[0]
+        branch.run(ticks - 1, forces[1:])
     except PlantError as e:
         nan = math.nan
-        return BranchOutcome(force, nan, nan, nan, nan, hard, failure=str(e))
+        return BranchOutcome(force, nan, nan, nan, nan, branch.hard_limit_seen, failure=str(e))
     return BranchOutcome.from_forces(
-        force, forces, stack.config.dt, cf.release_force, hard, fraction
+        force, forces, stack.config.dt, cf.release_force, branch.hard_limit_seen, fraction
     )
 
 

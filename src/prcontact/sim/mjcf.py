@@ -12,7 +12,7 @@ Following ``../shared/design/PLANT.md``:
   calibrated so that the static contact stiffness is exactly the ISO/TS 15066 spring
   constant: direct-format ``solref = (-K (1 - d) w, -B (1 - d) w)`` with ``w`` the
   constraint's inverse-weight approximation (the two bodies' ``body_invweight0``), read
-  from a first compilation.
+  from a first compilation; each pair has a contact sensor, the plant's contact truth.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import numpy as np
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import BodyParameters, RobotParameters
 from prcontact.sim.config import BenchConfig, BodyPartSpec
+from prcontact.sim.kernels import CONTACT_SLOTS
 
 EQUALITY_SOLREF = "0.002 1"
 EQUALITY_SOLIMP = "0.9999 0.9999 0.001 0.5 2"
@@ -261,6 +262,21 @@ def _build_xml(
                 solref=_fmt(k, b),
                 solimp=_fmt(d, d, 0.001, 0.5, 2),
             )
+
+    sensor = ET.SubElement(root, "sensor")
+    for h in humans:
+        for g in robot_geoms():
+            ET.SubElement(
+                sensor,
+                "contact",
+                name=f"contact_{h.name}_{g}",
+                geom1=f"human_{h.name}",
+                geom2=g,
+                num=str(CONTACT_SLOTS),
+                data="found force pos",
+            )
+    # the plant's kernels see that MuJoCo reset a diverged state by this clock (last)
+    ET.SubElement(sensor, "clock", name="clock")
 
     actuator = ET.SubElement(root, "actuator")
     for i in range(3):

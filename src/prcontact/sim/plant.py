@@ -14,21 +14,42 @@ import math
 
 import mujoco
 import numpy as np
-from numba import njit
 
 from prcontact.control.interface import Measurement, seconds
+from prcontact.control.stack import RobotStack
 from prcontact.errors import PrcontactError
+from prcontact.robot.buffers import bind, copy_with_views
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
 from prcontact.sim.config import BenchConfig
+from prcontact.sim.kernels import (
+    CLOCK_DRAW,
+    CLOCK_HARD,
+    CLOCK_JUMPED,
+    CLOCK_NS,
+    CLOCK_STATUS,
+    CLOCK_TICK,
+    CLOCK_WHY,
+    CONTACT_SLOTS,
+    NEEDS_NOISE,
+    NOISE_DRAWS,
+    NOT_FINITE,
+    STATE,
+    STATE_INVALID,
+    STATE_SIZE,
+    TOO_MANY_POINTS,
+    closed_loop_ticks,
+    human_contact_rows,
+    plant_apply,
+    plant_measure,
+)
 from prcontact.sim.mjcf import HumanBody, build_model, robot_geoms
+from prcontact.sim.native import MJ_STEP1, MJ_STEP2
 
 ROBOT_GEOMS = robot_geoms()
 # MuJoCo dof order of the robot: [qa1, qp1, qa2, qp2, qa3, qp3, x, y, phi]
 N_ROBOT_DOF = 9
-
-
 _BAD_STATE_WARNINGS = (
     (mujoco.mjtWarning.mjWARN_BADQPOS, "bad joint position"),
     (mujoco.mjtWarning.mjWARN_BADQVEL, "bad joint velocity"),
@@ -38,102 +59,6 @@ _BAD_STATE_WARNINGS = (
 
 class PlantError(PrcontactError):
     """The simulation left its valid range (loop gap, NaN, joint limit): the run is void."""
-
-
-@njit(cache=True)
-def _contact_truth(
-    efc_force,
-    efc_type,
-    address,
-    geom,
-    pos,
-    human_of_geom,
-    robot_of_geom,
-    contact_type,
-    masked,
-    force,
-    total,
-    point,
-    robot_geom,
-    n_points,
-):
-    """Per body part: largest and summed contact-point force, its point and robot body;
-    ``masked`` keeps only the human-robot contact rows of ``efc_force``."""
-    masked[:] = 0.0
-    force[:] = 0.0
-    total[:] = 0.0
-    robot_geom[:] = -1
-    n_points[:] = 0
-    for i in range(len(address)):
-        g0, g1 = geom[i, 0], geom[i, 1]
-        human = human_of_geom[g0] if human_of_geom[g0] >= 0 else human_of_geom[g1]
-        robot = robot_of_geom[g1] if human_of_geom[g0] >= 0 else robot_of_geom[g0]
-        a = address[i]
-        if human < 0 or robot < 0 or efc_type[a] != contact_type:
-            continue
-        f = math.sqrt(efc_force[a] ** 2 + efc_force[a + 1] ** 2 + efc_force[a + 2] ** 2)
-        for r in range(3):
-            masked[a + r] = efc_force[a + r]
-        total[human] += f
-        n_points[human] += 1
-        if f > force[human]:
-            force[human] = f
-            point[human, 0] = pos[i, 0]
-            point[human, 1] = pos[i, 1]
-            robot_geom[human] = robot
-
-
-@njit(cache=True)
-def _drive_and_friction(
-    tau_cmd,
-    limit,
-    kt_error,
-    cog_amp,
-    cog_n,
-    cog_phase,
-    qpos,
-    qvel,
-    stribeck_drop,
-    stribeck_speed,
-    noise,
-    ctrl,
-    qfrc_applied,
-    tau_meas,
-):
-    """Applied motor torques (with torque-constant error and cogging), the measured ones
-    (command plus current-sensor noise), and the plant's Stribeck decay of static friction."""
-    for i in range(3):
-        t = min(max(tau_cmd[i], -limit), limit)
-        ctrl[i] = t * (1.0 + kt_error[i]) + cog_amp * math.sin(cog_n * qpos[2 * i] + cog_phase[i])
-        tau_meas[i] = t + noise[i]
-    for j in range(6):  # qa1, qp1, ..., qp3: friction drops from static to Coulomb with speed
-        v = qvel[j]
-        s = v / stribeck_speed
-        qfrc_applied[j] = stribeck_drop[j] * (1.0 - math.exp(-s * s)) * math.copysign(1.0, v)
-
-
-@njit(cache=True)
-def _sense(qpos, qvel, site_xpos, tips, cps, res_a, res_p, lo, hi, qa, qp, x, xd, status):
-    """Quantised encoders, true pose and twist; status = [loop gap (m), leg out of range]."""
-    for i in range(3):
-        qa[i] = round(qpos[2 * i] / res_a) * res_a
-        qp[i] = round(qpos[2 * i + 1] / res_p) * res_p
-        x[i] = qpos[6 + i]
-        xd[i] = qvel[6 + i]
-    gap = 0.0
-    leg = -1.0
-    for i in range(3):
-        dx = site_xpos[tips[i], 0] - site_xpos[cps[i], 0]
-        dy = site_xpos[tips[i], 1] - site_xpos[cps[i], 1]
-        dz = site_xpos[tips[i], 2] - site_xpos[cps[i], 2]
-        g = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if not g <= gap:  # NaN propagates
-            gap = g
-        q = qpos[2 * i + 1]
-        if leg < 0 and not lo <= q <= hi:
-            leg = i
-    status[0] = gap
-    status[1] = leg
 
 
 class Plant:
@@ -151,6 +76,21 @@ class Plant:
         Scenario name, for error messages.
     seed : int, optional
         Seed of this run's random draws (default: the bench seed).
+
+    Attributes
+    ----------
+    x_true, xd_true : numpy.ndarray
+        True platform pose and twist at the last measurement.
+    F_ext_true : numpy.ndarray
+        True external wrench at ``P`` of the last tick, in platform coordinates.
+    contact_force, contact_force_total, contact_point, contact_geom, contact_points
+        Per body part: the largest and the summed contact-point force (N), the point of
+        the largest (m), the index in :data:`ROBOT_GEOMS` of the robot body it touches and
+        the number of contact points, over the last tick.
+    true_wrench : bool
+        Compute ``F_ext_true`` each tick (True). A what-if branch scored by its contact
+        forces alone turns it off, which saves the contact Jacobians; ``F_ext_true`` is
+        then stale.
     """
 
     def __init__(
@@ -170,56 +110,88 @@ class Plant:
         self.kinematics = RobotModel(params)
         self._rt = RealtimeModel(params)
         m = self.model
+        self._state = np.zeros(STATE_SIZE)
+        bind(self, self._state, STATE)
         rng = np.random.default_rng(bench.seed if seed is None else seed)
         self._rng = rng
-        drives = bench.drives
-        self._kt_error = rng.uniform(
-            -drives.torque_constant_error, drives.torque_constant_error, 3
-        )
-        self._cog_phase = rng.uniform(0.0, 2.0 * math.pi, 3)
+        drives, enc = bench.drives, bench.encoders
+        elbow_range = np.radians(bench.geometry.elbow_limits_deg)
+        self._sensing[:] = [
+            enc.active_resolution,
+            enc.passive_resolution,
+            *elbow_range,
+            bench.watchdog.max_loop_gap,
+        ]
+        kt_error = rng.uniform(-drives.torque_constant_error, drives.torque_constant_error, 3)
+        cog_phase = rng.uniform(0.0, 2.0 * math.pi, 3)
         drop = []
         for leg in params.legs:
             for f in (leg.friction_active, leg.friction_passive):
                 drop.append((bench.friction.stiction_ratio - 1.0) * f.coulomb)
-        self._stribeck_drop = np.array(drop)
-        # geom id -> index among the robot's bodies / among the body parts (-1: neither)
-        self._robot_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
-        for i, g in enumerate(ROBOT_GEOMS):
-            self._robot_of_geom[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)] = i
-        self._human_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
+        self._drive[:] = [
+            drives.torque_limit,
+            drives.cogging_amplitude,
+            float(drives.cogging_periods),
+            bench.friction.stribeck_speed,
+            *kt_error,
+            *cog_phase,
+            *drop,
+        ]
+        # geom id -> index among the body parts, then among the robot's bodies (-1: neither)
+        self._geom_owner = np.full(2 * m.ngeom, -1, dtype=np.int64)
         for k, h in enumerate(self.humans):
-            geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"human_{h.name}")
-            self._human_of_geom[geom] = k
+            self._geom_owner[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"human_{h.name}")] = k
+        for i, g in enumerate(ROBOT_GEOMS):
+            self._geom_owner[m.ngeom + mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)] = i
         sites = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, j) for j in range(m.nsite)]
-        self._tips = np.array([sites.index(f"tip{i}") for i in (1, 2, 3)])
-        self._cps = np.array([sites.index(f"cp{i}") for i in (1, 2, 3)])
-        self._elbow_range = np.radians(bench.geometry.elbow_limits_deg)
-        self._tau_meas = np.zeros(3)
-        self._qa_meas = np.zeros(3)
-        self._qp_meas = np.zeros(3)
-        self._status = np.zeros(2)
-        self._noise = np.zeros((0, 3))
-        self._noise_index = 0
+        self._sites = np.array(
+            [sites.index(f"tip{i}") for i in (1, 2, 3)]
+            + [sites.index(f"cp{i}") for i in (1, 2, 3)]
+        )
+        self._noise = np.zeros((NOISE_DRAWS, 3))
+        self._clock = np.zeros(6, dtype=np.int64)
+        self._clock[CLOCK_TICK] = round(self.model.opt.timestep * 1e9)
+        self._clock[CLOCK_DRAW] = NOISE_DRAWS  # drawn at the first tick
         self._had_contact = False
+        self._wrench_on = False
+        self.true_wrench = True
         self._qfrc_contact = np.zeros(m.nv)
         self._G = np.zeros((N_ROBOT_DOF, 3))
         self._G[6:, :] = np.eye(3)
-        self.x_true = np.zeros(3)
-        self.xd_true = np.zeros(3)
-        self.F_ext_true = np.zeros(3)
-        self._F_contact = np.zeros(3)
-        self.external_wrench = np.zeros(3)
         self._platform_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "platform")
         nh = len(self.humans)
         self.contact_force = np.zeros(nh)
         self.contact_force_total = np.zeros(nh)
         self.contact_point = np.zeros((nh, 2))
-        self.contact_geom = np.full(nh, -1, dtype=np.int64)
-        self.contact_points = np.zeros(nh, dtype=np.int64)
-        self._tick_ns = round(self.model.opt.timestep * 1e9)
-        self._ns = 0
+        self._which = np.zeros(2 * nh, dtype=np.int64)  # contact_geom, then contact_points
+        self.contact_geom = self._which[:nh]
+        self.contact_points = self._which[nh:]
+        self.contact_geom[:] = -1
         self.t = 0.0
-        self.loop_gap = 0.0
+        self._bind_arguments()
+
+    def _bind_arguments(self) -> None:
+        # The kernels' arguments: views of MjData's own buffer (fixed for its lifetime; the
+        # contact and constraint arrays live in its arena and move from step to step) and
+        # of the plant's buffers, bound once per plant (a fork binds its own).
+        m, d = self.model, self.data
+        mj = np.array([MJ_STEP1, MJ_STEP2, m._address, d._address], dtype=np.int64)
+        self._measure_arguments = (mj, d.qpos, d.qvel, d.site_xpos, self._sites, self._state)
+        self._apply_arguments = (
+            *(mj, d.qpos, d.qvel, self._noise, self._clock, d.ctrl, d.qfrc_applied),
+            *(self._state, d.sensordata, len(ROBOT_GEOMS), self.contact_force),
+            *(self.contact_force_total, self.contact_point, self._which),
+        )
+        self._ticks_arguments = (
+            *self._measure_arguments,
+            *self._apply_arguments[3:7],
+            *self._apply_arguments[8:],
+        )
+
+    @property
+    def loop_gap(self) -> float:
+        """Largest gap of the three kinematic loops at the last measurement (m)."""
+        return float(self._loop_gap[0])
 
     # --- state ---------------------------------------------------------------------------
 
@@ -238,9 +210,9 @@ class Plant:
         d.qpos[1:6:2] = angles.qp
         d.qpos[6:9] = x0
         mujoco.mj_forward(self.model, d)
-        self._tau_meas[:] = 0.0
+        self._measured[:3] = 0.0
         self._clear_contacts()
-        self._ns = 0
+        self._clock[CLOCK_NS] = 0
         self.t = 0.0
 
     def fork(self) -> Plant:
@@ -254,6 +226,16 @@ class Plant:
         """
         shared = (self.model, self.params, self.bench, self.kinematics, self.humans)
         return copy.deepcopy(self, {id(obj): obj for obj in shared})
+
+    def __deepcopy__(self, memo: dict) -> Plant:
+        for bound in (self._measure_arguments, self._apply_arguments, self._ticks_arguments):
+            memo[id(bound)] = ()  # views of this plant's MjData: the copy binds its own
+        memo[id(self._which)] = which = self._which.copy()
+        memo[id(self.contact_geom)] = which[: len(self.humans)]
+        memo[id(self.contact_points)] = which[len(self.humans) :]
+        new = copy_with_views(self, memo, {"_state": STATE})
+        new._bind_arguments()
+        return new
 
     # --- one tick --------------------------------------------------------------------------
 
@@ -270,30 +252,23 @@ class Plant:
         PlantError
             If a loop has opened, the state is NaN or a passive joint left its range.
         """
-        m, d = self.model, self.data
-        mujoco.mj_step1(m, d)
-        self._check_warnings()
-        enc = self.bench.encoders
-        _sense(
-            d.qpos,
-            d.qvel,
-            d.site_xpos,
-            self._tips,
-            self._cps,
-            enc.active_resolution,
-            enc.passive_resolution,
-            self._elbow_range[0],
-            self._elbow_range[1],
-            self._qa_meas,
-            self._qp_meas,
-            self.x_true,
-            self.xd_true,
-            self._status,
-        )
-        self._check_state()
-        return Measurement(
-            self.t, self._qa_meas.copy(), self._qp_meas.copy(), self._tau_meas.copy()
-        )
+        status = plant_measure(*self._measure_arguments)
+        if not (self.t > 0.0 and abs(self.data.time - self.t) < 1e-9):
+            self._check_warnings()
+        if status:
+            self._raise_for_state(status)
+        return self.measurement()
+
+    def measurement(self) -> Measurement:
+        """The last measurement (a copy).
+
+        Returns
+        -------
+        Measurement
+            What :meth:`measure` returned.
+        """
+        v = self._measured.copy()
+        return Measurement(self.t, v[3:6], v[6:9], v[:3])
 
     def apply(self, tau_cmd: np.ndarray) -> None:
         """Finish the tick: drive the motors with ``tau_cmd``, integrate, record the truth.
@@ -308,64 +283,139 @@ class Plant:
         PlantError
             If the command is not finite or the simulation diverged.
         """
-        m, d = self.model, self.data
-        drives = self.bench.drives
-        if not (
-            math.isfinite(tau_cmd[0]) and math.isfinite(tau_cmd[1]) and math.isfinite(tau_cmd[2])
-        ):
-            raise PlantError(
-                f"scenario {self.name}: non-finite torque command {list(tau_cmd)} at "
-                f"t = {self.t:.3f} s"
-            )
-        if self._noise_index == len(self._noise):
-            self._noise = self._rng.normal(0.0, drives.torque_noise, (1000, 3))
-            self._noise_index = 0
-        _drive_and_friction(
-            tau_cmd,
-            drives.torque_limit,
-            self._kt_error,
-            drives.cogging_amplitude,
-            float(drives.cogging_periods),
-            self._cog_phase,
-            d.qpos,
-            d.qvel,
-            self._stribeck_drop,
-            self.bench.friction.stribeck_speed,
-            self._noise[self._noise_index],
-            d.ctrl,
-            d.qfrc_applied,
-            self._tau_meas,
-        )
-        self._noise_index += 1
-        wrench = self.external_wrench
-        if wrench.any():
+        if self._clock[CLOCK_DRAW] == NOISE_DRAWS:
+            self._draw_noise()
+        if self._wrench_on:
             # xfrc_applied acts at the body's centre of mass: move the wrench there from P
+            d, wrench = self.data, self.external_wrench
             r = d.xipos[self._platform_body, :2] - self.x_true[:2]
             d.xfrc_applied[self._platform_body, :2] = wrench[:2]
             d.xfrc_applied[self._platform_body, 5] = wrench[2] - (
                 r[0] * wrench[1] - r[1] * wrench[0]
             )
-        else:
-            d.xfrc_applied[self._platform_body] = 0.0
-        mujoco.mj_step2(m, d)
-        if d.ncon:
-            self._record_contacts()
-        elif self._had_contact:
-            self._clear_contacts()
-        np.add(self._F_contact, wrench, out=self.F_ext_true)
+        touching = plant_apply(np.asarray(tau_cmd, dtype=np.float64), *self._apply_arguments)
+        if touching == -2:
+            raise PlantError(
+                f"scenario {self.name}: non-finite torque command {list(tau_cmd)} at "
+                f"t = {self.t:.3f} s"
+            )
+        self.after_ticks(touching)
+
+    def after_ticks(self, touching: int) -> None:
+        """The watchdogs and the truth after MuJoCo's second half-step (Python's part of
+        :meth:`apply`, also after the compiled ticks of the closed loop).
+
+        Parameters
+        ----------
+        touching : int
+            Contact points of the last tick, -1 if a pair had more than its sensor holds.
+
+        Raises
+        ------
+        PlantError
+            If the simulation diverged or a pair touched in too many points.
+        """
         # a clock of integer nanoseconds, as a robot's (the time does not drift by rounding)
-        self._ns += self._tick_ns
-        self.t = seconds(self._ns)
-        self._check_warnings()
+        self.t = seconds(int(self._clock[CLOCK_NS]))
+        if abs(self.data.time - self.t) >= 1e-9:
+            self._check_warnings()
+        if touching == -1:
+            raise PlantError(
+                f"scenario {self.name}: a body part touches a robot body in more than "
+                f"{CONTACT_SLOTS} points at t = {self.t:.3f} s (the contact sensors' slots)"
+            )
+        if touching:
+            self._had_contact = True
+            if self.true_wrench:
+                self._contact_wrench()
+        elif self._had_contact:
+            self._F_contact[:] = 0.0
+            self.F_ext_true[:] = self.external_wrench
+            self._had_contact = False
+
+    def run_with(self, stack: RobotStack, n: int, contact_force: np.ndarray) -> tuple[int, int]:
+        """Run up to ``n`` ticks of this plant and ``stack`` in one compiled call, as
+        :meth:`measure`, ``stack.step`` and :meth:`apply` would, while no tick changes the
+        stack's mode (:attr:`RobotStack.steady <prcontact.control.stack.RobotStack.steady>`
+        before the call). The truth of the ticks between is not kept: ``F_ext_true`` is
+        that of the last one.
+
+        Parameters
+        ----------
+        stack : RobotStack
+            The stack in the loop, steady.
+        n : int
+            Most ticks to run.
+        contact_force : numpy.ndarray
+            Gets the largest contact force of the first body part after each tick (N).
+
+        Returns
+        -------
+        done : int
+            Ticks done.
+        why : int
+            Why it stopped (:mod:`prcontact.sim.kernels`): ``RAN_ALL``; ``NEEDS_PYTHON`` if
+            tick ``done`` is measured and stepped by the stack's compiled tick, which left
+            it to ``stack.after_tick`` (a change of mode); or a fault, which
+            :meth:`raise_for` raises.
+        """
+        if self._wrench_on:
+            raise ValueError("run_with needs the external wrench off: step tick by tick")
+        clock = self._clock
+        clock[CLOCK_HARD] = 0
+        done = 0
+        while True:
+            if clock[CLOCK_DRAW] == NOISE_DRAWS:
+                self._draw_noise()
+            ran = closed_loop_ticks(
+                *self._ticks_arguments, *stack.tick_arguments(), n - done, contact_force[done:]
+            )
+            done += ran
+            if ran:
+                self.after_ticks(int(self._which[len(self.humans) :].sum()))
+            if clock[CLOCK_WHY] != NEEDS_NOISE:
+                return done, int(clock[CLOCK_WHY])
+
+    @property
+    def hard_limit_seen(self) -> bool:
+        """Whether the stack's hard limit triggered on a tick of the last :meth:`run_with`."""
+        return bool(self._clock[CLOCK_HARD])
+
+    def raise_for(self, why: int) -> None:
+        """Raise the :class:`PlantError` of a fault that :meth:`run_with` reported.
+
+        Parameters
+        ----------
+        why : int
+            What :meth:`run_with` returned.
+
+        Raises
+        ------
+        PlantError
+            If ``why`` is a fault.
+        """
+        if why == STATE_INVALID:
+            self._raise_for_state(int(self._clock[CLOCK_STATUS]))
+        if why == CLOCK_JUMPED:
+            self._check_warnings()
+            raise PlantError(f"scenario {self.name}: MuJoCo reset the state at t = {self.t:.3f} s")
+        if why == NOT_FINITE:
+            raise PlantError(
+                f"scenario {self.name}: non-finite torque command at t = {self.t:.3f} s"
+            )
+        if why == TOO_MANY_POINTS:
+            self.after_ticks(-1)
+
+    def _draw_noise(self) -> None:
+        self._noise[:] = self._rng.normal(0.0, self.bench.drives.torque_noise, (NOISE_DRAWS, 3))
+        self._clock[CLOCK_DRAW] = 0
 
     # --- truth and watchdogs -------------------------------------------------------------
 
     def _check_warnings(self) -> None:
         # MuJoCo resets the state (time included) when it meets a bad position, velocity
         # or acceleration, and only counts a warning: a run that went on would be garbage.
-        # Comparing the clock is cheap; the warning counters are read only to say why.
-        if abs(self.data.time - self.t) < 1e-9 and self.t > 0.0:
-            return
+        # The callers compare the clock (cheap); the warning counters are read only to say why.
         warning = self.data.warning
         for kind, what in _BAD_STATE_WARNINGS:
             if warning[kind].number:
@@ -374,10 +424,9 @@ class Plant:
                     f"t = {self.t:.3f} s"
                 )
 
-    def _check_state(self) -> None:
-        gap, leg = self._status
-        self.loop_gap = gap
-        if not gap <= self.bench.watchdog.max_loop_gap:
+    def _raise_for_state(self, status: int) -> None:
+        gap = self.loop_gap
+        if status == 1:
             what = (
                 "the state became NaN"
                 if math.isnan(gap)
@@ -387,14 +436,13 @@ class Plant:
                 )
             )
             raise PlantError(f"scenario {self.name}: {what} at t = {self.t:.3f} s")
-        if leg >= 0:
-            i = int(leg)
-            lo, hi = np.degrees(self._elbow_range)
-            qp = math.degrees(self.data.qpos[2 * i + 1])
-            raise PlantError(
-                f"scenario {self.name}: the elbow of leg {i + 1} hit its stop (qp = {qp:.1f} "
-                f"deg, range {lo:.0f}-{hi:.0f} deg) at t = {self.t:.3f} s"
-            )
+        i = status - 2
+        lo, hi = self.bench.geometry.elbow_limits_deg
+        qp = math.degrees(self.data.qpos[2 * i + 1])
+        raise PlantError(
+            f"scenario {self.name}: the elbow of leg {i + 1} hit its stop (qp = {qp:.1f} "
+            f"deg, range {lo:.0f}-{hi:.0f} deg) at t = {self.t:.3f} s"
+        )
 
     def set_external_wrench(self, F: np.ndarray) -> None:
         """Apply a wrench at ``P`` from the next tick on (a test force, not a body part).
@@ -405,17 +453,23 @@ class Plant:
             ``[F_x, F_y, M_z]`` in platform coordinates (N, N, N m); it adds to ``F_ext``.
         """
         self.external_wrench[:] = F
+        self._wrench_on = bool(self.external_wrench.any())
+        if not self._wrench_on:
+            self.data.xfrc_applied[self._platform_body] = 0.0
+        np.add(self._F_contact, self.external_wrench, out=self.F_ext_true)
 
     def _clear_contacts(self) -> None:
         self._F_contact[:] = 0.0
+        self.F_ext_true[:] = self.external_wrench
         self.contact_force[:] = 0.0
         self.contact_force_total[:] = 0.0
         self.contact_geom[:] = -1
         self.contact_points[:] = 0
         self._had_contact = False
 
-    def _record_contacts(self) -> None:
-        """Contact forces of the step just taken (MuJoCo keeps them of the pre-step state).
+    def _contact_wrench(self) -> None:
+        """The body parts' wrench on the robot over the step just taken, into
+        ``F_ext_true`` (MuJoCo keeps the contacts of the pre-step state).
 
         The force on the robot's joints is ``J_c^T f_c`` over the human-robot contact rows
         of the constraint; in platform coordinates ``F_ext = G^T (J_c^T f_c)`` with ``G``
@@ -424,29 +478,13 @@ class Plant:
         m, d = self.model, self.data
         contacts = d.contact
         masked = np.zeros(d.nefc)
-        _contact_truth(
-            d.efc_force,
-            d.efc_type,
-            contacts.efc_address,
-            contacts.geom,
-            contacts.pos,
-            self._human_of_geom,
-            self._robot_of_geom,
-            int(mujoco.mjtConstraint.mjCNSTR_CONTACT_ELLIPTIC),
-            masked,
-            self.contact_force,
-            self.contact_force_total,
-            self.contact_point,
-            self.contact_geom,
-            self.contact_points,
+        human_contact_rows(
+            d.efc_force, contacts.efc_address, contacts.geom, self._geom_owner, masked
         )
-        self._had_contact = True
-        if not self.contact_points.any():
-            self._F_contact[:] = 0.0
-            return
         rt = self._rt
         if rt.update_jacobians(self.x_true) != ModelStatus.OK:
             raise PlantError(f"scenario {self.name}: the plant pose {self.x_true} is singular")
         self._G[:6] = rt.G.reshape(6, 3)
         mujoco.mj_mulJacTVec(m, d, self._qfrc_contact, masked)
         np.dot(self._G.T, self._qfrc_contact[:N_ROBOT_DOF], out=self._F_contact)
+        np.add(self._F_contact, self.external_wrench, out=self.F_ext_true)
