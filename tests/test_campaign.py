@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -44,8 +45,22 @@ def table_hashes(directory):
     return {name: entry["sha256"] for name, entry in manifest["tables"].items()}
 
 
+PAPER = load_campaign(CONFIGS / "paper.toml")
+
+
 def test_campaign_file_states_the_defaults():
     assert load_campaign(CONFIGS / "campaign.toml") == CampaignConfig()
+    assert CampaignConfig().workspace.count >= 24
+
+
+def test_the_papers_campaign_lists_its_three_configurations():
+    assert [c.name for c in PAPER.configurations] == ["centre", "right_ccw", "left_cw"]
+    assert PAPER.workspace is None and PAPER.repetitions == 8
+    # everything else is the default campaign's
+    listed = dict(configurations=PAPER.configurations, workspace=None)
+    assert PAPER == replace(CampaignConfig(), name="paper", repetitions=8, **listed)
+    with pytest.raises(ConfigError, match=r"configurations are not drawn yet"):
+        catalogue(CampaignConfig(), load_robot(IMES_TOML, "plant"), BenchConfig())
 
 
 def test_bad_campaign_keys_are_named(tmp_path):
@@ -63,7 +78,7 @@ def test_bad_campaign_keys_are_named(tmp_path):
 
 def test_catalogue_is_deterministic_and_draws_within_the_ranges(sets):
     _, plant = sets
-    config = CampaignConfig(repetitions=2)
+    config = replace(PAPER, repetitions=2)
     runs = catalogue(config, plant, BenchConfig())
     again = catalogue(config, plant, BenchConfig())
     assert [r.scenario for r in runs] == [r.scenario for r in again]
@@ -84,7 +99,8 @@ def test_catalogue_is_deterministic_and_draws_within_the_ranges(sets):
 
 def test_a_run_gives_a_detected_event_with_labels_and_counterfactuals(sets):
     model, plant = sets
-    config = CampaignConfig(
+    config = replace(
+        PAPER,
         repetitions=1,
         collisions=("platform",),
         clampings=(),
@@ -363,11 +379,6 @@ def test_a_workspace_that_cannot_be_met_says_which_keys_to_change(tmp_path):
     both.write_text(both.read_text() + "\n[workspace]\ncount = 2\n")
     with pytest.raises(ConfigError, match="not both"):
         load_campaign(both)
-
-
-def test_the_workspace_campaign_file_loads():
-    config = load_campaign(ROOT / "configs" / "workspace.toml")
-    assert config.workspace.count == 24 and config.repetitions == 1
 
 
 def test_runs_of_other_code_are_named_on_resume(tmp_path):

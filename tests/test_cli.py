@@ -94,7 +94,7 @@ def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys, monkeypatch):
     for kind in ("contact_type", "chain"):
         assert json.loads((tmp_path / "models" / f"{kind}.json").read_text())["sha256"]
     evaluation = json.loads((tmp_path / "evaluation" / "evaluation.json").read_text())
-    assert set(evaluation["accuracy"]) == {"centre", "right_ccw", "all"}
+    assert set(evaluation["accuracy"]) == {"w00", "w01", "all"}  # too few for blocks
     assert (tmp_path / "compare" / "fronts.png").exists()
     assert (tmp_path / "compare" / "comparison.parquet").exists()
     # tuning on training configurations needs two of them per held-out one: not in --quick

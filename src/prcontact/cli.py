@@ -217,13 +217,14 @@ DataOption = Annotated[Path, typer.Option("--data", help="Campaign (dataset) dir
 CvBlocksOption = Annotated[
     int,
     typer.Option(
-        help="Grid-search folds: 0 for one per configuration, K for K spatial blocks of "
-        "configurations (for campaigns over the workspace)."
+        help="Units held out and cross-validated over: K spatial blocks of configurations "
+        "where there are more than K configurations, else (and for 0) one configuration "
+        "each."
     ),
 ]
 
 
-def _training(grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int = 0):
+def _training(grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int):
     from prcontact.learn.evaluate import GRIDS, TrainingConfig
 
     if grid not in GRIDS:
@@ -249,7 +250,7 @@ def train(
     grid: GridOption = "small",
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
-    cv_blocks: CvBlocksOption = 0,
+    cv_blocks: CvBlocksOption = 4,
 ) -> None:
     """Fit both classifiers on every configuration; write their model files (JSON)."""
     from prcontact.pipeline.evaluation import train as train_models
@@ -276,7 +277,7 @@ def evaluate(
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
     n_boot: Annotated[int, typer.Option(help="Bootstrap resamples of events.")] = 200,
-    cv_blocks: CvBlocksOption = 0,
+    cv_blocks: CvBlocksOption = 4,
     models: Annotated[
         Path | None,
         typer.Option(
@@ -512,6 +513,7 @@ def reproduce(
     monitor_config: Annotated[
         Path, typer.Option(help="Contact monitor configuration.")
     ] = DEFAULT_MONITOR,
+    cv_blocks: CvBlocksOption = 4,
 ) -> None:
     """Run the main job on the default configuration.
 
@@ -520,8 +522,9 @@ def reproduce(
     then the example scenarios of configs/scenarios/ on the simulated bench, each with its
     log, figure and summary in OUT/scenarios/; then the campaign into the contact
     dataset in OUT/campaign/ (resumed if interrupted), with its summary figure and
-    realism figures; then the classifiers (OUT/models/), their leave-one-configuration-out
-    evaluation with the dangerous-reaction analysis (OUT/evaluation/), the report
+    realism figures; then the classifiers (OUT/models/), their evaluation on held-out
+    blocks of configurations (or configurations, for a campaign of few) with the
+    dangerous-reaction analysis (OUT/evaluation/), the report
     (OUT/report/report.html) and the trade-off fronts of the decision policies
     (OUT/compare/); last, the example scenarios again with the contact monitor deciding,
     each replayed from its log (OUT/monitor/).
@@ -534,7 +537,7 @@ def reproduce(
         scenarios,
         campaign,
         out,
-        _training(grid, n_jobs, None),
+        _training(grid, n_jobs, None, cv_blocks),
         monitor_config,
         quick,
         typer.echo,

@@ -61,11 +61,11 @@ class TrainingConfig:
         Members of the deep ensemble of contact-type networks (the chosen architecture,
         each with its own seed and a bootstrap sample of the training events); 0 for none.
     cv_blocks : int
-        Folds of the grid searches' cross-validation: 0 for one per configuration (the
-        paper's); ``K`` for ``K`` spatial blocks of configurations
-        (:func:`spatial_blocks`) once there are more configurations than that, so that a
-        campaign over the workspace is not cross-validated in one fold per pose, and its
-        validation poses lie away from the training ones.
+        The units held out (by the evaluation) and cross-validated over (by the grid
+        searches): ``K`` spatial blocks of configurations (:func:`spatial_blocks`) once
+        there are more configurations than ``K``, so that a campaign over the workspace
+        is not cross-validated in one fold per pose and its test poses lie away from the
+        training ones; else, and for 0, one configuration each (the paper's).
     """
 
     grid: str = "small"
@@ -74,7 +74,7 @@ class TrainingConfig:
     n_jobs: int = -1
     scheduler: str | None = None
     ensemble_members: int = 5
-    cv_blocks: int = 0
+    cv_blocks: int = 4
 
 
 def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:

@@ -1,7 +1,8 @@
 """Experiment campaigns: a catalogue of scenarios, each run into one contact event.
 
-A campaign (``configs/campaign.toml``) lists joint-angle configurations (the poses where
-contacts happen) and, per configuration, the cases: a collision with each of the seven
+A campaign (``configs/campaign.toml``) draws joint-angle configurations over the
+workspace, or lists them (``configs/paper.toml``, the seed paper's three): the poses where
+contacts happen. Per configuration it has the cases: a collision with each of the seven
 robot bodies and a clamping of each chain (the seed's 3 x 10 cases). Each case is
 repeated; each repetition draws, from its own seed, the body part, the point along the
 link, the approach direction and speed and the controller stiffness within the
@@ -179,14 +180,6 @@ class Counterfactuals:
         return np.arange(n + 1) * self.step
 
 
-def _default_configurations() -> tuple[Configuration, ...]:
-    return (
-        Configuration("centre", (0.0, 0.0), 0.0),
-        Configuration("right_ccw", (0.1, -0.08), 15.0),
-        Configuration("left_cw", (-0.08, 0.1), -15.0),
-    )
-
-
 @dataclass(frozen=True)
 class CampaignConfig:
     """A campaign: configurations x cases x repetitions.
@@ -204,37 +197,40 @@ class CampaignConfig:
     bench : str
         Bench file, relative to the campaign file.
     configurations : tuple of Configuration
-        The poses.
+        The poses (drawn ones where ``workspace`` is given).
     collisions : tuple of str
         Robot bodies met by collisions (:func:`~prcontact.sim.mjcf.robot_geoms`).
     clampings : tuple of str
         Chains clamped (``leg1`` ... ``leg3``).
-    workspace : Workspace, optional
-        Draw the configurations over the workspace instead
-        (:mod:`prcontact.sim.workspace`; :func:`prcontact.sim.runner.load_inputs` draws
-        them, and the campaign records them).
+    workspace : Workspace or None
+        Draw the configurations over the workspace (the default;
+        :mod:`prcontact.sim.workspace`): :func:`prcontact.sim.runner.load_inputs` draws
+        them into ``configurations``, and the campaign records them. None for the listed
+        ``configurations`` alone.
     ranges, recording, counterfactuals : dataclass
         See the classes.
     """
 
     name: str = "default"
     seed: int = 2024
-    repetitions: int = 8
+    repetitions: int = 2
     robot: str = "imes_3rrr.toml"
     bench: str = "bench.toml"
-    configurations: tuple[Configuration, ...] = field(default_factory=_default_configurations)
+    configurations: tuple[Configuration, ...] = ()
     collisions: tuple[str, ...] = COLLISION_TARGETS
     clampings: tuple[str, ...] = CLAMPING_TARGETS
     ranges: Ranges = field(default_factory=Ranges)
     recording: Recording = field(default_factory=Recording)
     counterfactuals: Counterfactuals = field(default_factory=Counterfactuals)
-    workspace: Workspace | None = None
+    workspace: Workspace | None = field(default_factory=Workspace)
 
     def __post_init__(self) -> None:
         if self.repetitions < 1:
             raise ConfigError("campaign.repetitions must be >= 1")
         names = [c.name for c in self.configurations]
-        if not names or len(set(names)) != len(names):
+        if not names and self.workspace is None:
+            raise ConfigError("a campaign needs [[configurations]] or a [workspace] table")
+        if len(set(names)) != len(names):
             raise ConfigError(f"campaign.configurations need unique names, got {names}")
         for target in self.collisions:
             if target not in COLLISION_TARGETS:
@@ -343,9 +339,11 @@ def load_campaign(path: str | Path) -> CampaignConfig:
             )
             t.finish()
     config = load_dataclass(CampaignConfig, Table(data, "", str(path)))
-    if configurations is not None:
+    if configurations is not None:  # listed: nothing to draw
         config = Table({}, "configurations", str(path)).build(
-            functools.partial(replace, config), configurations=tuple(configurations)
+            functools.partial(replace, config),
+            configurations=tuple(configurations),
+            workspace=None,
         )
     if workspace is not None:
         config = replace(config, workspace=workspace)
@@ -485,7 +483,17 @@ def catalogue(
     -------
     list of Run
         The runs; their seeds depend only on the campaign seed and their place.
+
+    Raises
+    ------
+    ConfigError
+        If the campaign's workspace configurations are not drawn yet.
     """
+    if not config.configurations:
+        raise ConfigError(
+            "the campaign's configurations are not drawn yet: load its file with "
+            "prcontact.sim.runner.load_inputs, which draws them"
+        )
     model = RobotModel(plant_params)
     cases = [f"collision_{t}" for t in config.collisions] + [
         f"clamping_{t}" for t in config.clampings
