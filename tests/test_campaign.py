@@ -58,7 +58,7 @@ def test_the_papers_campaign_lists_its_three_configurations():
     assert PAPER.workspace is None and PAPER.repetitions == 8
     # everything else is the default campaign's
     listed = dict(configurations=PAPER.configurations, workspace=None)
-    assert PAPER == replace(CampaignConfig(), name="paper", repetitions=8, **listed)
+    assert replace(CampaignConfig(), name="paper", repetitions=8, **listed) == PAPER
     with pytest.raises(ConfigError, match=r"configurations are not drawn yet"):
         catalogue(CampaignConfig(), load_robot(IMES_TOML, "plant"), BenchConfig())
 

@@ -314,7 +314,7 @@ def test_grid_search_folds_by_block_when_asked(robot):
         samples,
         samples["contact_type"] == "clamping",
         samples["configuration"].to_numpy(),
-        TrainingConfig(n_jobs=1),
+        TrainingConfig(n_jobs=1, cv_blocks=0),
     )
     assert search.n_splits_ == 6  # one fold per configuration, as the paper
 
@@ -336,3 +336,46 @@ def test_held_out_blocks_keep_each_samples_configuration(robot):
     members = p.groupby("configuration")["pose_configuration"].unique().map(set)
     assert sorted(map(sorted, members)) == [["a", "b", "c"], ["d", "e", "f"]]
     assert p["p_clamping"].between(0, 1).all()
+
+
+def test_the_learning_curve_trains_on_nested_subsets_of_the_training_poses(robot):
+    """Each point's networks saw ``n`` of the training configurations only (the first
+    ``n`` of one permutation), predict the held-out unit, and are tuned on blocks of
+    those ``n``; the last point is the evaluation itself."""
+    configurations = {"a": -0.1, "b": -0.09, "c": 0.0, "d": 0.01, "e": 0.1, "f": 0.11}
+    samples = synthetic_samples(n=1800, configurations=tuple(configurations))
+    samples["x_hat_x"] = samples["configuration"].map(configurations)
+    events = samples.groupby("event_id").head(1)
+    history = events.assign(t=events["t"] - 0.1, contact_detected=False, contact_points=0)
+    with_history = pd.concat([history, samples]).reset_index(drop=True)
+    config = TrainingConfig(
+        decimate=1, n_jobs=1, ensemble_members=0, cv_blocks=3, learning_curve=(1, 2, 3, 7)
+    )
+    result = leave_one_configuration_out(with_history, robot, config)
+    curve, inner = result.curve_predictions, result.curve_inner_predictions
+    points = curve.groupby("every_configuration")["training_configurations"].unique()
+    # 1: nothing to tune on; 7 > 4: more than there are
+    assert sorted(points[False]) == [2, 3] and list(points[True]) == [4]
+    for (unit, n), group in curve.groupby(["configuration", "training_configurations"]):
+        own = result.predictions[result.predictions["configuration"] == unit]
+        assert sorted(group["sample"]) == sorted(own["sample"])
+        if n == 4:  # the evaluation's own predictions
+            assert np.array_equal(
+                group["p_clamping_time_course"].to_numpy(),
+                own["p_clamping_time_course"].to_numpy(),
+            )
+    pose = with_history["configuration"]
+    for (outer, n), group in inner.groupby(["outer", "training_configurations"]):
+        held_out_poses = set(
+            result.predictions.loc[result.predictions["configuration"] == outer, "sample"]
+            .map(pose)
+            .unique()
+        )
+        tuned_on = set(pose.loc[group["sample"]].unique())
+        assert not tuned_on & held_out_poses
+        assert len(tuned_on) == n
+    seen = inner.groupby(["outer", "training_configurations"])["sample"].agg(
+        lambda rows: set(pose.loc[rows])
+    )
+    for outer in seen.index.get_level_values("outer").unique():
+        assert seen[(outer, 2)] < seen[(outer, 3)] < seen[(outer, 4)]  # nested

@@ -556,3 +556,68 @@ def test_harm_of_the_correct_reactions_is_the_floor_the_monitor_is_judged_beyond
     table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", eps=0.0)
     opens = table[table["t_high"] < 0.999]  # p(clamping) = 0.999 opens below that threshold
     assert (opens["worst_excess_harm"] == 0.25).all() and not opens["admissible"].any()
+
+
+def curve_tables(rng, points=(2, 4), every=6):
+    """Learning-curve predictions of two held-out units, 40 contacts each, whose network
+    gets better with more training configurations (perfect at the last point); the
+    correct reaction is never dangerous, every wrong one is."""
+    held, inner, rows = [], [], 0
+    for n, noise in [*((k, 0.6 / k) for k in points), (every, 0.0)]:
+        for unit in ("a", "b"):
+            for table, configuration in ((held, unit), (inner, f"in_{unit}")):
+                clamping = np.repeat(rng.uniform(size=40) < 0.5, 5)
+                chain = np.where(clamping, np.repeat(rng.integers(0, 3, 40), 5), -1)
+                p = np.where(clamping, 0.99, 0.01)
+                flip = rng.uniform(size=200) < noise
+                p = np.where(flip, 1.0 - p, p)
+                table.append(
+                    pd.DataFrame(
+                        {
+                            "sample": np.arange(rows, rows + 200),
+                            "event_id": np.repeat(np.arange(rows, rows + 200, 5), 5),
+                            "configuration": configuration,
+                            "t_since_detection": np.tile(np.arange(5) * 0.01, 40),
+                            "contact_type": np.where(clamping, "clamping", "collision"),
+                            "chain": chain,
+                            **{f"p_chain_{j}": (chain == j).astype(float) for j in range(3)},
+                            "p_clamping_time_course": p,
+                            "training_configurations": n,
+                            "every_configuration": n == every,
+                        }
+                    ).assign(**({"outer": unit} if table is inner else {}))
+                )
+                rows += 200
+    held, inner = pd.concat(held, ignore_index=True), pd.concat(inner, ignore_index=True)
+    every_sample = pd.concat([held, inner])
+    danger = pd.DataFrame(True, index=every_sample["sample"].to_numpy(), columns=DANGER_COLUMNS)
+    collision = (every_sample["contact_type"] == "collision").to_numpy()
+    danger.loc[collision, "retraction"] = False
+    for j in range(3):
+        danger.loc[(every_sample["chain"] == j).to_numpy(), f"structure_opening_{j + 1}"] = False
+    return held, inner, {"simulated": danger, "harm": danger}
+
+
+def test_the_learning_curve_scores_and_answers_how_many_configurations():
+    from prcontact.safety.learning_curve import configurations_needed, learning_curve
+
+    held, inner, dangers = curve_tables(np.random.default_rng(3))
+    curve = learning_curve(held, inner, dangers, 0.005, DEADLINE, n_boot=50)
+    wide = curve.pivot_table(index="point", columns="metric", values="value")
+    assert list(curve["point"].unique()) == ["2", "4", "all"]
+    # the perfect network: every contact its optimal reaction, none dangerous
+    assert wide.loc["all", "E_opt"] == 1.0 and wide.loc["all", "E_danger"] == 0.0
+    assert wide.loc["all", "balanced_accuracy"] == 1.0
+    assert wide.loc["2", "balanced_accuracy"] < wide.loc["4", "balanced_accuracy"] < 1.0
+    assert (curve["ci_low"] <= curve["value"] + 1e-12).all()
+    assert (curve["value"] <= curve["ci_high"] + 1e-12).all()
+    assert set(curve.loc[curve["point"] == "all", "events"]) == {80}
+    answer = configurations_needed(curve, 0.005)
+    assert answer["last_E_opt"] == 1.0 and answer["last_configurations"] == 6.0
+    below = curve.pivot_table(index="point", columns="metric", values="worst")
+    first_good = next(
+        p
+        for p in ("2", "4", "all")
+        if below.loc[p, "E_danger"] <= 0.005 and wide.loc[p, "E_opt"] >= 0.98
+    )
+    assert answer["configurations"] == {"2": 2.0, "4": 4.0, "all": 6.0}[first_good]

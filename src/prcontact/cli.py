@@ -342,13 +342,18 @@ def compare(
     out: Annotated[Path, typer.Option(help="Directory for the comparison.")] = Path(
         "results/compare"
     ),
+    n_jobs: Annotated[
+        int, typer.Option(help="Worker processes, one per definition of danger; -1: three.")
+    ] = -1,
 ) -> None:
     """Trade-off fronts of every decision policy, tuned and certified operating points."""
     import pandas as pd
 
     from prcontact.pipeline.compare import compare as run_compare
 
-    result = run_compare(evaluation, out)
+    if n_jobs == 0 or n_jobs < -1:
+        raise ConfigError(f"--n-jobs must be >= 1 or -1, got {n_jobs}")
+    result = run_compare(evaluation, out, n_jobs)
     table = pd.DataFrame(result["comparison"])
     for definition, group in table.groupby("definition"):
         typer.echo(f"--- {definition} danger: R_opt (%) at R_danger <= eps, in hindsight ---")

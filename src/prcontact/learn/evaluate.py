@@ -66,6 +66,11 @@ class TrainingConfig:
         there are more configurations than ``K``, so that a campaign over the workspace
         is not cross-validated in one fold per pose and its test poses lie away from the
         training ones; else, and for 0, one configuration each (the paper's).
+    learning_curve : tuple of int
+        Numbers of training configurations of the learning curve
+        (:func:`learning_curve_predictions`), each below the number the held-out unit
+        leaves for training; the curve's last point is the evaluation itself (all of
+        them). Empty for none.
     """
 
     grid: str = "small"
@@ -75,6 +80,7 @@ class TrainingConfig:
     scheduler: str | None = None
     ensemble_members: int = 5
     cv_blocks: int = 4
+    learning_curve: tuple[int, ...] = (3, 6, 12)
 
 
 def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:
@@ -224,12 +230,19 @@ class Evaluation:
         configuration by models fitted on the other training configurations only, with
         the hyper-parameters chosen for ``outer`` (both networks and their ensembles):
         data to tune and certify decision policies on.
+    curve_predictions, curve_inner_predictions : pandas.DataFrame or None
+        The learning curve's held-out and inner predictions
+        (:func:`learning_curve_predictions`), with ``training_configurations`` and
+        ``every_configuration`` (the evaluation's own predictions, trained on all the
+        training configurations of their held-out unit).
     """
 
     predictions: pd.DataFrame
     searches: pd.DataFrame
     seconds: dict = field(default_factory=dict)
     inner_predictions: pd.DataFrame | None = None
+    curve_predictions: pd.DataFrame | None = None
+    curve_inner_predictions: pd.DataFrame | None = None
 
 
 def _search_table(search: GridSearchCV, held_out: str, model: str) -> pd.DataFrame:
@@ -490,7 +503,7 @@ def leave_one_configuration_out(
             "leave-one-configuration-out needs at least two configurations in the data, got "
             f"{configurations}; run a campaign with more configurations (not --quick)"
         )
-    predictions, searches, seconds, inner_predictions = [], [], {}, []
+    predictions, searches, seconds, inner_predictions, curve = [], [], {}, [], []
     for held_out in configurations:
         t0 = time.perf_counter()
         is_test = (data["configuration"] == held_out).to_numpy()
@@ -532,13 +545,145 @@ def leave_one_configuration_out(
             )
         searches.append(_search_table(contact, held_out, "contact_type"))
         searches.append(_search_table(chain, held_out, "chain"))
+        if config.learning_curve and "_time_course" in chosen:
+            fewer = learning_curve_predictions(
+                data, held_out, train, chosen["_time_course"], chain.best_estimator_, config
+            )
+            curve.extend(fewer)
     inner = pd.concat(inner_predictions, ignore_index=True) if inner_predictions else None
+    predictions = pd.concat(predictions, ignore_index=True)
+    curve_tables = _with_the_full_curve_point(curve, predictions, inner, data)
     return Evaluation(
-        pd.concat(predictions, ignore_index=True),
+        predictions,
         pd.concat(searches, ignore_index=True),
         seconds,
         inner,
+        *curve_tables,
     )
+
+
+# the network of the learning curve: its column in the predictions
+CURVE_PROBABILITY = "p_clamping_time_course"
+
+
+def _pose_configuration(samples: pd.DataFrame) -> pd.Series:
+    column = "pose_configuration" if "pose_configuration" in samples else "configuration"
+    return samples[column].astype(str)
+
+
+def learning_curve_predictions(
+    data: pd.DataFrame,
+    held_out: str,
+    train: pd.DataFrame,
+    contact: Pipeline,
+    chain: Pipeline,
+    config: TrainingConfig,
+) -> list[tuple[str, int, pd.DataFrame]]:
+    """Predictions of a held-out unit by networks trained on fewer configurations.
+
+    For each ``n`` of ``config.learning_curve`` from 2 (one to tune on, one to fit) to
+    below the number of training configurations, the time-course network (``contact``,
+    with the hyper-parameters the evaluation chose for this held-out unit) and the chain
+    network are fitted on ``n`` of them: the first ``n`` of one seeded permutation, so
+    the sets are nested. They predict the held-out unit; and, to tune decision policies
+    on those ``n`` alone, networks fitted on all but one of ``min(3, n)`` spatial blocks
+    of the ``n`` (:func:`spatial_blocks`) predict that block's samples.
+
+    Parameters
+    ----------
+    data : pandas.DataFrame
+        Every classified sample (with the time-course features).
+    held_out : str
+        The held-out configuration or block (``data["configuration"]``).
+    train : pandas.DataFrame
+        The decimated training samples of the evaluation.
+    contact, chain : sklearn.pipeline.Pipeline
+        The chosen contact-type (time-course) and chain networks (refitted here).
+    config : TrainingConfig
+        Sizes, seed.
+
+    Returns
+    -------
+    list of (str, int, pandas.DataFrame)
+        ``("held_out" or "inner", n, predictions)``: prediction tables with
+        :data:`CURVE_PROBABILITY`, ``training_configurations`` (and ``outer`` for inner).
+    """
+    poses = _pose_configuration(train)
+    order = np.random.default_rng(config.random_state).permutation(sorted(poses.unique()))
+    test = data[(data["configuration"] == held_out).to_numpy()]
+    all_poses = _pose_configuration(data)
+    out = []
+    for n in sorted(k for k in config.learning_curve if 1 < k < len(order)):
+        subset = order[:n]
+        fit_on = train[poses.isin(subset).to_numpy()]
+        fitted = _fit_pair(fit_on, contact, chain)
+        if fitted is None:
+            continue
+        table = _curve_table(test, held_out, *fitted)
+        out.append(("held_out", n, table))
+        in_subset = data[all_poses.isin(subset).to_numpy()]
+        groups = spatial_blocks(
+            in_subset, _pose_configuration(in_subset).to_numpy(), min(3, n), config.random_state
+        )
+        group_of = dict(zip(_pose_configuration(in_subset), groups, strict=True))
+        fit_groups = _pose_configuration(fit_on).map(group_of).to_numpy()
+        for group in sorted(set(groups)):
+            inner_fit = _fit_pair(fit_on[fit_groups != group], contact, chain)
+            if inner_fit is None:
+                continue
+            held_in = in_subset[groups == group]
+            inner = _curve_table(held_in, group, *inner_fit).assign(outer=held_out)
+            out.append(("inner", n, inner))
+    return out
+
+
+def _fit_pair(fit_on: pd.DataFrame, contact: Pipeline, chain: Pipeline):
+    """Both networks refitted on ``fit_on``, or None if it lacks a class."""
+    clamped = fit_on[fit_on["contact_type"] == "clamping"]
+    if fit_on["contact_type"].nunique() < 2 or clamped.empty:
+        return None
+    return (
+        clone(contact).fit(fit_on, _is_clamping(fit_on)),
+        clone(chain).fit(clamped, clamped["chain"].astype(int)),
+    )
+
+
+def _curve_table(samples, configuration, contact, chain) -> pd.DataFrame:
+    table = prediction_frame(samples, configuration, chain_probabilities(chain, samples))
+    table[CURVE_PROBABILITY] = contact.predict_proba(samples)[:, 1]
+    return table
+
+
+def _with_the_full_curve_point(curve, predictions, inner, data):
+    """The learning curve's tables, its last point (``every_configuration``: all the
+    training configurations of each held-out unit) being the evaluation's own predictions
+    of the same network."""
+    if not curve:
+        return None, None
+    poses = _pose_configuration(data)
+    units = data["configuration"].astype(str)
+    n_all = poses.nunique()
+    training = {u: n_all - poses[units == u].nunique() for u in units.unique()}
+    columns = [*prediction_frame(data.iloc[:0], "", np.zeros((0, 3))).columns, CURVE_PROBABILITY]
+    frames = {"held_out": [], "inner": []}
+    for kind, n, table in curve:
+        frames[kind].append(table.assign(training_configurations=n, every_configuration=False))
+    full = predictions[columns]
+    frames["held_out"].append(
+        full.assign(
+            training_configurations=full["configuration"].map(training).to_numpy(),
+            every_configuration=True,
+        )
+    )
+    if inner is not None:
+        full = inner[[*columns, "outer"]]
+        frames["inner"].append(
+            full.assign(
+                training_configurations=full["outer"].map(training).to_numpy(),
+                every_configuration=True,
+            )
+        )
+    return tuple(pd.concat(frames[k], ignore_index=True) for k in ("held_out", "inner"))
 
 
 def prediction_frame(

@@ -38,6 +38,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from joblib import Parallel, delayed
 
 from prcontact.data.results import ResultFolder
 from prcontact.io import write_text, write_with
@@ -45,6 +46,7 @@ from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
 from prcontact.safety.certify import add_conformal_p_values, certified_points
 from prcontact.safety.fronts import (
+    TARGET_EPS,
     comparison,
     exact_threshold_front,
     front,
@@ -61,8 +63,6 @@ from prcontact.safety.per_contact import (
     sequential_summary,
 )
 
-# the budget of the issue's target, on R_danger
-TARGET_EPS = 0.005
 # one ingredient at a time, from the paper to everything (method, what it adds)
 LADDER = (
     ("baseline", "the paper: one p_th on F_ext_hat"),
@@ -132,7 +132,7 @@ def temperature_self_check(predictions: pd.DataFrame, danger: pd.DataFrame) -> d
     return out
 
 
-def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
+def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> dict:
     """Operating points, fronts and budgets of every policy family; writes the files above.
 
     Parameters
@@ -141,6 +141,8 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
         Output of ``prcontact evaluate``.
     out : str or Path
         Output directory.
+    n_jobs : int
+        Worker processes (one per definition of danger at most); -1 for one each.
 
     Returns
     -------
@@ -160,28 +162,15 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
     frames.update(sequential=[], ratios=[], ladder=[])
     checks = {}
     dangers = {d: evaluation.table(f"danger_{d}").set_index("sample") for d in DEFINITIONS}
-    for definition, danger in dangers.items():
-        points = policy_points(predictions, danger)
-        table = comparison(points)
-        found = {"points": points, "comparison": table}
-        if "p_clamping_temperature" in predictions:
-            checks[definition] = temperature_self_check(predictions, danger)
-        if inner is not None:
-            tuned = tuned_operating_points(inner, predictions, danger)
-            class_wise = [m for m in tuned["method"].unique() if m.endswith("class_wise")]
-            methods = {
-                m: (threshold_policy(m).probability, threshold_policy(m).evidence)
-                for m in class_wise
-            }
-            found["tuned"] = tuned
-            found["certified"] = certified_points(inner, predictions, danger, methods)
-            found["sequential"] = _sequential(tuned, predictions, danger)
-            found["ratios"] = _ratios(predictions, danger, tuned, _best(table, members))
-            floor = max(
-                oracle_summary(g, danger, per_contact=False)["R_danger"]
-                for _, g in predictions.groupby("configuration")
-            )
-            found["ladder"] = _ladder(table, tuned).assign(oracle_R_danger=floor)
+    # one worker per definition of danger: they share nothing but the predictions
+    parallel = Parallel(n_jobs=min(n_jobs if n_jobs > 0 else len(DEFINITIONS), len(DEFINITIONS)))
+    done = parallel(
+        delayed(_definition_tables)(predictions, inner, danger, members)
+        for danger in dangers.values()
+    )
+    for definition, (found, check) in zip(dangers, done, strict=True):
+        if check is not None:
+            checks[definition] = check
         for name, frame in found.items():
             frame.insert(0, "definition", definition)
             frames[name].append(frame)
@@ -212,6 +201,34 @@ def compare(evaluation_dir: str | Path, out: str | Path) -> dict:
         "monitor": recommended,
         "figures": [str(f) for f in figures],
     }
+
+
+def _definition_tables(
+    predictions: pd.DataFrame, inner: pd.DataFrame | None, danger: pd.DataFrame, members: int
+) -> tuple[dict[str, pd.DataFrame], dict | None]:
+    """Every table of one definition of danger, and its temperature self-check."""
+    points = policy_points(predictions, danger)
+    table = comparison(points)
+    found = {"points": points, "comparison": table}
+    check = None
+    if "p_clamping_temperature" in predictions:
+        check = temperature_self_check(predictions, danger)
+    if inner is not None:
+        tuned = tuned_operating_points(inner, predictions, danger)
+        class_wise = [m for m in tuned["method"].unique() if m.endswith("class_wise")]
+        methods = {
+            m: (threshold_policy(m).probability, threshold_policy(m).evidence) for m in class_wise
+        }
+        found["tuned"] = tuned
+        found["certified"] = certified_points(inner, predictions, danger, methods)
+        found["sequential"] = _sequential(tuned, predictions, danger)
+        found["ratios"] = _ratios(predictions, danger, tuned, _best(table, members))
+        floor = max(
+            oracle_summary(g, danger, per_contact=False)["R_danger"]
+            for _, g in predictions.groupby("configuration")
+        )
+        found["ladder"] = _ladder(table, tuned).assign(oracle_R_danger=floor)
+    return found, check
 
 
 def _monitor_models(method: str, members: int) -> list[str] | None:

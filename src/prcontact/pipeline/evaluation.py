@@ -13,6 +13,9 @@ everything the report needs into one directory:
     sweep.parquet        ratios and rates over p_th (see prcontact.safety.sweep)
     agreement.parquet    geometric rule vs simulated outcome
     searches.parquet     grid-search results per held-out configuration
+    learning_curve.parquet
+                         held-out rates against the number of training configurations
+                         (prcontact.safety.learning_curve)
     evaluation.json      accuracies, confusion matrices, timings, inputs
 """
 
@@ -42,7 +45,10 @@ from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.monitor.networks import load_model
 from prcontact.robot.parameters import RobotParameters
+from prcontact.safety.fronts import TARGET_EPS
 from prcontact.safety.labels import danger_tables
+from prcontact.safety.learning_curve import configurations_needed, learning_curve
+from prcontact.safety.per_contact import DEADLINE
 from prcontact.safety.sweep import agreement, decisions, sweep
 
 
@@ -344,6 +350,18 @@ def evaluate(
     ]
     if inner is not None:
         tables.append(("inner_predictions", inner))
+    curve = None
+    if models is None and result.curve_predictions is not None:
+        curve = learning_curve(
+            result.curve_predictions,
+            result.curve_inner_predictions,
+            danger,
+            TARGET_EPS,
+            DEADLINE,
+            n_boot,
+            config.random_state,
+        )
+        tables.append(("learning_curve", curve))
     folder = ResultFolder(out, "evaluation")
     for name, frame in tables:
         folder.write_table(name, frame)
@@ -361,6 +379,8 @@ def evaluate(
         },
         "packages": package_versions(),
     }
+    if curve is not None:
+        summary["learning_curve"] = configurations_needed(curve, TARGET_EPS)
     if models is not None:
         summary["models"] = {
             "directory": str(models),

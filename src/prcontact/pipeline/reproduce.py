@@ -113,7 +113,7 @@ def reproduce(
         )
     from prcontact.pipeline.compare import compare as run_compare
 
-    compared = run_compare(out / "evaluation", out / "compare")
+    compared = run_compare(out / "evaluation", out / "compare", training.n_jobs)
     for row in compared["ladder"]:
         echo(
             f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "

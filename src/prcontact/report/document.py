@@ -18,6 +18,7 @@ from pathlib import Path
 from prcontact.data.results import ResultFolder
 from prcontact.io import write_text
 from prcontact.report.blocks import _Block, _html, _markdown
+from prcontact.report.curve_section import _learning_curve
 from prcontact.report.dataset_sections import _events
 from prcontact.report.evaluation_figures import (
     DEFINITION_FIGURES,
@@ -101,6 +102,7 @@ def write_report(
     blocks += _wrong_chain(ev)
     blocks += _rates(ev, figures)
     blocks += _agreement(ev)
+    blocks += _learning_curve(Path(evaluation_dir), ev.summary, figure_dir)
     if compare_dir is not None and ResultFolder(compare_dir, "compare").has("comparison"):
         blocks += _policies(Path(compare_dir), figure_dir)
     written: dict[str, Path] = {

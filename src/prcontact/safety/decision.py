@@ -27,7 +27,7 @@ import pandas as pd
 from prcontact.control.reactions import OPENINGS, RETRACTION, Action
 from prcontact.monitor.config import DEADLINE_TOLERANCE
 from prcontact.monitor.policy import P_CHAIN, ThresholdPolicy
-from prcontact.safety.labels import judge
+from prcontact.safety.labels import Outcomes, judge
 
 # how the tables name the actions (control.reactions.Action): where a policy does not react
 # at a sample, it falls back to zero-g
@@ -173,10 +173,11 @@ class SequentialPolicy:
         return out[["action", "chain", "waited", "sample"]].sort_index()
 
 
-def outcome_rates(
+def decision_outcomes(
     actions: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
-) -> dict[str, float]:
-    """Shares of optimal, dangerous, less dangerous reactions and fallbacks.
+) -> Outcomes:
+    """What the decided reactions do, one outcome per row of ``actions``
+    (:func:`~prcontact.safety.labels.judge`).
 
     Parameters
     ----------
@@ -191,8 +192,8 @@ def outcome_rates(
 
     Returns
     -------
-    dict
-        ``R_opt``, ``R_danger``, ``R_ldanger`` and ``R_fb`` (over the rows of ``actions``).
+    Outcomes
+        Optimal, dangerous, less dangerous, fallback, in the order of ``actions``.
     """
     rows = actions["sample"].to_numpy() if "sample" in actions else actions.index.to_numpy()
     truth = predictions.loc[rows]
@@ -203,7 +204,25 @@ def outcome_rates(
         [RETRACTION, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)]],
         default="",
     )
-    o = judge(truth, danger.loc[truth["sample"].to_numpy()], reaction)
+    return judge(truth, danger.loc[truth["sample"].to_numpy()], reaction)
+
+
+def outcome_rates(
+    actions: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
+) -> dict[str, float]:
+    """Shares of optimal, dangerous, less dangerous reactions and fallbacks.
+
+    Parameters
+    ----------
+    actions, predictions, danger : pandas.DataFrame
+        As for :func:`decision_outcomes`.
+
+    Returns
+    -------
+    dict
+        ``R_opt``, ``R_danger``, ``R_ldanger`` and ``R_fb`` (over the rows of ``actions``).
+    """
+    o = decision_outcomes(actions, predictions, danger)
     n = max(len(actions), 1)
     return {
         "R_opt": float(o.optimal.sum() / n),

@@ -50,6 +50,8 @@ from prcontact.safety.sweep import decisions
 
 # budgets on R_danger that the comparison reports (0.5 %: the issue's target)
 BUDGETS = (0.01, 0.005, 0.001)
+# the budget of the project's target (issue 13), on R_danger
+TARGET_EPS = 0.005
 DISAGREEMENT_QUANTILES = (0.5, 0.75, 0.9, 0.95, 0.99)
 # react only on samples at most this unfamiliar (share of training samples more typical)
 UNFAMILIARITY_LEVELS = (0.5, 0.75, 0.9, 0.95, 0.99, 1.0)

@@ -125,6 +125,7 @@ def tuned_operating_points(
     danger: pd.DataFrame,
     eps: tuple[float, ...] = BUDGETS,
     methods: tuple[str, ...] | None = None,
+    probability: str = "p_clamping",
 ) -> pd.DataFrame:
     """Operating points chosen on the training configurations, scored on the held-out one.
 
@@ -148,6 +149,8 @@ def tuned_operating_points(
     methods : tuple of str, optional
         Threshold families to tune (:func:`threshold_policy`); by default every one the
         inner predictions have.
+    probability : str
+        The paper network's column (:func:`~prcontact.safety.fronts.policy_points`).
 
     Returns
     -------
@@ -158,7 +161,7 @@ def tuned_operating_points(
     """
     rows = []
     for outer, inner in inner_predictions.groupby("outer"):
-        chosen_on = policy_points(inner.drop(columns="outer"), danger)
+        chosen_on = policy_points(inner.drop(columns="outer"), danger, probability)
         chosen_on = chosen_on[chosen_on["configuration"] == "worst"]
         held_out = predictions[predictions["configuration"] == outer]
         found = [m for m in chosen_on["method"].unique() if is_threshold_family(m)]
