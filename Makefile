@@ -50,6 +50,7 @@ format: $(VENV)/.installed-dev
 bench: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/python benchmarks/robot_model.py
 	$(BIN)/python benchmarks/closed_loop.py
+	$(BIN)/python benchmarks/campaign_scaling.py
 	$(BIN)/python benchmarks/encoder_checks.py
 	$(BIN)/python benchmarks/reactions.py
 	$(BIN)/python benchmarks/monitor.py

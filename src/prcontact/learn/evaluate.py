@@ -74,7 +74,7 @@ class TrainingConfig:
     """
 
     grid: str = "small"
-    decimate: int = 10
+    decimate: int = 20
     random_state: int = 0
     n_jobs: int = -1
     scheduler: str | None = None
@@ -612,15 +612,11 @@ def learning_curve_predictions(
     order = np.random.default_rng(config.random_state).permutation(sorted(poses.unique()))
     test = data[(data["configuration"] == held_out).to_numpy()]
     all_poses = _pose_configuration(data)
-    out = []
+    tasks = []  # (kind, n, fit on, predict, their unit's name)
     for n in sorted(k for k in config.learning_curve if 1 < k < len(order)):
         subset = order[:n]
         fit_on = train[poses.isin(subset).to_numpy()]
-        fitted = _fit_pair(fit_on, contact, chain)
-        if fitted is None:
-            continue
-        table = _curve_table(test, held_out, *fitted)
-        out.append(("held_out", n, table))
+        tasks.append(("held_out", n, fit_on, test, held_out))
         in_subset = data[all_poses.isin(subset).to_numpy()]
         groups = spatial_blocks(
             in_subset, _pose_configuration(in_subset).to_numpy(), min(3, n), config.random_state
@@ -628,12 +624,18 @@ def learning_curve_predictions(
         group_of = dict(zip(_pose_configuration(in_subset), groups, strict=True))
         fit_groups = _pose_configuration(fit_on).map(group_of).to_numpy()
         for group in sorted(set(groups)):
-            inner_fit = _fit_pair(fit_on[fit_groups != group], contact, chain)
-            if inner_fit is None:
-                continue
             held_in = in_subset[groups == group]
-            inner = _curve_table(held_in, group, *inner_fit).assign(outer=held_out)
-            out.append(("inner", n, inner))
+            tasks.append(("inner", n, fit_on[fit_groups != group], held_in, group))
+    with _backend(config.scheduler):
+        fitted = joblib.Parallel(n_jobs=config.n_jobs)(
+            joblib.delayed(_fit_pair)(fit_on, contact, chain) for _, _, fit_on, _, _ in tasks
+        )
+    out = []
+    for (kind, n, _, samples, name), pair in zip(tasks, fitted, strict=True):
+        if pair is None:
+            continue
+        table = _curve_table(samples, name, *pair)
+        out.append((kind, n, table if kind == "held_out" else table.assign(outer=held_out)))
     return out
 
 

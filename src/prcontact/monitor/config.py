@@ -47,16 +47,17 @@ class DecisionConfig:
     Notes
     -----
     The defaults are ``prcontact compare``'s recommendation (``compare/monitor.toml``)
-    on the leave-one-configuration-out predictions of the default campaign, one decision
-    per contact, for the time-course ensemble (the deployed networks meet configurations
-    they were not trained on, as those predictions did); the report gives its figures.
+    on the predictions of held-out blocks of configurations of the default campaign, one
+    decision per contact, for the time-course ensemble (the deployed networks meet
+    configurations they were not trained on, as those predictions did); the report gives
+    its figures.
     A retraction retraces the commanded motion, which also opens a clamping, so a
     contact that is not clearly a clamping is retracted from (``t_low = 0.5``).
     """
 
     kind: str = "threshold"
     t_low: float = 0.5
-    t_high: float = 0.995
+    t_high: float = 0.9
     evidence: bool = True
     deadline: float = 0.1
 
