@@ -32,7 +32,11 @@ from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
 from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.safety.fronts import BUDGETS, reaction_outcomes
-from prcontact.safety.operating_points import score_operating_point, summarise_operating_points
+from prcontact.safety.operating_points import (
+    optimal_available,
+    score_operating_point,
+    summarise_operating_points,
+)
 
 # thresholds of the Learn-then-Test grid on each side (12 x 12 = 144 hypotheses: a finer
 # grid pays for itself in the Bonferroni-Holm correction)
@@ -79,7 +83,8 @@ def add_conformal_p_values(
     sources: dict[str, str],
 ) -> pd.DataFrame:
     """Conformal p-value columns for each held-out configuration, calibrated on the
-    out-of-fold predictions of its training configurations.
+    out-of-fold predictions of its training configurations (every
+    :data:`CALIBRATION_STRIDE`-th sample of a contact, as the certificates).
 
     Parameters
     ----------
@@ -98,8 +103,10 @@ def add_conformal_p_values(
     out = predictions.copy()
     for prefix, probability in sources.items():
         values = np.full((len(out), 2), np.nan)
-        for outer, calibration in inner_predictions.groupby("outer"):
+        for outer, inner in inner_predictions.groupby("outer"):
             rows = (out["configuration"] == outer).to_numpy()
+            inner = inner.sort_values(["event_id", "t_since_detection"], kind="stable")
+            calibration = inner.iloc[::CALIBRATION_STRIDE]
             values[rows] = conformal_p_values(calibration, out[rows], probability)
         out[f"{prefix}_p_collision"] = values[:, 0]
         out[f"{prefix}_p_clamping"] = values[:, 1]
@@ -216,11 +223,13 @@ def certified_points(
             # the evidence runs over every sample; the certificate over every tenth
             score = ThresholdPolicy(0.5, 0.5, probability, evidence).score(inner)
             calibration = inner.assign(_score=score).iloc[::CALIBRATION_STRIDE]
+            family = ThresholdPolicy(0.5, 0.5, probability, evidence)
+            available = optimal_available(family, held_out, danger)
             for e in eps:
                 point = certify(calibration, danger, "_score", e, delta)
                 t_low, t_high = point if point is not None else (0.0, 1.0)
                 policy = ThresholdPolicy(t_low, t_high, probability, evidence)
-                rates = score_operating_point(policy, held_out, danger)
+                rates = score_operating_point(policy, held_out, danger, available)
                 rows.append(
                     {
                         "method": method,

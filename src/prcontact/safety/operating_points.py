@@ -48,7 +48,10 @@ def optimal_available(policy: ThresholdPolicy, X: pd.DataFrame, danger) -> float
 
 
 def score_operating_point(
-    policy: ThresholdPolicy, X: pd.DataFrame, danger: pd.DataFrame
+    policy: ThresholdPolicy,
+    X: pd.DataFrame,
+    danger: pd.DataFrame,
+    available: float | None = None,
 ) -> dict[str, float]:
     """Rates of one operating point on samples, through the policy's ``predict_action``.
 
@@ -60,6 +63,9 @@ def score_operating_point(
         Predictions.
     danger : pandas.DataFrame
         A danger table.
+    available : float, optional
+        :func:`optimal_available` of the policy's family on ``X``, where the caller has it
+        (it does not depend on the thresholds).
 
     Returns
     -------
@@ -68,7 +74,8 @@ def score_operating_point(
         (the most ``R_opt`` could be).
     """
     rates = outcome_rates(predict_action(policy, X), X, danger)
-    available = optimal_available(policy, X, danger)
+    if available is None:
+        available = optimal_available(policy, X, danger)
     kept = rates["R_opt"] / available if available > 0 else 0.0
     return {**rates, "R_kept": kept, "R_available": available}
 
@@ -166,12 +173,13 @@ def tuned_operating_points(
         held_out = predictions[predictions["configuration"] == outer]
         found = [m for m in chosen_on["method"].unique() if is_threshold_family(m)]
         for method in methods or found:
+            available = optimal_available(threshold_policy(method), held_out, danger)
             for e in eps:
                 best = best_at(chosen_on[chosen_on["method"] == method], e)
                 # nothing safe enough in training: always fall back
                 t_low, t_high = (0.0, 1.0) if best is None else (best["t_low"], best["t_high"])
                 policy = replace(threshold_policy(method), t_low=t_low, t_high=t_high)
-                rates = score_operating_point(policy, held_out, danger)
+                rates = score_operating_point(policy, held_out, danger, available)
                 rows.append(
                     {
                         "method": method,
