@@ -340,6 +340,8 @@ class ClosedLoop:
         quasi-static for a clamping), N; NaN without contact.
     k : int
         Ticks done.
+    hard_limit_seen : bool
+        Whether the stack's hard limit triggered on a tick so far (a branch resets it).
     """
 
     def __init__(

@@ -18,7 +18,7 @@ import numpy as np
 from prcontact.control.interface import Measurement, seconds
 from prcontact.control.stack import RobotStack
 from prcontact.errors import PrcontactError
-from prcontact.robot.buffers import bind, copy_with_views
+from prcontact.robot.buffers import as_vector, bind, copy_with_views
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
@@ -293,7 +293,7 @@ class Plant:
             d.xfrc_applied[self._platform_body, 5] = wrench[2] - (
                 r[0] * wrench[1] - r[1] * wrench[0]
             )
-        touching = plant_apply(np.asarray(tau_cmd, dtype=np.float64), *self._apply_arguments)
+        touching = plant_apply(as_vector(tau_cmd, "tau_cmd"), *self._apply_arguments)
         if touching == -2:
             raise PlantError(
                 f"scenario {self.name}: non-finite torque command {list(tau_cmd)} at "
