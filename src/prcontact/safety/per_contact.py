@@ -68,7 +68,7 @@ def _per_contact_rates(
 
 # the grid the monitor's thresholds are chosen on
 MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
-MONITOR_T_HIGH = (0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
+MONITOR_T_HIGH = (0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
 
 
 def oracle_summary(
