@@ -220,10 +220,9 @@ def certified_points(
         inner = inner.sort_values(["event_id", "t_since_detection"], kind="stable")
         held_out = predictions[predictions["configuration"] == outer]
         for method, (probability, evidence) in methods.items():
-            # the evidence runs over every sample; the certificate over every tenth
-            score = ThresholdPolicy(0.5, 0.5, probability, evidence).score(inner)
-            calibration = inner.assign(_score=score).iloc[::CALIBRATION_STRIDE]
             family = ThresholdPolicy(0.5, 0.5, probability, evidence)
+            # the evidence runs over every sample; the certificate over every tenth
+            calibration = inner.assign(_score=family.score(inner)).iloc[::CALIBRATION_STRIDE]
             available = optimal_available(family, held_out, danger)
             for e in eps:
                 point = certify(calibration, danger, "_score", e, delta)

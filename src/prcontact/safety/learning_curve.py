@@ -85,7 +85,7 @@ def _per_event(predictions, inner, dangers, eps, deadline):
 
 
 def _rates(events: pd.DataFrame) -> dict[str, float]:
-    s = events.sum()
+    s = events.drop(columns="unit").sum()  # the counts (not the units' names, joined)
     recall = [
         s["clamping_right"] / max(s["clamping"], 1),
         s["collision_right"] / max(s["collision"], 1),
