@@ -29,6 +29,7 @@ from prcontact.learn.features import (
 from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.monitor.config import (
     DecisionConfig,
+    HarmTable,
     MonitorConfig,
     load_monitor_config,
 )
@@ -247,12 +248,19 @@ def test_replaying_a_simulated_log_gives_the_same_decisions(sets, models, clampi
 
 # every family of policy the monitor runs: the paper's single threshold and class-wise
 # thresholds, on the tick or on the evidence since detection, on one network or an ensemble
+# a retraction harms clampings, an opening collisions and wrong chains
+HARM = HarmTable(
+    (0.01, 0.6, 0.6, 0.6), (0.1, 0.0, 0.9, 1.0), (0.1, 1.0, 0.0, 0.9), (0.1, 0.9, 1.0, 0.0)
+)
 STREAMED = [
-    (0.5, 0.5, False),
-    (0.3, 0.8, False),
-    (0.2, 0.95, True),
-    (0.45, 0.55, True),
-    (0.05, 0.999, True),
+    DecisionConfig(t_low=0.5, t_high=0.5, evidence=False),
+    DecisionConfig(t_low=0.3, t_high=0.8, evidence=False),
+    DecisionConfig(t_low=0.2, t_high=0.95),
+    DecisionConfig(t_low=0.45, t_high=0.55),
+    DecisionConfig(t_low=0.05, t_high=0.999),
+    DecisionConfig(kind="expected_harm", harm=HARM, price=0.5),
+    DecisionConfig(kind="expected_harm", harm=HARM, price=3.0, evidence=False),
+    DecisionConfig(kind="expected_harm", harm=HARM, price=1e3),
 ]
 NETWORKS = {
     "paper network": ("contact_type.json",),
@@ -271,7 +279,7 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
     collision_path = path.with_name("platform_collision.parquet")
     collision.write_parquet(collision_path)
     contact = NETWORKS[networks]
-    outcomes = set()
+    outcomes, kinds = set(), set()
     for log in (path, collision_path):
         # what the monitor's networks say on every classified tick, when it never decides
         never = MonitorConfig(
@@ -287,8 +295,7 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
                 **{f"p_chain_{j}": seen[f"p_chain_{j + 1}"][rows] for j in range(3)},
             }
         )
-        for t_low, t_high, evidence in STREAMED:
-            decision = DecisionConfig(t_low=t_low, t_high=t_high, evidence=evidence)
+        for decision in STREAMED:
             offline = SequentialPolicy(decision.policy(), decision.deadline).predict_action(table)
             config = MonitorConfig(contact_models=contact, decision=decision)
             d = replay(monitor_for(sets, models, config), parquet_measurements(log)).columns()
@@ -298,7 +305,7 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
                 "structure_opening": Action.STRUCTURE_OPENING,
                 "fallback": Action.ZERO_G,
             }[offline["action"].iloc[0]]
-            assert d["action"][first] == expected, (log.name, t_low, t_high, evidence)
+            assert d["action"][first] == expected, (log.name, decision)
             assert d["chain"][first] + 1 == offline["chain"].iloc[0]
             waited = offline["waited"].iloc[0]
             if expected == Action.ZERO_G:  # the first tick past the deadline
@@ -308,7 +315,10 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
             else:
                 assert d["waited"][first] == waited
             outcomes.add(int(expected))
+            kinds.add((decision.kind, int(expected)))
     assert len(outcomes) == 3  # the cases cover retraction, opening and fallback
+    assert {k for k, _ in kinds} == {"threshold", "expected_harm"}
+    assert len({e for k, e in kinds if k == "expected_harm"}) >= 2  # it reacts and waits
 
 
 def test_an_uncertain_contact_falls_back_at_the_deadline(sets, models):

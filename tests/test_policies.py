@@ -251,12 +251,15 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
         "class_wise",
         "temporal",
         "temporal_class_wise",
+        "expected_harm",
+        "temporal_expected_harm",
     }
     assert set(table["eps"]) == {0.01, 0.005, 0.001}
-    # the monitor runs the threshold families on the paper's network; temperature scaling
-    # is scored offline only
+    # the monitor runs the threshold and expected-harm families on the paper's network;
+    # temperature scaling is scored offline only
     runs = table.groupby("method")["monitor_models"].first()
     assert runs["class_wise"] == runs["temporal"] == "contact_type.json"
+    assert runs["expected_harm"] == "contact_type.json"
     assert runs["temperature"] == ""
     from prcontact.pipeline.evaluation import monitor_models
 
@@ -331,7 +334,14 @@ def test_tuned_operating_points_are_chosen_on_training_configurations_only():
     inner["sample"] = np.arange(len(inner)) % len(danger)
     table = tuned_operating_points(inner, predictions, danger)
     assert set(table["configuration"]) == {"a", "b", "all", "worst"}
-    assert set(table["method"]) == {"baseline", "class_wise", "temporal", "temporal_class_wise"}
+    assert set(table["method"]) == {
+        "baseline",
+        "class_wise",
+        "temporal",
+        "temporal_class_wise",
+        "expected_harm",
+        "temporal_expected_harm",
+    }
     assert set(table["eps"]) == {0.01, 0.005, 0.001}
     per_config = table[table["configuration"].isin(["a", "b"])]
     # a tighter budget never reacts more
@@ -527,6 +537,22 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
         assert (chosen[[c for c in monitor if c.startswith("worst_excess")]] <= 0.005).all(
             axis=None
         )
+    # the expected-harm policy: its monitor file runs the table compare reports
+    harm = json.loads((out / "expected_harm.json").read_text())
+    priced = pd.read_parquet(out / "monitor_expected_harm.parquet")
+    if priced["recommended"].any():
+        from prcontact.monitor.config import load_monitor_config
+        from prcontact.monitor.policy import ExpectedHarmPolicy
+
+        policy = load_monitor_config(out / "monitor_expected_harm.toml").decision.policy()
+        assert isinstance(policy, ExpectedHarmPolicy)
+        assert policy.price == priced.loc[priced["recommended"], "price"].iloc[0]
+        np.testing.assert_allclose(policy.harm, harm["harm_table"], atol=1e-6)
+    tuned = pd.read_parquet(out / "tuned.parquet")
+    by_hand = tuned[
+        (tuned["method"] == "expected_harm") & ~tuned["configuration"].isin(["all", "worst"])
+    ]
+    assert len(by_hand) and (by_hand["harm_table"].str.len() > 0).all()
     # the synthetic tables never judge a correct reaction dangerous: a perfect classifier's
     # floor is zero by every definition
     ladder = pd.read_parquet(out / "ladder.parquet")

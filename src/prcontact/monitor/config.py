@@ -6,16 +6,45 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.errors import ConfigError
-from prcontact.monitor.policy import ThresholdPolicy
+from prcontact.monitor.policy import HARM_CLASSES, ExpectedHarmPolicy, Policy, ThresholdPolicy
 from prcontact.tomlio import load_file
 
 # the policies a monitor file can name (prcontact.monitor.policy)
-POLICY_KINDS = ("threshold",)
+POLICY_KINDS = ("threshold", "expected_harm")
 
 # a tick at the deadline is still within it: times since detection are differences of
 # time stamps, off by rounding (0.1 s can come out as 0.10000000000000009 s)
 DEADLINE_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class HarmTable:
+    """How often each reaction harms each true class: one row per class, the reactions
+    ``retraction``, ``structure_opening_1`` .. ``_3`` in that order (each in [0, 1]).
+
+    ``prcontact compare`` learns it from the counterfactual outcomes of a dataset
+    (``results/compare/monitor_expected_harm.toml``).
+    """
+
+    collision: tuple[float, float, float, float]
+    clamping_1: tuple[float, float, float, float]
+    clamping_2: tuple[float, float, float, float]
+    clamping_3: tuple[float, float, float, float]
+
+    def __post_init__(self) -> None:
+        for name in HARM_CLASSES:
+            if not all(0.0 <= h <= 1.0 for h in getattr(self, name)):
+                raise ConfigError(
+                    f"harm.{name} = {list(getattr(self, name))}: each entry is the share of "
+                    f"{name} contacts that a reaction ({', '.join(CLASS_REACTIONS)}) harms, "
+                    "in [0, 1]"
+                )
+
+    def rows(self) -> tuple[tuple[float, ...], ...]:
+        """The table, rows :data:`~prcontact.monitor.policy.HARM_CLASSES`."""
+        return tuple(getattr(self, name) for name in HARM_CLASSES)
 
 
 @dataclass(frozen=True)
@@ -30,10 +59,14 @@ class DecisionConfig:
     ``t_high``; in between the monitor waits, and falls back to zero-g once ``deadline``
     has passed since the detection.
 
+    ``expected_harm`` instead reacts with the reaction of least expected cost under the
+    class and chain probabilities (:class:`~prcontact.monitor.policy.ExpectedHarmPolicy`),
+    from ``harm`` and ``price``; it ignores the thresholds.
+
     Parameters
     ----------
     kind : str
-        The policy: ``threshold``.
+        The policy: ``threshold`` or ``expected_harm``.
     t_low : float
         Retract where ``p(clamping) < t_low`` (at most 0.5).
     t_high : float
@@ -43,6 +76,10 @@ class DecisionConfig:
     deadline : float
         Longest wait after detection (s); ``prcontact.safety.per_contact.DEADLINE`` gives
         the reason for 100 ms.
+    harm : HarmTable, optional
+        ``expected_harm``: how often each reaction harms each class.
+    price : float, optional
+        ``expected_harm``: how many optimal reactions one harmful reaction costs.
 
     Notes
     -----
@@ -60,15 +97,19 @@ class DecisionConfig:
     t_high: float = 0.99
     evidence: bool = True
     deadline: float = 0.1
+    harm: HarmTable | None = None
+    price: float | None = None
 
-    def policy(self) -> ThresholdPolicy:
+    def policy(self) -> Policy:
         """The policy object the monitor streams (and offline evaluation scores).
 
         Returns
         -------
-        ThresholdPolicy
+        ThresholdPolicy or ExpectedHarmPolicy
             A new one, reset.
         """
+        if self.kind == "expected_harm":
+            return ExpectedHarmPolicy(self.harm.rows(), self.price, evidence=self.evidence)
         return ThresholdPolicy(self.t_low, self.t_high, evidence=self.evidence)
 
     def __post_init__(self) -> None:
@@ -84,6 +125,14 @@ class DecisionConfig:
             )
         if not (math.isfinite(self.deadline) and self.deadline >= 0.0):
             raise ConfigError(f"decision.deadline = {self.deadline} must be >= 0 s")
+        if self.kind == "expected_harm" and (self.harm is None or self.price is None):
+            raise ConfigError(
+                "decision.kind = 'expected_harm' needs a [decision.harm] table and "
+                "decision.price; prcontact compare writes both, learned from a dataset "
+                "(results/compare/monitor_expected_harm.toml)"
+            )
+        if self.price is not None and not self.price >= 0.0:
+            raise ConfigError(f"decision.price = {self.price} must be >= 0")
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,19 @@
-"""The decision policy: from the classifiers' probabilities to a reaction, one protocol for
-the robot and for offline evaluation.
+"""The decision policies: from the classifiers' probabilities to a reaction, one protocol
+(:class:`Policy`) for the robot and for offline evaluation.
 
-A policy is streamed through a contact: :meth:`ThresholdPolicy.reset` at the detection,
-then :meth:`ThresholdPolicy.update` on each classified tick, which returns the reaction
-it would choose now (``RETRACTION``, ``STRUCTURE_OPENING`` with its chain) or ``NONE``
-(not sure yet). The 1 kHz monitor executes the first reaction, or falls back to zero-g
-at its deadline. :meth:`ThresholdPolicy.decide` is the same policy over a whole table of
-samples at once (numpy, each event in the order of its time since detection), which is
-how ``prcontact evaluate`` and ``prcontact compare`` score it; a test holds the two equal
-on the monitor's own logs. Needs only numpy: it runs on the robot side.
+A policy is streamed through a contact: :meth:`~Policy.reset` at the detection, then
+:meth:`~Policy.update` on each classified tick, which returns the reaction it would
+choose now (``RETRACTION``, ``STRUCTURE_OPENING`` with its chain) or ``NONE`` (not sure
+yet). The 1 kHz monitor executes the first reaction, or falls back to zero-g at its
+deadline. :meth:`~Policy.decide` is the same policy over a whole table of samples at
+once (numpy, each event in the order of its time since detection), which is how
+``prcontact evaluate`` and ``prcontact compare`` score it; a test holds the two equal on
+the monitor's own logs. Needs only numpy: it runs on the robot side.
+
+- :class:`ThresholdPolicy`: class-wise thresholds on ``p(clamping)`` (the paper's single
+  ``p_th`` is a special case).
+- :class:`ExpectedHarmPolicy`: the reaction with the least expected cost under the class
+  and chain probabilities, from a table of how often each reaction harms each class.
 """
 
 from __future__ import annotations
@@ -16,14 +21,27 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
-from prcontact.control.reactions import Action
+from prcontact.control.reactions import CLASS_REACTIONS, Action
 
 P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
+# the true classes an expected-harm table has a row for, in the order of the reactions of
+# CLASS_REACTIONS (its columns) whose class they are: the retraction is the collision's,
+# the opening of chain k the clamping of chain k's
+HARM_CLASSES = ("collision", "clamping_1", "clamping_2", "clamping_3")
 # the logits of probabilities are taken within these bounds (a network's 0 or 1 has none)
 _P_MIN = 1e-12
+
+
+def _clamping_score(X: Mapping, probability: str, evidence: bool) -> np.ndarray:
+    """A table's ``p(clamping)`` column, or its :func:`running_evidence`."""
+    p = np.asarray(X[probability], dtype=float)
+    if evidence:
+        return running_evidence(p, np.asarray(X["event_id"]), np.asarray(X["t_since_detection"]))
+    return p
 
 
 def _logit(p: np.ndarray) -> np.ndarray:
@@ -35,6 +53,38 @@ def _logit_scalar(p: float) -> float:
     """:func:`_logit` of one tick, with math (numpy's scalar path costs microseconds)."""
     q = min(max(p, _P_MIN), 1.0 - _P_MIN)
     return math.log(q / (1.0 - q))
+
+
+class Policy(Protocol):
+    """What the monitor streams and the evaluation scores (module docstring)."""
+
+    score_: float
+
+    def reset(self) -> None:
+        """Forget the contact."""
+
+    def update(self, p_clamping: float, p_chain: np.ndarray) -> tuple[Action, int]:
+        """One classified tick: the reaction now (or ``NONE``) and its chain."""
+
+    def decide(self, X: Mapping) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`update` over a table, as ``(action values, chains)``."""
+
+
+class EvidenceSoFar:
+    """The streamed :func:`running_evidence` of one contact, tick by tick."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the contact."""
+        self._z_sum, self._z_n = 0.0, 0
+
+    def add(self, p_clamping: float) -> float:
+        """Add a tick's ``p(clamping)``; the evidence so far, as a probability."""
+        self._z_sum += _logit_scalar(p_clamping)
+        self._z_n += 1
+        return 1.0 / (1.0 + math.exp(-self._z_sum / self._z_n))
 
 
 def running_evidence(p: np.ndarray, event: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -111,8 +161,9 @@ class ThresholdPolicy:
     evidence: bool = False
     gates: tuple[tuple[str, float], ...] = ()
     score_: float = field(default=math.nan, init=False, compare=False, repr=False)
-    _z_sum: float = field(default=0.0, init=False, compare=False, repr=False)
-    _z_n: int = field(default=0, init=False, compare=False, repr=False)
+    _so_far: EvidenceSoFar = field(
+        default_factory=EvidenceSoFar, init=False, compare=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.t_low <= 0.5 <= self.t_high <= 1.0:
@@ -125,7 +176,8 @@ class ThresholdPolicy:
 
     def reset(self) -> None:
         """Forget the contact: the next :meth:`update` is the first tick of a new one."""
-        self._z_sum, self._z_n, self.score_ = 0.0, 0, math.nan
+        self._so_far.reset()
+        self.score_ = math.nan
 
     def update(self, p_clamping: float, p_chain: np.ndarray) -> tuple[Action, int]:
         """One classified tick.
@@ -143,12 +195,7 @@ class ThresholdPolicy:
             ``RETRACTION``, ``STRUCTURE_OPENING`` or ``NONE`` (not sure yet), and the
             chain to open (0-based; -1 otherwise).
         """
-        if self.evidence:
-            self._z_sum += _logit_scalar(p_clamping)
-            self._z_n += 1
-            self.score_ = 1.0 / (1.0 + math.exp(-self._z_sum / self._z_n))
-        else:
-            self.score_ = float(p_clamping)
+        self.score_ = self._so_far.add(p_clamping) if self.evidence else float(p_clamping)
         # NaN compares false on both sides: no reaction
         if self.score_ < self.t_low:
             return Action.RETRACTION, -1
@@ -172,12 +219,7 @@ class ThresholdPolicy:
         numpy.ndarray
             One value per sample; above 0.5 the policy's class is clamping.
         """
-        p = np.asarray(X[self.probability], dtype=float)
-        if self.evidence:
-            return running_evidence(
-                p, np.asarray(X["event_id"]), np.asarray(X["t_since_detection"])
-            )
-        return p
+        return _clamping_score(X, self.probability, self.evidence)
 
     def decide(self, X: Mapping) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`update` for every sample of a table, each event streamed in the order of
@@ -209,3 +251,156 @@ class ThresholdPolicy:
         p_chain = np.column_stack([np.asarray(X[c], dtype=float) for c in P_CHAIN])
         chain = np.where(opening, p_chain.argmax(axis=1), -1)
         return action, chain
+
+
+@dataclass(eq=False)
+class ExpectedHarmPolicy:
+    """The reaction with the least expected cost, where a harmful reaction costs ``price``
+    optimal ones; the fallback (no reaction, cost 0) where every reaction costs more.
+
+    The class probabilities are ``P(collision) = 1 - p`` and ``P(clamping of chain k) =
+    p p_chain_k``, with ``p`` the tick's ``p(clamping)`` or the evidence since detection.
+    A reaction ``r`` harms a contact of class ``c`` with probability ``harm[c, r]``
+    (learned from counterfactual outcomes: :func:`prcontact.safety.expected_harm.harm_table`)
+    and is optimal for its own class where it does not harm it, so its cost is
+
+        cost(r) = price * sum_c P(c) harm[c, r] - P(c_r) (1 - harm[c_r, r]).
+
+    This is the Bayes decision for "the most optimal reactions with expected harm at most
+    a budget" (the Lagrangian of that problem, with ``price`` its multiplier): tuning
+    ``price`` on training data tunes the budget. Unlike thresholds on ``p(clamping)``, it
+    weighs which mistake harms (a retraction that closes a clamping, an opening of the
+    wrong chain) and may open a chain other than the most probable one where that is safer.
+
+    Parameters
+    ----------
+    harm : array_like
+        ``(4, 4)``: rows :data:`HARM_CLASSES`, columns
+        :data:`~prcontact.control.reactions.CLASS_REACTIONS`; each in [0, 1].
+    price : float
+        How many optimal reactions one harmful reaction costs (>= 0; ``inf`` never
+        reacts).
+    probability : str
+        Offline: the column of a table holding ``p(clamping)``.
+    evidence : bool
+        Use :func:`running_evidence` instead of the tick's ``p(clamping)``.
+
+    Attributes
+    ----------
+    score_ : float
+        After :meth:`update`: the ``p(clamping)`` the class probabilities used.
+    cost_ : float
+        After :meth:`update`: the least cost of a reaction (NaN before a classification).
+    """
+
+    harm: np.ndarray
+    price: float
+    probability: str = "p_clamping"
+    evidence: bool = False
+    score_: float = field(default=math.nan, init=False, compare=False, repr=False)
+    cost_: float = field(default=math.nan, init=False, compare=False, repr=False)
+    _so_far: EvidenceSoFar = field(
+        default_factory=EvidenceSoFar, init=False, compare=False, repr=False
+    )
+
+    def __post_init__(self) -> None:
+        harm = np.array(self.harm, dtype=float)
+        shape = (len(HARM_CLASSES), len(CLASS_REACTIONS))
+        if harm.shape != shape:
+            raise ValueError(
+                f"the harm table needs {shape[0]} rows ({', '.join(HARM_CLASSES)}) of "
+                f"{shape[1]} reactions ({', '.join(CLASS_REACTIONS)}), got shape {harm.shape}"
+            )
+        if not np.all((harm >= 0.0) & (harm <= 1.0)):
+            raise ValueError("the harm table holds probabilities: every entry in [0, 1]")
+        if not self.price >= 0.0:  # NaN too
+            raise ValueError(f"price = {self.price} must be >= 0 (inf never reacts)")
+        harm.flags.writeable = False
+        self.harm = harm
+        # the streamed tick runs on floats: numpy's small-array calls cost microseconds
+        self._rows = [tuple(float(h) for h in row) for row in harm]
+
+    # --- streaming, tick by tick (the monitor) ---------------------------------------------
+
+    def reset(self) -> None:
+        """Forget the contact: the next :meth:`update` is the first tick of a new one."""
+        self._so_far.reset()
+        self.score_ = self.cost_ = math.nan
+
+    def update(self, p_clamping: float, p_chain: np.ndarray) -> tuple[Action, int]:
+        """One classified tick (as :meth:`ThresholdPolicy.update`)."""
+        p = self._so_far.add(p_clamping) if self.evidence else float(p_clamping)
+        self.score_ = p
+        chains = [float(c) for c in p_chain]
+        if not math.isfinite(p) or not all(math.isfinite(c) for c in chains):
+            self.cost_ = math.nan
+            return Action.NONE, -1
+        P = (1.0 - p, p * chains[0], p * chains[1], p * chains[2])
+        best, best_cost = -1, 0.0
+        for r in range(len(CLASS_REACTIONS)):
+            expected_harm = sum(P[c] * self._rows[c][r] for c in range(len(P)))
+            cost = self.price * expected_harm - P[r] * (1.0 - self._rows[r][r])
+            if cost < best_cost:
+                best, best_cost = r, cost
+        self.cost_ = best_cost if best >= 0 else 0.0
+        if best < 0:
+            return Action.NONE, -1
+        if best == 0:
+            return Action.RETRACTION, -1
+        return Action.STRUCTURE_OPENING, best - 1
+
+    # --- a whole table at once (offline evaluation) ----------------------------------------
+
+    def score(self, X: Mapping) -> np.ndarray:
+        """The ``p(clamping)`` the class probabilities use, for every sample of a table."""
+        return _clamping_score(X, self.probability, self.evidence)
+
+    def costs(self, X: Mapping) -> np.ndarray:
+        """The cost of each reaction for every sample of a table.
+
+        Parameters
+        ----------
+        X : mapping of str to array_like
+            A table with the probability column and ``p_chain_0`` .. ``p_chain_2`` (and
+            ``event_id``, ``t_since_detection`` for the evidence).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(N, 4)``, columns :data:`~prcontact.control.reactions.CLASS_REACTIONS`; NaN
+            where a probability is missing.
+        """
+        P = class_probabilities(self.score(X), np.column_stack([X[c] for c in P_CHAIN]))
+        return self.price * (P @ self.harm) - P * (1.0 - np.diag(self.harm))
+
+    def decide(self, X: Mapping) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`update` for every sample of a table (as :meth:`ThresholdPolicy.decide`)."""
+        cost = self.costs(X)
+        known = np.isfinite(cost).all(axis=1)
+        best = np.argmin(np.where(known[:, None], cost, 0.0), axis=1)
+        react = known & (cost[np.arange(len(cost)), best] < 0.0)
+        action = np.select(
+            [react & (best == 0), react & (best > 0)],
+            [int(Action.RETRACTION), int(Action.STRUCTURE_OPENING)],
+            default=int(Action.NONE),
+        )
+        return action, np.where(react & (best > 0), best - 1, -1)
+
+
+def class_probabilities(p_clamping: np.ndarray, p_chain: np.ndarray) -> np.ndarray:
+    """``P(collision) = 1 - p`` and ``P(clamping of chain k) = p p_chain_k``.
+
+    Parameters
+    ----------
+    p_clamping : numpy.ndarray
+        ``(N,)``.
+    p_chain : numpy.ndarray
+        ``(N, 3)``, each row summing to 1.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, 4)``, columns :data:`HARM_CLASSES`.
+    """
+    p = np.asarray(p_clamping, dtype=float)[:, None]
+    return np.hstack([1.0 - p, p * np.asarray(p_chain, dtype=float)])

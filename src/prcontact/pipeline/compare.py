@@ -21,14 +21,19 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
                         worst configuration, tuned and in hindsight, step by step
     monitor.parquet     the monitor's thresholds over a grid, one decision per contact
     monitor.toml        the recommended ones, as a monitor file's [decision] table
+    monitor_expected_harm.parquet, monitor_expected_harm.toml
+                        the same for the expected-harm policy over a grid of prices,
+                        with the harm table of every sample of the data (harmful by
+                        any definition)
     self_check.json     temperature scaling keeps each configuration's front (max gap)
+    expected_harm.json  the harm table of the monitor's expected-harm policy and its
+                        recommended price
     fronts.png, .svg    R_opt against R_danger of the families, pooled and worst
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -40,24 +45,33 @@ import numpy as np
 import pandas as pd
 from joblib import Parallel, delayed
 
+from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.data.results import ResultFolder
 from prcontact.io import write_text, write_with
-from prcontact.monitor.policy import ThresholdPolicy
+from prcontact.monitor.policy import HARM_CLASSES, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
 from prcontact.safety.certify import add_conformal_p_values, certified_points
+from prcontact.safety.expected_harm import harm_table
 from prcontact.safety.fronts import (
     TARGET_EPS,
     comparison,
     exact_threshold_front,
+    expected_harm_family,
     front,
+    is_expected_harm_family,
     is_threshold_family,
     policy_points,
     reaction_outcomes,
     threshold_policy,
 )
-from prcontact.safety.operating_points import paper_ratios, tuned_operating_points
+from prcontact.safety.operating_points import (
+    operating_policy,
+    paper_ratios,
+    tuned_operating_points,
+)
 from prcontact.safety.per_contact import (
     DEADLINE,
+    monitor_prices,
     monitor_thresholds,
     oracle_summary,
     sequential_summary,
@@ -70,6 +84,7 @@ LADDER = (
     ("ensemble_class_wise", "+ deep ensemble"),
     ("time_course_ensemble_class_wise", "+ time-course features"),
     ("time_course_ensemble_temporal_class_wise", "+ evidence since detection"),
+    ("time_course_ensemble_temporal_expected_harm", "+ least expected harm, not thresholds"),
 )
 # what the 1 kHz monitor classifies with by default: the time-course ensemble's mean
 MONITOR_PROBABILITY = "p_clamping_time_course_ensemble"
@@ -97,6 +112,11 @@ STYLES = {
         "time course + ensemble, class-wise on the evidence",
     ),
     "time_course_ensemble_conformal": ("tab:green", "--", "time course + ensemble, conformal"),
+    "time_course_ensemble_temporal_expected_harm": (
+        "tab:red",
+        "-.",
+        "time course + ensemble, least expected harm on the evidence",
+    ),
 }
 
 
@@ -179,13 +199,32 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
         lambda method: ", ".join(_monitor_models(method, members) or [])
     )
     column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
+    models = monitor_models(column, members)
     tables["monitor"] = monitor_thresholds(predictions, dangers, column)
-    recommended = _write_monitor_config(
-        tables["monitor"], column, monitor_models(column, members), out / "monitor.toml"
+    recommended = _write_monitor_config(tables["monitor"], column, models, out / "monitor.toml")
+    # the expected-harm policy, with what the reactions did to every contact of the data:
+    # harmful where any definition says so, since the monitor must be safe by every one
+    harm = harm_table(predictions, _dangerous_by_any(dangers))
+    tables["monitor_expected_harm"] = monitor_prices(predictions, dangers, column, harm)
+    recommended_harm = _write_monitor_config(
+        tables["monitor_expected_harm"],
+        column,
+        models,
+        out / "monitor_expected_harm.toml",
+        harm,
     )
     for name, frame in tables.items():
         results.write_table(name, frame)
     results.write_json("self_check", checks)
+    results.write_json(
+        "expected_harm",
+        {
+            "classes": list(HARM_CLASSES),
+            "reactions": list(CLASS_REACTIONS),
+            "harm_table": harm.tolist(),
+            "recommended": recommended_harm,
+        },
+    )
     figures = save_front_figure(tables["points"], out / "fronts")
 
     def records(name):
@@ -199,6 +238,7 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
         "best": {d: _best(g, members) for d, g in tables["comparison"].groupby("definition")},
         "self_check": checks,
         "monitor": recommended,
+        "monitor_expected_harm": recommended_harm,
         "figures": [str(f) for f in figures],
     }
 
@@ -231,19 +271,34 @@ def _definition_tables(
     return found, check
 
 
+def _dangerous_by_any(dangers: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """A danger table that marks a reaction where any definition does."""
+    tables = list(dangers.values())
+    out = tables[0].copy()
+    for table in tables[1:]:
+        out = out | table.loc[out.index, out.columns]
+    return out
+
+
 def _monitor_models(method: str, members: int) -> list[str] | None:
     """The model files with which the monitor runs a family (None: scored offline only:
     a gate, a conformal set, temperature scaling, the paper network's ensemble)."""
-    if not is_threshold_family(method):
-        return None
-    return monitor_models(threshold_policy(method).probability, members)
+    if is_threshold_family(method):
+        return monitor_models(threshold_policy(method).probability, members)
+    if is_expected_harm_family(method):
+        return monitor_models(expected_harm_family(method, np.zeros((4, 4))).probability, members)
+    return None
 
 
 def _write_monitor_config(
-    table: pd.DataFrame, column: str, models: list[str], path: Path
+    table: pd.DataFrame,
+    column: str,
+    models: list[str],
+    path: Path,
+    harm: np.ndarray | None = None,
 ) -> dict | None:
-    """The recommended thresholds as a monitor file: the networks of ``column`` and the
-    ``[decision]`` table."""
+    """The recommended point as a monitor file: the networks of ``column`` and the
+    ``[decision]`` table (the thresholds, or with ``harm`` the expected-harm policy)."""
     chosen = table[table["recommended"]]
     if chosen.empty:
         path.unlink(missing_ok=True)
@@ -254,22 +309,32 @@ def _write_monitor_config(
         for c in table.columns
         if c.startswith("worst_E_danger_")
     )
+    what = "Thresholds" if harm is None else "The expected-harm policy"
     text = (
-        "# Thresholds for the contact monitor, chosen by prcontact compare on the held-out\n"
+        f"# {what} for the contact monitor, chosen by prcontact compare on the held-out\n"
         f"# predictions of {column}, one decision per contact:\n"
         f"# {row['E_opt']:.1%} of the contacts optimal ({row['worst_E_opt']:.1%} in the worst\n"
         f"# configuration); dangerous in the worst configuration: {danger}.\n"
         "# Use with --config; chain_model and [checks] keep their defaults.\n"
         f"contact_models = {json.dumps(models)}\n\n"
         "[decision]\n"
-        'kind = "threshold"\n'
-        f"t_low = {row['t_low']}\n"
-        f"t_high = {row['t_high']}\n"
-        "evidence = true\n"
-        f"deadline = {DEADLINE}\n"
     )
+    if harm is None:
+        parameters = ("t_low", "t_high")
+        text += f'kind = "threshold"\nt_low = {row["t_low"]}\nt_high = {row["t_high"]}\n'
+    else:
+        parameters = ("price",)
+        text += f'kind = "expected_harm"\nprice = {row["price"]}\n'
+    text += f"evidence = true\ndeadline = {DEADLINE}\n"
+    if harm is not None:
+        text += (
+            "\n[decision.harm]  # share of the samples of each class that retraction,\n"
+            "# structure_opening_1, _2, _3 harm, by any definition of danger\n"
+        )
+        for name, values in zip(HARM_CLASSES, harm, strict=True):
+            text += f"{name} = {json.dumps([round(float(v), 6) for v in values])}\n"
     write_text(path, text)
-    return {k: float(row[k]) for k in ("t_low", "t_high", "E_opt", "worst_E_opt")}
+    return {k: float(row[k]) for k in (*parameters, "E_opt", "worst_E_opt")}
 
 
 def _best(table: pd.DataFrame, members: int, eps: float = TARGET_EPS) -> str:
@@ -282,10 +347,10 @@ def _best(table: pd.DataFrame, members: int, eps: float = TARGET_EPS) -> str:
 
 
 def _per_configuration(tuned: pd.DataFrame):
-    """(method, eps, configuration, ThresholdPolicy) of each tuned held-out point."""
+    """(method, eps, configuration, policy) of each tuned held-out point."""
     rows = tuned[~tuned["configuration"].isin(["all", "worst"])]
     for _, row in rows.iterrows():
-        policy = replace(threshold_policy(row["method"]), t_low=row["t_low"], t_high=row["t_high"])
+        policy = operating_policy(row["method"], row)
         yield row["method"], row["eps"], row["configuration"], policy
 
 

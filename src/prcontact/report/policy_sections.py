@@ -12,6 +12,7 @@ import numpy as np
 from prcontact.data.results import ResultFolder
 from prcontact.io import write_with
 from prcontact.report.blocks import _Block, pct
+from prcontact.report.harm_section import expected_harm_blocks
 from prcontact.report.paper_sections import DEFINITIONS
 
 
@@ -64,6 +65,7 @@ def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
         blocks.append(_Block("table", header=header, rows=tuple(rows)))
     blocks += _ladder_blocks(compare_dir)
     blocks += _operating_point_blocks(compare_dir)
+    blocks += expected_harm_blocks(compare_dir)
     fronts = compare_dir / "fronts.png"
     if fronts.is_file():
         target = figure_dir / "fronts.png"

@@ -1,9 +1,9 @@
 """Decision policies over tables: from a contact's predictions to a reaction, and the time
 waited.
 
-The threshold policies are the robot side's own objects
-(:class:`prcontact.monitor.policy.ThresholdPolicy`, what the 1 kHz monitor streams tick
-by tick); :class:`ConformalPolicy` is offline only. :func:`predict_action` gives, for
+The threshold and expected-harm policies are the robot side's own objects
+(:mod:`prcontact.monitor.policy`, what the 1 kHz monitor streams tick by tick);
+:class:`ConformalPolicy` is offline only. :func:`predict_action` gives, for
 each row of a table (one classified sample: the probabilities of
 :func:`prcontact.learn.evaluate.leave_one_configuration_out`, or of the monitor), the
 action ``retraction``, ``structure_opening`` (with its ``chain``, 1-3) or ``fallback``
@@ -26,7 +26,7 @@ import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION, Action
 from prcontact.monitor.config import DEADLINE_TOLERANCE
-from prcontact.monitor.policy import P_CHAIN, ThresholdPolicy
+from prcontact.monitor.policy import P_CHAIN, Policy
 from prcontact.safety.labels import Outcomes, judge
 
 # how the tables name the actions (control.reactions.Action): where a policy does not react
@@ -41,13 +41,13 @@ OPEN = LABELS[Action.STRUCTURE_OPENING]
 FALLBACK = LABELS[Action.ZERO_G]
 
 
-def predict_action(policy: ThresholdPolicy | ConformalPolicy, X: pd.DataFrame) -> pd.DataFrame:
+def predict_action(policy: Policy | ConformalPolicy, X: pd.DataFrame) -> pd.DataFrame:
     """The action of a policy for each sample of a table.
 
     Parameters
     ----------
-    policy : ThresholdPolicy or ConformalPolicy
-        The policy (its :meth:`~prcontact.monitor.policy.ThresholdPolicy.decide`).
+    policy : Policy or ConformalPolicy
+        The policy (its ``decide``: :mod:`prcontact.monitor.policy`).
     X : pandas.DataFrame
         Samples with the policy's columns and ``t_since_detection``.
 
@@ -99,7 +99,7 @@ class ConformalPolicy:
     prefix: str = "conformal"
 
     def decide(self, X: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-        """The reaction for each sample (as :meth:`ThresholdPolicy.decide`).
+        """The reaction for each sample (as a threshold policy's ``decide``).
 
         Parameters
         ----------
@@ -132,13 +132,13 @@ class SequentialPolicy:
 
     Parameters
     ----------
-    policy : ThresholdPolicy or ConformalPolicy
+    policy : Policy or ConformalPolicy
         The per-sample policy (with ``evidence=True``, a sequential test on the evidence).
     deadline : float
         Longest wait after detection (s): see :data:`prcontact.safety.per_contact.DEADLINE`.
     """
 
-    policy: ThresholdPolicy | ConformalPolicy
+    policy: Policy | ConformalPolicy
     deadline: float
 
     def predict_action(self, X: pd.DataFrame) -> pd.DataFrame:

@@ -28,6 +28,12 @@ can move it:
   ``_temporal_class_wise`` variants: the same on the network that also sees the rates
   of ``F_ext_hat`` and of the clamping angles and the pose features
   (``CONTACT_INPUTS["time_course"]`` of :mod:`prcontact.monitor.networks`);
+- ``expected_harm`` and ``temporal_expected_harm``, and the same on the time-course
+  ensemble (``time_course_ensemble_``):
+  :class:`~prcontact.monitor.policy.ExpectedHarmPolicy`, the reaction of least expected
+  cost under the class and chain probabilities (the tick's, or the evidence since
+  detection), with the harm table learned from the same samples
+  (:func:`~prcontact.safety.expected_harm.harm_table`), over a grid of prices;
 - ``conformal``, ``time_course_ensemble_conformal`` (where the p-values of
   :mod:`prcontact.safety.certify` are present): class-conditional conformal sets over a
   grid of miscoverage levels, ``t_low`` holding the collision's and ``t_high`` the
@@ -44,7 +50,19 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
-from prcontact.monitor.policy import ThresholdPolicy, running_evidence
+from prcontact.monitor.policy import (
+    P_CHAIN,
+    ExpectedHarmPolicy,
+    ThresholdPolicy,
+    running_evidence,
+)
+from prcontact.safety.expected_harm import (
+    PRICES,
+    chosen_reactions,
+    harm_table,
+    outcome_codes,
+    reaction_outcome_matrix,
+)
 from prcontact.safety.labels import judge
 from prcontact.safety.sweep import decisions
 
@@ -132,7 +150,8 @@ def policy_points(
     -------
     pandas.DataFrame
         ``method``, ``configuration`` (names, ``all``, ``worst``), ``t_low``, ``t_high``
-        (baseline: ``t_low = 1 - t_high = 1 - p_th``), ``gate_level``, ``R_opt``,
+        (baseline: ``t_low = 1 - t_high = 1 - p_th``; NaN for expected harm),
+        ``gate_level``, ``price`` (expected harm; NaN for the others), ``R_opt``,
         ``R_danger``, ``R_ldanger``, ``R_fb`` and ``R_kept`` (the share of the samples the
         method classifies right that keep their optimal reaction). For ``worst``, each
         parameter's worst value across the configurations (largest danger, smallest
@@ -180,6 +199,7 @@ def policy_points(
     conformal = sorted(
         c.removesuffix("_p_clamping") for c in preds if c.endswith("conformal_p_clamping")
     )
+    harm_codes = _expected_harm_codes(preds, danger, probability)
     configurations = preds["configuration"].astype(str).to_numpy()
     groups = {c: configurations == c for c in sorted(set(configurations))}
     groups["all"] = np.ones(len(preds), bool)
@@ -228,9 +248,17 @@ def policy_points(
             frames.append(_points(method, config, t_low, t_high, counts, n, available))
         for prefix in conformal:
             frames.append(_conformal_points(prefix, config, preds[mask], danger, n))
+        for method, (column, codes) in harm_codes.items():
+            here = codes[mask]
+            counts = np.stack([(here == k).sum(axis=0) for k in range(3)], axis=1)
+            available = outcomes[column][mask][:, 0].sum() / n
+            nan = np.full(len(PRICES), np.nan)
+            frames.append(_points(method, config, nan, nan, counts, n, available, price=PRICES))
     table = pd.concat(frames, ignore_index=True)
     per_config = table[table["configuration"] != "all"]
-    worst = per_config.groupby(["method", "t_low", "t_high", "gate_level"], as_index=False).agg(
+    worst = per_config.groupby(
+        ["method", "t_low", "t_high", "gate_level", "price"], as_index=False, dropna=False
+    ).agg(
         R_opt=("R_opt", "min"),
         R_danger=("R_danger", "max"),
         R_ldanger=("R_ldanger", "max"),
@@ -239,6 +267,29 @@ def policy_points(
     )
     worst["configuration"] = "worst"
     return pd.concat([table, worst[table.columns]], ignore_index=True)
+
+
+def _expected_harm_codes(preds, danger, probability) -> dict:
+    """Per expected-harm family: (the column whose class it is scored against, the
+    outcome codes at every price of the grid), with the harm table of these samples.
+    On the paper's network and on the monitor's (the time-course ensemble): the two ends
+    of the ladder."""
+    sources = [("", probability)]
+    if "p_clamping_time_course_ensemble" in preds:
+        sources.append(("time_course_ensemble_", "p_clamping_time_course_ensemble"))
+    harm = harm_table(preds, danger)
+    outcomes = reaction_outcome_matrix(preds, danger)
+    p_chain = preds[list(P_CHAIN)].to_numpy(dtype=float)
+    found = {}
+    for prefix, column in sources:
+        # the evidence since detection of every source is a column of preds by now
+        for name, score in (
+            ("expected_harm", column),
+            ("temporal_expected_harm", f"{column}_temporal"),
+        ):
+            chosen = chosen_reactions(preds[score].to_numpy(dtype=float), p_chain, harm)
+            found[f"{prefix}{name}"] = (score, outcome_codes(outcomes, chosen))
+    return found
 
 
 def class_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> np.ndarray:
@@ -290,7 +341,7 @@ def _conformal_points(prefix, config, preds, danger, n) -> pd.DataFrame:
 
 
 def _points(
-    method, config, t_low, t_high, counts, n, available, gate_level=np.inf
+    method, config, t_low, t_high, counts, n, available, gate_level=np.inf, price=np.nan
 ) -> pd.DataFrame:
     """Rates of a family's points; ``R_kept``: the optimal reactions kept, as a share of
     the samples that the method's classification gets right (``available``)."""
@@ -302,6 +353,7 @@ def _points(
             "t_low": t_low,
             "t_high": t_high,
             "gate_level": gate_level,
+            "price": price,
             "R_opt": counts[:, 0] / n,
             "R_danger": counts[:, 1] / n,
             "R_ldanger": counts[:, 2] / n,
@@ -392,7 +444,7 @@ def comparison(points: pd.DataFrame, eps: tuple[float, ...] = BUDGETS) -> pd.Dat
     -------
     pandas.DataFrame
         ``method``, ``configuration``, ``eps``, ``R_opt``, ``R_danger``, ``R_kept``,
-        ``t_low``, ``t_high``, ``gate_level`` (NaN where no point meets the budget).
+        ``t_low``, ``t_high``, ``gate_level``, ``price`` (NaN where no point meets the budget).
         These are the best points in hindsight on the held-out data: the fronts, not
         tuned operating points.
     """
@@ -411,6 +463,7 @@ def comparison(points: pd.DataFrame, eps: tuple[float, ...] = BUDGETS) -> pd.Dat
                     "t_low": np.nan if best is None else best["t_low"],
                     "t_high": np.nan if best is None else best["t_high"],
                     "gate_level": np.nan if best is None else best["gate_level"],
+                    "price": np.nan if best is None else best["price"],
                 }
             )
     return pd.DataFrame(rows)
@@ -442,6 +495,50 @@ def threshold_policy(method: str, probability: str = "p_clamping") -> ThresholdP
     else:
         raise ValueError(f"{method!r} is not a threshold family")
     return ThresholdPolicy(0.5, 0.5, column, evidence)
+
+
+def expected_harm_family(
+    method: str, harm: np.ndarray, probability: str = "p_clamping"
+) -> ExpectedHarmPolicy:
+    """The :class:`ExpectedHarmPolicy` of an expected-harm family's name, never reacting.
+
+    Parameters
+    ----------
+    method : str
+        ``expected_harm``, ``temporal_expected_harm``, or either after a source's name
+        (``ensemble_``, ``time_course_``, ``time_course_ensemble_``).
+    harm : numpy.ndarray
+        Its harm table.
+    probability : str
+        The paper source's column.
+
+    Returns
+    -------
+    ExpectedHarmPolicy
+        With ``price = inf``; ``dataclasses.replace`` sets the price.
+    """
+    stem = method.removesuffix("expected_harm")
+    if stem == method:
+        raise ValueError(f"{method!r} is not an expected-harm family")
+    stem = stem.removesuffix("_")
+    evidence = stem.endswith("temporal")
+    source = stem.removesuffix("temporal").removesuffix("_")
+    if source == "":
+        column = probability
+    elif source in ("ensemble", "time_course", "time_course_ensemble"):
+        column = f"p_clamping_{source}"
+    else:
+        raise ValueError(f"{method!r} is not an expected-harm family")
+    return ExpectedHarmPolicy(harm, np.inf, column, evidence)
+
+
+def is_expected_harm_family(method: str) -> bool:
+    """Whether ``method`` names a family of :func:`expected_harm_family`."""
+    try:
+        expected_harm_family(method, np.zeros((4, 4)))
+    except ValueError:
+        return False
+    return True
 
 
 def is_threshold_family(method: str) -> bool:

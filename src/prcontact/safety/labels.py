@@ -56,8 +56,9 @@ JUDGES_CORRECT = ("harm",)
 _TRUE_CHOICES = (RETRACTION, *OPENINGS)
 
 
-def _true_choice(samples: pd.DataFrame) -> np.ndarray:
-    """Index into ``_TRUE_CHOICES`` of each sample's true class (and chain) reaction."""
+def true_choice(samples: pd.DataFrame) -> np.ndarray:
+    """Each sample's true class as an index into ``(retraction, opening of chain 1 .. 3)``:
+    0 for a collision, ``1 + chain`` for a clamping."""
     clamping = (samples["contact_type"] == "clamping").to_numpy()
     chain = samples["chain"].to_numpy().astype(int)
     return np.where(clamping, 1 + np.clip(chain, 0, 2), 0)
@@ -65,7 +66,7 @@ def _true_choice(samples: pd.DataFrame) -> np.ndarray:
 
 def _true_reaction(samples: pd.DataFrame) -> np.ndarray:
     """The reaction of the true class (and chain) of each sample, as a column name."""
-    return np.array(_TRUE_CHOICES)[_true_choice(samples)]
+    return np.array(_TRUE_CHOICES)[true_choice(samples)]
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,7 @@ def judge(truth: pd.DataFrame, table: pd.DataFrame, reaction: np.ndarray) -> Out
     reacted = column >= 0
     chosen = table.to_numpy()[np.arange(len(table)), np.maximum(column, 0)].astype(bool)
     dangerous = reacted & chosen
-    true_column = table.columns.get_indexer(_TRUE_CHOICES)[_true_choice(truth)]
+    true_column = table.columns.get_indexer(_TRUE_CHOICES)[true_choice(truth)]
     correct = reacted & (column == true_column)
     return Outcomes(correct & ~dangerous, dangerous, reacted & ~correct & ~dangerous, ~reacted)
 

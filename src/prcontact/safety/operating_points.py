@@ -3,20 +3,24 @@ configurations and scored on the held-out one, and the paper's ratios at a point
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 
-from prcontact.monitor.policy import ThresholdPolicy
+from prcontact.monitor.policy import Policy, ThresholdPolicy
 from prcontact.safety.decision import (
     FALLBACK,
     outcome_rates,
     predict_action,
 )
+from prcontact.safety.expected_harm import decode_harm_table, encode_harm_table, harm_table
 from prcontact.safety.fronts import (
     BUDGETS,
     best_at,
+    expected_harm_family,
+    is_expected_harm_family,
     is_threshold_family,
     policy_points,
     reaction_outcomes,
@@ -25,13 +29,35 @@ from prcontact.safety.fronts import (
 from prcontact.safety.sweep import decisions
 
 
-def optimal_available(policy: ThresholdPolicy, X: pd.DataFrame, danger) -> float:
+def operating_policy(method: str, point: Mapping) -> Policy:
+    """The policy object of a family's operating point (a row of the tuned tables).
+
+    Parameters
+    ----------
+    method : str
+        A threshold or expected-harm family.
+    point : mapping
+        ``t_low`` and ``t_high``; for an expected-harm family ``price`` and
+        ``harm_table`` (:func:`~prcontact.safety.expected_harm.encode_harm_table`).
+
+    Returns
+    -------
+    Policy
+        Ready for ``predict_action`` or the monitor.
+    """
+    if is_expected_harm_family(method):
+        family = expected_harm_family(method, decode_harm_table(point["harm_table"]))
+        return replace(family, price=float(point["price"]))
+    return replace(threshold_policy(method), t_low=point["t_low"], t_high=point["t_high"])
+
+
+def optimal_available(policy: Policy, X: pd.DataFrame, danger) -> float:
     """The share of samples the policy's classification gets right (class and chain): the
     most ``R_opt`` can be.
 
     Parameters
     ----------
-    policy : ThresholdPolicy
+    policy : Policy
         The policy (its column and evidence choose the class).
     X : pandas.DataFrame
         The samples it decided on.
@@ -48,7 +74,7 @@ def optimal_available(policy: ThresholdPolicy, X: pd.DataFrame, danger) -> float
 
 
 def score_operating_point(
-    policy: ThresholdPolicy,
+    policy: Policy,
     X: pd.DataFrame,
     danger: pd.DataFrame,
     available: float | None = None,
@@ -106,6 +132,8 @@ def summarise_operating_points(table: pd.DataFrame) -> pd.DataFrame:
         w = group["samples"].to_numpy(dtype=float)
         base = {c: group[c].iloc[0] for c in table.columns if c not in rates}
         base.update(method=method, eps=e, t_low=np.nan, t_high=np.nan, samples=int(w.sum()))
+        if "price" in table:  # per configuration only: each learned its own
+            base.update(price=np.nan, harm_table="")
         for flag in ("certified",):
             if flag in group:
                 base[flag] = bool(group[flag].all())
@@ -136,7 +164,8 @@ def tuned_operating_points(
 ) -> pd.DataFrame:
     """Operating points chosen on the training configurations, scored on the held-out one.
 
-    For each held-out configuration, each family's parameters are chosen on the
+    For each held-out configuration, each family's parameters (thresholds, or the price
+    of an expected-harm family with the harm table of the training samples) are chosen on the
     out-of-fold predictions of its training configurations: the most optimal reactions
     with ``R_danger <= eps`` in the worst training configuration (each configuration's
     own, ``pose_configuration``, where the held-out units are blocks of them). Those parameters are
@@ -155,8 +184,8 @@ def tuned_operating_points(
     eps : tuple of float
         Danger budgets.
     methods : tuple of str, optional
-        Threshold families to tune (:func:`threshold_policy`); by default every one the
-        inner predictions have.
+        Threshold and expected-harm families to tune; by default every one the inner
+        predictions have.
     probability : str
         The paper network's column (:func:`~prcontact.safety.fronts.policy_points`).
 
@@ -164,8 +193,8 @@ def tuned_operating_points(
     -------
     pandas.DataFrame
         ``method``, ``eps``, ``configuration`` (the held-out one, ``all``, ``worst``),
-        ``t_low``, ``t_high``, ``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``,
-        ``R_kept``, ``samples``, ``held``.
+        ``t_low``, ``t_high``, ``price``, ``harm_table``, ``R_opt``, ``R_danger``,
+        ``R_ldanger``, ``R_fb``, ``R_kept``, ``samples``, ``held``.
     """
     rows = []
     for outer, inner in inner_predictions.groupby("outer"):
@@ -177,22 +206,34 @@ def tuned_operating_points(
         chosen_on = policy_points(inner.drop(columns="outer"), danger, probability)
         chosen_on = chosen_on[chosen_on["configuration"] == "worst"]
         held_out = predictions[predictions["configuration"] == outer]
-        found = [m for m in chosen_on["method"].unique() if is_threshold_family(m)]
+        found = [
+            m
+            for m in chosen_on["method"].unique()
+            if is_threshold_family(m) or is_expected_harm_family(m)
+        ]
+        # what the training samples say each reaction does to each class
+        harm = encode_harm_table(harm_table(inner, danger))
         for method in methods or found:
-            available = optimal_available(threshold_policy(method), held_out, danger)
+            available = None  # the family's, whatever its parameters: once
             for e in eps:
                 best = best_at(chosen_on[chosen_on["method"] == method], e)
                 # nothing safe enough in training: always fall back
-                t_low, t_high = (0.0, 1.0) if best is None else (best["t_low"], best["t_high"])
-                policy = replace(threshold_policy(method), t_low=t_low, t_high=t_high)
+                point = {"t_low": 0.0, "t_high": 1.0, "price": np.inf, "harm_table": harm}
+                if best is not None:
+                    point.update(t_low=best["t_low"], t_high=best["t_high"], price=best["price"])
+                if is_expected_harm_family(method):
+                    point.update(t_low=np.nan, t_high=np.nan)
+                else:
+                    point.update(price=np.nan, harm_table="")
+                policy = operating_policy(method, point)
                 rates = score_operating_point(policy, held_out, danger, available)
+                available = rates["R_available"]
                 rows.append(
                     {
                         "method": method,
                         "eps": e,
                         "configuration": str(outer),
-                        "t_low": t_low,
-                        "t_high": t_high,
+                        **point,
                         **rates,
                         "samples": len(held_out),
                         "held": rates["R_danger"] <= e,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from prcontact.monitor.policy import ThresholdPolicy
+from prcontact.monitor.policy import ExpectedHarmPolicy, Policy, ThresholdPolicy
 from prcontact.safety.decision import (
     FALLBACK,
     OPEN,
@@ -23,14 +23,14 @@ DEADLINE = 0.1
 
 
 def sequential_summary(
-    policy: ThresholdPolicy, predictions: pd.DataFrame, danger: pd.DataFrame, deadline: float
+    policy: Policy, predictions: pd.DataFrame, danger: pd.DataFrame, deadline: float
 ) -> dict[str, float]:
     """One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`):
     what it does to the contacts, and how long it waits.
 
     Parameters
     ----------
-    policy : ThresholdPolicy
+    policy : Policy
         The per-sample operating point.
     predictions : pandas.DataFrame
         Predictions of whole contacts.
@@ -69,6 +69,8 @@ def _per_contact_rates(
 # the grid the monitor's thresholds are chosen on
 MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
 MONITOR_T_HIGH = (0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
+# and the expected-harm policy's price on (how many optimal reactions one harmful one costs)
+MONITOR_PRICES = tuple(float(p) for p in np.logspace(-1, 5, 25))
 
 
 def oracle_summary(
@@ -152,8 +154,53 @@ def monitor_thresholds(
         ``E_opt`` (optimal by every definition: the least over them), the worst
         ``E_danger`` per definition (``worst_E_danger_{name}``) and the most it exceeds
         the perfect classifier's in any configuration (``worst_excess_{name}``),
-        ``admissible`` and ``recommended`` (one row, if any point is admissible).
+        ``admissible`` and ``recommended`` (one row, if any point is admissible; ties:
+        the smaller ``t_high``).
     """
+    candidates = [
+        ({"t_low": t_low, "t_high": t_high}, ThresholdPolicy(t_low, t_high, "_evidence"))
+        for t_low in MONITOR_T_LOW
+        for t_high in MONITOR_T_HIGH
+    ]
+    table = _monitor_grid(predictions, dangers, probability, candidates, deadline, eps)
+    return _recommend(table, ["t_high"], [True])
+
+
+def monitor_prices(
+    predictions: pd.DataFrame,
+    dangers: dict[str, pd.DataFrame],
+    probability: str,
+    harm: np.ndarray,
+    deadline: float = DEADLINE,
+    eps: float = 0.005,
+) -> pd.DataFrame:
+    """The price of the monitor's expected-harm policy, chosen as :func:`monitor_thresholds`
+    chooses thresholds (the same rule of admission, in hindsight on held-out predictions).
+
+    Parameters
+    ----------
+    predictions, dangers, probability, deadline, eps
+        As for :func:`monitor_thresholds`.
+    harm : numpy.ndarray
+        The policy's harm table.
+
+    Returns
+    -------
+    pandas.DataFrame
+        As :func:`monitor_thresholds`, with ``price`` instead of the thresholds (ties:
+        the larger price).
+    """
+    candidates = [
+        ({"price": price}, ExpectedHarmPolicy(harm, price, "_evidence"))
+        for price in MONITOR_PRICES
+    ]
+    table = _monitor_grid(predictions, dangers, probability, candidates, deadline, eps)
+    return _recommend(table, ["price"], [False])
+
+
+def _monitor_grid(predictions, dangers, probability, candidates, deadline, eps) -> pd.DataFrame:
+    """Every candidate (parameters, policy on ``_evidence``) scored one decision per
+    contact in every configuration, by every definition."""
     groups = [g for _, g in predictions.groupby("configuration")]
     floors = {
         name: [oracle_summary(g, danger)["E_danger"] for g in groups]
@@ -166,30 +213,30 @@ def monitor_thresholds(
         for g in groups
     ]
     rows = []
-    for t_low in MONITOR_T_LOW:
-        for t_high in MONITOR_T_HIGH:
-            policy = ThresholdPolicy(t_low, t_high, "_evidence")
-            decided = [SequentialPolicy(policy, deadline).predict_action(g) for g in groups]
-            row = {"t_low": t_low, "t_high": t_high, "E_opt": 1.0, "worst_E_opt": 1.0}
-            worst = 0.0
-            for name, danger in dangers.items():
-                per = [
-                    _per_contact_rates(d, g, danger) for d, g in zip(decided, groups, strict=True)
-                ]
-                row[f"worst_E_danger_{name}"] = max(s["E_danger"] for s in per)
-                excess = max(s["E_danger"] - f for s, f in zip(per, floors[name], strict=True))
-                row[f"worst_excess_{name}"] = excess
-                worst = max(worst, excess)
-                weights = [s["events"] for s in per]
-                pooled = float(np.average([s["E_opt"] for s in per], weights=weights))
-                row["E_opt"] = min(row["E_opt"], pooled)
-                row["worst_E_opt"] = min(row["worst_E_opt"], *(s["E_opt"] for s in per))
-            row["admissible"] = worst <= eps
-            rows.append(row)
-    table = pd.DataFrame(rows)
+    for parameters, policy in candidates:
+        decided = [SequentialPolicy(policy, deadline).predict_action(g) for g in groups]
+        row = {**parameters, "E_opt": 1.0, "worst_E_opt": 1.0}
+        worst = 0.0
+        for name, danger in dangers.items():
+            per = [_per_contact_rates(d, g, danger) for d, g in zip(decided, groups, strict=True)]
+            row[f"worst_E_danger_{name}"] = max(s["E_danger"] for s in per)
+            excess = max(s["E_danger"] - f for s, f in zip(per, floors[name], strict=True))
+            row[f"worst_excess_{name}"] = excess
+            worst = max(worst, excess)
+            weights = [s["events"] for s in per]
+            pooled = float(np.average([s["E_opt"] for s in per], weights=weights))
+            row["E_opt"] = min(row["E_opt"], pooled)
+            row["worst_E_opt"] = min(row["worst_E_opt"], *(s["E_opt"] for s in per))
+        row["admissible"] = worst <= eps
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _recommend(table: pd.DataFrame, ties: list[str], ascending: list[bool]) -> pd.DataFrame:
+    """Mark the admissible row with the most optimal contacts pooled as recommended."""
     table["recommended"] = False
     admissible = table[table["admissible"]]
     if len(admissible):
-        best = admissible.sort_values(["E_opt", "t_high"], ascending=[False, True]).index[0]
-        table.loc[best, "recommended"] = True
+        order = admissible.sort_values(["E_opt", *ties], ascending=[False, *ascending])
+        table.loc[order.index[0], "recommended"] = True
     return table

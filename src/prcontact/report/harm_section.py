@@ -1,0 +1,146 @@
+"""Report section on the expected-harm policy: what each reaction does to each class, and
+how the policy that weighs it compares with class-wise thresholds on the same networks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from prcontact.data.results import ResultFolder
+from prcontact.report.blocks import _Block, pct
+from prcontact.report.paper_sections import DEFINITIONS
+
+# (thresholds, expected harm) on the same probabilities
+PAIRS = (
+    ("class_wise", "expected_harm"),
+    ("temporal_class_wise", "temporal_expected_harm"),
+    ("time_course_ensemble_class_wise", "time_course_ensemble_expected_harm"),
+    (
+        "time_course_ensemble_temporal_class_wise",
+        "time_course_ensemble_temporal_expected_harm",
+    ),
+)
+TARGET = 0.005
+
+
+def _value(table, method, configuration, column, definition):
+    row = table[
+        (table["definition"] == definition)
+        & (table["method"] == method)
+        & (table["configuration"] == configuration)
+        & np.isclose(table["eps"], TARGET)
+    ]
+    return row[column].iloc[0] if len(row) else float("nan")
+
+
+def expected_harm_blocks(compare_dir: Path) -> list[_Block]:
+    """The harm table, the families side by side, and the monitor's price."""
+    results = ResultFolder(compare_dir, "compare")
+    if not (Path(compare_dir) / "expected_harm.json").is_file():
+        return []  # a comparison from before the policy
+    found = results.json("expected_harm")
+    blocks = [
+        _Block("h3", "A decision that weighs harm"),
+        _Block(
+            "p",
+            "The expected-harm policy reacts with the reaction of least expected cost under "
+            "the class and chain probabilities, a harmful reaction costing 'price' optimal "
+            "ones (the Bayes decision of R_opt - price x R_harm: tuning the price tunes the "
+            "budget); where every reaction costs more than none, it waits, and falls back "
+            "at the deadline. It learns how often each reaction harms each class from the "
+            "counterfactual outcomes of training samples. The table it runs with on the "
+            "robot (compare/monitor_expected_harm.toml), learned from every sample of the "
+            "data, a reaction harmful where any definition of danger says so:",
+        ),
+        _Block(
+            "table",
+            header=("true class", *found["reactions"]),
+            rows=tuple(
+                (name, *(pct(h) for h in row))
+                for name, row in zip(found["classes"], found["harm_table"], strict=True)
+            ),
+        ),
+    ]
+    table = results.table("comparison")
+    tuned = results.table("tuned") if results.has("tuned") else None
+    sequential = results.table("sequential") if results.has("sequential") else None
+    rows = []
+    for definition in DEFINITIONS:
+        for pair in PAIRS:
+            for method in pair:
+                here = (table["method"] == method) & (table["definition"] == definition)
+                if not here.any():
+                    continue
+                row = [
+                    definition,
+                    method,
+                    pct(_value(table, method, "worst", "R_opt", definition)),
+                ]
+                if tuned is not None:
+                    held = _value(tuned, method, "worst", "held", definition)
+                    row += [
+                        pct(_value(tuned, method, "all", "R_opt", definition)),
+                        pct(_value(tuned, method, "worst", "R_opt", definition)),
+                        pct(_value(tuned, method, "worst", "R_danger", definition)),
+                        "" if held != held else ("yes" if held else "no"),
+                    ]
+                if sequential is not None:
+                    row += [
+                        pct(_value(sequential, method, "all", "E_opt", definition)),
+                        pct(_value(sequential, method, "all", "E_danger", definition)),
+                    ]
+                rows.append(tuple(row))
+    header = ["danger", "policy", "hindsight, worst R_opt"]
+    if tuned is not None:
+        header += ["tuned R_opt, pooled", "worst", "worst R_danger", "held"]
+    if sequential is not None:
+        header += ["per contact: optimal", "dangerous"]
+    blocks += [
+        _Block(
+            "p",
+            "Each threshold family beside the expected-harm policy on the same "
+            "probabilities, at R_danger <= 0.5 %: the best point in hindsight in the worst "
+            "held-out block, the point tuned on the training blocks (price and harm table "
+            "from their samples), and that point as one decision per contact (pooled).",
+        ),
+        _Block("table", header=tuple(header), rows=tuple(rows)),
+    ]
+    if results.has("monitor_expected_harm"):
+        t = results.table("monitor_expected_harm")
+        definitions = [
+            c.removeprefix("worst_E_danger_") for c in t if c.startswith("worst_E_danger_")
+        ]
+        shown = t[(t["E_opt"] > 0) | t["recommended"]]
+        blocks += [
+            _Block(
+                "p",
+                "The monitor's price, chosen as its thresholds are (one decision per contact, "
+                "evidence since detection, no configuration over 0.5 % of its contacts "
+                "dangerous beyond a perfect classifier's, the most optimal contacts), over "
+                "the prices at which it reacts at all:",
+            ),
+            _Block(
+                "table",
+                header=(
+                    "price",
+                    "optimal contacts",
+                    "worst configuration",
+                    *(f"dangerous ({d}), worst" for d in definitions),
+                    "admissible",
+                    "recommended",
+                ),
+                rows=tuple(
+                    (
+                        f"{r['price']:.3g}",
+                        pct(r["E_opt"]),
+                        pct(r["worst_E_opt"]),
+                        *(pct(r[f"worst_E_danger_{d}"]) for d in definitions),
+                        "yes" if r["admissible"] else "no",
+                        "yes" if r["recommended"] else "",
+                    )
+                    for _, r in shown.iterrows()
+                ),
+            ),
+        ]
+    return blocks
