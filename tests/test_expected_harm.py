@@ -12,6 +12,7 @@ from prcontact.control.reactions import CLASS_REACTIONS, Action
 from prcontact.errors import ConfigError
 from prcontact.monitor.config import DecisionConfig, HarmTable, load_monitor_config
 from prcontact.monitor.policy import HARM_CLASSES, ExpectedHarmPolicy
+from prcontact.safety.certify import LTT_PRICES, certify_price
 from prcontact.safety.decision import SequentialPolicy, outcome_rates, predict_action
 from prcontact.safety.expected_harm import PRICES, decode_harm_table, harm_table
 from prcontact.safety.fronts import policy_points
@@ -182,3 +183,20 @@ def test_tuning_learns_the_harm_table_and_price_on_the_training_configurations()
     policy = ExpectedHarmPolicy(learned, row["price"], evidence=False)
     decided = SequentialPolicy(policy, 0.1).predict_action(test)
     assert len(decided) == test["event_id"].nunique()
+
+
+def test_learn_then_test_certifies_a_price_whose_budget_holds_on_fresh_samples():
+    calibration, danger = calibrated(20_000, seed=5)
+    fresh, fresh_danger = calibrated(20_000, seed=6)
+    policy = ExpectedHarmPolicy(harm_table(calibration, danger), np.inf)
+    price = certify_price(calibration, danger, policy, eps=0.02, delta=0.1)
+    assert price is not None and price in LTT_PRICES
+    rates = outcome_rates(
+        predict_action(ExpectedHarmPolicy(policy.harm, price), fresh), fresh, fresh_danger
+    )
+    assert rates["R_danger"] <= 0.02 and rates["R_opt"] > 0.1
+    # a looser budget certifies a price no higher (more reactions)
+    loose = certify_price(calibration, danger, policy, eps=0.05, delta=0.1)
+    assert loose is not None and loose <= price
+    # 50 samples cannot certify 0.5 %
+    assert certify_price(calibration.iloc[:50], danger, policy, eps=0.005, delta=0.1) is None

@@ -259,6 +259,10 @@ def _definition_tables(
         methods = {
             m: (threshold_policy(m).probability, threshold_policy(m).evidence) for m in class_wise
         }
+        for m in tuned["method"].unique():
+            if is_expected_harm_family(m):
+                family = expected_harm_family(m, np.zeros((4, 4)))
+                methods[m] = (family.probability, family.evidence)
         found["tuned"] = tuned
         found["certified"] = certified_points(inner, predictions, danger, methods)
         found["sequential"] = _sequential(tuned, predictions, danger)

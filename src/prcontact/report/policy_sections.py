@@ -153,6 +153,7 @@ CERTIFIED_SHOWN = (
     "class_wise",
     "time_course_ensemble_class_wise",
     "time_course_ensemble_temporal_class_wise",
+    "time_course_ensemble_temporal_expected_harm",
 )
 
 

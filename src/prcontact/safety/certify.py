@@ -16,23 +16,39 @@ bound held on the unseen configuration.
   ``1 - p(true class)``; a class's p-value is the share of its calibration samples at
   least as nonconforming. Read by :class:`prcontact.safety.decision.ConformalPolicy`.
 - Learn-then-Test (MAPIE's ``BinaryClassificationController``): over a grid of class-wise
-  thresholds ``(t_low, t_high)``, the points whose ``R_danger`` is certified at most
-  ``eps`` with confidence ``1 - delta`` (Hoeffding-Bentkus p-values, Bonferroni-Holm
-  over the grid); among them the one with the most optimal reactions in calibration.
+  thresholds ``(t_low, t_high)``, or of prices of the expected-harm policy, the points
+  whose ``R_danger`` is certified at most ``eps`` with confidence ``1 - delta``
+  (Hoeffding-Bentkus p-values, Bonferroni-Holm over the grid); among them the one with
+  the most optimal reactions in calibration.
 """
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 from crepes import ConformalClassifier
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
-from prcontact.monitor.policy import ThresholdPolicy
-from prcontact.safety.fronts import BUDGETS, reaction_outcomes
+from prcontact.monitor.policy import P_CHAIN, ExpectedHarmPolicy, ThresholdPolicy
+from prcontact.safety.expected_harm import (
+    chosen_reactions,
+    decode_harm_table,
+    encode_harm_table,
+    harm_table,
+    outcome_codes,
+    reaction_outcome_matrix,
+)
+from prcontact.safety.fronts import (
+    BUDGETS,
+    expected_harm_family,
+    is_expected_harm_family,
+    reaction_outcomes,
+)
 from prcontact.safety.operating_points import (
+    operating_policy,
     optimal_available,
     score_operating_point,
     summarise_operating_points,
@@ -41,6 +57,8 @@ from prcontact.safety.operating_points import (
 # thresholds of the Learn-then-Test grid on each side (12 x 12 = 144 hypotheses: a finer
 # grid pays for itself in the Bonferroni-Holm correction)
 LTT_THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999, 0.9999)
+# prices of the expected-harm policy's Learn-then-Test grid (as few as the thresholds')
+LTT_PRICES = tuple(float(p) for p in np.logspace(-1, 4, 16))
 # calibrate on every tenth sample of a contact (10 ms apart), the training grain
 CALIBRATION_STRIDE = 10
 
@@ -181,6 +199,70 @@ def certify(
     return float(t_low), float(t_high)
 
 
+def certify_price(
+    calibration: pd.DataFrame,
+    danger: pd.DataFrame,
+    family: ExpectedHarmPolicy,
+    eps: float,
+    delta: float,
+) -> float | None:
+    """The price of the expected-harm policy whose ``R_danger <= eps`` is certified on
+    ``calibration``, as :func:`certify` certifies thresholds.
+
+    Which reaction the policy takes, and so whether it harms, changes with the price, so
+    each grid point's prediction is "a dangerous reaction at this price" (the risk is its
+    share); among the certified prices, the one with the most optimal reactions in
+    calibration.
+
+    Parameters
+    ----------
+    calibration : pandas.DataFrame
+        Predictions not used for training (the policy's probability column,
+        ``p_chain_*``; ``event_id`` and ``t_since_detection`` for the evidence).
+    danger : pandas.DataFrame
+        A danger table.
+    family : ExpectedHarmPolicy
+        The policy with its harm table (its price is not used).
+    eps, delta : float
+        As for :func:`certify`.
+
+    Returns
+    -------
+    float or None
+        The certified price, or None where no grid price can be certified.
+    """
+    calibration = calibration.reset_index(drop=True)
+    p_chain = calibration[list(P_CHAIN)].to_numpy(dtype=float)
+    chosen = chosen_reactions(
+        family.score(calibration), p_chain, family.harm, np.array(LTT_PRICES)
+    )
+    codes = outcome_codes(reaction_outcome_matrix(calibration, danger), chosen)
+    column = {price: k for k, price in enumerate(LTT_PRICES)}
+    danger_risk, _ = _risks()
+    controller = BinaryClassificationController(
+        # the second parameter only puts MAPIE on its path for predictions that are
+        # decisions already: 1 where the price's reaction is dangerous
+        predict_function=lambda index, price, _: (codes[index[:, 0], column[price]] == 1).astype(
+            int
+        ),
+        risk=danger_risk,
+        target_level=eps,
+        confidence_level=1.0 - delta,
+        best_predict_param_choice=danger_risk,
+        list_predict_params=np.array([(price, 0.0) for price in LTT_PRICES]),
+        fwer_method="bonferroni_holm",
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        # y = 1: the risk counts the dangerous predictions themselves
+        controller.calibrate(np.arange(len(calibration))[:, None], np.ones(len(calibration)))
+    if len(controller.valid_predict_params) == 0:
+        return None
+    valid = [column[float(price)] for price, _ in controller.valid_predict_params]
+    optimal = (codes[:, valid] == 0).sum(axis=0)
+    return LTT_PRICES[valid[int(np.argmax(optimal))]]
+
+
 def certified_points(
     inner_predictions: pd.DataFrame,
     predictions: pd.DataFrame,
@@ -200,7 +282,9 @@ def certified_points(
     danger : pandas.DataFrame
         A danger table.
     methods : dict
-        Method name -> (probability column, evidence since detection).
+        Method name -> (probability column, evidence since detection): class-wise
+        threshold families, or expected-harm families (their harm table learned from
+        the training configurations' samples).
     eps : tuple of float
         Danger budgets.
     delta : float
@@ -211,7 +295,8 @@ def certified_points(
     pandas.DataFrame
         ``method``, ``eps``, ``delta``, ``configuration`` (held-out names, ``all``,
         ``worst``), ``certified`` (a point was found; if not, the robot always falls
-        back), ``t_low``, ``t_high``, ``calibration_samples``, the held-out rates
+        back), ``t_low``, ``t_high``, ``price``, ``harm_table``, ``calibration_samples``,
+        the held-out rates
         (``R_opt``, ``R_danger``, ``R_ldanger``, ``R_fb``, ``R_kept``), ``samples`` and
         ``held`` (``R_danger <= eps``).
     """
@@ -219,15 +304,28 @@ def certified_points(
     for outer, inner in inner_predictions.groupby("outer"):
         inner = inner.sort_values(["event_id", "t_since_detection"], kind="stable")
         held_out = predictions[predictions["configuration"] == outer]
+        harm = encode_harm_table(harm_table(inner, danger))  # what training saw
         for method, (probability, evidence) in methods.items():
-            family = ThresholdPolicy(0.5, 0.5, probability, evidence)
+            if is_expected_harm_family(method):
+                family = expected_harm_family(method, decode_harm_table(harm))
+            else:
+                family = ThresholdPolicy(0.5, 0.5, probability, evidence)
             # the evidence runs over every sample; the certificate over every tenth
             calibration = inner.assign(_score=family.score(inner)).iloc[::CALIBRATION_STRIDE]
             available = optimal_available(family, held_out, danger)
             for e in eps:
-                point = certify(calibration, danger, "_score", e, delta)
-                t_low, t_high = point if point is not None else (0.0, 1.0)
-                policy = ThresholdPolicy(t_low, t_high, probability, evidence)
+                if is_expected_harm_family(method):
+                    on_score = replace(family, probability="_score", evidence=False)
+                    price = certify_price(calibration, danger, on_score, e, delta)
+                    certified = price is not None
+                    point = {"t_low": np.nan, "t_high": np.nan, "harm_table": harm}
+                    point["price"] = np.inf if price is None else price
+                else:
+                    found = certify(calibration, danger, "_score", e, delta)
+                    certified = found is not None
+                    t_low, t_high = (0.0, 1.0) if found is None else found
+                    point = {"t_low": t_low, "t_high": t_high, "price": np.nan, "harm_table": ""}
+                policy = operating_policy(method, point)
                 rates = score_operating_point(policy, held_out, danger, available)
                 rows.append(
                     {
@@ -235,9 +333,8 @@ def certified_points(
                         "eps": e,
                         "delta": delta,
                         "configuration": str(outer),
-                        "certified": point is not None,
-                        "t_low": t_low,
-                        "t_high": t_high,
+                        "certified": certified,
+                        **point,
                         "calibration_samples": len(calibration),
                         **rates,
                         "samples": len(held_out),
