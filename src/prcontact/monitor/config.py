@@ -43,7 +43,13 @@ class HarmTable:
                 )
 
     def rows(self) -> tuple[tuple[float, ...], ...]:
-        """The table, rows :data:`~prcontact.monitor.policy.HARM_CLASSES`."""
+        """The table as rows.
+
+        Returns
+        -------
+        tuple of tuple of float
+            ``(4, 4)``: rows :data:`~prcontact.monitor.policy.HARM_CLASSES`.
+        """
         return tuple(getattr(self, name) for name in HARM_CLASSES)
 
 

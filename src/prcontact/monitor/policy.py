@@ -64,10 +64,38 @@ class Policy(Protocol):
         """Forget the contact."""
 
     def update(self, p_clamping: float, p_chain: np.ndarray) -> tuple[Action, int]:
-        """One classified tick: the reaction now (or ``NONE``) and its chain."""
+        """One classified tick: the reaction now (or ``NONE``) and its chain.
+
+        Parameters
+        ----------
+        p_clamping : float
+            This tick's ``p(clamping)``.
+        p_chain : numpy.ndarray
+            This tick's chain probabilities, ``(3,)``.
+
+        Returns
+        -------
+        tuple of (Action, int)
+            ``RETRACTION``, ``STRUCTURE_OPENING`` or ``NONE`` (not sure yet), and the
+            chain to open (0-based; -1 otherwise).
+        """
 
     def decide(self, X: Mapping) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`update` over a table, as ``(action values, chains)``."""
+        """:meth:`update` over a table, each event streamed in the order of its time since
+        detection.
+
+        Parameters
+        ----------
+        X : mapping of str to array_like
+            A table with the probability column, ``p_chain_0`` .. ``p_chain_2`` (and
+            ``event_id``, ``t_since_detection`` for the evidence).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            The :class:`~prcontact.control.reactions.Action` value and the chain (0-based,
+            -1 unless an opening) of each sample.
+        """
 
 
 class EvidenceSoFar:
@@ -81,7 +109,18 @@ class EvidenceSoFar:
         self._z_sum, self._z_n = 0.0, 0
 
     def add(self, p_clamping: float) -> float:
-        """Add a tick's ``p(clamping)``; the evidence so far, as a probability."""
+        """Add a tick.
+
+        Parameters
+        ----------
+        p_clamping : float
+            The tick's ``p(clamping)``.
+
+        Returns
+        -------
+        float
+            The evidence so far, as a probability.
+        """
         self._z_sum += _logit_scalar(p_clamping)
         self._z_n += 1
         return 1.0 / (1.0 + math.exp(-self._z_sum / self._z_n))
@@ -317,8 +356,10 @@ class ExpectedHarmPolicy:
             raise ValueError(f"price = {self.price} must be >= 0 (inf never reacts)")
         harm.flags.writeable = False
         self.harm = harm
-        # the streamed tick runs on floats: numpy's small-array calls cost microseconds
-        self._rows = [tuple(float(h) for h in row) for row in harm]
+        # the streamed tick runs on floats: numpy's small-array calls cost microseconds;
+        # per reaction, its column of harm and the share of its own class it keeps safe
+        self._columns = tuple(tuple(float(h) for h in harm[:, r]) for r in range(shape[1]))
+        self._keeps = tuple(1.0 - float(harm[r, r]) for r in range(shape[1]))
 
     # --- streaming, tick by tick (the monitor) ---------------------------------------------
 
@@ -328,18 +369,32 @@ class ExpectedHarmPolicy:
         self.score_ = self.cost_ = math.nan
 
     def update(self, p_clamping: float, p_chain: np.ndarray) -> tuple[Action, int]:
-        """One classified tick (as :meth:`ThresholdPolicy.update`)."""
+        """One classified tick: the reaction of least cost, if it costs less than none.
+
+        Parameters
+        ----------
+        p_clamping : float
+            This tick's ``p(clamping)``.
+        p_chain : numpy.ndarray
+            This tick's chain probabilities, ``(3,)``.
+
+        Returns
+        -------
+        tuple of (Action, int)
+            ``RETRACTION``, ``STRUCTURE_OPENING`` or ``NONE`` (not sure yet), and the
+            chain to open (0-based; -1 otherwise).
+        """
         p = self._so_far.add(p_clamping) if self.evidence else float(p_clamping)
         self.score_ = p
-        chains = [float(c) for c in p_chain]
-        if not math.isfinite(p) or not all(math.isfinite(c) for c in chains):
+        c1, c2, c3 = p_chain.tolist()
+        if not math.isfinite(p + c1 + c2 + c3):  # a sum is finite where each term is
             self.cost_ = math.nan
             return Action.NONE, -1
-        P = (1.0 - p, p * chains[0], p * chains[1], p * chains[2])
+        P = (1.0 - p, p * c1, p * c2, p * c3)
+        price, keeps = self.price, self._keeps
         best, best_cost = -1, 0.0
-        for r in range(len(CLASS_REACTIONS)):
-            expected_harm = sum(P[c] * self._rows[c][r] for c in range(len(P)))
-            cost = self.price * expected_harm - P[r] * (1.0 - self._rows[r][r])
+        for r, (h0, h1, h2, h3) in enumerate(self._columns):
+            cost = price * (P[0] * h0 + P[1] * h1 + P[2] * h2 + P[3] * h3) - P[r] * keeps[r]
             if cost < best_cost:
                 best, best_cost = r, cost
         self.cost_ = best_cost if best >= 0 else 0.0
@@ -352,7 +407,19 @@ class ExpectedHarmPolicy:
     # --- a whole table at once (offline evaluation) ----------------------------------------
 
     def score(self, X: Mapping) -> np.ndarray:
-        """The ``p(clamping)`` the class probabilities use, for every sample of a table."""
+        """The ``p(clamping)`` the class probabilities use, for every sample of a table.
+
+        Parameters
+        ----------
+        X : mapping of str to array_like
+            A table with the probability column (and ``event_id``,
+            ``t_since_detection`` for the evidence).
+
+        Returns
+        -------
+        numpy.ndarray
+            One value per sample.
+        """
         return _clamping_score(X, self.probability, self.evidence)
 
     def costs(self, X: Mapping) -> np.ndarray:
@@ -374,7 +441,21 @@ class ExpectedHarmPolicy:
         return self.price * (P @ self.harm) - P * (1.0 - np.diag(self.harm))
 
     def decide(self, X: Mapping) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`update` for every sample of a table (as :meth:`ThresholdPolicy.decide`)."""
+        """:meth:`update` for every sample of a table, each event streamed in the order of
+        its time since detection.
+
+        Parameters
+        ----------
+        X : mapping of str to array_like
+            A table with the probability column, ``p_chain_0`` .. ``p_chain_2`` (and
+            ``event_id``, ``t_since_detection`` for the evidence).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            The :class:`~prcontact.control.reactions.Action` value and the chain (0-based,
+            -1 unless an opening) of each sample.
+        """
         cost = self.costs(X)
         known = np.isfinite(cost).all(axis=1)
         best = np.argmin(np.where(known[:, None], cost, 0.0), axis=1)

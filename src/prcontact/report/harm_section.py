@@ -35,7 +35,18 @@ def _value(table, method, configuration, column, definition):
 
 
 def expected_harm_blocks(compare_dir: Path) -> list[_Block]:
-    """The harm table, the families side by side, and the monitor's price."""
+    """The harm table, the families side by side, and the monitor's price.
+
+    Parameters
+    ----------
+    compare_dir : Path
+        Output of ``prcontact compare``.
+
+    Returns
+    -------
+    list of _Block
+        Empty for a comparison without the expected-harm policy.
+    """
     results = ResultFolder(compare_dir, "compare")
     if not (Path(compare_dir) / "expected_harm.json").is_file():
         return []  # a comparison from before the policy

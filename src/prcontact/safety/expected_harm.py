@@ -57,12 +57,34 @@ def harm_table(samples: pd.DataFrame, danger: pd.DataFrame) -> np.ndarray:
 
 
 def encode_harm_table(harm: np.ndarray) -> str:
-    """A harm table as JSON (a row of the tuned tables keeps the one it was tuned with)."""
+    """A harm table as JSON (a row of the tuned tables keeps the one it was tuned with).
+
+    Parameters
+    ----------
+    harm : numpy.ndarray
+        ``(4, 4)``.
+
+    Returns
+    -------
+    str
+        Nested lists, rounded to 1e-6.
+    """
     return json.dumps(np.round(np.asarray(harm), 6).tolist())
 
 
 def decode_harm_table(text: str) -> np.ndarray:
-    """The inverse of :func:`encode_harm_table`."""
+    """The inverse of :func:`encode_harm_table`.
+
+    Parameters
+    ----------
+    text : str
+        JSON of nested lists.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(4, 4)``.
+    """
     return np.array(json.loads(text), dtype=float)
 
 

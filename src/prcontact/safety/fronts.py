@@ -533,7 +533,18 @@ def expected_harm_family(
 
 
 def is_expected_harm_family(method: str) -> bool:
-    """Whether ``method`` names a family of :func:`expected_harm_family`."""
+    """Whether ``method`` names a family of :func:`expected_harm_family`.
+
+    Parameters
+    ----------
+    method : str
+        A method name.
+
+    Returns
+    -------
+    bool
+        True for the expected-harm families.
+    """
     try:
         expected_harm_family(method, np.zeros((4, 4)))
     except ValueError:

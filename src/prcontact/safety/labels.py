@@ -57,8 +57,18 @@ _TRUE_CHOICES = (RETRACTION, *OPENINGS)
 
 
 def true_choice(samples: pd.DataFrame) -> np.ndarray:
-    """Each sample's true class as an index into ``(retraction, opening of chain 1 .. 3)``:
-    0 for a collision, ``1 + chain`` for a clamping."""
+    """Each sample's true class as an index into ``(retraction, opening of chain 1 .. 3)``.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame
+        With the true ``contact_type`` and ``chain``.
+
+    Returns
+    -------
+    numpy.ndarray
+        0 for a collision, ``1 + chain`` for a clamping.
+    """
     clamping = (samples["contact_type"] == "clamping").to_numpy()
     chain = samples["chain"].to_numpy().astype(int)
     return np.where(clamping, 1 + np.clip(chain, 0, 2), 0)
