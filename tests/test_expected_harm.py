@@ -74,6 +74,24 @@ def test_streaming_a_contact_decides_as_the_table_does():
     assert np.all(action == Action.NONE)
 
 
+def test_ties_break_the_same_way_streamed_and_in_a_table():
+    """Rounded probabilities and tables make exact ties (the prior's 0.5, a saturated or
+    even chain vote); the scalar tick and the table round apart, and must not decide apart."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        harm = rng.choice([0.0, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0], size=(4, 4))
+        p = rng.choice([0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0], size=20)
+        p_chain = rng.choice([0.1, 0.2, 1 / 3, 0.5, 0.7], size=(20, 3))
+        p_chain /= p_chain.sum(axis=1, keepdims=True)
+        X = pd.DataFrame({"p_clamping": p, **{f"p_chain_{j}": p_chain[:, j] for j in range(3)}})
+        for price in (0.0, 0.3, 0.7, 1.0, 3.0):
+            policy = ExpectedHarmPolicy(harm, price)
+            action, chain = policy.decide(X)
+            for i in range(len(X)):
+                got = policy.update(p[i], p_chain[i])
+                assert got == (Action(action[i]), chain[i]), (harm, p[i], p_chain[i], price)
+
+
 def test_it_opens_the_safer_chain_where_the_likelier_one_harms():
     # clamping almost sure, chain 2 a bit likelier than chain 1, but opening chain 2
     # harms a clamping of chain 1 (0.4) far more than opening chain 1 harms chain 2 (0.3)
@@ -97,7 +115,8 @@ def test_it_is_the_bayes_decision_of_optimal_minus_price_times_harm():
     points = policy_points(predictions, danger)
     pooled = points[points["configuration"] == "all"]
     thresholds = pooled[pooled["method"] == "class_wise"]
-    for price in (0.3, 0.5, 1.0, 2.0, 5.0):
+    # prices of the family's grid, so that its points are the same policy
+    for price in PRICES[[9, 10, 12, 14, 16]]:  # 0.32, 0.46, 1, 2.2, 4.6
         rates = outcome_rates(
             predict_action(ExpectedHarmPolicy(learned, price), predictions), predictions, danger
         )
@@ -106,9 +125,8 @@ def test_it_is_the_bayes_decision_of_optimal_minus_price_times_harm():
         assert ours > best + (0.01 if price >= 2.0 else 0.0), price
         # and its own family's point at that price is the same policy
         family = pooled[pooled["method"] == "expected_harm"].set_index("price")
-        nearest = PRICES[np.argmin(np.abs(PRICES - price))]
-        if np.isclose(nearest, price):
-            assert family.loc[nearest, "R_opt"] == pytest.approx(rates["R_opt"], abs=1e-12)
+        for key in ("R_opt", "R_danger", "R_fb"):
+            assert family.loc[price, key] == pytest.approx(rates[key], abs=1e-12)
 
 
 def test_the_harm_table_counts_each_class_with_a_prior():

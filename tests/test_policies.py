@@ -476,7 +476,11 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     # p-value of (1 - eps)^300 >= 0.99^300 = 0.049, above delta / 144 = 0.1 / 144 (the
     # first Bonferroni-Holm step over the 12 x 12 grid): no budget can be certified
     per_config = certified[certified["configuration"].isin(["a", "b"])]
-    assert (per_config["calibration_samples"] == 300).all()
+    # (the expected-harm families calibrate on half of them: the other half learns the
+    # table)
+    thresholds = per_config["method"].str.endswith("class_wise")
+    assert (per_config.loc[thresholds, "calibration_samples"] == 300).all()
+    assert (per_config.loc[~thresholds, "calibration_samples"] < 300).all()
     assert (per_config["delta"] == 0.1).all()
     assert ((1.0 - per_config["eps"]) ** 300 > 0.1 / 144).all()
     assert not certified["certified"].any()
@@ -540,14 +544,14 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     # the expected-harm policy: its monitor file runs the table compare reports
     harm = json.loads((out / "expected_harm.json").read_text())
     priced = pd.read_parquet(out / "monitor_expected_harm.parquet")
-    if priced["recommended"].any():
-        from prcontact.monitor.config import load_monitor_config
-        from prcontact.monitor.policy import ExpectedHarmPolicy
+    assert priced["recommended"].sum() == 1  # the synthetic data admit a price
+    from prcontact.monitor.config import load_monitor_config
+    from prcontact.monitor.policy import ExpectedHarmPolicy
 
-        policy = load_monitor_config(out / "monitor_expected_harm.toml").decision.policy()
-        assert isinstance(policy, ExpectedHarmPolicy)
-        assert policy.price == priced.loc[priced["recommended"], "price"].iloc[0]
-        np.testing.assert_allclose(policy.harm, harm["harm_table"], atol=1e-6)
+    policy = load_monitor_config(out / "monitor_expected_harm.toml").decision.policy()
+    assert isinstance(policy, ExpectedHarmPolicy)
+    assert policy.price == priced.loc[priced["recommended"], "price"].iloc[0]
+    np.testing.assert_allclose(policy.harm, harm["harm_table"], atol=1e-6)
     tuned = pd.read_parquet(out / "tuned.parquet")
     by_hand = tuned[
         (tuned["method"] == "expected_harm") & ~tuned["configuration"].isin(["all", "worst"])

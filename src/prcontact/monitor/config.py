@@ -201,7 +201,7 @@ class MonitorConfig:
     Parameters
     ----------
     decision : DecisionConfig
-        Thresholds, evidence, deadline.
+        The policy (thresholds or expected harm), evidence, deadline.
     checks : CheckConfig
         Input checks.
     contact_models : tuple of str

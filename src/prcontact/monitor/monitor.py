@@ -113,7 +113,7 @@ class Decision:
     p_clamping : float
         ``p(clamping)`` of this tick (NaN where nothing was classified).
     evidence : float
-        The policy's score, what its thresholds apply to: ``p(clamping)`` from the
+        The policy's score (``score_``), what its class rests on: ``p(clamping)`` from the
         evidence since detection (or the tick's, for a policy without evidence); NaN
         before a classification.
     p_chain : numpy.ndarray

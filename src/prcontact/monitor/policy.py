@@ -32,6 +32,8 @@ P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
 # CLASS_REACTIONS (its columns) whose class they are: the retraction is the collision's,
 # the opening of chain k the clamping of chain k's
 HARM_CLASSES = ("collision", "clamping_1", "clamping_2", "clamping_3")
+# expected costs closer than this are equal (the scalar tick and the table round apart)
+TIE = 1e-12
 # the logits of probabilities are taken within these bounds (a network's 0 or 1 has none)
 _P_MIN = 1e-12
 
@@ -62,6 +64,21 @@ class Policy(Protocol):
 
     def reset(self) -> None:
         """Forget the contact."""
+
+    def score(self, X: Mapping) -> np.ndarray:
+        """What the policy's class rests on (``p(clamping)`` or the evidence), per sample
+        of a table.
+
+        Parameters
+        ----------
+        X : mapping of str to array_like
+            A table.
+
+        Returns
+        -------
+        numpy.ndarray
+            One value per sample; above 0.5 the class is clamping.
+        """
 
     def update(self, p_clamping: float, p_chain: np.ndarray) -> tuple[Action, int]:
         """One classified tick: the reaction now (or ``NONE``) and its chain.
@@ -392,12 +409,15 @@ class ExpectedHarmPolicy:
             return Action.NONE, -1
         P = (1.0 - p, p * c1, p * c2, p * c3)
         price, keeps = self.price, self._keeps
-        best, best_cost = -1, 0.0
-        for r, (h0, h1, h2, h3) in enumerate(self._columns):
-            cost = price * (P[0] * h0 + P[1] * h1 + P[2] * h2 + P[3] * h3) - P[r] * keeps[r]
-            if cost < best_cost:
-                best, best_cost = r, cost
-        self.cost_ = best_cost if best >= 0 else 0.0
+        # inf * 0 (a harmless reaction at an infinite price) is NaN, never chosen
+        costs = [
+            price * (P[0] * h0 + P[1] * h1 + P[2] * h2 + P[3] * h3) - P[r] * keeps[r]
+            for r, (h0, h1, h2, h3) in enumerate(self._columns)
+        ]
+        least = min((c for c in costs if c == c), default=math.inf)
+        # as least_cost_reactions: costs within TIE of the least are ties, the first wins
+        best = next(r for r, c in enumerate(costs) if c <= least + TIE) if least < -TIE else -1
+        self.cost_ = least if best >= 0 else 0.0
         if best < 0:
             return Action.NONE, -1
         if best == 0:
@@ -422,24 +442,6 @@ class ExpectedHarmPolicy:
         """
         return _clamping_score(X, self.probability, self.evidence)
 
-    def costs(self, X: Mapping) -> np.ndarray:
-        """The cost of each reaction for every sample of a table.
-
-        Parameters
-        ----------
-        X : mapping of str to array_like
-            A table with the probability column and ``p_chain_0`` .. ``p_chain_2`` (and
-            ``event_id``, ``t_since_detection`` for the evidence).
-
-        Returns
-        -------
-        numpy.ndarray
-            ``(N, 4)``, columns :data:`~prcontact.control.reactions.CLASS_REACTIONS`; NaN
-            where a probability is missing.
-        """
-        P = class_probabilities(self.score(X), np.column_stack([X[c] for c in P_CHAIN]))
-        return self.price * (P @ self.harm) - P * (1.0 - np.diag(self.harm))
-
     def decide(self, X: Mapping) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`update` for every sample of a table, each event streamed in the order of
         its time since detection.
@@ -456,16 +458,58 @@ class ExpectedHarmPolicy:
             The :class:`~prcontact.control.reactions.Action` value and the chain (0-based,
             -1 unless an opening) of each sample.
         """
-        cost = self.costs(X)
-        known = np.isfinite(cost).all(axis=1)
-        best = np.argmin(np.where(known[:, None], cost, 0.0), axis=1)
-        react = known & (cost[np.arange(len(cost)), best] < 0.0)
+        p_chain = np.column_stack([np.asarray(X[c], dtype=float) for c in P_CHAIN])
+        best = least_cost_reactions(self.score(X), p_chain, self.harm, [self.price])[:, 0]
         action = np.select(
-            [react & (best == 0), react & (best > 0)],
+            [best == 0, best > 0],
             [int(Action.RETRACTION), int(Action.STRUCTURE_OPENING)],
             default=int(Action.NONE),
         )
-        return action, np.where(react & (best > 0), best - 1, -1)
+        return action, np.where(best > 0, best - 1, -1)
+
+
+def least_cost_reactions(
+    p_clamping: np.ndarray, p_chain: np.ndarray, harm: np.ndarray, prices
+) -> np.ndarray:
+    """:meth:`ExpectedHarmPolicy.decide` at every price of a grid at once.
+
+    Costs within :data:`TIE` of each other are ties (the two paths, scalar and
+    vectorised, round differently): the first reaction among the least-cost ones wins,
+    and a reaction is taken only where its cost is below ``-TIE``. A price of ``inf``
+    never reacts.
+
+    Parameters
+    ----------
+    p_clamping : numpy.ndarray
+        ``(N,)``: what the class probabilities use (the tick's, or the evidence).
+    p_chain : numpy.ndarray
+        ``(N, 3)``.
+    harm : numpy.ndarray
+        The harm table, ``(4, 4)``.
+    prices : sequence of float
+        ``(L,)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, L)`` int8: the index into
+        :data:`~prcontact.control.reactions.CLASS_REACTIONS` of the reaction at each
+        price, -1 for none.
+    """
+    P = class_probabilities(p_clamping, p_chain)
+    expected_harm = P @ harm
+    expected_optimal = P * (1.0 - np.diag(harm))
+    known = np.isfinite(P).all(axis=1)
+    out = np.full((len(P), len(prices)), -1, np.int8)
+    for k, price in enumerate(prices):
+        if not np.isfinite(price):
+            continue
+        cost = np.where(known[:, None], price * expected_harm - expected_optimal, 0.0)
+        least = cost.min(axis=1)
+        best = np.argmax(cost <= least[:, None] + TIE, axis=1)
+        react = least < -TIE
+        out[react, k] = best[react]
+    return out
 
 
 def class_probabilities(p_clamping: np.ndarray, p_chain: np.ndarray) -> np.ndarray:

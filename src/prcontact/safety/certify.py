@@ -32,9 +32,13 @@ import pandas as pd
 from crepes import ConformalClassifier
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
-from prcontact.monitor.policy import P_CHAIN, ExpectedHarmPolicy, ThresholdPolicy
+from prcontact.monitor.policy import (
+    P_CHAIN,
+    ExpectedHarmPolicy,
+    ThresholdPolicy,
+    least_cost_reactions,
+)
 from prcontact.safety.expected_harm import (
-    chosen_reactions,
     decode_harm_table,
     encode_harm_table,
     harm_table,
@@ -43,7 +47,6 @@ from prcontact.safety.expected_harm import (
 )
 from prcontact.safety.fronts import (
     BUDGETS,
-    expected_harm_family,
     is_expected_harm_family,
     reaction_outcomes,
 )
@@ -233,7 +236,7 @@ def certify_price(
     """
     calibration = calibration.reset_index(drop=True)
     p_chain = calibration[list(P_CHAIN)].to_numpy(dtype=float)
-    chosen = chosen_reactions(
+    chosen = least_cost_reactions(
         family.score(calibration), p_chain, family.harm, np.array(LTT_PRICES)
     )
     codes = outcome_codes(reaction_outcome_matrix(calibration, danger), chosen)
@@ -248,6 +251,8 @@ def certify_price(
         risk=danger_risk,
         target_level=eps,
         confidence_level=1.0 - delta,
+        # MAPIE needs a choice; the one made below (the most optimal reactions) is not a
+        # risk of these binary predictions
         best_predict_param_choice=danger_risk,
         list_predict_params=np.array([(price, 0.0) for price in LTT_PRICES]),
         fwer_method="bonferroni_holm",
@@ -284,7 +289,8 @@ def certified_points(
     methods : dict
         Method name -> (probability column, evidence since detection): class-wise
         threshold families, or expected-harm families (their harm table learned from
-        the training configurations' samples).
+        the training configurations' even-numbered events, the price certified on the
+        others).
     eps : tuple of float
         Danger budgets.
     delta : float
@@ -304,14 +310,21 @@ def certified_points(
     for outer, inner in inner_predictions.groupby("outer"):
         inner = inner.sort_values(["event_id", "t_since_detection"], kind="stable")
         held_out = predictions[predictions["configuration"] == outer]
-        harm = encode_harm_table(harm_table(inner, danger))  # what training saw
+        # Learn-then-Test needs the policy fixed apart from its calibration samples: the
+        # expected-harm table is learned on half of the training events, certified on the
+        # other half
+        learns = inner["event_id"].to_numpy() % 2 == 0
+        harm = encode_harm_table(harm_table(inner[learns], danger))
         for method, (probability, evidence) in methods.items():
             if is_expected_harm_family(method):
-                family = expected_harm_family(method, decode_harm_table(harm))
+                family = ExpectedHarmPolicy(decode_harm_table(harm), np.inf, probability, evidence)
+                rows_used = ~learns
             else:
                 family = ThresholdPolicy(0.5, 0.5, probability, evidence)
+                rows_used = np.ones(len(inner), bool)
             # the evidence runs over every sample; the certificate over every tenth
-            calibration = inner.assign(_score=family.score(inner)).iloc[::CALIBRATION_STRIDE]
+            scored = inner.assign(_score=family.score(inner))[rows_used]
+            calibration = scored.iloc[::CALIBRATION_STRIDE]
             available = optimal_available(family, held_out, danger)
             for e in eps:
                 if is_expected_harm_family(method):

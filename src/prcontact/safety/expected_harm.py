@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import CLASS_REACTIONS
-from prcontact.monitor.policy import HARM_CLASSES, class_probabilities
+from prcontact.monitor.policy import HARM_CLASSES
 from prcontact.safety.labels import judge, true_choice
 
 # prices of the family's grid (how many optimal reactions one harmful one costs): a sample
@@ -112,43 +112,6 @@ def reaction_outcome_matrix(samples: pd.DataFrame, danger: pd.DataFrame) -> np.n
     return np.stack(found, axis=1)
 
 
-def chosen_reactions(
-    p_clamping: np.ndarray, p_chain: np.ndarray, harm: np.ndarray, prices: np.ndarray = PRICES
-) -> np.ndarray:
-    """:meth:`~prcontact.monitor.policy.ExpectedHarmPolicy.decide` at every price of a grid.
-
-    Parameters
-    ----------
-    p_clamping : numpy.ndarray
-        ``(N,)``: what the class probabilities use (the tick's, or the evidence).
-    p_chain : numpy.ndarray
-        ``(N, 3)``.
-    harm : numpy.ndarray
-        The harm table.
-    prices : numpy.ndarray
-        ``(L,)``.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(N, L)`` int8: the index into :data:`CLASS_REACTIONS` of the reaction at each
-        price, -1 for none.
-    """
-    P = class_probabilities(p_clamping, p_chain)
-    expected_harm = P @ harm
-    expected_optimal = P * (1.0 - np.diag(harm))
-    known = np.isfinite(P).all(axis=1)
-    out = np.full((len(P), len(prices)), -1, np.int8)
-    for k, price in enumerate(prices):
-        if np.isinf(price):
-            continue  # never reacts (as the policy: inf * 0 is no reason to)
-        cost = price * expected_harm - expected_optimal
-        best = np.argmin(np.where(known[:, None], cost, 0.0), axis=1)
-        react = known & (cost[np.arange(len(P)), best] < 0.0)
-        out[react, k] = best[react]
-    return out
-
-
 def outcome_codes(outcomes: np.ndarray, chosen: np.ndarray) -> np.ndarray:
     """The outcome of each sample at each price: 0 optimal, 1 dangerous, 2 less
     dangerous, 3 no reaction (the fallback).
@@ -158,7 +121,7 @@ def outcome_codes(outcomes: np.ndarray, chosen: np.ndarray) -> np.ndarray:
     outcomes : numpy.ndarray
         ``(N, 4, 3)`` from :func:`reaction_outcome_matrix`.
     chosen : numpy.ndarray
-        ``(N, L)`` from :func:`chosen_reactions`.
+        ``(N, L)`` from :func:`~prcontact.monitor.policy.least_cost_reactions`.
 
     Returns
     -------

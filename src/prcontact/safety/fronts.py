@@ -54,16 +54,16 @@ from prcontact.monitor.policy import (
     P_CHAIN,
     ExpectedHarmPolicy,
     ThresholdPolicy,
+    least_cost_reactions,
     running_evidence,
 )
 from prcontact.safety.expected_harm import (
     PRICES,
-    chosen_reactions,
     harm_table,
     outcome_codes,
     reaction_outcome_matrix,
 )
-from prcontact.safety.labels import judge
+from prcontact.safety.labels import judge, true_choice
 from prcontact.safety.sweep import decisions
 
 # budgets on R_danger that the comparison reports (0.5 %: the issue's target)
@@ -133,7 +133,8 @@ def policy_points(
     probability: str = "p_clamping",
     thresholds: np.ndarray = THRESHOLDS,
 ) -> pd.DataFrame:
-    """Every operating point of the three policy families, per configuration and pooled.
+    """Every operating point of every policy family (module docstring), per configuration
+    and pooled.
 
     Parameters
     ----------
@@ -199,7 +200,7 @@ def policy_points(
     conformal = sorted(
         c.removesuffix("_p_clamping") for c in preds if c.endswith("conformal_p_clamping")
     )
-    harm_codes = _expected_harm_codes(preds, danger, probability)
+    harm_codes, true_optimal = _expected_harm_codes(preds, danger, probability)
     configurations = preds["configuration"].astype(str).to_numpy()
     groups = {c: configurations == c for c in sorted(set(configurations))}
     groups["all"] = np.ones(len(preds), bool)
@@ -248,10 +249,11 @@ def policy_points(
             frames.append(_points(method, config, t_low, t_high, counts, n, available))
         for prefix in conformal:
             frames.append(_conformal_points(prefix, config, preds[mask], danger, n))
-        for method, (column, codes) in harm_codes.items():
+        for method, codes in harm_codes.items():
             here = codes[mask]
             counts = np.stack([(here == k).sum(axis=0) for k in range(3)], axis=1)
-            available = outcomes[column][mask][:, 0].sum() / n
+            # it may take any reaction: at most the samples whose true one is safe
+            available = true_optimal[mask].sum() / n
             nan = np.full(len(PRICES), np.nan)
             frames.append(_points(method, config, nan, nan, counts, n, available, price=PRICES))
     table = pd.concat(frames, ignore_index=True)
@@ -269,11 +271,11 @@ def policy_points(
     return pd.concat([table, worst[table.columns]], ignore_index=True)
 
 
-def _expected_harm_codes(preds, danger, probability) -> dict:
-    """Per expected-harm family: (the column whose class it is scored against, the
-    outcome codes at every price of the grid), with the harm table of these samples.
-    On the paper's network and on the monitor's (the time-course ensemble): the two ends
-    of the ladder."""
+def _expected_harm_codes(preds, danger, probability) -> tuple[dict, np.ndarray]:
+    """Per expected-harm family, the outcome codes at every price of the grid, with the
+    harm table of these samples (in hindsight, as the fronts are); and whether each
+    sample's true reaction is optimal. On the paper's network and on the monitor's (the
+    time-course ensemble): the two ends of the ladder."""
     sources = [("", probability)]
     if "p_clamping_time_course_ensemble" in preds:
         sources.append(("time_course_ensemble_", "p_clamping_time_course_ensemble"))
@@ -287,9 +289,11 @@ def _expected_harm_codes(preds, danger, probability) -> dict:
             ("expected_harm", column),
             ("temporal_expected_harm", f"{column}_temporal"),
         ):
-            chosen = chosen_reactions(preds[score].to_numpy(dtype=float), p_chain, harm)
-            found[f"{prefix}{name}"] = (score, outcome_codes(outcomes, chosen))
-    return found
+            chosen = least_cost_reactions(
+                preds[score].to_numpy(dtype=float), p_chain, harm, PRICES
+            )
+            found[f"{prefix}{name}"] = outcome_codes(outcomes, chosen)
+    return found, outcomes[np.arange(len(preds)), true_choice(preds), 0]
 
 
 def class_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> np.ndarray:

@@ -9,13 +9,18 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
-from prcontact.monitor.policy import Policy, ThresholdPolicy
+from prcontact.monitor.policy import ExpectedHarmPolicy, Policy
 from prcontact.safety.decision import (
-    FALLBACK,
+    decision_outcomes,
     outcome_rates,
     predict_action,
 )
-from prcontact.safety.expected_harm import decode_harm_table, encode_harm_table, harm_table
+from prcontact.safety.expected_harm import (
+    decode_harm_table,
+    encode_harm_table,
+    harm_table,
+    reaction_outcome_matrix,
+)
 from prcontact.safety.fronts import (
     BUDGETS,
     best_at,
@@ -26,6 +31,7 @@ from prcontact.safety.fronts import (
     reaction_outcomes,
     threshold_policy,
 )
+from prcontact.safety.labels import true_choice
 from prcontact.safety.sweep import decisions
 
 
@@ -52,8 +58,11 @@ def operating_policy(method: str, point: Mapping) -> Policy:
 
 
 def optimal_available(policy: Policy, X: pd.DataFrame, danger) -> float:
-    """The share of samples the policy's classification gets right (class and chain): the
-    most ``R_opt`` can be.
+    """The most ``R_opt`` the policy can reach on these samples.
+
+    A threshold policy reacts as its classification says, so at most the samples that
+    classification gets right (class and chain) are optimal; an expected-harm policy may
+    take any reaction, so at most the samples whose true reaction is not dangerous.
 
     Parameters
     ----------
@@ -69,8 +78,13 @@ def optimal_available(policy: Policy, X: pd.DataFrame, danger) -> float:
     float
         In [0, 1].
     """
+    if len(X) == 0:
+        return 0.0
+    if isinstance(policy, ExpectedHarmPolicy):
+        outcomes = reaction_outcome_matrix(X, danger)
+        return float(outcomes[np.arange(len(X)), true_choice(X), 0].mean())
     optimal = reaction_outcomes(X.assign(_score=policy.score(X)), danger, "_score")["optimal"]
-    return float(optimal.mean()) if len(optimal) else 0.0
+    return float(optimal.mean())
 
 
 def score_operating_point(
@@ -83,7 +97,7 @@ def score_operating_point(
 
     Parameters
     ----------
-    policy : ThresholdPolicy
+    policy : Policy
         The operating point.
     X : pandas.DataFrame
         Predictions.
@@ -243,15 +257,19 @@ def tuned_operating_points(
 
 
 def paper_ratios(
-    policy: ThresholdPolicy, predictions: pd.DataFrame, danger: pd.DataFrame
+    policy: Policy, predictions: pd.DataFrame, danger: pd.DataFrame
 ) -> dict[str, float]:
     """The paper's ratios at one operating point: per group of (mis)classification, the
     shares of dangerous (DFCR) and less dangerous (LDFCR) reactions and of fallbacks (SFR).
 
+    The groups follow the policy's score (its class: ``p(clamping) > 0.5``, its chain:
+    the most probable); the outcomes are those of the reactions the policy took (an
+    expected-harm policy may retract from a contact it classifies as a clamping).
+
     Parameters
     ----------
-    policy : ThresholdPolicy
-        The operating point (its column and evidence choose the class and the group).
+    policy : Policy
+        The operating point.
     predictions : pandas.DataFrame
         Predictions.
     danger : pandas.DataFrame
@@ -266,17 +284,16 @@ def paper_ratios(
     X = predictions.reset_index(drop=True)
     X = X.assign(_score=policy.score(X))
     group = decisions(X, "_score")["group"].to_numpy()
-    outcome = reaction_outcomes(X, danger, "_score")
-    fallback = (predict_action(policy, X)["action"] == FALLBACK).to_numpy()
+    outcome = decision_outcomes(predict_action(policy, X), X, danger)
     out = {}
     for name in ("FCA", "FCB", "WC", "correct_clamping", "correct_collision"):
         here = group == name
         n = int(here.sum())
         out[f"{name}_n"] = n
         for ratio, hit in (
-            ("DFCR", outcome["dangerous"].to_numpy() & ~fallback),
-            ("LDFCR", outcome["less_dangerous"].to_numpy() & ~fallback),
-            ("SFR", fallback),
+            ("DFCR", outcome.dangerous),
+            ("LDFCR", outcome.less_dangerous),
+            ("SFR", outcome.fallback),
         ):
             out[f"{name}_{ratio}"] = float(hit[here].mean()) if n else np.nan
     return out
