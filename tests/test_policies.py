@@ -489,7 +489,10 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     # the per-sample families' contacts, decided again by hand from the tuned thresholds
     tuned = pd.read_parquet(out / "tuned.parquet")
     tuned = tuned[tuned["definition"] == "geometric"].set_index(["method", "eps", "configuration"])
-    geometric = sequential[sequential["definition"] == "geometric"]
+    assert set(sequential["point"]) == {"tuned", "certified"}
+    geometric = sequential[
+        (sequential["definition"] == "geometric") & (sequential["point"] == "tuned")
+    ]
     checked = 0
     for method, column in (("baseline", "p_clamping"), ("class_wise", "p_clamping")):
         for eps in (0.01, 0.005, 0.001):

@@ -13,8 +13,9 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
                         scored on the held-out one (did the budget hold?)
     certified.parquet   Learn-then-Test operating points (prcontact.safety.certify),
                         certified on the training configurations: did the bound hold?
-    sequential.parquet  the tuned points as one decision per contact within the
-                        deadline: outcomes per contact and the decision latency
+    sequential.parquet  the tuned and the certified points (``point``) as one decision
+                        per contact within the deadline: outcomes per contact and the
+                        decision latency
     ratios.parquet      the paper's ratios (DFCR, LDFCR, SFR per group) of the baseline
                         at p_th = 0.5 / 0.75 / 0.99 and of the best tuned method
     ladder.parquet      what each ingredient buys: R_opt at R_danger <= 0.5 % in the
@@ -265,7 +266,13 @@ def _definition_tables(
                 methods[m] = (family.probability, family.evidence)
         found["tuned"] = tuned
         found["certified"] = certified_points(inner, predictions, danger, methods)
-        found["sequential"] = _sequential(tuned, predictions, danger)
+        found["sequential"] = pd.concat(
+            [
+                _sequential(found[point], predictions, danger).assign(point=point)
+                for point in ("tuned", "certified")
+            ],
+            ignore_index=True,
+        )
         found["ratios"] = _ratios(predictions, danger, tuned, _best(table, members))
         floor = max(
             oracle_summary(g, danger, per_contact=False)["R_danger"]
@@ -350,20 +357,21 @@ def _best(table: pd.DataFrame, members: int, eps: float = TARGET_EPS) -> str:
     return str(wide.sort_values(["worst", "all"], ascending=False).index[0])
 
 
-def _per_configuration(tuned: pd.DataFrame):
-    """(method, eps, configuration, policy) of each tuned held-out point."""
-    rows = tuned[~tuned["configuration"].isin(["all", "worst"])]
+def _per_configuration(points: pd.DataFrame):
+    """(method, eps, configuration, policy) of each tuned or certified held-out point."""
+    rows = points[~points["configuration"].isin(["all", "worst"])]
     for _, row in rows.iterrows():
         policy = operating_policy(row["method"], row)
         yield row["method"], row["eps"], row["configuration"], policy
 
 
 def _sequential(
-    tuned: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
+    points: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
 ) -> pd.DataFrame:
-    """The tuned points as sequential decisions (first reaction within DEADLINE)."""
+    """Tuned or certified points as sequential decisions (first reaction within
+    DEADLINE)."""
     rows = []
-    for method, eps, config, policy in _per_configuration(tuned):
+    for method, eps, config, policy in _per_configuration(points):
         held_out = predictions[predictions["configuration"] == config]
         summary = sequential_summary(policy, held_out, danger, DEADLINE)
         rows.append({"method": method, "eps": eps, "configuration": config, **summary})

@@ -211,6 +211,8 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
     if results.has("sequential"):
         t = results.table("sequential")
         t = t[(t["configuration"] == "all") & np.isclose(t["eps"], 0.005)]
+        if "point" in t:
+            t = t[t["point"] == "tuned"]
         deadline = t["deadline"].iloc[0] if len(t) else float("nan")
         rows = tuple(
             (
