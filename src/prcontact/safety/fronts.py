@@ -132,6 +132,7 @@ def policy_points(
     danger: pd.DataFrame,
     probability: str = "p_clamping",
     thresholds: np.ndarray = THRESHOLDS,
+    expected_harm: bool = True,
 ) -> pd.DataFrame:
     """Every operating point of every policy family (module docstring), per configuration
     and pooled.
@@ -146,6 +147,8 @@ def policy_points(
         Column with ``p(clamping)`` for ``baseline`` and ``class_wise``.
     thresholds : numpy.ndarray
         Threshold values in [0.5, 1).
+    expected_harm : bool
+        Also the expected-harm families (a caller that tunes only thresholds skips them).
 
     Returns
     -------
@@ -200,7 +203,9 @@ def policy_points(
     conformal = sorted(
         c.removesuffix("_p_clamping") for c in preds if c.endswith("conformal_p_clamping")
     )
-    harm_codes, true_optimal = _expected_harm_codes(preds, danger, probability)
+    harm_codes, true_optimal = (
+        _expected_harm_codes(preds, danger, probability) if expected_harm else ({}, None)
+    )
     configurations = preds["configuration"].astype(str).to_numpy()
     groups = {c: configurations == c for c in sorted(set(configurations))}
     groups["all"] = np.ones(len(preds), bool)

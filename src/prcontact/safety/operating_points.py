@@ -217,7 +217,10 @@ def tuned_operating_points(
             # block of them: a few confident errors at one pose are what breaks it at
             # poses never recorded
             inner = inner.assign(configuration=inner["pose_configuration"])
-        chosen_on = policy_points(inner.drop(columns="outer"), danger, probability)
+        harm_families = methods is None or any(is_expected_harm_family(m) for m in methods)
+        chosen_on = policy_points(
+            inner.drop(columns="outer"), danger, probability, expected_harm=harm_families
+        )
         chosen_on = chosen_on[chosen_on["configuration"] == "worst"]
         held_out = predictions[predictions["configuration"] == outer]
         found = [
