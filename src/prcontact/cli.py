@@ -343,9 +343,7 @@ def compare(
     out: Annotated[Path, typer.Option(help="Directory for the comparison.")] = Path(
         "results/compare"
     ),
-    n_jobs: Annotated[
-        int, typer.Option(help="Worker processes, one per definition of danger; -1: three.")
-    ] = -1,
+    n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
 ) -> None:
     """Trade-off fronts of every decision policy, tuned and certified operating points."""
     import pandas as pd
@@ -353,7 +351,7 @@ def compare(
     from prcontact.pipeline.compare import compare as run_compare
 
     if n_jobs == 0 or n_jobs < -1:
-        raise ConfigError(f"--n-jobs must be >= 1 or -1, got {n_jobs}")
+        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
     result = run_compare(evaluation, out, n_jobs)
     table = pd.DataFrame(result["comparison"])
     for definition, group in table.groupby("definition"):

@@ -68,6 +68,7 @@ from prcontact.safety.fronts import (
 from prcontact.safety.operating_points import (
     operating_policy,
     paper_ratios,
+    summarise_operating_points,
     tuned_operating_points,
 )
 from prcontact.safety.per_contact import (
@@ -163,7 +164,7 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
     out : str or Path
         Output directory.
     n_jobs : int
-        Worker processes (one per definition of danger at most); -1 for one each.
+        Worker processes; -1 for every core.
 
     Returns
     -------
@@ -183,15 +184,27 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
     frames.update(sequential=[], ratios=[], ladder=[])
     checks = {}
     dangers = {d: evaluation.table(f"danger_{d}").set_index("sample") for d in DEFINITIONS}
-    # one worker per definition of danger: they share nothing but the predictions
-    parallel = Parallel(n_jobs=min(n_jobs if n_jobs > 0 else len(DEFINITIONS), len(DEFINITIONS)))
-    done = parallel(
-        delayed(_definition_tables)(predictions, inner, danger, members)
+    # the fronts per definition of danger, the tuned and certified points per definition
+    # and held-out unit: independent tasks, enough of them to keep every core busy
+    units = sorted(inner["outer"].unique()) if inner is not None else []
+    tasks = [delayed(_fronts)(predictions, danger) for danger in dangers.values()]
+    tasks += [
+        delayed(_held_out_points)(
+            inner[inner["outer"] == unit],
+            predictions[predictions["configuration"] == unit],
+            danger,
+        )
         for danger in dangers.values()
-    )
-    for definition, (found, check) in zip(dangers, done, strict=True):
+        for unit in units
+    ]
+    done = Parallel(n_jobs=min(n_jobs, len(tasks)) if n_jobs > 0 else n_jobs)(tasks)
+    for k, (definition, danger) in enumerate(dangers.items()):
+        found, check = done[k]
         if check is not None:
             checks[definition] = check
+        parts = done[len(dangers) + k * len(units) : len(dangers) + (k + 1) * len(units)]
+        if parts:
+            found.update(_summarised(parts, found["comparison"], predictions, danger, members))
         for name, frame in found.items():
             frame.insert(0, "definition", definition)
             frames[name].append(frame)
@@ -244,42 +257,65 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
     }
 
 
-def _definition_tables(
-    predictions: pd.DataFrame, inner: pd.DataFrame | None, danger: pd.DataFrame, members: int
+def _fronts(
+    predictions: pd.DataFrame, danger: pd.DataFrame
 ) -> tuple[dict[str, pd.DataFrame], dict | None]:
-    """Every table of one definition of danger, and its temperature self-check."""
+    """The points and the comparison of one definition of danger, and its temperature
+    self-check."""
     points = policy_points(predictions, danger)
-    table = comparison(points)
-    found = {"points": points, "comparison": table}
     check = None
     if "p_clamping_temperature" in predictions:
         check = temperature_self_check(predictions, danger)
-    if inner is not None:
-        tuned = tuned_operating_points(inner, predictions, danger)
-        class_wise = [m for m in tuned["method"].unique() if m.endswith("class_wise")]
-        methods = {
-            m: (threshold_policy(m).probability, threshold_policy(m).evidence) for m in class_wise
-        }
-        for m in tuned["method"].unique():
-            if is_expected_harm_family(m):
-                family = expected_harm_family(m, np.zeros((4, 4)))
-                methods[m] = (family.probability, family.evidence)
-        found["tuned"] = tuned
-        found["certified"] = certified_points(inner, predictions, danger, methods)
-        found["sequential"] = pd.concat(
-            [
-                _sequential(found[point], predictions, danger).assign(point=point)
-                for point in ("tuned", "certified")
-            ],
-            ignore_index=True,
-        )
-        found["ratios"] = _ratios(predictions, danger, tuned, _best(table, members))
-        floor = max(
-            oracle_summary(g, danger, per_contact=False)["R_danger"]
-            for _, g in predictions.groupby("configuration")
-        )
-        found["ladder"] = _ladder(table, tuned).assign(oracle_R_danger=floor)
-    return found, check
+    return {"points": points, "comparison": comparison(points)}, check
+
+
+def _held_out_points(
+    inner: pd.DataFrame, held_out: pd.DataFrame, danger: pd.DataFrame
+) -> dict[str, pd.DataFrame]:
+    """The tuned and certified points of one held-out unit (its own rows, without the
+    summary), and both as one decision per contact."""
+    tuned = tuned_operating_points(inner, held_out, danger)
+    tuned = tuned[~tuned["configuration"].isin(["all", "worst"])]
+    methods = {}
+    for m in tuned["method"].unique():
+        if m.endswith("class_wise"):
+            methods[m] = (threshold_policy(m).probability, threshold_policy(m).evidence)
+        elif is_expected_harm_family(m):
+            family = expected_harm_family(m, np.zeros((4, 4)))
+            methods[m] = (family.probability, family.evidence)
+    certified = certified_points(inner, held_out, danger, methods)
+    certified = certified[~certified["configuration"].isin(["all", "worst"])]
+    sequential = pd.concat(
+        [
+            _sequential_rows(points, held_out, danger).assign(point=point)
+            for point, points in (("tuned", tuned), ("certified", certified))
+        ],
+        ignore_index=True,
+    )
+    return {"tuned": tuned, "certified": certified, "sequential": sequential}
+
+
+def _summarised(
+    parts: list[dict], table: pd.DataFrame, predictions, danger, members: int
+) -> dict[str, pd.DataFrame]:
+    """The held-out units' points together, with their summaries, the paper's ratios and
+    the ladder."""
+    tuned = summarise_operating_points(pd.concat([p["tuned"] for p in parts], ignore_index=True))
+    certified = summarise_operating_points(
+        pd.concat([p["certified"] for p in parts], ignore_index=True)
+    )
+    sequential = _pooled_sequential(pd.concat([p["sequential"] for p in parts], ignore_index=True))
+    floor = max(
+        oracle_summary(g, danger, per_contact=False)["R_danger"]
+        for _, g in predictions.groupby("configuration")
+    )
+    return {
+        "tuned": tuned,
+        "certified": certified,
+        "sequential": sequential,
+        "ratios": _ratios(predictions, danger, tuned, _best(table, members)),
+        "ladder": _ladder(table, tuned).assign(oracle_R_danger=floor),
+    }
 
 
 def _dangerous_by_any(dangers: dict[str, pd.DataFrame]) -> pd.DataFrame:
@@ -365,20 +401,24 @@ def _per_configuration(points: pd.DataFrame):
         yield row["method"], row["eps"], row["configuration"], policy
 
 
-def _sequential(
+def _sequential_rows(
     points: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
 ) -> pd.DataFrame:
-    """Tuned or certified points as sequential decisions (first reaction within
-    DEADLINE)."""
+    """Tuned or certified points of held-out units as sequential decisions (first
+    reaction within DEADLINE), one row per point and unit."""
     rows = []
     for method, eps, config, policy in _per_configuration(points):
         held_out = predictions[predictions["configuration"] == config]
         summary = sequential_summary(policy, held_out, danger, DEADLINE)
         rows.append({"method": method, "eps": eps, "configuration": config, **summary})
-    table = pd.DataFrame(rows)
+    return pd.DataFrame(rows)
+
+
+def _pooled_sequential(table: pd.DataFrame) -> pd.DataFrame:
+    """:func:`_sequential_rows` of every unit and, per point, the pooled row (``all``)."""
     rates = ["E_opt", "E_danger", "E_ldanger", "E_fb"]
     pooled = []
-    for (method, eps), group in table.groupby(["method", "eps"], sort=False):
+    for (point, method, eps), group in table.groupby(["point", "method", "eps"], sort=False):
         w = group["events"].to_numpy(dtype=float)
         pooled.append(
             {
@@ -391,6 +431,7 @@ def _sequential(
                 "latency_p50": float(group["latency_p50"].max()),
                 "latency_p95": float(group["latency_p95"].max()),
                 "latency_max": float(group["latency_max"].max()),
+                "point": point,
             }
         )
     return pd.concat([table, pd.DataFrame(pooled)], ignore_index=True).assign(deadline=DEADLINE)
