@@ -185,9 +185,18 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
     checks = {}
     dangers = {d: evaluation.table(f"danger_{d}").set_index("sample") for d in DEFINITIONS}
     # the fronts per definition of danger, the tuned and certified points per definition
-    # and held-out unit: independent tasks, enough of them to keep every core busy
+    # and held-out unit, the monitor's thresholds and its expected-harm price:
+    # independent tasks, enough of them to keep every core busy
+    column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
+    # the expected-harm policy, with what the reactions did to every contact of the data:
+    # harmful where any definition says so, since the monitor must be safe by every one
+    harm = harm_table(predictions, _dangerous_by_any(dangers))
     units = sorted(inner["outer"].unique()) if inner is not None else []
-    tasks = [delayed(_fronts)(predictions, danger) for danger in dangers.values()]
+    tasks = [
+        delayed(monitor_thresholds)(predictions, dangers, column),
+        delayed(monitor_prices)(predictions, dangers, column, harm),
+    ]
+    tasks += [delayed(_fronts)(predictions, danger) for danger in dangers.values()]
     tasks += [
         delayed(_held_out_points)(
             inner[inner["outer"] == unit],
@@ -197,7 +206,9 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
         for danger in dangers.values()
         for unit in units
     ]
-    done = Parallel(n_jobs=min(n_jobs, len(tasks)) if n_jobs > 0 else n_jobs)(tasks)
+    monitor, monitor_harm, *done = Parallel(
+        n_jobs=min(n_jobs, len(tasks)) if n_jobs > 0 else n_jobs
+    )(tasks)
     for k, (definition, danger) in enumerate(dangers.items()):
         found, check = done[k]
         if check is not None:
@@ -212,14 +223,9 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
     tables["comparison"]["monitor_models"] = tables["comparison"]["method"].map(
         lambda method: ", ".join(_monitor_models(method, members) or [])
     )
-    column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
     models = monitor_models(column, members)
-    tables["monitor"] = monitor_thresholds(predictions, dangers, column)
+    tables["monitor"], tables["monitor_expected_harm"] = monitor, monitor_harm
     recommended = _write_monitor_config(tables["monitor"], column, models, out / "monitor.toml")
-    # the expected-harm policy, with what the reactions did to every contact of the data:
-    # harmful where any definition says so, since the monitor must be safe by every one
-    harm = harm_table(predictions, _dangerous_by_any(dangers))
-    tables["monitor_expected_harm"] = monitor_prices(predictions, dangers, column, harm)
     recommended_harm = _write_monitor_config(
         tables["monitor_expected_harm"],
         column,
