@@ -79,6 +79,8 @@ CONFORMAL_LEVELS = (0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 
 # an answer
 THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999, 0.9999, 1.0]]))
 OUTCOMES = ("optimal", "dangerous", "less_dangerous")
+# the probability sources beside the paper's network: column p_clamping_<source>
+SOURCES = ("ensemble", "time_course", "time_course_ensemble")
 
 
 def reaction_outcomes(
@@ -172,7 +174,7 @@ def policy_points(
     evidence = {f"{probability}_temporal": probability}
     if "p_clamping_temperature" in preds:
         specs.insert(1, ("temperature", "p_clamping_temperature", "single"))
-    for source in ("ensemble", "time_course", "time_course_ensemble"):
+    for source in SOURCES:
         column = f"p_clamping_{source}"
         if column not in preds:
             continue
@@ -499,7 +501,7 @@ def threshold_policy(method: str, probability: str = "p_clamping") -> ThresholdP
     source = method.removesuffix("_class_wise").removesuffix("_temporal")
     if source in ("baseline", "class_wise", "temporal"):
         column = probability
-    elif source in ("ensemble", "time_course", "time_course_ensemble"):
+    elif source in SOURCES:
         column = f"p_clamping_{source}"
     else:
         raise ValueError(f"{method!r} is not a threshold family")
@@ -534,7 +536,7 @@ def expected_harm_family(
     source = stem.removesuffix("temporal").removesuffix("_")
     if source == "":
         column = probability
-    elif source in ("ensemble", "time_course", "time_course_ensemble"):
+    elif source in SOURCES:
         column = f"p_clamping_{source}"
     else:
         raise ValueError(f"{method!r} is not an expected-harm family")
