@@ -19,7 +19,6 @@ from prcontact.safety.expected_harm import (
     decode_harm_table,
     encode_harm_table,
     harm_table,
-    reaction_outcome_matrix,
 )
 from prcontact.safety.fronts import (
     BUDGETS,
@@ -31,7 +30,7 @@ from prcontact.safety.fronts import (
     reaction_outcomes,
     threshold_policy,
 )
-from prcontact.safety.labels import true_choice
+from prcontact.safety.per_contact import oracle_summary
 from prcontact.safety.sweep import decisions
 
 
@@ -80,9 +79,8 @@ def optimal_available(policy: Policy, X: pd.DataFrame, danger) -> float:
     """
     if len(X) == 0:
         return 0.0
-    if isinstance(policy, ExpectedHarmPolicy):
-        outcomes = reaction_outcome_matrix(X, danger)
-        return float(outcomes[np.arange(len(X)), true_choice(X), 0].mean())
+    if isinstance(policy, ExpectedHarmPolicy):  # a perfect classifier's optimal share
+        return oracle_summary(X, danger, per_contact=False)["R_opt"]
     optimal = reaction_outcomes(X.assign(_score=policy.score(X)), danger, "_score")["optimal"]
     return float(optimal.mean())
 
