@@ -86,10 +86,11 @@ def campaign_events(n: int = 12) -> None:
         ticks += 1
         return step(loop)
 
-    def counted_run(loop: ClosedLoop, n: int, *args: object) -> None:
+    def counted_run(loop: ClosedLoop, n: int, *args: object, **kwargs: object) -> int:
         nonlocal ticks
-        ticks += n
-        run_ticks(loop, n, *args)
+        done = run_ticks(loop, n, *args, **kwargs)
+        ticks += done
+        return done
 
     ClosedLoop.step, ClosedLoop.run = counted_step, counted_run
     try:

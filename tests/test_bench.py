@@ -415,6 +415,36 @@ def test_compiled_ticks_run_as_the_steps_bit_for_bit(sets, reaction):
         assert stepped.hard_limit_seen and stepped.stack.output.reason.name == "HARD_LIMIT"
 
 
+def test_logged_compiled_ticks_record_what_the_steps_record(sets):
+    """ClosedLoop.run with a recorder writes every column as step and Recorder.record
+    do, bit for bit, stops at the first detection after the touch as the steps see it,
+    and goes on through a hard limit's switch to zero-g (a tick that Python finishes)."""
+    from prcontact.sim.bench import ClosedLoop, Recorder
+
+    model, plant = sets
+    bench = BenchConfig()
+    low = replace(bench.stack.detection, hard_limit=(30.0, 11.0, 1.5))
+    bench = replace(bench, stack=replace(bench.stack, detection=low))
+    stepped = ClosedLoop(_clamping(sets), model, plant, bench)
+    logged = ClosedLoop(_clamping(sets), model, plant, bench)
+    n, kind, chain = stepped.n, 2, 0
+    by_step, by_run = Recorder(n), Recorder(n)
+    detected = -1
+    for k in range(n):
+        out = stepped.step()
+        by_step.record(k, stepped.measurement, out, stepped.plant, stepped.iso_limit, kind, 0)
+        if detected < 0 and out.contact and by_step.int_matrix[: k + 1, 4].any():
+            detected = k
+    done = logged.run(n, log=(by_run, kind, chain), until_detected=True)
+    assert 0 < detected == done - 1 and logged.k == done
+    logged.run(n - done, log=(by_run, kind, chain))
+    assert stepped.hard_limit_seen and logged.hard_limit_seen
+    for name, column in by_step.columns().items():
+        np.testing.assert_array_equal(by_run.columns()[name], column, err_msg=name)
+    for a, b in zip(_loop_state(logged), _loop_state(stepped), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_compiled_ticks_stop_at_a_watchdog_as_the_steps_do(sets):
     from prcontact.sim.bench import ClosedLoop
 
@@ -433,6 +463,49 @@ def test_compiled_ticks_stop_at_a_watchdog_as_the_steps_do(sets):
                 branch.run(1000)
         errors.append((str(e.value), branch.k))
     assert errors[0] == errors[1]
+
+
+def test_true_wrench_is_the_contact_forces_through_the_jacobians(sets):
+    """F_ext_true = G^T J_c^T f_c over MuJoCo's own contacts (mj_contactForce in each
+    contact's frame, mj_jac at its point on either body) at every touching tick, for a
+    clamping between the links and for collisions with each kind of robot body."""
+    from prcontact.sim.bench import ClosedLoop
+    from prcontact.sim.campaign import catalogue
+    from prcontact.sim.runner import load_inputs
+
+    model, plant = sets
+    inputs = load_inputs(ROOT / "configs" / "campaign.toml")
+    runs = catalogue(inputs.config, inputs.plant, inputs.bench)
+    collisions = [
+        next(r.scenario for r in runs if r.scenario.contact.target.endswith(target))
+        for target in ("platform", "active", "passive")
+    ]
+    for scenario in [_clamping(sets), *collisions]:
+        loop = ClosedLoop(scenario, model, plant, BenchConfig())
+        touching = 0
+        for _ in range(loop.n):
+            loop.step()
+            p = loop.plant
+            m, d = p.model, p.data
+            if not p.contact_points[0]:
+                continue
+            touching += 1
+            on_joints = np.zeros(m.nv)
+            for i in range(d.ncon):
+                c = d.contact[i]
+                f = np.zeros(6)
+                mujoco.mj_contactForce(m, d, i, f)
+                world = c.frame.reshape(3, 3).T @ f[:3]  # on geom[1], from geom[0]
+                for geom, sign in ((c.geom[0], -1.0), (c.geom[1], 1.0)):
+                    jac = np.zeros((3, m.nv))
+                    mujoco.mj_jac(m, d, jac, None, c.pos, m.geom_bodyid[geom])
+                    on_joints += sign * jac.T @ world
+            legs = RobotModel(p.params).jacobian_q_x(p.x_true)[[0, 1, 3, 4, 6, 7]]
+            expected = np.vstack([legs, np.eye(3)]).T @ on_joints[:9]  # MuJoCo's dof order
+            np.testing.assert_allclose(p.F_ext_true, expected, rtol=1e-9, atol=1e-9)
+            if touching == 300:
+                break
+        assert touching == 300, scenario.name
 
 
 def test_contact_truth_is_mujocos_contact_force(sets):

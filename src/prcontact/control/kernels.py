@@ -265,6 +265,8 @@ STATE_FIELDS = (
     STATE_FIELDS
 )[:11]
 _SEGMENTS, _WORK, STATE_SIZE = offsets(STATE_FIELDS)[11:]
+# where a tick leaves x_d, F_ext_hat and the torque command, for the bench's recorder
+STACK_X_D, STACK_F_HAT, STACK_TAU = _X_D, _F_HAT, _TAU
 # The stack's settings buffer.
 SETTINGS_FIELDS = (
     ("_K", (3,)),  # impedance stiffness

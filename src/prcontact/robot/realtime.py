@@ -545,6 +545,46 @@ def _update(
 
 
 @kernel()
+def jacobians_on_buffer(L, settings, x, buf, info):
+    """IK, singularity measures, ``G``, ``J_qa,x`` and ``J_x,qa`` at a pose, on a model's
+    buffer (as :meth:`RealtimeModel.update_jacobians`, for a compiled caller).
+
+    Parameters
+    ----------
+    L : numpy.ndarray
+        The packed legs (3, n) (:func:`pack`).
+    settings : numpy.ndarray
+        :attr:`RealtimeModel.settings`.
+    x : numpy.ndarray
+        Platform pose, (3,).
+    buf : numpy.ndarray
+        :attr:`RealtimeModel.buffer` (see :data:`BUFFER_FIELDS`), written.
+    info : numpy.ndarray
+        The model's int64 diagnostics (3,), written.
+
+    Returns
+    -------
+    int
+        A :class:`ModelStatus` code.
+    """
+    pose = buf[AT_X:AT_XD]
+    pose[:] = x
+    return _pose_terms(
+        L,
+        settings[_L_REF],
+        settings[_SING_TOL],
+        pose,
+        buf[AT_WS:AT_G].reshape((3, _N_WS)),
+        buf[AT_G:AT_G_DOT].reshape((3, 2, 3)),
+        buf[AT_J_QA_X:AT_J_X_QA].reshape((3, 3)),
+        buf[AT_J_X_QA:AT_M_X].reshape((3, 3)),
+        buf[AT_MEASURE:AT_RESIDUAL],
+        info,
+        buf[AT_A:BUFFER_SIZE].reshape((3, 3)),
+    )
+
+
+@kernel()
 def update_buffer(L, Pf, settings, qa, qp, qad, use_encoders, buf, info):
     """One tick of the model from measurements, on a model's buffer.
 

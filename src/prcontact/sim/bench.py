@@ -8,6 +8,7 @@ planned motion) and the stack (``model`` parameter set), runs the loop and retur
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -26,7 +27,7 @@ from prcontact.monitor.replay import DecisionLog
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
-from prcontact.sim.kernels import NEEDS_PYTHON
+from prcontact.sim.kernels import DETECTED, NEEDS_PYTHON
 from prcontact.sim.mjcf import HumanBody
 from prcontact.sim.plant import Plant
 from prcontact.sim.scenario import CONTACT_KINDS, ReactionSpec, Scenario, place_body_part
@@ -85,6 +86,7 @@ class ScenarioLog:
         return write_with(path, lambda tmp: frame.to_parquet(tmp, index=False))
 
 
+# the int columns, in the order of the recorder's int matrix (the kernels' LOG_ columns)
 _INT_COLUMNS = {
     "contact_detected": bool,
     "hard_limit": bool,
@@ -95,6 +97,14 @@ _INT_COLUMNS = {
     "contact_kind": np.int8,
     "contact_chain": np.int8,
 }
+# the truth of a touching contact, in the order of the recorder's contact matrix
+_CONTACT_COLUMNS = (
+    "contact_force",
+    "contact_force_total",
+    "contact_point_x",
+    "contact_point_y",
+    "iso_ratio",
+)
 # the float columns, in this order, are one row of the recorder's matrix
 _VECTORS = (
     "qa",
@@ -121,12 +131,22 @@ def _record_row(row, t, a, b, c, d, e, f, g, h, i, j):
 
 
 class Recorder:
-    """Preallocated per-tick arrays of a :class:`ScenarioLog`, filled in place.
+    """Preallocated per-tick matrices of a :class:`ScenarioLog`, filled in place (by
+    :meth:`record`, or by the compiled ticks of :meth:`ClosedLoop.run_logged`).
 
     Parameters
     ----------
     n : int
         Number of ticks.
+
+    Attributes
+    ----------
+    floats : numpy.ndarray
+        ``t`` and the vectors of the tick, (n, 31).
+    contact : numpy.ndarray
+        The contact truth while the body part touches, (n, 5), zeros otherwise.
+    int_matrix : numpy.ndarray
+        Flags, mode, status and contact labels, (n, 8) int64.
     """
 
     def __init__(self, n: int) -> None:
@@ -135,15 +155,14 @@ class Recorder:
             v: (CHAINS if v in ("qa", "qp", "tau_meas", "tau_cmd") else AXES) for v in _VECTORS
         }
         self.float_names = ["t"] + [f"{v}_{s}" for v in _VECTORS for s in suffix[v]]
+        expected = set(self.float_names) | set(_CONTACT_COLUMNS) | set(_INT_COLUMNS)
+        if set(names) != expected:
+            raise RuntimeError(f"the recorder misses log columns {set(names) ^ expected}")
         self.floats = np.zeros((n, len(self.float_names)))
-        self.contact_floats = {
-            name: np.zeros(n)
-            for name in names
-            if name not in self.float_names and name not in _INT_COLUMNS
-        }
-        self.ints = {name: np.zeros(n, dtype=kind) for name, kind in _INT_COLUMNS.items()}
-        self.ints["contact_geom"][:] = -1
-        self.ints["contact_chain"][:] = -1
+        self.contact = np.zeros((n, len(_CONTACT_COLUMNS)))
+        self.int_matrix = np.zeros((n, len(_INT_COLUMNS)), dtype=np.int64)
+        self.int_matrix[:, list(_INT_COLUMNS).index("contact_geom")] = -1
+        self.int_matrix[:, list(_INT_COLUMNS).index("contact_chain")] = -1
         self.names = names
 
     def record(
@@ -189,33 +208,33 @@ class Recorder:
             plant.x_true,
             plant.F_ext_true,
         )
-        ints = self.ints
-        ints["contact_detected"][k] = out.contact
-        ints["hard_limit"][k] = out.hard_limit
-        ints["mode"][k] = out.mode
-        ints["model_status"][k] = out.model_status
+        ints = self.int_matrix[k]
+        ints[:4] = out.contact, out.hard_limit, out.mode, out.model_status
         if plant.humans and plant.contact_points[0]:
-            c = self.contact_floats
-            c["contact_force"][k] = plant.contact_force[0]
-            c["contact_force_total"][k] = plant.contact_force_total[0]
-            c["contact_point_x"][k], c["contact_point_y"][k] = plant.contact_point[0]
-            c["iso_ratio"][k] = plant.contact_force[0] / limit
-            ints["contact_points"][k] = plant.contact_points[0]
-            ints["contact_geom"][k] = plant.contact_geom[0]
-            ints["contact_kind"][k] = kind
-            ints["contact_chain"][k] = chain
+            force = plant.contact_force[0]
+            self.contact[k] = force, plant.contact_force_total[0], *plant.contact_point[0], 0.0
+            self.contact[k, 4] = force / limit
+            ints[4:] = plant.contact_points[0], plant.contact_geom[0], kind, chain
 
-    def columns(self) -> dict[str, np.ndarray]:
-        """The recorded signals by column name, in :func:`prcontact.data.schema.log_columns` order.
+    def columns(self, n: int | None = None) -> dict[str, np.ndarray]:
+        """The signals of the first ``n`` ticks (default all) by column name, in
+        :func:`prcontact.data.schema.log_columns` order.
+
+        Parameters
+        ----------
+        n : int, optional
+            Ticks.
 
         Returns
         -------
         dict of str to numpy.ndarray
-            Views of the buffers.
+            Views of the float matrices, the int columns in their dtypes.
         """
-        cols = {name: self.floats[:, i] for i, name in enumerate(self.float_names)}
-        cols.update(self.contact_floats)
-        cols.update(self.ints)
+        rows = slice(None) if n is None else slice(0, n)
+        cols = {name: self.floats[rows, i] for i, name in enumerate(self.float_names)}
+        cols.update({name: self.contact[rows, i] for i, name in enumerate(_CONTACT_COLUMNS)})
+        for i, (name, kind) in enumerate(_INT_COLUMNS.items()):
+            cols[name] = self.int_matrix[rows, i].astype(kind)
         return {name: cols[name] for name in self.names}
 
 
@@ -418,10 +437,16 @@ class ClosedLoop:
         self.k += 1
         return self.output
 
-    def run(self, n: int, contact_force: np.ndarray | None = None) -> None:
+    def run(
+        self,
+        n: int,
+        contact_force: np.ndarray | None = None,
+        log: tuple[Recorder, int, int] | None = None,
+        until_detected: bool = False,
+    ) -> int:
         """``n`` ticks, as ``n`` calls of :meth:`step` run them (bit for bit), but each
-        stretch of ticks that keeps the stack's mode in one compiled call; for ticks that
-        are not logged (a what-if branch): only the last tick's truth is kept.
+        stretch of ticks that keeps the stack's mode in one compiled call. Without a
+        ``log`` only the last tick's truth is kept (a what-if branch).
 
         Parameters
         ----------
@@ -429,6 +454,16 @@ class ClosedLoop:
             Ticks.
         contact_force : numpy.ndarray, optional
             Gets the largest contact force of the body part after each tick (N), (n,).
+        log : tuple, optional
+            ``(recorder, contact kind, chain)``: tick :attr:`k` into the recorder's row
+            ``k``, as :meth:`Recorder.record` with this loop's ISO limit writes it.
+        until_detected : bool
+            Stop after the first tick that detects a contact once the body part touched.
+
+        Returns
+        -------
+        int
+            Ticks done: ``n``, or fewer where ``until_detected`` stopped the run.
 
         Raises
         ------
@@ -438,11 +473,13 @@ class ClosedLoop:
         forces = np.zeros(n) if contact_force is None else contact_force
         plant, stack = self.plant, self.stack
         stepwise = self.monitor is not None or plant.external_wrench.any()
+        limit = 1.0 if math.isnan(self.iso_limit) else self.iso_limit
         k = 0
         while k < n:
             if not stepwise and stack.steady:
+                rows = () if log is None else (log[0], self.k, log[1], log[2], limit)
                 try:
-                    done, why = plant.run_with(stack, n - k, forces[k:])
+                    done, why = plant.run_with(stack, n - k, forces[k:], rows, until_detected)
                 finally:
                     self.hard_limit_seen |= plant.hard_limit_seen
                 self.k += done
@@ -452,6 +489,8 @@ class ClosedLoop:
                     if done:  # the stack's flags and status of the last tick
                         self.measurement = plant.measurement()
                         self.output = stack.after_tick(self.measurement, True)
+                    if why == DETECTED:
+                        return k
                     continue
                 # tick k is measured and ticked; the stack changes its mode in Python
                 self.measurement = plant.measurement()
@@ -461,9 +500,14 @@ class ClosedLoop:
                 self.k += 1
             else:
                 self.step()
+            if log is not None:
+                log[0].record(self.k - 1, self.measurement, self.output, plant, limit, *log[1:])
             if plant.humans:
                 forces[k] = plant.contact_force[0]
             k += 1
+            if until_detected and plant.touched and self.output.contact:
+                return k
+        return k
 
     def fork(self) -> ClosedLoop:
         """An independent copy at this tick (plant and stack), for a what-if branch.
@@ -530,7 +574,9 @@ def run_scenario(
     if monitor is not None:
         loop.attach(monitor)
         decisions = DecisionLog(loop.n)
-    for k in range(loop.n):
+    if policy is None and decisions is None:
+        loop.run(loop.n, log=(rec, kind, chain))
+    for k in range(loop.k, loop.n):
         out = loop.step()
         if policy is not None:
             policy(k, out, loop.stack)

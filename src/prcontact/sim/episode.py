@@ -199,6 +199,8 @@ def run_branch(
     except PlantError as e:
         nan = math.nan
         return BranchOutcome(force, nan, nan, nan, nan, branch.hard_limit_seen, failure=str(e))
+    finally:
+        branch.plant.release()
     return BranchOutcome.from_forces(
         force, forces, stack.config.dt, cf.release_force, branch.hard_limit_seen, fraction
     )
@@ -256,25 +258,35 @@ def run_event(
     offsets = np.round(cf_cfg.decision_offsets / dt).astype(int) if cf_cfg.enabled else []
     branch_ticks = round(cf_cfg.duration / dt)
     branches = _branches(cf_cfg)
-    first_contact = detection = -1
+    log = (rec, kind, contact.chain)
+    detection = -1
     forks: dict[int, list] = {}
+    fork_at: list[int] = []  # the ticks still to fork after
     stop = loop.n
-    k = 0
-    while k < stop:
-        out = loop.step()
-        rec.record(k, loop.measurement, out, loop.plant, loop.iso_limit, kind, contact.chain)
-        if first_contact < 0 and loop.plant.contact_points[0] > 0:
-            first_contact = k
-        if detection < 0 and first_contact >= 0 and out.contact:
-            detection = k
+    while loop.k < stop:
+        if detection < 0:
+            loop.run(stop - loop.k, log=log, until_detected=True)
+            if not (loop.plant.touched and loop.output.contact):
+                break  # no detection before the end of the run
+            detection = loop.k - 1
             end = detection + round(rec_cfg.window / dt)
             if len(offsets):
                 end = max(end, detection + offsets[-1] + branch_ticks)
             stop = min(loop.n, end + 1)
-        if detection >= 0 and (k - detection) in offsets:
-            forks[k] = [(r, v, run_branch(loop, r, cf_cfg, v or None)) for r, v in branches]
-        k += 1
-    columns = {name: values[:k] for name, values in rec.columns().items()}
+            fork_at = sorted({detection + int(o) for o in offsets if detection + o < stop})
+        elif fork_at:
+            loop.run(fork_at[0] + 1 - loop.k, log=log)
+        else:
+            loop.run(stop - loop.k, log=log)
+        while fork_at and fork_at[0] == loop.k - 1:
+            forks[loop.k - 1] = [
+                (r, v, run_branch(loop, r, cf_cfg, v or None)) for r, v in branches
+            ]
+            fork_at.pop(0)
+    k = loop.k
+    columns = rec.columns(k)
+    contact_points = columns["contact_points"]
+    first_contact = int(np.argmax(contact_points > 0)) if contact_points.any() else -1
     touching = np.flatnonzero(columns["contact_points"] > 0)
     if first_contact < 0:
         start = end = 0

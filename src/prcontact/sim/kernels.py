@@ -23,14 +23,25 @@ from numba import types
 from numba.extending import intrinsic
 
 from prcontact.compiled import kernel
-from prcontact.control.kernels import FLAG_HARD, STACK_TICK_TYPES, stack_tick
+from prcontact.control.kernels import (
+    FLAG_CONTACT,
+    FLAG_HARD,
+    STACK_F_HAT,
+    STACK_TAU,
+    STACK_TICK_TYPES,
+    STACK_X_D,
+    stack_tick,
+)
 from prcontact.robot.buffers import offsets
+from prcontact.robot.realtime import AT_G, AT_X, AT_XD, jacobians_on_buffer
 
-# Each contact pair has a contact sensor of this many slots of (found, force, pos): the
-# plant reads its contact truth from sensordata, which stays put, not from the arena.
-# Two capsules touch in at most two points; the plant raises if a pair ever finds more.
+# Each contact pair has a contact sensor of this many slots of (found, force in the
+# contact frame, point, normal, first tangent): the plant reads its contact truth from
+# sensordata, which stays put, not from the arena. Two capsules touch in at most two
+# points; the plant raises if a pair ever finds more.
 CONTACT_SLOTS = 4
-CONTACT_SLOT_SIZE = 7
+CONTACT_SLOT_SIZE = 13
+_MJ_SLIDE = 2  # mjtJoint's mjJNT_SLIDE (the robot's other joints are hinges)
 
 # the plant's state and constants, one float buffer (the kernels take few arguments)
 STATE = (
@@ -41,6 +52,7 @@ STATE = (
     ("F_ext_true", (3,)),
     ("_F_contact", (3,)),
     ("external_wrench", (3,)),
+    ("_q_contact", (9,)),  # the contact forces on the robot's nine joints
     ("_sensing", (5,)),  # encoder resolutions, elbow range, largest loop gap
     ("_drive", (16,)),  # torque limit, cogging amplitude and periods, Stribeck speed,
     # torque-constant errors, cogging phases, Stribeck drop of each of the six joints
@@ -49,16 +61,22 @@ STATE_SIZE = offsets(STATE)[-1]
 _AT = dict(zip([name for name, _ in STATE], offsets(STATE), strict=False))
 _TAU, _QA, _QP = _AT["_measured"], _AT["_measured"] + 3, _AT["_measured"] + 6
 _X, _XD, _GAP = _AT["x_true"], _AT["xd_true"], _AT["_loop_gap"]
+_F_TRUE, _F_CONTACT, _WRENCH = _AT["F_ext_true"], _AT["_F_contact"], _AT["external_wrench"]
+_Q_CONTACT = _AT["_q_contact"]
 _SENSING, _DRIVE = _AT["_sensing"], _AT["_drive"]
 
-# the plant's integer state: its clock (ns), the tick (ns), the next noise draw, and what
-# closed_loop_ticks reports: why it stopped, whether the hard limit triggered
+# the plant's integer state: its clock (ns), the tick (ns), the next noise draw; what
+# closed_loop_ticks reports: why it stopped, whether the hard limit triggered; whether
+# the plant computes F_ext_true (CLOCK_TRUTH); whether a body part touched since the
+# last reset, and whether closed_loop_ticks stops at a detection after that (CLOCK_WATCH)
 CLOCK_NS, CLOCK_TICK, CLOCK_DRAW, CLOCK_WHY, CLOCK_STATUS, CLOCK_HARD = range(6)
+CLOCK_TRUTH, CLOCK_TOUCHED, CLOCK_WATCH, CLOCK_SIZE = range(6, 10)
 NOISE_DRAWS = 1000  # current-sensor noise drawn per block
 # why closed_loop_ticks stopped
-RAN_ALL, NEEDS_PYTHON, NEEDS_NOISE, STATE_INVALID, CLOCK_JUMPED, NOT_FINITE, TOO_MANY_POINTS = (
-    range(7)
-)
+RAN_ALL, NEEDS_PYTHON, NEEDS_NOISE, STATE_INVALID, CLOCK_JUMPED, NOT_FINITE = range(6)
+TOO_MANY_POINTS, SINGULAR_TRUTH, DETECTED = range(6, 9)
+# what plant_apply returns besides the number of contact points
+APPLY_TOO_MANY, APPLY_NOT_FINITE, APPLY_SINGULAR = -1, -2, -3
 
 
 @intrinsic
@@ -165,7 +183,83 @@ def _contact_truth(sensordata, n_robot, force, total, point, which):
     return n
 
 
+@kernel()
+def _contact_wrench(
+    sensordata,
+    n_robot,
+    n_human,
+    state,
+    robot_dofs,
+    L,
+    model_settings,
+    model,
+    info,
+    jnt_type,
+    xanchor,
+    xaxis,
+):
+    """The body parts' wrench on the robot over the step just taken, ``F = G^T J_c^T f_c``
+    (PLANT.md), into the state's ``_F_contact``; returns the model status of ``G`` (0 OK).
+
+    ``J_c^T f_c`` is summed over the contact sensors' points: a point force on a robot
+    body acts on each joint between it and the world, a hinge by its moment about the
+    joint's axis, a slide by its component along it (MuJoCo's kinematics of the step's
+    state, as its constraint Jacobian). ``robot_dofs[r, j]`` is the joint of dof ``j``
+    where it moves robot geom ``r``, else -1; ``L`` to ``info`` are the plant's realtime
+    model, for ``G`` at the measured pose."""
+    q = state[_Q_CONTACT : _Q_CONTACT + 9]
+    q[:] = 0.0
+    for h in range(n_human):
+        for r in range(n_robot):
+            base = (h * n_robot + r) * CONTACT_SLOTS * CONTACT_SLOT_SIZE
+            for slot in range(int(sensordata[base])):
+                a = base + slot * CONTACT_SLOT_SIZE
+                f_n, f_t, f_b = sensordata[a + 1], sensordata[a + 2], sensordata[a + 3]
+                nx, ny, nz = sensordata[a + 7], sensordata[a + 8], sensordata[a + 9]
+                tx, ty, tz = sensordata[a + 10], sensordata[a + 11], sensordata[a + 12]
+                # the force in world axes; the second tangent is normal x first tangent
+                fx = f_n * nx + f_t * tx + f_b * (ny * tz - nz * ty)
+                fy = f_n * ny + f_t * ty + f_b * (nz * tx - nx * tz)
+                fz = f_n * nz + f_t * tz + f_b * (nx * ty - ny * tx)
+                for j in range(9):
+                    jnt = robot_dofs[r, j]
+                    if jnt < 0:
+                        continue
+                    ux, uy, uz = xaxis[jnt, 0], xaxis[jnt, 1], xaxis[jnt, 2]
+                    if jnt_type[jnt] == _MJ_SLIDE:
+                        q[j] += ux * fx + uy * fy + uz * fz
+                        continue
+                    rx = sensordata[a + 4] - xanchor[jnt, 0]
+                    ry = sensordata[a + 5] - xanchor[jnt, 1]
+                    rz = sensordata[a + 6] - xanchor[jnt, 2]
+                    q[j] += ux * (ry * fz - rz * fy) + uy * (rz * fx - rx * fz)
+                    q[j] += uz * (rx * fy - ry * fx)
+    status = jacobians_on_buffer(L, model_settings, state[_X : _X + 3], model, info)
+    if status != 0:
+        return status
+    # the leg joints' rates are G x_dot, row 2 i + k of G for joint k of leg i; the
+    # platform's own joints are x itself
+    for col in range(3):
+        v = q[6 + col]
+        for row in range(6):
+            v += model[AT_G + 3 * row + col] * q[row]
+        state[_F_CONTACT + col] = v
+    return 0
+
+
 MEASURE_TYPES = ("i8[:]", "f8[:]", "f8[:]", "f8[:, :]", "i8[:]", "f8[:]")
+# the arguments of the contact wrench after the state: robot_dofs (n_robot, 9), the
+# plant's realtime model (legs, settings, buffer, info), MuJoCo's jnt_type, xanchor, xaxis
+TRUTH_TYPES = (
+    "i8[:, :]",
+    "f8[:, :]",
+    "f8[:]",
+    "f8[::1]",
+    "i8[:]",
+    "i4[:]",
+    "f8[:, :]",
+    "f8[:, :]",
+)
 
 
 @kernel("i8", *MEASURE_TYPES)
@@ -180,6 +274,7 @@ APPLY_TYPES = (
     *("i8[:]", "f8[:]", "f8[:]", "f8[:, :]", "i8[:]"),  # mj, qpos, qvel, noise, clock
     *("f8[:]", "f8[:]", "f8[:]", "f8[:]", "i8"),  # ctrl, qfrc_applied, state, sensordata, n_robot
     *("f8[:]", "f8[:]", "f8[:, :]", "i8[:]"),  # force, total, point, which
+    *TRUTH_TYPES,
 )
 
 
@@ -200,43 +295,129 @@ def plant_apply(
     total,
     point,
     which,
+    robot_dofs,
+    L,
+    model_settings,
+    model,
+    info,
+    jnt_type,
+    xanchor,
+    xaxis,
 ):
     """:func:`_drive_and_friction` with the next current-sensor noise draw, MuJoCo's second
-    half-step, the clock's tick, :func:`_contact_truth`. Returns -2 (and does nothing) for
-    a command that is not finite, else what the truth returned."""
+    half-step, the clock's tick, :func:`_contact_truth` and, where ``clock[CLOCK_TRUTH]``,
+    :func:`_contact_wrench` into ``F_ext_true`` (plus the external wrench). Returns the
+    number of contact points, or ``APPLY_NOT_FINITE`` (having done nothing) for a command
+    that is not finite, ``APPLY_TOO_MANY`` for a pair with more points than its sensor's
+    slots, ``APPLY_SINGULAR`` for a wrench at a singular pose."""
     noise_now = noise[clock[CLOCK_DRAW]]
     if not _drive_and_friction(tau_cmd, qpos, qvel, noise_now, ctrl, qfrc_applied, state):
-        return -2
+        return APPLY_NOT_FINITE
     call_model_data(mj[1], mj[2], mj[3])
     clock[CLOCK_DRAW] += 1
     clock[CLOCK_NS] += clock[CLOCK_TICK]
-    return _contact_truth(sensordata, n_robot, force, total, point, which)
+    n_human = len(force)
+    touching = _contact_truth(sensordata, n_robot, force, total, point, which)
+    if touching < 0:
+        return APPLY_TOO_MANY
+    if touching == 0:
+        state[_F_CONTACT : _F_CONTACT + 3] = 0.0
+    else:
+        clock[CLOCK_TOUCHED] = 1
+        if clock[CLOCK_TRUTH]:
+            status = _contact_wrench(
+                sensordata,
+                n_robot,
+                n_human,
+                state,
+                robot_dofs,
+                L,
+                model_settings,
+                model,
+                info,
+                jnt_type,
+                xanchor,
+                xaxis,
+            )
+            if status != 0:
+                return APPLY_SINGULAR
+    for i in range(3):
+        state[_F_TRUE + i] = state[_F_CONTACT + i] + state[_WRENCH + i]
+    return touching
 
 
-@kernel("void", "f8[:]", "i4[:]", "i4[:, :]", "i8[:]", "f8[:]")
-def human_contact_rows(efc_force, address, geom, geom_owner, masked):
-    """``efc_force`` with only the rows of the human-robot contacts kept, into ``masked``.
-    ``geom_owner`` is ``[body part of each geom, robot geom of each geom]`` (-1: neither)."""
-    n_geom = len(geom_owner) // 2
-    masked[:] = 0.0
-    for i in range(len(address)):
-        g0, g1 = geom[i, 0], geom[i, 1]
-        a = address[i]
-        human = max(geom_owner[g0], geom_owner[g1])
-        robot = max(geom_owner[n_geom + g0], geom_owner[n_geom + g1])
-        if human >= 0 and robot >= 0 and a >= 0:
-            for r in range(3):
-                masked[a + r] = efc_force[a + r]
+# a recorder's matrices (see prcontact.sim.bench.Recorder) and what it logs of the event:
+# floats, contact floats, ints; the first row, the contact kind and chain, the ISO limit
+LOG_TYPES = ("f8[:, :]", "f8[:, :]", "i8[:, :]", "i8", "i8", "i8", "f8")
+# the columns of a recorder's int matrix, in order
+(
+    LOG_DETECTED,
+    LOG_HARD,
+    LOG_MODE,
+    LOG_STATUS,
+    LOG_POINTS,
+    LOG_GEOM,
+    LOG_KIND,
+    LOG_CHAIN,
+) = range(8)
+
+
+@kernel()
+def _log_measurement(row, t, state):
+    """Time, encoder angles and measured torques of the tick into a recorder's row (before
+    the plant's step overwrites the torques with the next tick's)."""
+    row[0] = t
+    for i in range(3):
+        row[1 + i] = state[_QA + i]
+        row[4 + i] = state[_QP + i]
+        row[7 + i] = state[_TAU + i]
+
+
+@kernel()
+def _log_tick(row, contact, ints, state, model, s, flags, mode, force, total, point, which):
+    """The rest of a recorder's row after the plant's step: the stack's command and
+    estimates, the truth; ``contact[:3]`` is the event's kind, chain and ISO limit on
+    entry and the contact floats on return (while the first body part touches)."""
+    for i in range(3):
+        row[10 + i] = s[STACK_TAU + i]
+        row[13 + i] = model[AT_X + i]
+        row[16 + i] = model[AT_XD + i]
+        row[19 + i] = s[STACK_X_D + i]
+        row[22 + i] = s[STACK_F_HAT + i]
+        row[25 + i] = state[_X + i]
+        row[28 + i] = state[_F_TRUE + i]
+    ints[LOG_DETECTED] = flags[FLAG_CONTACT]
+    ints[LOG_HARD] = flags[FLAG_HARD]
+    ints[LOG_MODE] = mode
+    ints[LOG_STATUS] = 0
+    n_human = len(force)
+    kind, chain, limit = contact[0], contact[1], contact[2]
+    contact[:] = 0.0
+    ints[LOG_POINTS] = 0
+    ints[LOG_GEOM] = -1
+    ints[LOG_KIND] = 0
+    ints[LOG_CHAIN] = -1
+    if n_human and which[n_human]:
+        contact[0] = force[0]
+        contact[1] = total[0]
+        contact[2] = point[0, 0]
+        contact[3] = point[0, 1]
+        contact[4] = force[0] / limit
+        ints[LOG_POINTS] = which[n_human]
+        ints[LOG_GEOM] = which[0]
+        ints[LOG_KIND] = int(kind)
+        ints[LOG_CHAIN] = int(chain)
 
 
 @kernel(
     "i8",
     *MEASURE_TYPES,
     *APPLY_TYPES[3:7],  # noise, clock, ctrl, qfrc_applied
-    *APPLY_TYPES[8:],  # sensordata, ...
+    *APPLY_TYPES[8:],  # sensordata, ..., the truth's
     *STACK_TICK_TYPES[4:11],  # the realtime model, the stack's state and settings
     *("i8", "i8[:]", "f8[:]"),  # mode, flags, the stack's torque command
     *("i8", "f8[:]"),  # ticks, largest contact force of the first body part after each
+    *LOG_TYPES,
 )
 def closed_loop_ticks(
     mj,
@@ -255,6 +436,14 @@ def closed_loop_ticks(
     total,
     point,
     which,
+    robot_dofs,
+    plant_L,
+    plant_settings,
+    plant_model,
+    plant_info,
+    jnt_type,
+    xanchor,
+    xaxis,
     L,
     Pf,
     model_settings,
@@ -267,18 +456,28 @@ def closed_loop_ticks(
     tau_cmd,
     n,
     contact_force,
+    log_floats,
+    log_contact,
+    log_ints,
+    k0,
+    kind,
+    chain,
+    limit,
 ):
     """Up to ``n`` ticks of the plant and the stack, the ones that keep the stack's mode,
     as :meth:`~prcontact.sim.plant.Plant.measure`, the stack's ``stack_tick`` and
-    :meth:`~prcontact.sim.plant.Plant.apply` run them.
+    :meth:`~prcontact.sim.plant.Plant.apply` run them; with a recorder's matrices of rows
+    (else matrices of none), each tick into row ``k0 + k`` as the recorder logs it.
 
     Returns the ticks done; ``clock[CLOCK_WHY]`` says why it stopped: all done, a tick
     that changes the stack's mode (measured and ticked, for Python to finish), the noise
-    draws used up, or a fault for the plant to raise (before the tick for an invalid
+    draws used up, a detection once a body part touched (with ``clock[CLOCK_WATCH]``,
+    after the tick), or a fault for the plant to raise (before the tick for an invalid
     state, with :func:`_sense`'s status in ``clock[CLOCK_STATUS]``, or a jumped clock,
-    after it for too many contact points). ``clock[CLOCK_HARD]`` is set if the hard limit
-    triggered on a tick that completed."""
+    after it for too many contact points or a singular pose of the truth).
+    ``clock[CLOCK_HARD]`` is set if the hard limit triggered on a tick that completed."""
     clock_sensor = len(sensordata) - 1
+    logging = log_floats.shape[0] > 0
     for k in range(n):
         if clock[CLOCK_DRAW] == len(noise):
             clock[CLOCK_WHY] = NEEDS_NOISE
@@ -300,6 +499,8 @@ def closed_loop_ticks(
         if not controlled:
             clock[CLOCK_WHY] = NEEDS_PYTHON
             return k
+        if logging:
+            _log_measurement(log_floats[k0 + k], t, state)
         touching = plant_apply(
             tau_cmd,
             mj,
@@ -316,16 +517,47 @@ def closed_loop_ticks(
             total,
             point,
             which,
+            robot_dofs,
+            plant_L,
+            plant_settings,
+            plant_model,
+            plant_info,
+            jnt_type,
+            xanchor,
+            xaxis,
         )
-        if touching == -2:
+        if touching == APPLY_NOT_FINITE:
             clock[CLOCK_WHY] = NOT_FINITE
             return k
-        if touching == -1:
+        if touching == APPLY_TOO_MANY:
             clock[CLOCK_WHY] = TOO_MANY_POINTS
+            return k + 1
+        if touching == APPLY_SINGULAR:
+            clock[CLOCK_WHY] = SINGULAR_TRUTH
             return k + 1
         if flags[FLAG_HARD]:
             clock[CLOCK_HARD] = 1
         if len(force):
             contact_force[k] = force[0]
+        if logging:
+            row = log_contact[k0 + k]
+            row[0], row[1], row[2] = kind, chain, limit
+            _log_tick(
+                log_floats[k0 + k],
+                row,
+                log_ints[k0 + k],
+                state,
+                model,
+                s,
+                flags,
+                mode,
+                force,
+                total,
+                point,
+                which,
+            )
+        if clock[CLOCK_WATCH] and clock[CLOCK_TOUCHED] and flags[FLAG_CONTACT]:
+            clock[CLOCK_WHY] = DETECTED
+            return k + 1
     clock[CLOCK_WHY] = RAN_ALL
     return n

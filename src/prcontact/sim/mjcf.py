@@ -273,7 +273,7 @@ def _build_xml(
                 geom1=f"human_{h.name}",
                 geom2=g,
                 num=str(CONTACT_SLOTS),
-                data="found force pos",
+                data="found force pos normal tangent",
             )
     # the plant's kernels see that MuJoCo reset a diverged state by this clock (last)
     ET.SubElement(sensor, "clock", name="clock")

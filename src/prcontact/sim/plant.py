@@ -21,26 +21,33 @@ from prcontact.errors import PrcontactError
 from prcontact.robot.buffers import as_vector, bind, copy_with_views
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
-from prcontact.robot.realtime import ModelStatus, RealtimeModel
+from prcontact.robot.realtime import RealtimeModel
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.kernels import (
+    APPLY_NOT_FINITE,
+    APPLY_SINGULAR,
+    APPLY_TOO_MANY,
     CLOCK_DRAW,
     CLOCK_HARD,
     CLOCK_JUMPED,
     CLOCK_NS,
+    CLOCK_SIZE,
     CLOCK_STATUS,
     CLOCK_TICK,
+    CLOCK_TOUCHED,
+    CLOCK_TRUTH,
+    CLOCK_WATCH,
     CLOCK_WHY,
     CONTACT_SLOTS,
     NEEDS_NOISE,
     NOISE_DRAWS,
     NOT_FINITE,
+    SINGULAR_TRUTH,
     STATE,
     STATE_INVALID,
     STATE_SIZE,
     TOO_MANY_POINTS,
     closed_loop_ticks,
-    human_contact_rows,
     plant_apply,
     plant_measure,
 )
@@ -48,6 +55,8 @@ from prcontact.sim.mjcf import HumanBody, build_model, robot_geoms
 from prcontact.sim.native import MJ_STEP1, MJ_STEP2
 
 ROBOT_GEOMS = robot_geoms()
+# the recorder's matrices of a run_with that logs nothing
+_NO_LOG = (np.zeros((0, 1)), np.zeros((0, 5)), np.zeros((0, 8), dtype=np.int64))
 # MuJoCo dof order of the robot: [qa1, qp1, qa2, qp2, qa3, qp3, x, y, phi]
 N_ROBOT_DOF = 9
 _BAD_STATE_WARNINGS = (
@@ -93,10 +102,6 @@ class Plant:
         Per body part: the largest and the summed contact-point force (N), the point of
         the largest (m), the index in :data:`ROBOT_GEOMS` of the robot body it touches and
         the number of contact points, over the last tick.
-    true_wrench : bool
-        Compute ``F_ext_true`` each tick (True). A what-if branch scored by its contact
-        forces alone turns it off, which saves the contact Jacobians; ``F_ext_true`` is
-        then stale.
     """
 
     def __init__(
@@ -116,6 +121,9 @@ class Plant:
         self.name = name
         self.model, self.xml = build_model(params, bench, self.humans)
         self.data = mujoco.MjData(self.model)
+        # the MuJoCo data of released forks, for the next fork of this plant or of its
+        # forks: a fresh MjData costs about 0.5 ms (its arena), a copy into one 5 us
+        self._spare_data: list[mujoco.MjData] = []
         self.kinematics = RobotModel(params)
         self._rt = RealtimeModel(params)
         m = self.model
@@ -146,27 +154,26 @@ class Plant:
             *cog_phase,
             *drop,
         ]
-        # geom id -> index among the body parts, then among the robot's bodies (-1: neither)
-        self._geom_owner = np.full(2 * m.ngeom, -1, dtype=np.int64)
-        for k, h in enumerate(self.humans):
-            self._geom_owner[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"human_{h.name}")] = k
+        # the joint of each robot dof that moves each robot geom (-1: it does not), for the
+        # contact wrench: the dofs of the geom's body and of its ancestors
+        self._robot_dofs = np.full((len(ROBOT_GEOMS), N_ROBOT_DOF), -1, dtype=np.int64)
         for i, g in enumerate(ROBOT_GEOMS):
-            self._geom_owner[m.ngeom + mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)] = i
+            body = m.geom_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)]
+            while body:
+                for dof in range(m.body_dofadr[body], m.body_dofadr[body] + m.body_dofnum[body]):
+                    self._robot_dofs[i, dof] = m.dof_jntid[dof]
+                body = m.body_parentid[body]
         sites = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, j) for j in range(m.nsite)]
         self._sites = np.array(
             [sites.index(f"tip{i}") for i in (1, 2, 3)]
             + [sites.index(f"cp{i}") for i in (1, 2, 3)]
         )
         self._noise = np.zeros((NOISE_DRAWS, 3))
-        self._clock = np.zeros(6, dtype=np.int64)
+        self._clock = np.zeros(CLOCK_SIZE, dtype=np.int64)
         self._clock[CLOCK_TICK] = round(self.model.opt.timestep * 1e9)
         self._clock[CLOCK_DRAW] = NOISE_DRAWS  # drawn at the first tick
-        self._had_contact = False
+        self._clock[CLOCK_TRUTH] = 1
         self._wrench_on = False
-        self.true_wrench = True
-        self._qfrc_contact = np.zeros(m.nv)
-        self._G = np.zeros((N_ROBOT_DOF, 3))
-        self._G[6:, :] = np.eye(3)
         self._platform_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "platform")
         nh = len(self.humans)
         self.contact_force = np.zeros(nh)
@@ -185,17 +192,36 @@ class Plant:
         # of the plant's buffers, bound once per plant (a fork binds its own).
         m, d = self.model, self.data
         mj = np.array([MJ_STEP1, MJ_STEP2, m._address, d._address], dtype=np.int64)
+        rt = self._rt
         self._measure_arguments = (mj, d.qpos, d.qvel, d.site_xpos, self._sites, self._state)
         self._apply_arguments = (
             *(mj, d.qpos, d.qvel, self._noise, self._clock, d.ctrl, d.qfrc_applied),
             *(self._state, d.sensordata, len(ROBOT_GEOMS), self.contact_force),
             *(self.contact_force_total, self.contact_point, self._which),
+            *(self._robot_dofs, rt._L, rt.settings, rt.buffer, rt._info),
+            *(m.jnt_type, d.xanchor, d.xaxis),
         )
         self._ticks_arguments = (
             *self._measure_arguments,
             *self._apply_arguments[3:7],
             *self._apply_arguments[8:],
         )
+
+    @property
+    def true_wrench(self) -> bool:
+        """Whether the plant computes ``F_ext_true`` each tick (True). A what-if branch
+        scored by its contact forces alone turns it off; ``F_ext_true`` then stays that of
+        the tick before while a body part touches."""
+        return bool(self._clock[CLOCK_TRUTH])
+
+    @true_wrench.setter
+    def true_wrench(self, on: bool) -> None:
+        self._clock[CLOCK_TRUTH] = int(on)
+
+    @property
+    def touched(self) -> bool:
+        """Whether a body part touched the robot on a tick since the last :meth:`reset`."""
+        return bool(self._clock[CLOCK_TOUCHED])
 
     @property
     def loop_gap(self) -> float:
@@ -222,6 +248,7 @@ class Plant:
         self._measured[:3] = 0.0
         self._clear_contacts()
         self._clock[CLOCK_NS] = 0
+        self._clock[CLOCK_TOUCHED] = 0
         self.t = 0.0
 
     def fork(self) -> Plant:
@@ -234,7 +261,19 @@ class Plant:
             Stepping it does not change this plant, and vice versa.
         """
         shared = (self.model, self.params, self.bench, self.kinematics, self.humans)
-        return copy.deepcopy(self, {id(obj): obj for obj in shared})
+        memo = {id(obj): obj for obj in (*shared, self._spare_data)}
+        if self._spare_data:
+            data = self._spare_data.pop()
+            mujoco.mj_copyData(data, self.model, self.data)
+            memo[id(self.data)] = data
+        return copy.deepcopy(self, memo)
+
+    def release(self) -> None:
+        """Hand this plant's MuJoCo data to the next :meth:`fork` (a finished what-if
+        branch); the plant cannot step after it."""
+        self._spare_data.append(self.data)
+        self.data = None
+        self._measure_arguments = self._apply_arguments = self._ticks_arguments = ()
 
     def __deepcopy__(self, memo: dict) -> Plant:
         for bound in (self._measure_arguments, self._apply_arguments, self._ticks_arguments):
@@ -303,7 +342,7 @@ class Plant:
                 r[0] * wrench[1] - r[1] * wrench[0]
             )
         touching = plant_apply(as_vector(tau_cmd, "tau_cmd"), *self._apply_arguments)
-        if touching == -2:
+        if touching == APPLY_NOT_FINITE:
             raise PlantError(
                 f"scenario {self.name}: non-finite torque command {list(tau_cmd)} at "
                 f"t = {self.t:.3f} s"
@@ -317,37 +356,40 @@ class Plant:
         Parameters
         ----------
         touching : int
-            Contact points of the last tick, -1 if a pair had more than its sensor holds.
+            What :func:`~prcontact.sim.kernels.plant_apply` returned for the last tick:
+            its contact points, or a fault.
 
         Raises
         ------
         PlantError
-            If the simulation diverged or a pair touched in too many points.
+            If the simulation diverged, a pair touched in too many points, or the true
+            wrench met a singular pose.
         """
         # a clock of integer nanoseconds, as a robot's (the time does not drift by rounding)
         self.t = seconds(int(self._clock[CLOCK_NS]))
         if abs(self.data.time - self.t) >= 1e-9:
             self._check_warnings()
-        if touching == -1:
+        if touching == APPLY_TOO_MANY:
             raise PlantError(
                 f"scenario {self.name}: a body part touches a robot body in more than "
                 f"{CONTACT_SLOTS} points at t = {self.t:.3f} s (the contact sensors' slots)"
             )
-        if touching:
-            self._had_contact = True
-            if self.true_wrench:
-                self._contact_wrench()
-        elif self._had_contact:
-            self._F_contact[:] = 0.0
-            self.F_ext_true[:] = self.external_wrench
-            self._had_contact = False
+        if touching == APPLY_SINGULAR:
+            raise PlantError(f"scenario {self.name}: the plant pose {self.x_true} is singular")
 
-    def run_with(self, stack: RobotStack, n: int, contact_force: np.ndarray) -> tuple[int, int]:
+    def run_with(
+        self,
+        stack: RobotStack,
+        n: int,
+        contact_force: np.ndarray,
+        log: tuple = (),
+        until_detected: bool = False,
+    ) -> tuple[int, int]:
         """Run up to ``n`` ticks of this plant and ``stack`` in one compiled call, as
         :meth:`measure`, ``stack.step`` and :meth:`apply` would, while no tick changes the
         stack's mode (:attr:`RobotStack.steady <prcontact.control.stack.RobotStack.steady>`
-        before the call). The truth of the ticks between is not kept: ``F_ext_true`` is
-        that of the last one.
+        before the call). Without a ``log`` the truth of the ticks between is not kept:
+        ``F_ext_true`` is that of the last one.
 
         Parameters
         ----------
@@ -357,27 +399,42 @@ class Plant:
             Most ticks to run.
         contact_force : numpy.ndarray
             Gets the largest contact force of the first body part after each tick (N).
+        log : tuple, optional
+            ``(recorder, first row, contact kind, chain, ISO limit)``: each tick into the
+            recorder's row, as :meth:`Recorder.record
+            <prcontact.sim.bench.Recorder.record>` writes it.
+        until_detected : bool
+            Stop after the first tick that detects a contact once a body part touched
+            (:attr:`touched`).
 
         Returns
         -------
         done : int
             Ticks done.
         why : int
-            Why it stopped (:mod:`prcontact.sim.kernels`): ``RAN_ALL``; ``NEEDS_PYTHON`` if
-            tick ``done`` is measured and stepped by the stack's compiled tick, which left
-            it to ``stack.after_tick`` (a change of mode); or a fault, which
-            :meth:`raise_for` raises.
+            Why it stopped (:mod:`prcontact.sim.kernels`): ``RAN_ALL``; ``DETECTED``;
+            ``NEEDS_PYTHON`` if tick ``done`` is measured and stepped by the stack's
+            compiled tick, which left it to ``stack.after_tick`` (a change of mode); or a
+            fault, which :meth:`raise_for` raises.
         """
         if self._wrench_on:
             raise ValueError("run_with needs the external wrench off: step tick by tick")
+        if log:
+            recorder, k0, *event = log
+            matrices = (recorder.floats, recorder.contact, recorder.int_matrix)
+        else:
+            matrices, k0, event = _NO_LOG, 0, (0, -1, 1.0)
         clock = self._clock
         clock[CLOCK_HARD] = 0
+        clock[CLOCK_WATCH] = int(until_detected)
         done = 0
         while True:
             if clock[CLOCK_DRAW] == NOISE_DRAWS:
                 self._draw_noise()
             ran = closed_loop_ticks(
-                *self._ticks_arguments, *stack.tick_arguments(), n - done, contact_force[done:]
+                *self._ticks_arguments,
+                *stack.tick_arguments(),
+                *(n - done, contact_force[done:], *matrices, k0 + done, *event),
             )
             done += ran
             if ran:
@@ -413,7 +470,9 @@ class Plant:
                 f"scenario {self.name}: non-finite torque command at t = {self.t:.3f} s"
             )
         if why == TOO_MANY_POINTS:
-            self.after_ticks(-1)
+            self.after_ticks(APPLY_TOO_MANY)
+        if why == SINGULAR_TRUTH:
+            self.after_ticks(APPLY_SINGULAR)
 
     def _draw_noise(self) -> None:
         self._noise[:] = self._rng.normal(0.0, self.bench.drives.torque_noise, (NOISE_DRAWS, 3))
@@ -474,26 +533,3 @@ class Plant:
         self.contact_force_total[:] = 0.0
         self.contact_geom[:] = -1
         self.contact_points[:] = 0
-        self._had_contact = False
-
-    def _contact_wrench(self) -> None:
-        """The body parts' wrench on the robot over the step just taken, into
-        ``F_ext_true`` (MuJoCo keeps the contacts of the pre-step state).
-
-        The force on the robot's joints is ``J_c^T f_c`` over the human-robot contact rows
-        of the constraint; in platform coordinates ``F_ext = G^T (J_c^T f_c)`` with ``G``
-        the map from the twist to the robot's nine joint rates (PLANT.md).
-        """
-        m, d = self.model, self.data
-        contacts = d.contact
-        masked = np.zeros(d.nefc)
-        human_contact_rows(
-            d.efc_force, contacts.efc_address, contacts.geom, self._geom_owner, masked
-        )
-        rt = self._rt
-        if rt.update_jacobians(self.x_true) != ModelStatus.OK:
-            raise PlantError(f"scenario {self.name}: the plant pose {self.x_true} is singular")
-        self._G[:6] = rt.G.reshape(6, 3)
-        mujoco.mj_mulJacTVec(m, d, self._qfrc_contact, masked)
-        np.dot(self._G.T, self._qfrc_contact[:N_ROBOT_DOF], out=self._F_contact)
-        np.add(self._F_contact, self.external_wrench, out=self.F_ext_true)
