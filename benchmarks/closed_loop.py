@@ -73,11 +73,12 @@ def scenarios(plant_model: RobotModel) -> list[tuple[Scenario, object]]:
     ]
 
 
-def campaign_events(n: int = 12) -> None:
-    """Events of the default campaign spread over its cases, as its workers run them."""
+def campaign_events(n: int = 30) -> None:
+    """Events of the default campaign drawn at random (seeded), as its workers run them
+    (an even stride would alias with the catalogue's order of cases)."""
     inputs = load_inputs("configs/campaign.toml")
     runs = catalogue(inputs.config, inputs.plant, inputs.bench)
-    chosen = runs[:: max(1, len(runs) // n)][:n]
+    chosen = [runs[i] for i in np.random.default_rng(0).choice(len(runs), n, replace=False)]
     ticks = 0
     step, run_ticks = ClosedLoop.step, ClosedLoop.run
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import joblib
@@ -373,11 +374,32 @@ def fit_ensemble(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) -
     list of sklearn.pipeline.Pipeline
         The fitted members.
     """
+    return fit_all(ensemble_fits(model, train, config), config)
+
+
+def ensemble_fits(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) -> list[tuple]:
+    """The fits of :func:`fit_ensemble`'s members, for :func:`fit_all`.
+
+    Parameters
+    ----------
+    model : sklearn.pipeline.Pipeline
+        The chosen contact-type classifier.
+    train : pandas.DataFrame
+        Training samples.
+    config : TrainingConfig
+        ``ensemble_members`` and ``random_state``.
+
+    Returns
+    -------
+    list of tuple
+        ``(member, its samples, their labels)``, member ``m`` seeded ``random_state + 1 +
+        m``.
+    """
     rng = np.random.default_rng(config.random_state)
     events = train["event_id"].to_numpy()
     unique = np.unique(events)
-    draws = []
-    for _ in range(config.ensemble_members):
+    fits = []
+    for m in range(config.ensemble_members):
         y = np.zeros(1)
         while len(np.unique(y)) < 2:  # a bootstrap sample needs both classes
             drawn = rng.choice(unique, size=len(unique), replace=True)
@@ -386,41 +408,35 @@ def fit_ensemble(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) -
                 [np.flatnonzero(events == e).repeat(c) for e, c in counts.items()]
             )
             y = _is_clamping(train.iloc[rows])
-        draws.append(rows)
-    return joblib.Parallel(n_jobs=config.n_jobs)(
-        joblib.delayed(_fit_member)(model, train.iloc[rows], config.random_state + 1 + m)
-        for m, rows in enumerate(draws)
-    )
+        member = clone(model).set_params(mlp__random_state=config.random_state + 1 + m)
+        fits.append((member, train.iloc[rows], y))
+    return fits
 
 
-def _fit_member(model: Pipeline, train: pd.DataFrame, seed: int) -> Pipeline:
-    member = clone(model).set_params(mlp__random_state=seed)
-    return member.fit(train, _is_clamping(train))
-
-
-def ensemble_probabilities(
-    model: Pipeline, train: pd.DataFrame, samples: pd.DataFrame, config: TrainingConfig
-) -> np.ndarray:
-    """``p(clamping)`` of each member of :func:`fit_ensemble`.
+def fit_all(fits: list[tuple], config: TrainingConfig) -> list[Pipeline]:
+    """Fit unfitted estimators on their data, in parallel (``n_jobs``; one pool for all,
+    so that a list of small fits keeps every core busy).
 
     Parameters
     ----------
-    model : sklearn.pipeline.Pipeline
-        The chosen contact-type classifier.
-    train : pandas.DataFrame
-        Training samples.
-    samples : pandas.DataFrame
-        Samples to predict.
+    fits : list of tuple
+        ``(estimator, X, y)``.
     config : TrainingConfig
-        Ensemble settings.
+        ``n_jobs``, ``scheduler``.
 
     Returns
     -------
-    numpy.ndarray
-        (N, members).
+    list of sklearn.pipeline.Pipeline
+        The fitted estimators, in the order of ``fits``.
     """
-    members = fit_ensemble(model, train, config)
-    return np.column_stack([m.predict_proba(samples)[:, 1] for m in members])
+    with _backend(config.scheduler):
+        return joblib.Parallel(n_jobs=config.n_jobs)(
+            joblib.delayed(_fit)(estimator, X, y) for estimator, X, y in fits
+        )
+
+
+def _fit(estimator, X, y):
+    return estimator.fit(X, y)
 
 
 def unfamiliarity(train: pd.DataFrame, samples: pd.DataFrame, random_state: int = 0) -> np.ndarray:
@@ -528,7 +544,10 @@ def held_out_units(samples: pd.DataFrame, config: TrainingConfig) -> tuple[pd.Da
 
 
 def leave_one_configuration_out(
-    samples: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
+    samples: pd.DataFrame,
+    robot: RobotParameters,
+    config: TrainingConfig,
+    on_unit: Callable[[str, int], None] | None = None,
 ) -> Evaluation:
     """Train on all configurations but one and predict it, for each in turn; with
     ``config.cv_blocks``, the same over spatial blocks of configurations
@@ -549,6 +568,9 @@ def leave_one_configuration_out(
         The robot's model.
     config : TrainingConfig
         Training settings.
+    on_unit : callable, optional
+        ``on_unit(unit, units)`` after each held-out unit (its name, how many there are),
+        for progress.
 
     Returns
     -------
@@ -569,8 +591,26 @@ def leave_one_configuration_out(
                 search = contact_search(train, config, time_course, robot)
                 chosen[suffix] = search.best_estimator_
                 searches.append(_search_table(search, held_out, f"contact_type{suffix}"))
-        table = _prediction_table(test, held_out, chosen, chain.best_estimator_, train, config)
         seconds[held_out] = time.perf_counter() - t0
+        # the networks of the held-out unit and of each inner fold, in one pool: the
+        # held-out unit's ensembles, then per fold inside the training units (out-of-fold
+        # predictions with the chosen hyper-parameters, for tuning decision policies
+        # without the held-out data) its networks refitted and their ensembles
+        inner_folds = [
+            (inner, train[train["configuration"] != inner])
+            for inner in sorted(train["configuration"].astype(str).unique())
+        ]
+        inner_folds = [
+            (inner, fit_on)
+            for inner, fit_on in inner_folds
+            if not fit_on.empty and fit_on["contact_type"].nunique() > 1
+        ]
+        batch = _PredictionFits(config)
+        batch.add("held_out", chosen, chain.best_estimator_, train, refit=False)
+        for inner, fit_on in inner_folds:
+            batch.add(inner, chosen, chain.best_estimator_, fit_on, refit=True)
+        batch.fit()
+        table = batch.table("held_out", test, held_out)
         # temperature scaling on the training configurations' samples the fit left out
         # (every decimate-th sample trained; the others calibrate)
         calibration = data[~is_test].drop(index=train.index)
@@ -579,23 +619,9 @@ def leave_one_configuration_out(
         )
         table["unfamiliarity"] = unfamiliarity(train, test, config.random_state)
         predictions.append(table)
-        # out-of-fold predictions inside the training configurations, with the chosen
-        # hyper-parameters, for tuning decision policies without the held-out data
-        for inner in sorted(train["configuration"].astype(str).unique()):
-            fit_on = train[train["configuration"] != inner]
-            if fit_on.empty or fit_on["contact_type"].nunique() < 2:
-                continue
-            inner_models = {
-                k: clone(m).fit(fit_on, _is_clamping(fit_on)) for k, m in chosen.items()
-            }
-            clamped = fit_on[fit_on["contact_type"] == "clamping"]
-            inner_chain = clone(chain.best_estimator_).fit(clamped, clamped["chain"].astype(int))
+        for inner, _ in inner_folds:
             held_in = data[(data["configuration"] == inner).to_numpy()]
-            inner_predictions.append(
-                _prediction_table(
-                    held_in, inner, inner_models, inner_chain, fit_on, config
-                ).assign(outer=held_out)
-            )
+            inner_predictions.append(batch.table(inner, held_in, inner).assign(outer=held_out))
         searches.append(_search_table(contact, held_out, "contact_type"))
         searches.append(_search_table(chain, held_out, "chain"))
         if config.learning_curve and "_time_course" in chosen:
@@ -603,6 +629,8 @@ def leave_one_configuration_out(
                 data, held_out, train, chosen["_time_course"], chain.best_estimator_, config
             )
             curve.extend(fewer)
+        if on_unit is not None:
+            on_unit(held_out, len(configurations))
     inner = pd.concat(inner_predictions, ignore_index=True) if inner_predictions else None
     predictions = pd.concat(predictions, ignore_index=True)
     curve_tables = _with_the_full_curve_point(curve, predictions, inner, data)
@@ -778,23 +806,67 @@ def prediction_frame(
     )
 
 
-def _prediction_table(
-    samples: pd.DataFrame,
-    configuration: str,
-    contact: dict[str, Pipeline],
-    chain: Pipeline,
-    train: pd.DataFrame,
-    config: TrainingConfig,
-) -> pd.DataFrame:
-    """Predictions of ``samples`` by fitted models, and by deep ensembles fitted on
-    ``train`` with each contact-type model's hyper-parameters."""
-    table = prediction_frame(samples, configuration, chain_probabilities(chain, samples))
-    if "pose_configuration" in samples:  # held out by blocks: each sample's own
-        table["pose_configuration"] = samples["pose_configuration"].astype(str).to_numpy()
-    for suffix, model in contact.items():
-        table[f"p_clamping{suffix}"] = model.predict_proba(samples)[:, 1]
-        if config.ensemble_members:
-            members = ensemble_probabilities(model, train, samples, config)
-            table[f"p_clamping{suffix}_ensemble"] = members.mean(axis=1)
-            table[f"ensemble{suffix}_std"] = members.std(axis=1)
-    return table
+class _PredictionFits:
+    """The networks behind prediction tables, fitted together (:func:`fit_all`): per
+    table the contact-type networks (refitted, or as given), the chain network, and a deep
+    ensemble of each contact-type network (:func:`ensemble_fits`)."""
+
+    def __init__(self, config: TrainingConfig) -> None:
+        self.config = config
+        self.fits: list[tuple] = []
+        self.slots: dict[str, dict] = {}
+
+    def _slot(self, estimator: Pipeline, X: pd.DataFrame, y: np.ndarray) -> int:
+        self.fits.append((clone(estimator), X, y))
+        return len(self.fits) - 1
+
+    def add(
+        self,
+        name: str,
+        contact: dict[str, Pipeline],
+        chain: Pipeline,
+        train: pd.DataFrame,
+        refit: bool,
+    ) -> None:
+        """Networks for table ``name``, trained on ``train`` (the given ones if not
+        ``refit``)."""
+        slot = {"contact": {}, "chain": chain, "ensembles": {}}
+        if refit:
+            clamped = train[train["contact_type"] == "clamping"]
+            slot["chain"] = self._slot(chain, clamped, clamped["chain"].astype(int))
+        for suffix, model in contact.items():
+            slot["contact"][suffix] = (
+                self._slot(model, train, _is_clamping(train)) if refit else model
+            )
+            if self.config.ensemble_members:
+                members = ensemble_fits(model, train, self.config)
+                slot["ensembles"][suffix] = [len(self.fits) + i for i in range(len(members))]
+                self.fits.extend(members)
+        self.slots[name] = slot
+
+    def fit(self) -> None:
+        """Fit every network added."""
+        self.fitted = fit_all(self.fits, self.config)
+
+    def _model(self, model: Pipeline | int) -> Pipeline:
+        return self.fitted[model] if isinstance(model, int) else model
+
+    def table(self, name: str, samples: pd.DataFrame, configuration: str) -> pd.DataFrame:
+        """The predictions of ``samples`` by table ``name``'s networks."""
+        slot = self.slots[name]
+        chain = self._model(slot["chain"])
+        table = prediction_frame(samples, configuration, chain_probabilities(chain, samples))
+        if "pose_configuration" in samples:  # held out by blocks: each sample's own
+            table["pose_configuration"] = samples["pose_configuration"].astype(str).to_numpy()
+        for suffix, model in slot["contact"].items():
+            table[f"p_clamping{suffix}"] = self._model(model).predict_proba(samples)[:, 1]
+            if suffix in slot["ensembles"]:
+                members = np.column_stack(
+                    [
+                        self.fitted[i].predict_proba(samples)[:, 1]
+                        for i in slot["ensembles"][suffix]
+                    ]
+                )
+                table[f"p_clamping{suffix}_ensemble"] = members.mean(axis=1)
+                table[f"ensemble{suffix}_std"] = members.std(axis=1)
+        return table

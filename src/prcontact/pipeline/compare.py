@@ -51,6 +51,7 @@ from prcontact.data.results import ResultFolder
 from prcontact.io import write_text, write_with
 from prcontact.monitor.policy import HARM_CLASSES, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
+from prcontact.pipeline.progress import steps
 from prcontact.safety.certify import add_conformal_p_values, certified_points
 from prcontact.safety.expected_harm import harm_table
 from prcontact.safety.fronts import (
@@ -154,7 +155,9 @@ def temperature_self_check(predictions: pd.DataFrame, danger: pd.DataFrame) -> d
     return out
 
 
-def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> dict:
+def compare(
+    evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1, progress: bool = True
+) -> dict:
     """Operating points, fronts and budgets of every policy family; writes the files above.
 
     Parameters
@@ -165,6 +168,8 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
         Output directory.
     n_jobs : int
         Worker processes; -1 for every core.
+    progress : bool
+        Show a progress bar over the tasks.
 
     Returns
     -------
@@ -206,9 +211,15 @@ def compare(evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1) -> di
         for danger in dangers.values()
         for unit in units
     ]
-    monitor, monitor_harm, *done = Parallel(
-        n_jobs=min(n_jobs, len(tasks)) if n_jobs > 0 else n_jobs
-    )(tasks)
+    parallel = Parallel(
+        n_jobs=min(n_jobs, len(tasks)) if n_jobs > 0 else n_jobs, return_as="generator"
+    )
+    with steps("comparison", len(tasks), progress) as step:
+        done = []
+        for result in parallel(tasks):
+            done.append(result)
+            step(f"{len(done)} of {len(tasks)} tasks")
+    monitor, monitor_harm, *done = done
     for k, (definition, danger) in enumerate(dangers.items()):
         found, check = done[k]
         if check is not None:

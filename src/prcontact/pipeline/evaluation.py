@@ -48,6 +48,7 @@ from prcontact.learn.evaluate import (
 from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.monitor.networks import load_model
+from prcontact.pipeline.progress import steps
 from prcontact.robot.parameters import RobotParameters
 from prcontact.safety.fronts import TARGET_EPS
 from prcontact.safety.labels import danger_tables
@@ -157,6 +158,7 @@ def train(
     robot: RobotParameters,
     config: TrainingConfig,
     out: str | Path,
+    progress: bool = True,
 ) -> dict:
     """Fit both classifiers on every configuration and write their model files.
 
@@ -173,6 +175,8 @@ def train(
         ``contact_type_time_course.json`` (with the time course), the members of its deep
         ensemble ``contact_type_time_course_member_1.json`` .. (``ensemble_members`` of
         them) and ``chain.json``.
+    progress : bool
+        Show a progress bar over the grid searches and the ensemble.
 
     Returns
     -------
@@ -184,8 +188,14 @@ def train(
     classified = classified_samples(add_time_course(data.samples))
     check_time_course_history(data.samples, classified.index)
     train_set = classified.iloc[:: config.decimate]
-    contact, chain = fit_models(train_set, robot, config)
-    contact_time_course = contact_search(train_set, config, True, robot)
+    with steps("training", 3, progress) as step:
+        contact, chain = fit_models(train_set, robot, config)
+        step("the paper's networks")
+        contact_time_course = contact_search(train_set, config, True, robot)
+        step("the time-course network")
+        # the time-course network's deep ensemble, for the 1 kHz monitor (prcontact.monitor)
+        members = fit_ensemble(contact_time_course.best_estimator_, train_set, config)
+        step("its deep ensemble")
     metadata = {
         "dataset": str(dataset_dir),
         "dataset_sha256": _dataset_fingerprint(data.manifest),
@@ -200,8 +210,6 @@ def train(
         "chain": chain,
     }
     summary = {}
-    # the time-course network's deep ensemble, for the 1 kHz monitor (prcontact.monitor)
-    members = fit_ensemble(contact_time_course.best_estimator_, train_set, config)
     for m, member in enumerate(members, start=1):
         meta = dict(metadata, ensemble_member=m, of=len(members))
         name = _MEMBER.format(m).removesuffix(".json")
@@ -280,6 +288,7 @@ def evaluate(
     reactions: ReactionConfig,
     n_boot: int = 200,
     models: str | Path | None = None,
+    progress: bool = True,
 ) -> dict:
     """Leave-one-configuration-out evaluation, or the scores of trained model files on
     another dataset; danger labels and ``p_th`` sweeps.
@@ -304,6 +313,8 @@ def evaluate(
         predictions of every sample are scored, with no training and no grid search
         (``config`` is then unused); ``evaluation.json`` names the models and whether
         they were trained on this very dataset (then the figures are not held out).
+    progress : bool
+        Show a progress bar over the held-out units and the analyses.
 
     Returns
     -------
@@ -313,63 +324,76 @@ def evaluate(
     data = load_dataset(dataset_dir)
     out = Path(out)
     t0 = time.perf_counter()
-    if models is None:
-        result = leave_one_configuration_out(data.samples, robot, config)
-        predictions, searches, inner = (
-            result.predictions,
-            result.searches,
-            result.inner_predictions,
+    analyses = 2 if models is not None else 3 + config.feature_ablation  # steps after training
+    with steps("evaluation", analyses if models is not None else None, progress) as step:
+        if models is None:
+            result = leave_one_configuration_out(
+                data.samples,
+                robot,
+                config,
+                lambda unit, units: step(f"held out {unit}", units + analyses),
+            )
+            predictions, searches, inner = (
+                result.predictions,
+                result.searches,
+                result.inner_predictions,
+            )
+            training, seconds = dataclasses.asdict(config), result.seconds
+        else:
+            predictions, metadata = apply_models(data.samples, robot, models)
+            searches, inner, seconds = pd.DataFrame(columns=list(SEARCH_COLUMNS)), None, {}
+            training = {**metadata["training"], "ensemble_members": metadata["members"]}
+        t_train = time.perf_counter() - t0
+        samples = classified_samples(data.samples)
+        counterfactuals = data.manifest["campaign"]["campaign"]["counterfactuals"]
+        variants = [
+            v
+            for v in counterfactuals.get("opening_variants", [reactions.opening_variant])
+            if v != reactions.opening_variant
+        ]
+        danger, unknown = danger_tables(
+            samples,
+            data.counterfactuals,
+            robot,
+            reactions,
+            counterfactuals["margin"],
+            tuple(variants),
+            config.n_jobs,
         )
-        training, seconds = dataclasses.asdict(config), result.seconds
-    else:
-        predictions, metadata = apply_models(data.samples, robot, models)
-        searches, inner, seconds = pd.DataFrame(columns=list(SEARCH_COLUMNS)), None, {}
-        training = {**metadata["training"], "ensemble_members": metadata["members"]}
-    t_train = time.perf_counter() - t0
-    samples = classified_samples(data.samples)
-    counterfactuals = data.manifest["campaign"]["campaign"]["counterfactuals"]
-    variants = [
-        v
-        for v in counterfactuals.get("opening_variants", [reactions.opening_variant])
-        if v != reactions.opening_variant
-    ]
-    danger, unknown = danger_tables(
-        samples,
-        data.counterfactuals,
-        robot,
-        reactions,
-        counterfactuals["margin"],
-        tuple(variants),
-    )
-    table = sweep(predictions, danger, n_boot=n_boot)
-    agree = agreement(predictions, danger)
-    tables = [
-        ("predictions", predictions),
-        ("sweep", table),
-        ("agreement", agree),
-        ("searches", searches),
-    ]
-    tables += [
-        (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
-    ]
-    if inner is not None:
-        tables.append(("inner_predictions", inner))
-    curve = None
-    if models is None and result.curve_predictions is not None:
-        curve = learning_curve(
-            result.curve_predictions,
-            result.curve_inner_predictions,
-            danger,
-            TARGET_EPS,
-            DEADLINE,
-            n_boot,
-            config.random_state,
-        )
-        tables.append(("learning_curve", curve))
-    ablation = None
-    if models is None and config.feature_ablation:
-        ablation = feature_ablation(data.samples, robot, config, danger["simulated"])
-        tables.append(("ablation", ablation))
+        step("danger labels")
+        table = sweep(predictions, danger, n_boot=n_boot)
+        step("p_th sweep")
+        agree = agreement(predictions, danger)
+        tables = [
+            ("predictions", predictions),
+            ("sweep", table),
+            ("agreement", agree),
+            ("searches", searches),
+        ]
+        tables += [
+            (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
+        ]
+        if inner is not None:
+            tables.append(("inner_predictions", inner))
+        curve = None
+        if models is None and result.curve_predictions is not None:
+            curve = learning_curve(
+                result.curve_predictions,
+                result.curve_inner_predictions,
+                danger,
+                TARGET_EPS,
+                DEADLINE,
+                n_boot,
+                config.random_state,
+            )
+            tables.append(("learning_curve", curve))
+        if models is None:
+            step("learning curve")
+        ablation = None
+        if models is None and config.feature_ablation:
+            ablation = feature_ablation(data.samples, robot, config, danger["simulated"])
+            tables.append(("ablation", ablation))
+            step("feature ablation")
     folder = ResultFolder(out, "evaluation")
     for name, frame in tables:
         folder.write_table(name, frame)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import joblib
 import numpy as np
 import pandas as pd
 
@@ -335,6 +336,7 @@ def danger_tables(
     reactions: ReactionConfig,
     margin: float,
     variants: tuple[str, ...] = (),
+    n_jobs: int = 1,
 ) -> tuple[dict[str, pd.DataFrame], dict[str, dict[str, int]]]:
     """Every definition for every classified sample, for the stack's opening variant and
     (suffixed ``_<variant>``) for other variants.
@@ -353,6 +355,8 @@ def danger_tables(
         The campaign's margin (N).
     variants : tuple of str
         Further opening variants to label (their branches must be in the table).
+    n_jobs : int
+        Variants labelled in parallel (joblib); -1 for every core.
 
     Returns
     -------
@@ -364,12 +368,24 @@ def danger_tables(
     """
     model = RobotModel(robot)
     tables, unknown = {}, {}
-    for variant in (reactions.opening_variant, *variants):
+    every = (reactions.opening_variant, *variants)
+    labelled = joblib.Parallel(n_jobs=min(len(every), n_jobs) if n_jobs > 0 else n_jobs)(
+        joblib.delayed(_variant_tables)(
+            samples, counterfactuals, model, replace(reactions, opening_variant=variant), margin
+        )
+        for variant in every
+    )
+    for variant, (geometric, labels) in zip(every, labelled, strict=True):
         suffix = "" if variant == reactions.opening_variant else f"_{variant}"
-        config = replace(reactions, opening_variant=variant)
-        labels = counterfactual_labels(samples, counterfactuals, variant, margin)
-        tables[f"geometric{suffix}"] = geometric_danger(samples, model, config)
+        tables[f"geometric{suffix}"] = geometric
         tables[f"simulated{suffix}"] = labels["simulated"]
         tables[f"harm{suffix}"] = labels["harm"]
         unknown[variant] = unknown_counts(labels["unknown"])
     return tables, unknown
+
+
+def _variant_tables(samples, counterfactuals, model, reactions, margin):
+    """The geometric labels and the counterfactual ones of one opening variant."""
+    variant = reactions.opening_variant
+    labels = counterfactual_labels(samples, counterfactuals, variant, margin)
+    return geometric_danger(samples, model, reactions), labels

@@ -96,9 +96,10 @@ def decisions(predictions: pd.DataFrame, probability: str = "p_clamping") -> pd.
 def _event_counts(events: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Sum rows of ``values`` (N, T) per event; rows in the order of ``np.unique``."""
     _, inverse = np.unique(events, return_inverse=True)
-    out = np.zeros((inverse.max() + 1, values.shape[1]))
-    np.add.at(out, inverse, values)
-    return out
+    # each event's rows together, then one sum per run of rows (np.add.at is ~50x slower)
+    order = np.argsort(inverse, kind="stable")
+    starts = np.flatnonzero(np.diff(inverse[order], prepend=-1))
+    return np.add.reduceat(values[order], starts, axis=0)
 
 
 def _counts(predictions: pd.DataFrame, danger: pd.DataFrame, p_th: np.ndarray) -> dict:
@@ -145,7 +146,7 @@ def _bootstrap_weights(configs: np.ndarray, n_boot: int, rng: np.random.Generato
         members = np.flatnonzero(configs == c)
         draws = rng.integers(0, len(members), (n_boot, len(members)))
         for b in range(n_boot):
-            np.add.at(weights[b], members[draws[b]], 1.0)
+            weights[b] += np.bincount(members[draws[b]], minlength=len(configs))
     return weights
 
 
