@@ -244,6 +244,15 @@ def sample_segments(segments, t, x, xd, xdd):
         xdd[axis] = a0 + h * j
 
 
+@kernel("void", "f8[:, :, :]", "f8[:]", "f8[:, :]")
+def sample_segments_at(segments, t, out):
+    """:func:`sample_segments` at each time of ``t`` into the rows of ``out`` (n, 9):
+    pose, twist and acceleration."""
+    for k in range(len(t)):
+        row = out[k]
+        sample_segments(segments, t[k], row[0:3], row[3:6], row[6:9])
+
+
 # The stack's state buffer (:class:`prcontact.control.stack.RobotStack`): the fields, and
 # their offsets for the compiled tick.
 STATE_FIELDS = (

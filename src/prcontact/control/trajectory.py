@@ -15,7 +15,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from prcontact.control.config import MotionLimits
-from prcontact.control.kernels import SEGMENTS, sample_segments
+from prcontact.control.kernels import SEGMENTS, sample_segments, sample_segments_at
 from prcontact.robot.buffers import check_output
 
 
@@ -92,6 +92,24 @@ class PointToPoint:
         for name, out in (("x", x), ("xd", xd), ("xdd", xdd)):
             check_output(out, name)
         sample_segments(self.segments, float(t), x, xd, xdd)
+
+    def sample_times(self, t: np.ndarray) -> np.ndarray:
+        """Pose, twist and acceleration at many times (as :meth:`sample` at each).
+
+        Parameters
+        ----------
+        t : array_like
+            Times since the start (s), (n,).
+
+        Returns
+        -------
+        numpy.ndarray
+            Rows ``[x, y, phi, x', y', phi', x'', y'', phi'']``, (n, 9).
+        """
+        t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+        out = np.empty((len(t), 9))
+        sample_segments_at(self.segments, t, out)
+        return out
 
 
 def jerk_segments(trajectory: Trajectory) -> np.ndarray:

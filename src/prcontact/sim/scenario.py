@@ -341,12 +341,8 @@ def planned_motion(scenario: Scenario, bench: BenchConfig, n: int = 800) -> np.n
     """
     limits = scenario.motion_limits(bench.stack.motion)
     traj = PointToPoint(np.array(scenario.start), np.array(scenario.goal), limits)
-    out = np.empty((n, 7))
-    x, xd, xdd = np.empty(3), np.empty(3), np.empty(3)
-    for k, t in enumerate(np.linspace(0.0, traj.duration, n)):
-        traj.sample(t, x, xd, xdd)
-        out[k] = (t, *x, *xd)
-    return out
+    t = np.linspace(0.0, traj.duration, n)
+    return np.column_stack([t, traj.sample_times(t)[:, :6]])
 
 
 def place_body_part(
