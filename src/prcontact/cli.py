@@ -175,6 +175,42 @@ def simulate_one(
 
 
 @app.command()
+def animate(
+    log: Annotated[
+        Path | None,
+        typer.Argument(help="A 1 kHz log (Parquet) of simulate-one or reproduce."),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="The animation, .mp4 or .gif (default: LOG as .mp4).")
+    ] = None,
+    decisions: Annotated[
+        Path | None,
+        typer.Option(help="The monitor's decisions (default: LOG_decisions.parquet if there)."),
+    ] = None,
+    event: Annotated[
+        int | None, typer.Option(help="Animate this campaign event (of --data) instead.")
+    ] = None,
+    data: DataOption = Path("results/campaign"),
+    robot: Annotated[Path, typer.Option(help="Robot file (its plant set is drawn).")] = (
+        DEFAULT_ROBOT
+    ),
+) -> None:
+    """Animate a contact: the robot, the forces, the contact force against its limit and
+    the monitor's decision, tick by tick (MP4 or GIF)."""
+    from prcontact.pipeline.animation import animate_event, animate_log
+
+    sets = load_robot_sets(robot)
+    params = sets.get("plant", sets.get("model"))
+    if event is not None:
+        path = animate_event(data, event, params, out or Path(f"event_{event}.mp4"))
+    elif log is not None:
+        path = animate_log(log, params, out, decisions)
+    else:
+        raise typer.BadParameter("give a LOG file or --event ID")
+    typer.echo(f"wrote {path}")
+
+
+@app.command()
 def simulate(
     config: Annotated[Path, typer.Option("--config", "-c", help="Campaign file (TOML).")] = (
         DEFAULT_CAMPAIGN

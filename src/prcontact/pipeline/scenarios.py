@@ -15,8 +15,8 @@ def simulate_and_write(
     scenario, reaction, sets: dict, bench_config, out: Path, monitor=None
 ) -> dict:
     """Run one scenario and write its folder: ``OUT/<name>.parquet`` (the 1 kHz log),
-    ``.png`` and ``.json`` (its summary), and the monitor's decisions
-    (``OUT/<name>_decisions.parquet``) where a monitor decides.
+    ``.png``, ``.mp4`` (its animation) and ``.json`` (its summary), and the monitor's
+    decisions (``OUT/<name>_decisions.parquet``) where a monitor decides.
 
     Parameters
     ----------
@@ -39,6 +39,7 @@ def simulate_and_write(
         The run's summary (:func:`prcontact.sim.bench.summarize`), with the monitor's
         first decision where one decides.
     """
+    from prcontact.report.animation import BodyPart, animate
     from prcontact.report.scenario_figure import save_scenario_figure
     from prcontact.sim.bench import policy_for, run_scenario, summarize
 
@@ -66,6 +67,19 @@ def simulate_and_write(
         RobotModel(sets["plant"]),
         out / f"{scenario.name}.png",
         bench_config.stack.detection.threshold,
+    )
+    body = None
+    if log.human is not None:
+        human = log.human
+        body = BodyPart(human.part, tuple(human.position), human.spec.radius)
+    title = scenario.name + ("" if log.decisions is None else ", the contact monitor deciding")
+    animate(
+        log.frame(),
+        RobotModel(sets["plant"]),
+        out / f"{scenario.name}.mp4",
+        log.decisions,
+        body,
+        title,
     )
     write_json(out / f"{scenario.name}.json", summary)
     return summary
