@@ -182,8 +182,14 @@ def animate(
             )
         bottom.set_ylim(-0.05, 1.05)
         bottom.legend(fontsize=7, loc="upper left")
-    else:
-        bottom.plot(t, log["mode"].to_numpy(), color="0.3", lw=1, label="stack mode")
+    else:  # no monitor: when the body part touched and when the stack detected it
+        if touching is not None:
+            bottom.step(t, touching.astype(float), color="tab:purple", lw=1, label="touching")
+        bottom.step(
+            t, 0.5 * log["contact_detected"].to_numpy(float), color="tab:blue", label="detected"
+        )
+        bottom.set_ylim(-0.05, 1.05)
+        bottom.set_yticks([])
         bottom.legend(fontsize=7, loc="upper left")
     bottom.set_xlabel("t (s)")
     bottom.grid(alpha=0.3)
