@@ -53,6 +53,8 @@ def test_frames_follow_the_playback_speed():
     assert len(frame_ticks(t, fps=20, slowdown=2.0, most=30)) == 30  # a long log plays faster
     with pytest.raises(ValueError, match="no ticks"):
         frame_ticks(t[:0], 20, 2.0, 10)
+    with pytest.raises(ValueError, match="must be positive"):
+        frame_ticks(t, 0.0, 2.0, 10)
 
 
 def test_gif_shows_the_robot_moving(run, tmp_path):
@@ -86,3 +88,11 @@ def test_bad_input_is_refused_with_the_fix(run, tmp_path):
     with pytest.raises(ValueError, match="decisions file written with this log"):
         animate(log, model, tmp_path / "run.gif", decisions)
     assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_a_log_without_truth_or_contact_columns_animates(run, tmp_path):
+    """A real robot's log has the stack's estimates only."""
+    log, model, _ = run
+    robot_side = log[[c for c in log.columns if c.startswith(("t", "x_hat", "F_ext_hat", "mode"))]]
+    path = animate(robot_side, model, tmp_path / "robot.gif", fps=5, slowdown=1.0)
+    assert len(_gif_frames(path)) == 5

@@ -435,6 +435,8 @@ def test_logged_compiled_ticks_record_what_the_steps_record(sets):
         by_step.record(k, stepped.measurement, out, stepped.plant, stepped.iso_limit, kind, 0)
         if detected < 0 and out.contact and by_step.int_matrix[: k + 1, 4].any():
             detected = k
+    with pytest.raises(ValueError, match="too few for ticks"):  # kernels do not check bounds
+        logged.run(n + 1, log=(by_run, kind, chain))
     done = logged.run(n, log=(by_run, kind, chain), until_detected=True)
     assert 0 < detected == done - 1 and logged.k == done
     logged.run(n - done, log=(by_run, kind, chain))

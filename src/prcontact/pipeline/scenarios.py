@@ -68,6 +68,7 @@ def simulate_and_write(
         out / f"{scenario.name}.png",
         bench_config.stack.detection.threshold,
     )
+    write_json(out / f"{scenario.name}.json", summary)
     body = None
     if log.human is not None:
         human = log.human
@@ -81,7 +82,6 @@ def simulate_and_write(
         body,
         title,
     )
-    write_json(out / f"{scenario.name}.json", summary)
     return summary
 
 

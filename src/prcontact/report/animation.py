@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Circle
 
+from prcontact.errors import ConfigError
 from prcontact.io import write_with
 from prcontact.report.robot_figure import CHAIN_COLOURS
 from prcontact.robot.model import RobotModel
@@ -78,6 +79,10 @@ def frame_ticks(t: np.ndarray, fps: float, slowdown: float, most: int) -> np.nda
     """
     if len(t) == 0:
         raise ValueError("the log has no ticks to animate")
+    if not (fps > 0 and slowdown > 0 and most > 0):
+        raise ValueError(
+            f"fps ({fps}), slowdown ({slowdown}) and the most frames ({most}) must be positive"
+        )
     wanted = np.arange(t[0], t[-1] + 1e-12, 1.0 / (fps * slowdown))
     if len(wanted) > most:
         wanted = np.linspace(t[0], t[-1], most)
@@ -149,7 +154,10 @@ def animate(
     F_true = _pose(log, "F_ext_true") if "F_ext_true_x" in log else None
     force = log["contact_force"].to_numpy(float) if "contact_force" in log else None
     ratio = log["iso_ratio"].to_numpy(float) if "iso_ratio" in log else None
-    touching = log["contact_points"].to_numpy() > 0 if "contact_points" in log else None
+    touching = None
+    if {"contact_points", "contact_point_x", "contact_point_y"} <= set(log.columns):
+        touching = log["contact_points"].to_numpy() > 0
+    detected = log["contact_detected"].to_numpy(float) if "contact_detected" in log else None
     limit = np.nan
     if force is not None and ratio is not None and (ratio > 0).any():
         limit = float(np.median(force[ratio > 0] / ratio[ratio > 0]))
@@ -185,9 +193,8 @@ def animate(
     else:  # no monitor: when the body part touched and when the stack detected it
         if touching is not None:
             bottom.step(t, touching.astype(float), color="tab:purple", lw=1, label="touching")
-        bottom.step(
-            t, 0.5 * log["contact_detected"].to_numpy(float), color="tab:blue", label="detected"
-        )
+        if detected is not None:
+            bottom.step(t, 0.5 * detected, color="tab:blue", label="detected")
         bottom.set_ylim(-0.05, 1.05)
         bottom.set_yticks([])
         bottom.legend(fontsize=7, loc="upper left")
@@ -225,7 +232,7 @@ def animate(
         text = f"t = {t[k]:.3f} s, q_cl = " + ", ".join(f"{a:.1f}" for a in q_cl[frame]) + " deg"
         if reason is not None:
             text += f"\n{reason.iloc[k]}"
-        elif "contact_detected" in log and log["contact_detected"].iloc[k]:
+        elif detected is not None and detected[k]:
             text += "\ncontact detected"
         status.set_text(text)
         for cursor in cursors:
@@ -311,7 +318,7 @@ def _write_mp4(path: Path, frames: list[np.ndarray], fps: float) -> None:
     try:
         import imageio_ffmpeg
     except ImportError:  # pragma: no cover - depends on the installation
-        raise RuntimeError(
+        raise ConfigError(
             "MP4 needs the ffmpeg of imageio-ffmpeg: pip install 'prcontact[report]', or "
             "write a .gif"
         ) from None

@@ -132,7 +132,7 @@ def _record_row(row, t, a, b, c, d, e, f, g, h, i, j):
 
 class Recorder:
     """Preallocated per-tick matrices of a :class:`ScenarioLog`, filled in place (by
-    :meth:`record`, or by the compiled ticks of :meth:`ClosedLoop.run_logged`).
+    :meth:`record`, or by the compiled ticks of :meth:`ClosedLoop.run`).
 
     Parameters
     ----------
@@ -468,9 +468,20 @@ class ClosedLoop:
         Raises
         ------
         PlantError
-            As :meth:`step`; :attr:`hard_limit_seen` includes the ticks before.
+            As :meth:`step`; :attr:`hard_limit_seen` includes the ticks before (the row
+            of the tick that failed may be partly written: the run is void).
+        ValueError
+            If ``contact_force`` or the recorder has fewer rows than the ticks asked (the
+            compiled ticks do not check their bounds).
         """
         forces = np.zeros(n) if contact_force is None else contact_force
+        if len(forces) < n:
+            raise ValueError(f"contact_force has {len(forces)} rows for {n} ticks")
+        if log is not None and self.k + n > len(log[0].floats):
+            raise ValueError(
+                f"the recorder has {len(log[0].floats)} rows, too few for ticks {self.k} to "
+                f"{self.k + n - 1}"
+            )
         plant, stack = self.plant, self.stack
         stepwise = self.monitor is not None or plant.external_wrench.any()
         limit = 1.0 if math.isnan(self.iso_limit) else self.iso_limit

@@ -474,7 +474,8 @@ def closed_loop_ticks(
     draws used up, a detection once a body part touched (with ``clock[CLOCK_WATCH]``,
     after the tick), or a fault for the plant to raise (before the tick for an invalid
     state, with :func:`_sense`'s status in ``clock[CLOCK_STATUS]``, or a jumped clock,
-    after it for too many contact points or a singular pose of the truth).
+    after it for too many contact points or a singular pose of the truth; the recorder's
+    row of that tick is then partly written, and the run is void).
     ``clock[CLOCK_HARD]`` is set if the hard limit triggered on a tick that completed."""
     clock_sensor = len(sensordata) - 1
     logging = log_floats.shape[0] > 0
