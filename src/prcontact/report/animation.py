@@ -197,7 +197,8 @@ def animate(
             bottom.step(t, 0.5 * detected, color="tab:blue", label="detected")
         bottom.set_ylim(-0.05, 1.05)
         bottom.set_yticks([])
-        bottom.legend(fontsize=7, loc="upper left")
+        if bottom.get_lines():  # a robot's own log may have neither
+            bottom.legend(fontsize=7, loc="upper left")
     bottom.set_xlabel("t (s)")
     bottom.grid(alpha=0.3)
     cursors = [ax.axvline(t[0], color="0.2", lw=0.8) for ax in (top, bottom)]
