@@ -202,8 +202,9 @@ def animate(
     bottom.set_xlabel("t (s)")
     bottom.grid(alpha=0.3)
     cursors = [ax.axvline(t[0], color="0.2", lw=0.8) for ax in (top, bottom)]
-    draw, scene_artists = _scene(scene, model, x, ticks, body)
-    q_cl = np.degrees(model.inverse_kinematics(x[ticks]).q_cl)
+    angles = model.inverse_kinematics(x[ticks])  # every frame's, in one batch
+    draw, scene_artists = _scene(scene, model, x[ticks], angles.qa, body)
+    q_cl = np.degrees(angles.q_cl)
     arrows = scene.quiver(
         *np.zeros((4, 2 if F_true is not None else 1)),
         color=["k", "tab:blue"][: 2 if F_true is not None else 1],
@@ -248,11 +249,10 @@ def animate(
     return write_with(path, lambda tmp: write(tmp, frames, fps))
 
 
-def _scene(ax, model: RobotModel, x: np.ndarray, ticks: np.ndarray, body: BodyPart | None):
-    """The robot's artists, drawn once; returns ``draw(frame)`` that moves them to the pose
-    of tick ``ticks[frame]`` (the kinematics of every frame computed in one batch)."""
-    poses = x[ticks]
-    E = model.elbows(model.inverse_kinematics(poses).qa)
+def _scene(ax, model: RobotModel, poses: np.ndarray, qa: np.ndarray, body: BodyPart | None):
+    """The robot's artists, drawn once, and ``draw(frame)`` that moves them to pose
+    ``poses[frame]`` (with its active joint angles ``qa[frame]``)."""
+    E = model.elbows(qa)
     C = model.coupling_points(poses)
     B = np.array([leg.base for leg in model.params.legs])
     reach = 1.3 * float(np.hypot(B[:, 0], B[:, 1]).max())
