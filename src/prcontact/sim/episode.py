@@ -285,9 +285,8 @@ def run_event(
             fork_at.pop(0)
     k = loop.k
     columns = rec.columns(k)
-    contact_points = columns["contact_points"]
-    first_contact = int(np.argmax(contact_points > 0)) if contact_points.any() else -1
     touching = np.flatnonzero(columns["contact_points"] > 0)
+    first_contact = int(touching[0]) if len(touching) else -1
     if first_contact < 0:
         start = end = 0
     else:
