@@ -1,4 +1,5 @@
-"""Shared fixtures: the IMES robot of ROBOT.md and a strongly asymmetric robot."""
+"""Shared fixtures: the IMES robot of ROBOT.md, a strongly asymmetric robot, and one quick
+reproduction of the whole pipeline for the tests that read its results."""
 
 from __future__ import annotations
 
@@ -108,3 +109,16 @@ horizon = 0.01
 duration = 0.05
 """)
     return path
+
+
+@pytest.fixture(scope="session")
+def quick_results(tmp_path_factory):
+    """``prcontact reproduce --quick`` once per session, from a directory without
+    ``configs/`` (the defaults ship with the package): its output directory."""
+    from prcontact.cli import main
+
+    out = tmp_path_factory.mktemp("quick")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(out)
+        assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    return out

@@ -76,12 +76,10 @@ def test_pose_prints_the_check_values_as_json(capsys):
 
 
 @pytest.mark.slow
-def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys, monkeypatch):
+def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     # what CI runs end to end: bench scenarios, quick campaign (2 configurations), training,
-    # leave-one-configuration-out evaluation, dangerous-reaction sweep, report; from a
-    # directory without configs/: the defaults ship with the package
-    monkeypatch.chdir(tmp_path)
-    assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 0
+    # leave-one-configuration-out evaluation, dangerous-reaction sweep, report
+    tmp_path = quick_results
     for name in ("platform_collision", "clamping_chain1"):
         summary = json.loads((tmp_path / "scenarios" / f"{name}.json").read_text())
         assert summary["peak_contact_force_N"] > 10.0
@@ -103,6 +101,9 @@ def test_reproduce_quick_runs_the_whole_pipeline(tmp_path, capsys, monkeypatch):
     assert "data:image/png;base64" in html
     assert "Beyond the paper: other decision policies" in html
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
+    events = pd.read_csv(tmp_path / "report" / "events.csv")
+    assert len(events) == len(load_dataset(tmp_path / "campaign").events)
+    assert 'id="event-browser"' in html
     # trained models scored on a dataset (here their own: the summary and the CLI say so)
     capsys.readouterr()
     scored = tmp_path / "scored"

@@ -22,6 +22,7 @@ from prcontact.safety.decision import (
 )
 from prcontact.safety.fronts import THRESHOLDS, policy_points
 from prcontact.safety.operating_points import paper_ratios
+from prcontact.safety.per_contact import DEADLINE, contact_decisions, sequential_summary
 from test_policies import synthetic
 
 from conftest import IMES_TOML
@@ -293,3 +294,32 @@ def test_a_contact_without_a_sample_in_time_falls_back_at_the_deadline():
     X.loc[2, "t_since_detection"] = 0.10000000000000009
     again = SequentialPolicy(ThresholdPolicy(0.1, 0.9), deadline=0.1).predict_action(X)
     assert again.loc[1, "action"] == "retraction"
+
+
+def test_contact_decisions_are_the_rows_behind_the_per_contact_rates():
+    predictions, danger = synthetic(n=2000, seed=4)
+    rng = np.random.default_rng(5)
+    predictions["t_since_detection"] = rng.integers(0, 150, len(predictions)) / 1000.0
+    policy = ThresholdPolicy(0.2, 0.8, evidence=True)
+    table = contact_decisions(policy, predictions, {"harm": danger, "other": ~danger})
+    assert sorted(table["event_id"]) == sorted(predictions["event_id"].unique())
+    rates = sequential_summary(policy, predictions, danger, DEADLINE)
+    shares = table["outcome_harm"].value_counts(normalize=True)
+    for outcome, key in (
+        ("optimal", "E_opt"),
+        ("dangerous", "E_danger"),
+        ("less dangerous", "E_ldanger"),
+        ("fallback", "E_fb"),
+    ):
+        assert shares.get(outcome, 0.0) == pytest.approx(rates[key], abs=1e-12), outcome
+    # the reaction is named as the danger tables' columns, empty for the fallback
+    opened = table["action"] == "structure_opening"
+    assert (
+        table.loc[opened, "reaction"]
+        == "structure_opening_" + table.loc[opened, "chain"].astype(str)
+    ).all()
+    assert (table.loc[table["action"] == "fallback", "reaction"] == "").all()
+    assert (table["waited"] <= DEADLINE + 1e-9).all()
+    # a reaction dangerous by one table is not by its complement
+    dangerous = table["outcome_harm"] == "dangerous"
+    assert not (table.loc[dangerous, "outcome_other"] == "dangerous").any()

@@ -314,3 +314,46 @@ def test_the_report_compares_the_policies(evaluation_dir, tmp_path):
     ):
         assert needle in text, needle
     assert (out / "figures" / "fronts.png").is_file()
+
+
+@pytest.mark.slow
+def test_the_event_browser_draws_a_rigid_robot_and_keeps_each_peak(quick_results):
+    from prcontact.data.store import load_dataset
+    from prcontact.report.event_browser import browser_data
+    from prcontact.robot import load_robot
+
+    from conftest import IMES_TOML
+
+    robot = load_robot(IMES_TOML, "plant")
+    found = browser_data(
+        quick_results / "campaign", robot, quick_results / "evaluation", quick_results / "compare"
+    )
+    data = load_dataset(quick_results / "campaign")
+    events = data.events.set_index("event_id")
+    decisions = pd.read_parquet(quick_results / "compare" / "decisions.parquet")
+    assert found.table["id"].tolist() == sorted(events.index)
+    B = np.array([leg.base for leg in robot.legs])
+    b = np.array([leg.coupling for leg in robot.legs])
+    peaks = data.samples.groupby("event_id")["contact_force"].max()
+    for event_id, detail in found.payload["details"].items():
+        # the peak of the recorded contact force survives the thinning to 10 ms ticks
+        assert max(detail["force"]) == pytest.approx(peaks[int(event_id)], abs=0.051)
+        frames = np.array([f[:12] for f in detail["frames"]], dtype=float) / 1000.0
+        E, C = frames[:, :6].reshape(-1, 3, 2), frames[:, 6:].reshape(-1, 3, 2)
+        # links keep their lengths and the platform its shape, to the mm of the drawing
+        for i, leg in enumerate(robot.legs):
+            np.testing.assert_allclose(np.linalg.norm(E[:, i] - B[i], axis=1), leg.l1, atol=2e-3)
+            np.testing.assert_allclose(
+                np.linalg.norm(C[:, i] - E[:, i], axis=1), leg.l2, atol=2e-3
+            )
+        for i, j in ((0, 1), (1, 2), (0, 2)):
+            np.testing.assert_allclose(
+                np.linalg.norm(C[:, i] - C[:, j], axis=1), np.linalg.norm(b[i] - b[j]), atol=2e-3
+            )
+        assert len(detail["t"]) == len(detail["frames"]) == len(detail["F_hat"])
+    # each decided contact shows the decision of decisions.parquet
+    table = found.table.set_index("id")
+    for row in decisions.itertuples():
+        expected = row.reaction or "zero-g fallback"
+        assert table.loc[row.event_id, "decision"] == expected
+        assert table.loc[row.event_id, "outcome"] == row.outcome_harm

@@ -358,16 +358,24 @@ def report(
     evaluation: Annotated[Path, typer.Option(help="Evaluation directory.")] = Path(
         "results/evaluation"
     ),
-    data: Annotated[Path | None, typer.Option(help="Campaign directory (for counts).")] = None,
+    data: Annotated[
+        Path | None,
+        typer.Option(help="Campaign directory (for its counts and the event browser)."),
+    ] = None,
     compared: Annotated[
         Path | None, typer.Option("--compare", help="Output of prcontact compare.")
     ] = None,
     out: Annotated[Path, typer.Option(help="Directory for the report.")] = Path("results/report"),
+    robot: Annotated[
+        Path, typer.Option(help="Robot file of the campaign (its plant set is drawn).")
+    ] = DEFAULT_ROBOT,
 ) -> None:
-    """Figures and the report (Markdown and a self-contained HTML page)."""
+    """Figures and the report (Markdown and a self-contained HTML page with the event
+    browser)."""
     from prcontact.report.document import write_report
 
-    files = write_report(evaluation, out, data, compared)
+    sets = load_robot_sets(robot)
+    files = write_report(evaluation, out, data, compared, sets.get("plant", sets.get("model")))
     typer.echo(f"report: {out / 'report.html'} ({len(files)} files)")
 
 

@@ -22,6 +22,9 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
                         worst configuration, tuned and in hindsight, step by step
     monitor.parquet     the monitor's thresholds over a grid, one decision per contact
     monitor.toml        the recommended ones, as a monitor file's [decision] table
+    decisions.parquet   what the recommended thresholds decide for each contact, and the
+                        outcome by every definition of danger (``probability``: the
+                        column they decide on)
     monitor_expected_harm.parquet, monitor_expected_harm.toml
                         the same for the expected-harm policy over a grid of prices,
                         with the harm table of every sample of the data (harmful by
@@ -74,6 +77,7 @@ from prcontact.safety.operating_points import (
 )
 from prcontact.safety.per_contact import (
     DEADLINE,
+    contact_decisions,
     monitor_prices,
     monitor_thresholds,
     oracle_summary,
@@ -237,6 +241,12 @@ def compare(
     models = monitor_models(column, members)
     tables["monitor"], tables["monitor_expected_harm"] = monitor, monitor_harm
     recommended = _write_monitor_config(tables["monitor"], column, models, out / "monitor.toml")
+    if recommended is not None:
+        policy = ThresholdPolicy(
+            recommended["t_low"], recommended["t_high"], probability=column, evidence=True
+        )
+        decisions = contact_decisions(policy, predictions, dangers)
+        tables["decisions"] = decisions.assign(probability=column)
     recommended_harm = _write_monitor_config(
         tables["monitor_expected_harm"],
         column,

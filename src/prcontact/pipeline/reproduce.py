@@ -123,6 +123,8 @@ def reproduce(
             f"classifier: {row['oracle_R_danger']:.2%})"
         )
     echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
-    files = write_report(out / "evaluation", out / "report", out / "campaign", out / "compare")
+    files = write_report(
+        out / "evaluation", out / "report", out / "campaign", out / "compare", sets["plant"]
+    )
     echo(f"report: {out / 'report' / 'report.html'} ({len(files)} files)")
     monitor_runs(paths, sets, bench_config, out / "models", monitor_config, out / "monitor", echo)

@@ -24,7 +24,7 @@ code { background: #f4f4f4; padding: 0 0.2em; }
 
 @dataclass(frozen=True)
 class _Block:
-    kind: str  # "h1", "h2", "p", "table", "figure"
+    kind: str  # "h1", "h2", "p", "table", "figure", "html" (in the HTML page only)
     text: str = ""
     header: tuple[str, ...] = ()
     rows: tuple[tuple[str, ...], ...] = ()
@@ -115,6 +115,8 @@ def _html(blocks: list[_Block], title: str) -> str:
                 for row in b.rows
             )
             out.append("</table>")
+        elif b.kind == "html":
+            out.append(b.text)
         elif b.kind == "figure" and b.path is not None:
             data = base64.b64encode(b.path.read_bytes()).decode("ascii")
             caption = _inline_code(b.text)

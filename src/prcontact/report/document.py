@@ -4,7 +4,9 @@
 draws its figures (:mod:`prcontact.report.evaluation_figures`) and writes::
 
     OUT/report.md        text and tables; figures linked from OUT/figures/
-    OUT/report.html      the same, figures embedded as PNG data URIs (no external files)
+    OUT/report.html      the same, figures embedded as PNG data URIs (no external files),
+                         and the event browser (:mod:`prcontact.report.event_browser`)
+    OUT/events.csv       the browser's table of events
     OUT/figures/*.png    each figure as PNG and SVG
     OUT/figures/*.svg
 
@@ -16,7 +18,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from prcontact.data.results import ResultFolder
-from prcontact.io import write_text
+from prcontact.io import write_text, write_with
 from prcontact.report.ablation_section import _ablation
 from prcontact.report.blocks import _Block, _html, _markdown
 from prcontact.report.curve_section import _learning_curve
@@ -26,6 +28,7 @@ from prcontact.report.evaluation_figures import (
     load_evaluation,
     save_evaluation_figures,
 )
+from prcontact.report.event_browser import browser_data, browser_html
 from prcontact.report.paper_sections import (
     DEFINITIONS,
     _accuracy,
@@ -38,6 +41,7 @@ from prcontact.report.paper_sections import (
     _wrong_chain,
 )
 from prcontact.report.policy_sections import _policies
+from prcontact.robot.parameters import RobotParameters
 
 
 def write_report(
@@ -45,6 +49,7 @@ def write_report(
     out_dir: str | Path,
     dataset_dir: str | Path | None = None,
     compare_dir: str | Path | None = None,
+    robot: RobotParameters | None = None,
 ) -> dict[str, Path]:
     """Write the evaluation report (Markdown and self-contained HTML) and its figures.
 
@@ -59,13 +64,16 @@ def write_report(
         configuration and case.
     compare_dir : str or Path, optional
         Output of ``prcontact compare``; if given, the report compares the decision
-        policies beyond the paper's.
+        policies beyond the paper's, and the event browser each contact's decision.
+    robot : RobotParameters, optional
+        The robot the dataset was recorded on (its plant set); with ``dataset_dir``, the
+        page gets the event browser, which draws it.
 
     Returns
     -------
     dict of str to Path
         Every written file by its path relative to ``out_dir`` (``report.md``,
-        ``report.html``, ``figures/fig4_fca_geometric.png``, ...).
+        ``report.html``, ``events.csv``, ``figures/fig4_fca_geometric.png``, ...).
     """
     out = Path(out_dir)
     ev = load_evaluation(evaluation_dir)
@@ -107,10 +115,23 @@ def write_report(
     blocks += _ablation(ev.summary)
     if compare_dir is not None and ResultFolder(compare_dir, "compare").has("comparison"):
         blocks += _policies(Path(compare_dir), figure_dir)
-    written: dict[str, Path] = {
-        "report.md": write_text(out / "report.md", _markdown(blocks, out)),
-        "report.html": write_text(out / "report.html", _html(blocks, title)),
-    }
+    written: dict[str, Path] = {}
+    if dataset_dir is not None and robot is not None:
+        browser = browser_data(dataset_dir, robot, evaluation_dir, compare_dir)
+        written["events.csv"] = write_with(
+            out / "events.csv", lambda tmp: browser.table.to_csv(tmp, index=False)
+        )
+        blocks += [
+            _Block("h2", "Event browser"),
+            _Block(
+                "p",
+                f"All {len(browser.table)} contacts of the dataset are listed in `events.csv`; "
+                "the HTML page browses them.",
+            ),
+            _Block("html", browser_html(browser.payload)),
+        ]
+    written["report.md"] = write_text(out / "report.md", _markdown(blocks, out))
+    written["report.html"] = write_text(out / "report.html", _html(blocks, title))
     for paths in figures.values():
         for path in paths:
             written[path.relative_to(out).as_posix()] = path

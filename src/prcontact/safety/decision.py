@@ -197,14 +197,29 @@ def decision_outcomes(
     """
     rows = actions["sample"].to_numpy() if "sample" in actions else actions.index.to_numpy()
     truth = predictions.loc[rows]
+    return judge(truth, danger.loc[truth["sample"].to_numpy()], reactions_of(actions))
+
+
+def reactions_of(actions: pd.DataFrame) -> np.ndarray:
+    """The reaction each decided action runs, named as the danger tables' columns.
+
+    Parameters
+    ----------
+    actions : pandas.DataFrame
+        ``action`` and ``chain`` (1-3 for an opening), from a policy's ``predict_action``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``retraction``, ``structure_opening_1`` ... ``_3``, or ``""`` for the fallback.
+    """
     action = actions["action"].to_numpy()
     chain = actions["chain"].to_numpy()
-    reaction = np.select(
+    return np.select(
         [action == RETRACT, action == OPEN],
         [RETRACTION, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)]],
         default="",
     )
-    return judge(truth, danger.loc[truth["sample"].to_numpy()], reaction)
 
 
 def outcome_rates(

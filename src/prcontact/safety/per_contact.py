@@ -12,7 +12,9 @@ from prcontact.safety.decision import (
     OPEN,
     RETRACT,
     SequentialPolicy,
+    decision_outcomes,
     outcome_rates,
+    reactions_of,
 )
 
 # The longest wait for evidence after detection: the counterfactual reactions of the
@@ -48,6 +50,48 @@ def sequential_summary(
     """
     decided = SequentialPolicy(policy, deadline).predict_action(predictions)
     return _per_contact_rates(decided, predictions, danger)
+
+
+def contact_decisions(
+    policy: Policy,
+    predictions: pd.DataFrame,
+    dangers: dict[str, pd.DataFrame],
+    deadline: float = DEADLINE,
+) -> pd.DataFrame:
+    """One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`)
+    and what it did by each definition of danger: the table behind the rates of
+    :func:`sequential_summary`, one row per event.
+
+    Parameters
+    ----------
+    policy : Policy
+        The per-sample operating point.
+    predictions : pandas.DataFrame
+        Predictions of whole contacts.
+    dangers : dict of str to pandas.DataFrame
+        Danger tables by the name of their definition.
+    deadline : float
+        Longest wait (s).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``event_id``, ``action``, ``chain``, ``reaction`` (the danger tables' column, empty
+        for the fallback), ``waited`` (s), ``sample`` (where it was decided) and per
+        definition ``outcome_<name>``: ``optimal``, ``dangerous``, ``less dangerous`` or
+        ``fallback``.
+    """
+    decided = SequentialPolicy(policy, deadline).predict_action(predictions)
+    out = decided.reset_index()
+    out.insert(3, "reaction", reactions_of(decided))
+    for name, danger in dangers.items():
+        o = decision_outcomes(decided, predictions, danger)
+        out[f"outcome_{name}"] = np.select(
+            [o.optimal, o.dangerous, o.less_dangerous],
+            ["optimal", "dangerous", "less dangerous"],
+            default="fallback",
+        )
+    return out
 
 
 def _per_contact_rates(
