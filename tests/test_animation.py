@@ -96,3 +96,72 @@ def test_a_log_without_truth_or_contact_columns_animates(run, tmp_path):
     robot_side = log[[c for c in log.columns if c.startswith(("t", "x_hat", "F_ext_hat", "mode"))]]
     path = animate(robot_side, model, tmp_path / "robot.gif", fps=5, slowdown=1.0)
     assert len(_gif_frames(path)) == 5
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    """A tiny campaign's file and dataset (a platform collision, a passive-link collision
+    and a clamping, with short branches)."""
+    from prcontact.sim.runner import run_campaign
+
+    from conftest import tiny_campaign
+
+    tmp = tmp_path_factory.mktemp("campaign")
+    path = tiny_campaign(tmp)
+    run_campaign(path, tmp / "data", progress=False)
+    return path, tmp / "data"
+
+
+def test_logged_branches_are_the_branches_the_dataset_scored(campaign):
+    from prcontact.data.store import load_dataset
+    from prcontact.sim.campaign import catalogue
+    from prcontact.sim.episode import run_event
+    from prcontact.sim.runner import load_inputs
+
+    path, data = campaign
+    inputs = load_inputs(path)
+    stored = load_dataset(data)
+    clamping = int(
+        stored.events.loc[stored.events["contact_type"] == "clamping", "event_id"].iloc[0]
+    )
+    run = catalogue(inputs.config, inputs.plant, inputs.bench)[clamping]
+    result = run_event(run, inputs.model, inputs.plant, inputs.bench, inputs.config, 1)
+    rows = stored.counterfactuals[stored.counterfactuals["event_id"] == clamping]
+    # logging the branches changes none of their outcomes, nor the event's samples
+    for column in ("peak_force", "final_force", "impulse", "release_time", "fraction"):
+        np.testing.assert_array_equal(
+            result.counterfactuals[column].to_numpy(), rows[column].to_numpy()
+        )
+    samples = stored.samples[stored.samples["event_id"] == clamping]
+    np.testing.assert_array_equal(result.samples["qa_1"], samples["qa_1"])
+    at = rows[rows["decision"] == 1]
+    assert len(result.branch_logs) == len(at)
+    ticks = round(inputs.config.counterfactuals.duration / 1e-3)
+    start = result.event["t_detection"] + at["t_after_detection"].iloc[0] + 1e-3
+    for row in at.itertuples():
+        log = result.branch_logs[(row.reaction, row.variant)]
+        assert len(log) == ticks and log["t"].iloc[0] == pytest.approx(start, abs=1e-9)
+        # the outcome is that of the logged forces
+        assert log["contact_force"].iloc[-1] == pytest.approx(row.final_force, abs=1e-12)
+        assert max(log["contact_force"].max(), row.force_at_decision) == pytest.approx(
+            row.peak_force, abs=1e-12
+        )
+        assert np.isfinite(log["F_ext_true_x"]).all()
+
+
+def test_an_events_branches_side_by_side(campaign, tmp_path):
+    from prcontact.errors import ConfigError
+    from prcontact.pipeline.animation import animate_event_branches
+
+    path, data = campaign
+    gif = animate_event_branches(data, 2, path, tmp_path / "branches.gif", decision=0)
+    frames = _gif_frames(gif)
+    assert len(frames) > 10 and frames[0].shape[:2] == (990, 810)  # 3 x 3 panels and forces
+    assert np.abs(frames[-1] - frames[0]).mean() > 0.5  # the branches move apart
+    with pytest.raises(ConfigError, match="choose --decision below"):
+        animate_event_branches(data, 2, path, tmp_path / "b.gif", decision=99)
+    other = tmp_path / "other.toml"
+    other.write_text(path.read_text().replace("seed = 7", "seed = 8"))
+    with pytest.raises(ConfigError, match="was not made by"):
+        animate_event_branches(data, 2, other, tmp_path / "b.gif")
+    assert not (tmp_path / "b.gif").exists()

@@ -194,14 +194,32 @@ def animate(
     robot: Annotated[Path, typer.Option(help="Robot file (its plant set is drawn).")] = (
         DEFAULT_ROBOT
     ),
+    branches: Annotated[
+        bool,
+        typer.Option(
+            help="With --event: simulate it again and show every reaction's branch side by side."
+        ),
+    ] = False,
+    decision: Annotated[
+        int, typer.Option(help="With --branches: the decision instant (0: at detection).")
+    ] = 0,
+    campaign: Annotated[
+        Path, typer.Option(help="With --branches: the campaign file --data was made with.")
+    ] = CONFIGS / "campaign.toml",
 ) -> None:
     """Animate a contact: the robot, the forces, the contact force against its limit and
-    the monitor's decision, tick by tick (MP4 or GIF)."""
-    from prcontact.pipeline.animation import animate_event, animate_log
+    the monitor's decision, tick by tick (MP4 or GIF); or a campaign event's
+    counterfactual branches side by side."""
+    from prcontact.pipeline.animation import animate_event, animate_event_branches, animate_log
 
     sets = load_robot_sets(robot)
     params = sets.get("plant", sets.get("model"))
-    if event is not None:
+    if branches:
+        if event is None:
+            raise typer.BadParameter("--branches animates a campaign event: give --event ID")
+        default = Path(f"event_{event}_branches.mp4")
+        path = animate_event_branches(data, event, campaign, out or default, decision)
+    elif event is not None:
         path = animate_event(data, event, params, out or Path(f"event_{event}.mp4"))
     elif log is not None:
         path = animate_log(log, params, out, decisions)

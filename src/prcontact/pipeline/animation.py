@@ -96,3 +96,84 @@ def animate_event(dataset: Path, event_id: int, robot: RobotParameters, out: Pat
     event = data.events.set_index("event_id").loc[event_id]
     title = f"event {event_id}: {event['case']}, {event['body_part']}, {event['configuration']}"
     return animate(samples.reset_index(drop=True), RobotModel(robot), out, title=title)
+
+
+def animate_event_branches(
+    dataset: Path, event_id: int, campaign: Path, out: Path, decision: int = 0
+) -> Path:
+    """Animate the counterfactual branches of one event side by side: the event is
+    simulated again from its campaign file (the same run, bit for bit), with every
+    reaction's branch of one decision instant logged.
+
+    Parameters
+    ----------
+    dataset : Path
+        The campaign directory.
+    event_id : int
+        The event.
+    campaign : Path
+        The campaign file the dataset was made with (its ``campaign.json`` must match it,
+        in full or as ``--quick``).
+    out : Path
+        ``.mp4`` or ``.gif``.
+    decision : int
+        The decision instant: 0 at detection, then every ``counterfactuals.step``.
+
+    Returns
+    -------
+    Path
+        The animation.
+
+    Raises
+    ------
+    ConfigError
+        If the dataset was made by another campaign, or the event has no such decision
+        instant (not detected, or fewer instants).
+    """
+    import json
+
+    from prcontact.report.animation import animate_branches
+    from prcontact.sim.campaign import catalogue
+    from prcontact.sim.episode import run_event
+    from prcontact.sim.runner import load_inputs
+
+    recorded = json.loads((Path(dataset) / "campaign.json").read_text())
+    inputs = next(
+        (
+            found
+            for quick in (False, True)
+            if (found := load_inputs(campaign, quick)).definition == recorded
+        ),
+        None,
+    )
+    if inputs is None:
+        raise ConfigError(
+            f"{dataset} was not made by {campaign} (its campaign.json differs, or the robot "
+            "or bench files changed since): give the campaign file it was made with"
+        )
+    runs = catalogue(inputs.config, inputs.plant, inputs.bench)
+    if not 0 <= event_id < len(runs):
+        raise ConfigError(f"{campaign}: has events 0-{len(runs) - 1}, not {event_id}")
+    run = runs[event_id]
+    result = run_event(run, inputs.model, inputs.plant, inputs.bench, inputs.config, decision)
+    if not result.branch_logs:
+        instants = result.counterfactuals["decision"].nunique()
+        why = f"choose --decision below {instants}" if instants else "it was not detected"
+        raise ConfigError(f"event {event_id} has {instants} decision instants: {why}")
+    rows = result.counterfactuals[result.counterfactuals["decision"] == decision]
+    after = float(rows["t_after_detection"].iloc[0])
+    samples = result.samples
+    fork = float(result.event["t_detection"]) + after
+    before = samples[samples["t"] <= fork + 1e-9].reset_index(drop=True)
+    branches = {}
+    for row in rows.itertuples():
+        name = row.reaction + (f" ({row.variant})" if row.variant else "")
+        freed = f", freed {1000 * row.release_time:.0f} ms" if row.release_time > 0 else ""
+        title = f"{name}\npeak {row.peak_force:.0f} N, final {row.final_force:.0f} N{freed}"
+        branches[title] = result.branch_logs[(row.reaction, row.variant)]
+    event = result.event
+    title = (
+        f"event {event_id}: {event['case']}, {event['body_part']}, {event['configuration']}; "
+        f"every reaction from {1000 * after:.0f} ms after detection"
+    )
+    return animate_branches(before, branches, RobotModel(inputs.plant), out, title)

@@ -249,9 +249,131 @@ def animate(
     return write_with(path, lambda tmp: write(tmp, frames, fps))
 
 
-def _scene(ax, model: RobotModel, poses: np.ndarray, qa: np.ndarray, body: BodyPart | None):
+def animate_branches(
+    before: pd.DataFrame,
+    branches: dict[str, pd.DataFrame],
+    model: RobotModel,
+    path: str | Path,
+    title: str = "",
+    fps: float = 20.0,
+    slowdown: float = 2.0,
+    most_frames: int = 150,
+) -> Path:
+    """Animate the counterfactual branches of one decision instant side by side: the
+    contact up to the instant, then each reaction in its own panel, and the contact
+    force of every branch below (MP4 or GIF, by the suffix of ``path``).
+
+    Parameters
+    ----------
+    before : pandas.DataFrame
+        The 1 kHz log up to and including the decision instant (columns of
+        :func:`prcontact.data.schema.log_columns`, true pose included).
+    branches : dict of str to pandas.DataFrame
+        Each branch's log from the tick after the instant, by its panel's title; a
+        branch the watchdogs stopped early holds its last tick.
+    model : RobotModel
+        The robot's geometry.
+    path : str or Path
+        Output file, ``.mp4`` or ``.gif``.
+    title : str
+        Above the animation.
+    fps, slowdown, most_frames
+        As for :func:`animate`.
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    ValueError
+        For another suffix, no branch, or an empty log.
+    """
+    path = Path(path)
+    if path.suffix not in FORMATS:
+        raise ValueError(f"{path}: an animation is written as {' or '.join(FORMATS)}")
+    if not branches or before.empty:
+        raise ValueError("an animation of branches needs the log before them and a branch")
+    longest = max(len(b) for b in branches.values())
+    logs = {}
+    for name, branch in branches.items():
+        # a branch that stopped early keeps its last tick (the robot stood there)
+        held = branch.iloc[np.minimum(np.arange(longest), max(len(branch) - 1, 0))]
+        logs[name] = pd.concat([before, held], ignore_index=True)
+    t = next(iter(logs.values()))["t"].to_numpy(float)
+    t = t[0] + np.arange(len(t)) * (t[1] - t[0] if len(t) > 1 else 0.0)
+    ticks = frame_ticks(t, fps, slowdown, most_frames)
+    fork = float(before["t"].iloc[-1])
+    cols = min(3, len(logs))
+    rows = -(-len(logs) // cols)
+    fig = plt.figure(figsize=(3.0 * cols, 2.9 * rows + 2.3), dpi=90)
+    grid = fig.add_gridspec(rows + 1, cols, height_ratios=[2.9] * rows + [2.3])
+    forces = fig.add_subplot(grid[rows, :])
+    if title:
+        fig.suptitle(title, fontsize=9)
+    moving, draws = [], []
+    for n, (name, log) in enumerate(logs.items()):
+        ax = fig.add_subplot(grid[n // cols, n % cols])
+        ax.set_title(name, fontsize=7)
+        x = _pose(log, "x_true")[ticks]
+        draw, artists = _scene(ax, model, x, model.inverse_kinematics(x).qa, None, labels=False)
+        (star,) = ax.plot([], [], "r*", ms=10)
+        touching = log["contact_points"].to_numpy()[ticks] > 0
+        point = log[["contact_point_x", "contact_point_y"]].to_numpy(float)[ticks]
+        draws.append((draw, star, touching, point))
+        moving += [*artists, star]
+        force = log["contact_force"].to_numpy(float)
+        (line,) = forces.plot(
+            t[len(before) - 1 :], force[len(before) - 1 :], lw=1, label=name.split("\n")[0]
+        )
+        ax.title.set_color(line.get_color())  # the panel's title in its line's colour
+    force = before["contact_force"].to_numpy(float)
+    forces.plot(before["t"], force, color="k", lw=1.2)
+    ratio = before["iso_ratio"].to_numpy(float)
+    if (ratio > 0).any():
+        limit = float(np.median(force[ratio > 0] / ratio[ratio > 0]))
+        forces.axhline(limit, color="tab:red", ls=":", label="ISO/TS 15066 limit")
+    forces.axvline(fork, color="0.3", lw=0.8, ls="--")
+    forces.set_xlabel("t (s)")
+    forces.set_ylabel("contact force (N)")
+    forces.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    forces.grid(alpha=0.3)
+    cursor = forces.axvline(t[0], color="0.2", lw=0.8)
+    status = fig.text(0.01, 0.01, "", fontsize=8)
+    moving += [cursor, status]
+    fig.tight_layout()
+
+    def update(frame: int) -> None:
+        for draw, star, touching, point in draws:
+            draw(frame)
+            star.set_data(
+                *([[point[frame, 0]], [point[frame, 1]]] if touching[frame] else [[], []])
+            )
+        k = ticks[frame]
+        cursor.set_xdata([t[k], t[k]])
+        when = "before" if t[k] <= fork else "after"
+        status.set_text(f"t = {t[k]:.3f} s, {1000 * abs(t[k] - fork):.0f} ms {when} the decision")
+
+    try:
+        frames = _render(fig, moving, update, len(ticks))
+    finally:
+        plt.close(fig)
+    write = _write_gif if path.suffix == ".gif" else _write_mp4
+    return write_with(path, lambda tmp: write(tmp, frames, fps))
+
+
+def _scene(
+    ax,
+    model: RobotModel,
+    poses: np.ndarray,
+    qa: np.ndarray,
+    body: BodyPart | None,
+    labels: bool = True,
+):
     """The robot's artists, drawn once, and ``draw(frame)`` that moves them to pose
-    ``poses[frame]`` (with its active joint angles ``qa[frame]``)."""
+    ``poses[frame]`` (with its active joint angles ``qa[frame]``); ``labels``: the bases'
+    names and the chains' legend."""
     E = model.elbows(qa)
     C = model.coupling_points(poses)
     B = np.array([leg.base for leg in model.params.legs])
@@ -262,8 +384,9 @@ def _scene(ax, model: RobotModel, poses: np.ndarray, qa: np.ndarray, body: BodyP
     for i, colour in enumerate(CHAIN_COLOURS):
         active += ax.plot([], [], color=colour, lw=6, solid_capstyle="round", label=f"C{i + 1}")
         passive += ax.plot([], [], color=colour, lw=3, solid_capstyle="round")
-        ax.plot(*B[i], "ks", ms=9)
-        ax.annotate(f"B{i + 1}", B[i], textcoords="offset points", xytext=(8, 8))
+        ax.plot(*B[i], "ks", ms=9 if labels else 5)
+        if labels:
+            ax.annotate(f"B{i + 1}", B[i], textcoords="offset points", xytext=(8, 8))
     (elbows,) = ax.plot([], [], "o", color="white", mec="k", ms=7, ls="none")
     platform = ax.fill([0.0], [0.0], color="0.6", alpha=0.6, ec="k")[0]
     ax.set_xlim(-reach, reach)
@@ -271,7 +394,8 @@ def _scene(ax, model: RobotModel, poses: np.ndarray, qa: np.ndarray, body: BodyP
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
-    ax.legend(loc="lower right", fontsize=7)
+    if labels:
+        ax.legend(loc="lower right", fontsize=7)
 
     def draw(frame: int) -> None:
         for i in range(3):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -33,11 +33,16 @@ class EventResult:
         One row of the events table.
     counterfactuals : pandas.DataFrame
         One row per decision instant and reaction.
+    branch_logs : dict
+        With ``run_event(..., logged_decision=i)``: the 1 kHz log of every branch of
+        decision instant ``i`` from the tick after it, keyed by ``(reaction, variant)`` as
+        in the counterfactual rows (``("none", "")`` is the run going on).
     """
 
     samples: pd.DataFrame
     event: dict
     counterfactuals: pd.DataFrame
+    branch_logs: dict[tuple[str, str], pd.DataFrame] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -158,6 +163,7 @@ def run_branch(
     reaction: Reaction | None,
     cf: Counterfactuals,
     variant: str | None = None,
+    log: tuple[Recorder, int, int] | None = None,
 ) -> BranchOutcome:
     """Fork the closed loop, command a reaction and run it for ``cf.duration``.
 
@@ -171,6 +177,9 @@ def run_branch(
         Duration and release level.
     variant : str, optional
         The structure-opening variant to run (default: the stack's).
+    log : tuple, optional
+        ``(recorder, contact kind, chain)`` as for :meth:`ClosedLoop.run`: the branch's
+        ticks go into the recorder's rows after the loop's tick, truth included.
 
     Returns
     -------
@@ -179,7 +188,7 @@ def run_branch(
         ``failure``.
     """
     branch = loop.fork()
-    branch.plant.true_wrench = False  # scored by its contact forces alone
+    branch.plant.true_wrench = log is not None  # else scored by its contact forces alone
     branch.hard_limit_seen = False
     stack = branch.stack
     if variant is not None and variant != stack.config.reactions.opening_variant:
@@ -192,10 +201,10 @@ def run_branch(
     if reaction is not None:
         stack.command(reaction.action, reaction.chain)
     try:
-        out = branch.step()  # the reaction starts (0 where none of it is in reach)
+        branch.run(1, forces[:1], log=log)  # the reaction starts (0 where none is in reach)
+        out = branch.output
         fraction = 0.0 if out.reason == Reason.OUT_OF_REACH else out.reaction_fraction
-        forces[0] = branch.plant.contact_force[0]
-        branch.run(ticks - 1, forces[1:])
+        branch.run(ticks - 1, forces[1:], log=log)
     except PlantError as e:
         nan = math.nan
         return BranchOutcome(force, nan, nan, nan, nan, branch.hard_limit_seen, failure=str(e))
@@ -223,6 +232,7 @@ def run_event(
     plant_params: RobotParameters,
     bench: BenchConfig,
     campaign: CampaignConfig,
+    logged_decision: int | None = None,
 ) -> EventResult:
     """Simulate a run, cut its event out of the log and run its counterfactuals.
 
@@ -242,6 +252,9 @@ def run_event(
         Bench configuration.
     campaign : CampaignConfig
         Recording and counterfactual settings.
+    logged_decision : int, optional
+        Also log every branch of this decision instant (0: at detection) in
+        :attr:`EventResult.branch_logs`, for an animation; the outcomes stay the same.
 
     Returns
     -------
@@ -261,6 +274,7 @@ def run_event(
     log = (rec, kind, contact.chain)
     detection = -1
     forks: dict[int, list] = {}
+    branch_recorders: dict[tuple[str, str], Recorder] = {}
     fork_at: list[int] = []  # the ticks still to fork after
     stop = loop.n
     while loop.k < stop:
@@ -279,9 +293,14 @@ def run_event(
         else:
             loop.run(stop - loop.k, log=log)
         while fork_at and fork_at[0] == loop.k - 1:
+            logs = {}
+            if len(forks) == logged_decision:
+                logs = {(r.name, v): Recorder(loop.k + branch_ticks) for r, v in branches}
             forks[loop.k - 1] = [
-                (r, v, run_branch(loop, r, cf_cfg, v or None)) for r, v in branches
+                (r, v, run_branch(loop, r, cf_cfg, v or None, _log(logs, r, v, log)))
+                for r, v in branches
             ]
+            branch_recorders = logs or branch_recorders
             fork_at.pop(0)
     k = loop.k
     columns = rec.columns(k)
@@ -367,7 +386,24 @@ def run_event(
                     **branch.row(cf_cfg.margin, loop.iso_limit),
                 }
             )
-    return EventResult(samples, event, pd.DataFrame(rows, columns=COUNTERFACTUAL_COLUMNS))
+    branch_logs = {}
+    if branch_recorders:
+        tick = sorted(forks)[logged_decision]
+        after = slice(tick + 1, min(k, tick + 1 + branch_ticks))
+        branch_logs[("none", "")] = pd.DataFrame({n: v[after] for n, v in columns.items()})
+        for key, recorder in branch_recorders.items():
+            branch = recorder.columns()
+            # a branch the watchdogs stopped has its ticks up to the fault
+            done = slice(tick + 1, tick + 1 + int(np.count_nonzero(branch["t"][tick + 1 :])))
+            branch_logs[key] = pd.DataFrame({n: v[done] for n, v in branch.items()})
+    counterfactuals = pd.DataFrame(rows, columns=COUNTERFACTUAL_COLUMNS)
+    return EventResult(samples, event, counterfactuals, branch_logs)
+
+
+def _log(recorders: dict, reaction: Reaction, variant: str, main: tuple) -> tuple | None:
+    """The log of one branch where its recorder was asked for, else None."""
+    recorder = recorders.get((reaction.name, variant))
+    return None if recorder is None else (recorder, *main[1:])
 
 
 def failed_event(run: Run, reason: str) -> EventResult:
