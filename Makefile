@@ -1,11 +1,12 @@
 # Two commands set everything up on a fresh machine (Python >= 3.11 with venv):
 #   make reproduce   create .venv, install, run the main job on the default configuration
 #   make test        create .venv with the dev extras, lint, run all tests
+#   make docs        the documentation site in docs/_build/html (its tutorials run)
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: reproduce test test-fast lint format bench kernels clean
+.PHONY: reproduce test test-fast lint format bench kernels docs clean
 
 # the robot side's kernels, built ahead of time (src/prcontact/compiled.py lists the sources)
 KERNEL_SOURCES := $(addprefix src/prcontact/,compiled.py robot/buffers.py robot/parameters.py \
@@ -27,6 +28,16 @@ $(VENV)/.kernels: $(KERNEL_SOURCES) | $(VENV)/.installed
 	touch $@
 
 kernels: $(VENV)/.kernels
+
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[all,docs]"
+	touch $@ $(VENV)/.installed
+
+# warnings are errors: a broken reference or docstring fails the build
+docs: $(VENV)/.installed-docs $(VENV)/.kernels
+	rm -rf docs/generated docs/auto_tutorials
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 reproduce: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/prcontact reproduce
@@ -56,5 +67,6 @@ bench: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/python benchmarks/monitor.py
 
 clean:
-	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis src/prcontact/_kernels_*
+	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis src/prcontact/_kernels_* \
+		docs/_build docs/generated docs/auto_tutorials
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

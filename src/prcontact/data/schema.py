@@ -3,7 +3,7 @@
 ``samples``: one row per 1 kHz tick of a contact event, from ``pre_contact`` before the
 first contact until the contact ends (plus ``after_release``) or the recording window
 after detection closes. ``events``: one row per contact event. ``counterfactuals``: one
-row per event, decision instant after detection and reaction. The README lists every
+row per event, decision instant after detection and reaction. docs/campaigns.md lists every
 column with its meaning and unit; :func:`schema_table` prints them.
 """
 
@@ -286,7 +286,7 @@ def validate(frame: pd.DataFrame, table: str, source: str) -> None:
 
 
 def schema_table() -> str:
-    """The schema as Markdown tables (the README's).
+    """The schema as Markdown tables (those of docs/campaigns.md).
 
     Returns
     -------

@@ -1,6 +1,6 @@
 """Comparing decision policies on the held-out configurations: fronts, budgets, figure.
 
-Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``:
+Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``::
 
     points.parquet      every operating point of every policy family
                         (prcontact.safety.fronts), per danger definition and

@@ -3,7 +3,7 @@
 ``train`` fits both classifiers on every configuration of a dataset and writes their
 model files. ``evaluate`` runs the leave-one-configuration-out evaluation, labels the
 misclassified samples by both definitions of danger, sweeps ``p_th`` and writes
-everything the report needs into one directory:
+everything the report needs into one directory::
 
     predictions.parquet  held-out predictions, one row per classified sample
     inner_predictions.parquet

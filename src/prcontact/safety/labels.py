@@ -58,7 +58,7 @@ _TRUE_CHOICES = (RETRACTION, *OPENINGS)
 
 
 def true_choice(samples: pd.DataFrame) -> np.ndarray:
-    """Each sample's true class as an index into ``(retraction, opening of chain 1 .. 3)``.
+    """Each sample's true class as an index into ``(retraction, opening of chain 1, 2, 3)``.
 
     Parameters
     ----------
