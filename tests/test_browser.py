@@ -4,7 +4,9 @@ event browser, open an event's charts and animation, and look like a page (scree
 
 Chromium and its driver come from Debian (``apt-get install chromium chromium-driver``;
 ``.ci/run`` installs them and sets ``PRCONTACT_REQUIRE_BROWSER=1`` so that a missing
-browser fails there). ``PRCONTACT_SCREENSHOT=FILE`` keeps a copy of the screenshot.
+browser fails there). ``PRCONTACT_REPORT_DIR=results/report`` tests a report already
+written (for example by ``make reproduce``) instead, and ``PRCONTACT_SCREENSHOT=FILE``
+keeps a copy of the screenshot.
 """
 
 from __future__ import annotations
@@ -63,9 +65,15 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def page(browser, quick_results):
-    report = quick_results / "report" / "report.html"
-    browser.get(report.as_uri())
+def report_dir(request) -> Path:
+    if os.environ.get("PRCONTACT_REPORT_DIR"):
+        return Path(os.environ["PRCONTACT_REPORT_DIR"]).resolve()
+    return request.getfixturevalue("quick_results") / "report"
+
+
+@pytest.fixture(scope="module")
+def page(browser, report_dir):
+    browser.get((report_dir / "report.html").as_uri())
     return browser
 
 
@@ -94,10 +102,10 @@ def test_the_page_loads_without_errors_or_broken_images(page):
     assert all(complete and width > 0 for complete, width in images)
 
 
-def test_the_event_table_filters_and_sorts(page, quick_results):
+def test_the_event_table_filters_and_sorts(page, report_dir):
     from selenium.webdriver.common.by import By
 
-    events = pd.read_csv(quick_results / "report" / "events.csv")
+    events = pd.read_csv(report_dir / "events.csv")
     count = page.find_element(By.ID, "eb-count")
     assert count.text == f"{len(events)} of {len(events)} events"
     assert sorted(_visible_ids(page)) == sorted(events["id"])
@@ -124,10 +132,10 @@ def test_the_event_table_filters_and_sorts(page, quick_results):
     assert float(_column(page, "peak_force")[0]) == events["peak_force"].max()
 
 
-def test_an_event_opens_its_charts_and_animation(page, quick_results):
+def test_an_event_opens_its_charts_and_animation(page, report_dir):
     from selenium.webdriver.common.by import By
 
-    events = pd.read_csv(quick_results / "report" / "events.csv")
+    events = pd.read_csv(report_dir / "events.csv")
     chosen = int(events.loc[events["peak_force"].idxmax(), "id"])
     row = page.find_element(By.CSS_SELECTOR, f"#eb-table tbody tr[data-id='{chosen}']")
     page.execute_script("arguments[0].scrollIntoView({block: 'center'})", row)

@@ -8,6 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from prcontact.errors import ConfigError
+from prcontact.pipeline.progress import steps
 from prcontact.report.animation import BodyPart, animate
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
@@ -19,6 +20,7 @@ def animate_log(
     out: Path | None = None,
     decisions: Path | None = None,
     body: BodyPart | None = None,
+    progress: bool = True,
 ) -> Path:
     """Animate a 1 kHz log file, with the monitor's decisions where there are some.
 
@@ -34,6 +36,8 @@ def animate_log(
         The monitor's decisions; default ``<log>_decisions.parquet`` where it exists.
     body : BodyPart, optional
         The body part at rest.
+    progress : bool
+        Show the frames drawn on the terminal.
 
     Returns
     -------
@@ -56,10 +60,13 @@ def animate_log(
     chosen = None if decisions is None else pd.read_parquet(decisions)
     title = log.stem + ("" if chosen is None else ", the contact monitor deciding")
     path = out or log.with_suffix(".mp4")
-    return animate(frame, RobotModel(robot), path, chosen, body, title)
+    with steps("animation", None, progress) as step:
+        return animate(frame, RobotModel(robot), path, chosen, body, title, progress=_frames(step))
 
 
-def animate_event(dataset: Path, event_id: int, robot: RobotParameters, out: Path) -> Path:
+def animate_event(
+    dataset: Path, event_id: int, robot: RobotParameters, out: Path, progress: bool = True
+) -> Path:
     """Animate one event of a campaign from its samples.
 
     Parameters
@@ -72,6 +79,8 @@ def animate_event(dataset: Path, event_id: int, robot: RobotParameters, out: Pat
         The robot's geometry for the drawing.
     out : Path
         ``.mp4`` or ``.gif``.
+    progress : bool
+        Show the frames drawn on the terminal.
 
     Returns
     -------
@@ -95,11 +104,18 @@ def animate_event(dataset: Path, event_id: int, robot: RobotParameters, out: Pat
         )
     event = data.events.set_index("event_id").loc[event_id]
     title = f"event {event_id}: {event['case']}, {event['body_part']}, {event['configuration']}"
-    return animate(samples.reset_index(drop=True), RobotModel(robot), out, title=title)
+    frame = samples.reset_index(drop=True)
+    with steps("animation", None, progress) as step:
+        return animate(frame, RobotModel(robot), out, title=title, progress=_frames(step))
 
 
 def animate_event_branches(
-    dataset: Path, event_id: int, campaign: Path, out: Path, decision: int = 0
+    dataset: Path,
+    event_id: int,
+    campaign: Path,
+    out: Path,
+    decision: int = 0,
+    progress: bool = True,
 ) -> Path:
     """Animate the counterfactual branches of one event side by side: the event is
     simulated again from its campaign file (the same run, bit for bit), with every
@@ -118,6 +134,8 @@ def animate_event_branches(
         ``.mp4`` or ``.gif``.
     decision : int
         The decision instant: 0 at detection, then every ``counterfactuals.step``.
+    progress : bool
+        Show the frames drawn on the terminal.
 
     Returns
     -------
@@ -176,4 +194,11 @@ def animate_event_branches(
         f"event {event_id}: {event['case']}, {event['body_part']}, {event['configuration']}; "
         f"every reaction from {1000 * after:.0f} ms after detection"
     )
-    return animate_branches(before, branches, RobotModel(inputs.plant), out, title)
+    model = RobotModel(inputs.plant)
+    with steps("animation", None, progress) as step:
+        return animate_branches(before, branches, model, out, title, progress=_frames(step))
+
+
+def _frames(step):
+    """A renderer's ``progress(done, total)`` as a step of a progress bar."""
+    return lambda done, total: step(f"frame {done} of {total}", total)

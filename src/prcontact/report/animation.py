@@ -11,6 +11,7 @@ through the ffmpeg binary that the ``imageio-ffmpeg`` wheel ships; GIF through P
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,6 +104,7 @@ def animate(
     fps: float = 20.0,
     slowdown: float = 2.0,
     most_frames: int = 150,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Animate a contact and write it atomically (MP4 or GIF, by the suffix of ``path``).
 
@@ -127,6 +129,8 @@ def animate(
         Seconds of video per second of motion.
     most_frames : int
         Largest number of frames (a long log plays faster).
+    progress : callable, optional
+        ``progress(frames_done, frames)`` after each frame is drawn.
 
     Returns
     -------
@@ -242,7 +246,7 @@ def animate(
 
     moving = [*cursors, arrows, star, status, *scene_artists]
     try:
-        frames = _render(fig, moving, update, len(ticks))
+        frames = _render(fig, moving, update, len(ticks), progress)
     finally:
         plt.close(fig)
     write = _write_gif if path.suffix == ".gif" else _write_mp4
@@ -258,6 +262,7 @@ def animate_branches(
     fps: float = 20.0,
     slowdown: float = 2.0,
     most_frames: int = 150,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Animate the counterfactual branches of one decision instant side by side: the
     contact up to the instant, then each reaction in its own panel, and the contact
@@ -277,7 +282,7 @@ def animate_branches(
         Output file, ``.mp4`` or ``.gif``.
     title : str
         Above the animation.
-    fps, slowdown, most_frames
+    fps, slowdown, most_frames, progress
         As for :func:`animate`.
 
     Returns
@@ -356,7 +361,7 @@ def animate_branches(
         status.set_text(f"t = {t[k]:.3f} s, {1000 * abs(t[k] - fork):.0f} ms {when} the decision")
 
     try:
-        frames = _render(fig, moving, update, len(ticks))
+        frames = _render(fig, moving, update, len(ticks), progress)
     finally:
         plt.close(fig)
     write = _write_gif if path.suffix == ".gif" else _write_mp4
@@ -407,7 +412,7 @@ def _scene(
     return draw, [*active, *passive, elbows, platform]
 
 
-def _render(fig, moving: list, update, n: int) -> list[np.ndarray]:
+def _render(fig, moving: list, update, n: int, progress=None) -> list[np.ndarray]:
     """The frames as RGB arrays: the still parts drawn once, then per frame only the
     moving artists over a copy of them (a full redraw costs its text: ~0.3 s a frame)."""
     for artist in moving:
@@ -422,6 +427,8 @@ def _render(fig, moving: list, update, n: int) -> list[np.ndarray]:
         for artist in moving:
             (artist.axes or fig).draw_artist(artist)
         frames.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
+        if progress is not None:
+            progress(frame + 1, n)
     return frames
 
 
