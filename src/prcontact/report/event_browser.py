@@ -224,10 +224,7 @@ def _table(data: Dataset, predictions, decisions) -> pd.DataFrame:
 
 def _records(frame: pd.DataFrame) -> list[dict]:
     """Rows as JSON objects, NaN as null."""
-    return [
-        {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in row.items()}
-        for row in json.loads(frame.to_json(orient="records"))
-    ]
+    return json.loads(frame.to_json(orient="records"))
 
 
 def _mm(values: np.ndarray) -> np.ndarray:

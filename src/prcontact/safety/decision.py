@@ -39,6 +39,9 @@ LABELS = {
 RETRACT = LABELS[Action.RETRACTION]
 OPEN = LABELS[Action.STRUCTURE_OPENING]
 FALLBACK = LABELS[Action.ZERO_G]
+# the actions as a categorical column: tables of them are built thousands of times while
+# policies are tuned, and strings cost far more to build
+ACTIONS = pd.CategoricalDtype([RETRACT, OPEN, FALLBACK])
 
 
 def predict_action(policy: Policy | ConformalPolicy, X: pd.DataFrame) -> pd.DataFrame:
@@ -59,11 +62,12 @@ def predict_action(policy: Policy | ConformalPolicy, X: pd.DataFrame) -> pd.Data
         ``X``.
     """
     code, chain = policy.decide(X)
-    action = np.select(
+    index = np.select(
         [code == int(Action.RETRACTION), code == int(Action.STRUCTURE_OPENING)],
-        [RETRACT, OPEN],
-        default=FALLBACK,
+        [ACTIONS.categories.get_loc(RETRACT), ACTIONS.categories.get_loc(OPEN)],
+        default=ACTIONS.categories.get_loc(FALLBACK),
     )
+    action = pd.Categorical.from_codes(index, dtype=ACTIONS)
     return pd.DataFrame(
         {
             "action": action,
@@ -213,10 +217,10 @@ def reactions_of(actions: pd.DataFrame) -> np.ndarray:
     numpy.ndarray
         ``retraction``, ``structure_opening_1`` ... ``_3``, or ``""`` for the fallback.
     """
-    action = actions["action"].to_numpy()
+    action = actions["action"]  # compared as a column: fast for a categorical one
     chain = actions["chain"].to_numpy()
     return np.select(
-        [action == RETRACT, action == OPEN],
+        [(action == RETRACT).to_numpy(), (action == OPEN).to_numpy()],
         [RETRACTION, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)]],
         default="",
     )

@@ -44,6 +44,8 @@ RATIOS = (
 )
 RATES = ("R_danger", "R_ldanger", "R_opt", "R_fb")
 # for the worst configuration: which extreme is worst
+# what kind of (mis)classification a sample is (:func:`decisions`)
+GROUPS = ("correct_collision", "correct_clamping", "WC", "FCA", "FCB")
 WORST = {"R_danger": "max", "R_ldanger": "max", "R_fb": "max", "R_opt": "min"}
 
 
@@ -70,17 +72,23 @@ def decisions(predictions: pd.DataFrame, probability: str = "p_clamping") -> pd.
     chain_pred = predictions[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
     true_clamp = (predictions["contact_type"] == "clamping").to_numpy()
     chain = predictions["chain"].to_numpy()
-    group = np.select(
-        [
-            ~true_clamp & ~pred_clamp,
-            true_clamp & pred_clamp & (chain_pred == chain),
-            true_clamp & pred_clamp,
-            true_clamp,
-        ],
-        ["correct_collision", "correct_clamping", "WC", "FCA"],
-        default="FCB",
+    # categorical columns: this runs for every operating point a policy is tuned over
+    group = pd.Categorical.from_codes(
+        np.select(
+            [
+                ~true_clamp & ~pred_clamp,
+                true_clamp & pred_clamp & (chain_pred == chain),
+                true_clamp & pred_clamp,
+                true_clamp,
+            ],
+            [0, 1, 2, 3],
+            default=4,
+        ),
+        GROUPS,
     )
-    reaction = np.where(pred_clamp, np.array(OPENINGS)[chain_pred], RETRACTION)
+    reaction = pd.Categorical.from_codes(
+        np.where(pred_clamp, chain_pred + 1, 0), (RETRACTION, *OPENINGS)
+    )
     return pd.DataFrame(
         {
             "confidence": np.maximum(p, 1.0 - p),
