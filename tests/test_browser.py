@@ -159,9 +159,12 @@ def test_an_event_opens_its_charts_and_animation(page, report_dir):
     assert int(slider.get_attribute("value")) != before  # the animation runs
 
 
-def test_a_screenshot_of_the_report_is_not_blank(page, tmp_path):
+def test_a_screenshot_of_the_report_is_not_blank(page, report_dir, tmp_path):
     from selenium.webdriver.common.by import By
 
+    events = pd.read_csv(report_dir / "events.csv")
+    clamping = int(events.loc[events["case"].str.startswith("clamping"), "id"].iloc[0])
+    page.execute_script(f"document.querySelector(\"#eb-table tr[data-id='{clamping}']\").click()")
     detail = page.find_element(By.ID, "eb-detail")
     page.execute_script("arguments[0].scrollIntoView()", page.find_element(By.ID, "event-browser"))
     path = tmp_path / "report.png"

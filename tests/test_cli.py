@@ -49,6 +49,8 @@ def test_every_command_has_help(command, capsys):
         (["robot", "pose", "2.0", "0", "0"], "out of reach of leg 1"),
         (["robot", "params", "--set", "real"], "has no parameter set 'real'"),
         (["nonsense"], "No such command"),
+        (["animate", "--decision", "2"], "--decision and --campaign go with --branches"),
+        (["animate", "--branches"], "--branches animates a campaign event: give --event ID"),
     ],
 )
 def test_bad_input_gives_one_line_and_exit_code_2(args, message, capsys):

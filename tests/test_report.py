@@ -336,8 +336,11 @@ def test_the_event_browser_draws_a_rigid_robot_and_keeps_each_peak(quick_results
     b = np.array([leg.coupling for leg in robot.legs])
     peaks = data.samples.groupby("event_id")["contact_force"].max()
     for event_id, detail in found.payload["details"].items():
-        # the peak of the recorded contact force survives the thinning to 10 ms ticks
+        # the peak of the recorded contact force survives the thinning to 10 ms ticks,
+        # each tick showing the peak since the one before: none before the first contact
         assert max(detail["force"]) == pytest.approx(peaks[int(event_id)], abs=0.051)
+        t = np.array(detail["t"])
+        assert not np.any(np.array(detail["force"])[t < 0])
         frames = np.array([f[:12] for f in detail["frames"]], dtype=float) / 1000.0
         E, C = frames[:, :6].reshape(-1, 3, 2), frames[:, 6:].reshape(-1, 3, 2)
         # links keep their lengths and the platform its shape, to the mm of the drawing

@@ -201,11 +201,16 @@ def animate(
         ),
     ] = False,
     decision: Annotated[
-        int, typer.Option(help="With --branches: the decision instant (0: at detection).")
-    ] = 0,
+        int | None,
+        typer.Option(help="With --branches: the decision instant (default 0: at detection)."),
+    ] = None,
     campaign: Annotated[
-        Path, typer.Option(help="With --branches: the campaign file --data was made with.")
-    ] = CONFIGS / "campaign.toml",
+        Path | None,
+        typer.Option(
+            help="With --branches: the campaign file --data was made with (default: the "
+            "packaged campaign.toml)."
+        ),
+    ] = None,
 ) -> None:
     """Animate a contact: the robot, the forces, the contact force against its limit and
     the monitor's decision, tick by tick (MP4 or GIF); or a campaign event's
@@ -218,7 +223,11 @@ def animate(
         if event is None:
             raise typer.BadParameter("--branches animates a campaign event: give --event ID")
         default = Path(f"event_{event}_branches.mp4")
-        path = animate_event_branches(data, event, campaign, out or default, decision)
+        path = animate_event_branches(
+            data, event, campaign or CONFIGS / "campaign.toml", out or default, decision or 0
+        )
+    elif decision is not None or campaign is not None:
+        raise typer.BadParameter("--decision and --campaign go with --branches")
     elif event is not None:
         path = animate_event(data, event, params, out or Path(f"event_{event}.mp4"))
     elif log is not None:

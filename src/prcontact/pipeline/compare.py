@@ -241,7 +241,9 @@ def compare(
     models = monitor_models(column, members)
     tables["monitor"], tables["monitor_expected_harm"] = monitor, monitor_harm
     recommended = _write_monitor_config(tables["monitor"], column, models, out / "monitor.toml")
-    if recommended is not None:
+    if recommended is None:  # no decisions of an earlier run's recommendation either
+        (out / "decisions.parquet").unlink(missing_ok=True)
+    else:
         policy = ThresholdPolicy(
             recommended["t_low"], recommended["t_high"], probability=column, evidence=True
         )

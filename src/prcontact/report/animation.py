@@ -303,8 +303,10 @@ def animate_branches(
     longest = max(len(b) for b in branches.values())
     logs = {}
     for name, branch in branches.items():
-        # a branch that stopped early keeps its last tick (the robot stood there)
-        held = branch.iloc[np.minimum(np.arange(longest), max(len(branch) - 1, 0))]
+        # a branch that stopped early keeps its last tick (the robot stood there), one
+        # that failed at once the decision instant's
+        branch = branch if len(branch) else before.iloc[-1:]
+        held = branch.iloc[np.minimum(np.arange(longest), len(branch) - 1)]
         logs[name] = pd.concat([before, held], ignore_index=True)
     t = next(iter(logs.values()))["t"].to_numpy(float)
     t = t[0] + np.arange(len(t)) * (t[1] - t[0] if len(t) > 1 else 0.0)

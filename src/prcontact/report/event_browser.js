@@ -82,8 +82,11 @@
     const W = 460, H = 190, L = 44, R = 8, T = 8, B = 28;
     const svg = el("svg", {width: W, height: H, viewBox: "0 0 " + W + " " + H});
     const t0 = t[0], t1 = Math.max(t[t.length - 1], t0 + 1);
+    // the range follows the data; a reference line (clip) is drawn only where it falls inside
     let top = yMax || 0;
-    series.forEach(s => s.values.forEach(v => { if (v !== null && v > top) top = v; }));
+    series.filter(s => !s.clip).forEach(s => s.values.forEach(v => {
+      if (v !== null && v > top) top = v;
+    }));
     top = top > 0 ? top * 1.08 : 1;
     const X = v => L + (W - L - R) * (v - t0) / (t1 - t0);
     const Y = v => T + (H - T - B) * (1 - v / top);
@@ -105,7 +108,7 @@
     series.forEach(s => {
       let d = "", pen = false;
       s.values.forEach((v, i) => {
-        if (v === null) { pen = false; return; }
+        if (v === null || v > top) { pen = false; return; }
         d += (pen ? "L" : "M") + X(t[i]).toFixed(1) + "," + Y(v).toFixed(1); pen = true;
       });
       if (d) el("path", {d: d, fill: "none", stroke: s.colour, "stroke-width": 1.4,
@@ -117,8 +120,11 @@
   }
   function legend(items) {
     const p = document.createElement("div"); p.className = "eb-legend";
-    p.innerHTML = items.map(([c, text]) =>
-      '<span style="color:' + c + '">&#9644;</span> ' + text).join(" &nbsp; ");
+    items.forEach(([c, text]) => {  // text, never markup: names come from the data
+      const mark = document.createElement("span");
+      mark.style.color = c; mark.textContent = "\u25AC ";
+      p.appendChild(mark); p.appendChild(document.createTextNode(text + "   "));
+    });
     return p;
   }
   function branchTable(b, decided) {
@@ -129,8 +135,11 @@
     t.innerHTML = "<tr>" + cols.map(c => "<th>" + c[1] + "</th>").join("") + "</tr>";
     b.rows.forEach(r => {
       const row = t.insertRow();
-      if (decided && (r.reaction === decided || (decided === "zero-g fallback"
-          && r.reaction === "zero_g"))) row.style.fontWeight = "bold";
+      const variant = D.policy ? D.policy.opening_variant : "";
+      const same = r.reaction === decided && (!r.variant || !variant || r.variant === variant);
+      if (same || (decided === "zero-g fallback" && r.reaction === "zero_g")) {
+        row.style.fontWeight = "bold";
+      }
       cols.forEach(c => {
         const v = r[c[0]];
         row.insertCell().textContent = v === null ? "-" : (v === true ? "yes" : v === false ? "no" : v);
@@ -172,7 +181,10 @@
     const d = D.details[String(id)];
     detail.hidden = false; detail.textContent = "";
     const h = document.createElement("h3");
-    h.textContent = d ? d.title : "event " + id + ": no samples (a failed run)";
+    const listed = D.events.find(r => r.id === id);
+    const why = listed && listed.decision.startsWith("failed") ? listed.decision
+      : "no contact happened";
+    h.textContent = d ? d.title : "event " + id + ": no samples (" + why + ")";
     detail.appendChild(h);
     if (!d) return;
     const facts = document.createElement("p");
@@ -187,22 +199,25 @@
     const markers = [{at: d.detected_ms, colour: "#1f77b4"},
       {at: dec ? dec.at_ms : null, colour: "#000"}];
     const limit = d.limit === null ? [] : [{values: d.t.map(() => d.limit), colour: "#d62728",
-      dash: "4,3"}];
+      dash: "4,3", clip: true}];
     const forces = chart(d.t, [...limit, {values: d.force, colour: "#9467bd"},
       {values: d.F_true, colour: "#555"}, {values: d.F_hat, colour: "#1f77b4"}], markers,
       "force (N)", 0);
     const charts = [forces];
     left.appendChild(forces);
-    left.appendChild(legend([["#9467bd", "contact force"], ["#d62728", "ISO/TS 15066 limit"],
+    left.appendChild(legend([["#9467bd", "contact force"],
+      ["#d62728", "ISO/TS 15066 limit" + (d.limit === null ? "" : " (" + d.limit + " N)")],
       ["#555", "|F_ext| true"], ["#1f77b4", "|F_ext_hat|"]]));
     if (d.p) {
-      const th = D.policy ? [{values: d.t.map(() => D.policy.t_low), colour: "#2ca02c", dash: "2,3"},
+      const th = D.policy ? [
+        {values: d.t.map(() => D.policy.t_low), colour: "#17becf", dash: "2,3"},
         {values: d.t.map(() => D.policy.t_high), colour: "#d62728", dash: "2,3"}] : [];
       const probability = chart(d.t, [...th, {values: d.p, colour: "#ff7f0e"},
         {values: d.evidence, colour: "#2ca02c"}], markers, "p(clamping)", 1);
       charts.push(probability); left.appendChild(probability);
-      left.appendChild(legend([["#ff7f0e", "p(clamping), " + D.policy.probability],
-        ["#2ca02c", "evidence since detection"], ["#d62728", "t_high"]]));
+      const column = D.policy ? ", " + D.policy.probability : "";
+      left.appendChild(legend([["#ff7f0e", "p(clamping)" + column],
+        ["#2ca02c", "evidence since detection"], ["#17becf", "t_low"], ["#d62728", "t_high"]]));
     }
     const canvas = robot(d.frames, d.t, D.robot.colours);
     const slider = document.createElement("input");

@@ -83,8 +83,9 @@ def browser_data(
     robot : RobotParameters
         The robot drawn (the plant's parameter set).
     evaluation_dir : str or Path, optional
-        ``prcontact evaluate``'s output: its held-out predictions give ``p(clamping)``
-        and the evidence over time.
+        ``prcontact evaluate``'s output: with ``compare_dir``, its held-out predictions
+        give ``p(clamping)`` (of the column the recommended policy decides on) and the
+        evidence over time.
     compare_dir : str or Path, optional
         ``prcontact compare``'s output: ``decisions.parquet`` gives each contact's
         decision and outcome, ``monitor.toml`` its thresholds.
@@ -96,6 +97,10 @@ def browser_data(
     """
     data = load_dataset(dataset_dir)
     decisions, policy = _decisions(compare_dir)
+    if policy is not None and evaluation_dir is not None:
+        # the structure opening the stack runs: the danger tables without a suffix judge it
+        summary = json.loads((Path(evaluation_dir) / "evaluation.json").read_text())
+        policy["opening_variant"] = summary["reactions"]["opening_variant"]
     predictions = _predictions(evaluation_dir, decisions)
     table = _table(data, predictions, decisions)
     model = RobotModel(robot)
@@ -144,8 +149,11 @@ def browser_html(payload: dict) -> str:
     str
         A ``<section>`` to place in the report's body.
     """
-    # "</" would end the script element early
-    text = json.dumps(payload, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    # no "<", ">" or "&" in the data block: "</script" or "<!--" in a string would end it or
+    # change how the page parses it (JSON reads the escapes as the characters)
+    text = json.dumps(payload, separators=(",", ":"), allow_nan=False)
+    for char, escape in (("<", "\\u003c"), (">", "\\u003e"), ("&", "\\u0026")):
+        text = text.replace(char, escape)
     return (
         '<section id="event-browser">\n'
         f'<script type="application/json" id="event-data">{text}</script>\n'
@@ -160,7 +168,8 @@ def _asset(suffix: str) -> str:
 
 
 def _decisions(compare_dir) -> tuple[pd.DataFrame | None, dict | None]:
-    if compare_dir is None or not (Path(compare_dir) / "decisions.parquet").is_file():
+    needed = ("decisions.parquet", "monitor.toml")
+    if compare_dir is None or not all((Path(compare_dir) / f).is_file() for f in needed):
         return None, None
     decisions = pd.read_parquet(Path(compare_dir) / "decisions.parquet").set_index("event_id")
     config = load_monitor_config(Path(compare_dir) / "monitor.toml").decision
@@ -241,8 +250,10 @@ def _detail(samples, event, model: RobotModel, predictions, decided, branches) -
     ticks = frame_ticks(t, 1.0, 1.0 / SPACING, MOST_TICKS)
     t0 = float(event["t_first_contact"]) if np.isfinite(event["t_first_contact"]) else t[0]
     force = samples["contact_force"].to_numpy(float)
-    # each tick shows the peak since the tick before it
-    peak = np.maximum.reduceat(np.nan_to_num(force), np.concatenate([[0], ticks[1:]]))
+    # each tick shows the peak since the tick before it: bins (tick_k-1, tick_k]
+    peak = np.maximum.reduceat(
+        np.nan_to_num(force[: ticks[-1] + 1]), np.concatenate([[0], ticks[:-1] + 1])
+    )
     F_hat = samples[["F_ext_hat_x", "F_ext_hat_y"]].to_numpy(float)[ticks]
     F_true = samples[["F_ext_true_x", "F_ext_true_y"]].to_numpy(float)[ticks]
     x = samples[["x_true_x", "x_true_y", "x_true_phi"]].to_numpy(float)[ticks]
@@ -297,12 +308,12 @@ def _ms_after(t: float, t0: float) -> int | None:
 
 
 def _branches(branches: pd.DataFrame, waited: float) -> dict:
-    """The reaction branches from the last decision instant at or before ``waited``
-    after detection (the instant the decided reaction starts from)."""
+    """The reaction branches from the decision instant nearest ``waited`` after detection:
+    those the danger labels judged the decision by (:mod:`prcontact.safety.labels`)."""
     if branches.empty:
         return {"at_ms": None, "rows": []}
     instants = np.sort(branches["t_after_detection"].unique())
-    at = instants[max(np.searchsorted(instants, waited + 1e-9) - 1, 0)]
+    at = instants[np.abs(waited - instants).argmin()]
     rows = branches[branches["t_after_detection"] == at]
     table = pd.DataFrame(
         {

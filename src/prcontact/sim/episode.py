@@ -391,10 +391,13 @@ def run_event(
         tick = sorted(forks)[logged_decision]
         after = slice(tick + 1, min(k, tick + 1 + branch_ticks))
         branch_logs[("none", "")] = pd.DataFrame({n: v[after] for n, v in columns.items()})
+        failed = {(r.name, v) for r, v, b in forks[tick] if b.failure}
         for key, recorder in branch_recorders.items():
             branch = recorder.columns()
-            # a branch the watchdogs stopped has its ticks up to the fault
-            done = slice(tick + 1, tick + 1 + int(np.count_nonzero(branch["t"][tick + 1 :])))
+            # a branch the watchdogs stopped has its ticks before the fault (the row of the
+            # tick that failed may be partly written)
+            ticks = int(np.count_nonzero(branch["t"][tick + 1 :])) - (key in failed)
+            done = slice(tick + 1, tick + 1 + max(ticks, 0))
             branch_logs[key] = pd.DataFrame({n: v[done] for n, v in branch.items()})
     counterfactuals = pd.DataFrame(rows, columns=COUNTERFACTUAL_COLUMNS)
     return EventResult(samples, event, counterfactuals, branch_logs)
