@@ -142,9 +142,7 @@ def animate(
     ValueError
         For another suffix, an empty log, or decisions of other ticks than the log's.
     """
-    path = Path(path)
-    if path.suffix not in FORMATS:
-        raise ValueError(f"{path}: an animation is written as {' or '.join(FORMATS)}")
+    path = _animation_path(path)
     t = log["t"].to_numpy(dtype=float)
     if decisions is not None and not np.array_equal(decisions["t"].to_numpy(float), t):
         raise ValueError(
@@ -245,12 +243,7 @@ def animate(
             cursor.set_xdata([t[k], t[k]])
 
     moving = [*cursors, arrows, star, status, *scene_artists]
-    try:
-        frames = _render(fig, moving, update, len(ticks), progress)
-    finally:
-        plt.close(fig)
-    write = _write_gif if path.suffix == ".gif" else _write_mp4
-    return write_with(path, lambda tmp: write(tmp, frames, fps))
+    return _write(fig, moving, update, len(ticks), progress, path, fps)
 
 
 def animate_branches(
@@ -295,9 +288,7 @@ def animate_branches(
     ValueError
         For another suffix, no branch, or an empty log.
     """
-    path = Path(path)
-    if path.suffix not in FORMATS:
-        raise ValueError(f"{path}: an animation is written as {' or '.join(FORMATS)}")
+    path = _animation_path(path)
     if not branches or before.empty:
         raise ValueError("an animation of branches needs the log before them and a branch")
     longest = max(len(b) for b in branches.values())
@@ -362,12 +353,7 @@ def animate_branches(
         when = "before" if t[k] <= fork else "after"
         status.set_text(f"t = {t[k]:.3f} s, {1000 * abs(t[k] - fork):.0f} ms {when} the decision")
 
-    try:
-        frames = _render(fig, moving, update, len(ticks), progress)
-    finally:
-        plt.close(fig)
-    write = _write_gif if path.suffix == ".gif" else _write_mp4
-    return write_with(path, lambda tmp: write(tmp, frames, fps))
+    return _write(fig, moving, update, len(ticks), progress, path, fps)
 
 
 def _scene(
@@ -412,6 +398,23 @@ def _scene(
         platform.set_xy(C[frame])
 
     return draw, [*active, *passive, elbows, platform]
+
+
+def _animation_path(path: str | Path) -> Path:
+    path = Path(path)
+    if path.suffix not in FORMATS:
+        raise ValueError(f"{path}: an animation is written as {' or '.join(FORMATS)}")
+    return path
+
+
+def _write(fig, moving: list, update, n: int, progress, path: Path, fps: float) -> Path:
+    """Render the ``n`` frames, close the figure, and write them atomically to ``path``."""
+    try:
+        frames = _render(fig, moving, update, n, progress)
+    finally:
+        plt.close(fig)
+    write = _write_gif if path.suffix == ".gif" else _write_mp4
+    return write_with(path, lambda tmp: write(tmp, frames, fps))
 
 
 def _render(fig, moving: list, update, n: int, progress=None) -> list[np.ndarray]:

@@ -196,8 +196,8 @@
     detail.appendChild(facts);
     const panels = document.createElement("div"); panels.className = "eb-panels";
     const left = document.createElement("div"), right = document.createElement("div");
-    const markers = [{at: d.detected_ms, colour: "#1f77b4"},
-      {at: dec ? dec.at_ms : null, colour: "#000"}];
+    const markers = [{at: 0, colour: "#9467bd"}, {at: d.detected_ms, colour: "#1f77b4"},
+      {at: dec ? dec.at_ms : null, colour: "#000"}, {at: d.end_ms, colour: "#999"}];
     const limit = d.limit === null ? [] : [{values: d.t.map(() => d.limit), colour: "#d62728",
       dash: "4,3", clip: true}];
     const forces = chart(d.t, [...limit, {values: d.force, colour: "#9467bd"},
@@ -208,6 +208,10 @@
     left.appendChild(legend([["#9467bd", "contact force"],
       ["#d62728", "ISO/TS 15066 limit" + (d.limit === null ? "" : " (" + d.limit + " N)")],
       ["#555", "|F_ext| true"], ["#1f77b4", "|F_ext_hat|"]]));
+    const when = document.createElement("div"); when.className = "eb-legend";
+    when.textContent = "dashed: first contact (purple), detection (blue), decision (black), "
+      + "end of the contact (grey)";
+    left.appendChild(when);
     if (d.p) {
       const th = D.policy ? [
         {values: d.t.map(() => D.policy.t_low), colour: "#17becf", dash: "2,3"},

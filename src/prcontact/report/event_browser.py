@@ -223,9 +223,8 @@ def _table(data: Dataset, predictions, decisions) -> pd.DataFrame:
         name = d["reaction"].replace("", "zero-g fallback")
         table.loc[d.index, "decision"] = name
         table.loc[d.index, "waited_ms"] = (1000 * d["waited"]).round(0)
-        outcome = "outcome_harm" if "outcome_harm" in d else None
-        if outcome is not None:
-            table.loc[d.index, "outcome"] = d[outcome]
+        if "outcome_harm" in d:
+            table.loc[d.index, "outcome"] = d["outcome_harm"]
     failed = e["failure"].astype(str) != ""
     table.loc[failed, "decision"] = "failed: " + e.loc[failed, "failure"].astype(str)
     return table.reset_index(drop=True)
