@@ -334,8 +334,8 @@ the row), and click an event for its contact force against the ISO/TS 15066 limi
 observer's estimate, p(clamping) and the evidence since detection on the held-out
 predictions, the decision of the recommended monitor policy (<code>compare/monitor.toml</code>,
 one decision per contact, its outcome judged by the harm definition), and what each
-counterfactual reaction would have done from the instant the decided one started (the
-decided one in bold). The animation shows the robot at its true pose at a quarter of real
+counterfactual reaction would have done from the decision instant nearest the decision,
+the branches its outcome was judged by (the decided one in bold). The animation shows the robot at its true pose at a quarter of real
 time, the red dot the contact point while the body part touches.</p>
 <p class="eb-controls">
 <label>Filter <input id="eb-filter" type="search" placeholder="words in any column"></label>
