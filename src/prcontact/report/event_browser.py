@@ -335,8 +335,9 @@ observer's estimate, p(clamping) and the evidence since detection on the held-ou
 predictions, the decision of the recommended monitor policy (<code>compare/monitor.toml</code>,
 one decision per contact, its outcome judged by the harm definition), and what each
 counterfactual reaction would have done from the decision instant nearest the decision,
-the branches its outcome was judged by (the decided one in bold). The animation shows the robot at its true pose at a quarter of real
-time, the red dot the contact point while the body part touches.</p>
+the branches its outcome was judged by (the decided one in bold). The animation shows the
+robot at its true pose at a quarter of real time, the red dot the contact point while the
+body part touches.</p>
 <p class="eb-controls">
 <label>Filter <input id="eb-filter" type="search" placeholder="words in any column"></label>
 <label>case <select id="eb-case"><option value="">all</option></select></label>
