@@ -105,6 +105,20 @@ def test_conformal_p_values_cover_each_class_at_its_level():
     calibration, test = draw(4000), draw(20000)
     p = conformal_p_values(calibration, test, "p_clamping")
     assert p.shape == (len(test), 2) and (p > 0).all() and (p <= 1).all()
+    # the same numbers as crepes' Mondrian conformal classifier without smoothing, with
+    # ties between calibration and test scores as rounded probabilities give them
+    from crepes import ConformalClassifier
+
+    rounded = calibration.assign(p_clamping=calibration["p_clamping"].round(2))
+    y_cal = (rounded["contact_type"] == "clamping").to_numpy().astype(int)
+    p_cal = rounded["p_clamping"].to_numpy()
+    reference = ConformalClassifier().fit(np.where(y_cal == 1, 1 - p_cal, p_cal), bins=y_cal)
+    tied = test.iloc[:2000].assign(p_clamping=test["p_clamping"].iloc[:2000].round(2))
+    mine = conformal_p_values(rounded, tied, "p_clamping")
+    scores = np.column_stack([tied["p_clamping"], 1 - tied["p_clamping"]])
+    for c in (0, 1):
+        expected = reference.predict_p(scores, np.full(len(tied), c), smoothing=False)[:, c]
+        np.testing.assert_array_equal(mine[:, c], expected)
     truth = (test["contact_type"] == "clamping").to_numpy().astype(int)
     for c in (0, 1):
         for epsilon in (0.05, 0.2):

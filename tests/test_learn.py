@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from sklearn.base import clone
-from sklearn.model_selection import GridSearchCV
+from sklearn.model_selection import GridSearchCV, LeaveOneGroupOut
 
 from prcontact.learn.ablation import (
     COLLISION,
@@ -20,8 +20,9 @@ from prcontact.learn.ablation import (
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier, paper_grid
 from prcontact.learn.evaluate import (
     TrainingConfig,
-    grid_search,
     leave_one_configuration_out,
+    run_searches,
+    search_plan,
     spatial_blocks,
 )
 from prcontact.learn.features import InputFeatures, line_of_action_distances, pose_features
@@ -336,31 +337,61 @@ def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
         leave_one_configuration_out(with_history.assign(configuration="a"), robot, config)
 
 
+def test_planned_searches_choose_and_score_as_grid_search_cv(robot):
+    """Searches sharing one pool score, rank and choose as scikit-learn's GridSearchCV,
+    its refit is theirs, and their fold networks are the fits without each unit."""
+    samples = synthetic_samples(n=500, configurations=("a", "b", "c"))
+    y = (samples["contact_type"] == "clamping").to_numpy().astype(int)
+    groups = samples["configuration"].to_numpy()
+    config = TrainingConfig(n_jobs=2, cv_blocks=0)
+    pipe = contact_type_classifier(max_iter=40)
+    clamped = samples[y == 1]
+    plans = [
+        search_plan(pipe, samples, y, groups, config),
+        search_plan(
+            chain_classifier(robot, max_iter=40), clamped, clamped["chain"], groups[y == 1], config
+        ),
+    ]
+    results = run_searches(plans, config)
+    for plan, result in zip(plans, results, strict=True):
+        reference = GridSearchCV(
+            plan.pipeline, plan.grid, scoring="balanced_accuracy", cv=LeaveOneGroupOut()
+        ).fit(plan.X, plan.y, groups=plan.groups)
+        np.testing.assert_array_equal(result.mean_scores, reference.cv_results_["mean_test_score"])
+        np.testing.assert_array_equal(result.ranks, reference.cv_results_["rank_test_score"])
+        assert result.best_params == reference.best_params_
+        refit = clone(result.best_estimator()).fit(plan.X, plan.y)
+        np.testing.assert_array_equal(
+            refit.predict_proba(plan.X), reference.best_estimator_.predict_proba(plan.X)
+        )
+        assert plan.fold_names == ["a", "b", "c"]
+        kept = plan.X["configuration"] != "b"
+        without_b = clone(result.best_estimator()).fit(plan.X[kept], plan.y[kept.to_numpy()])
+        np.testing.assert_array_equal(
+            result.fold_model("b").predict_proba(plan.X), without_b.predict_proba(plan.X)
+        )
+    table = results[0].table("all", "contact_type")
+    assert table["chosen"].sum() >= 1 and len(table) == len(plans[0].candidates)
+
+
 @pytest.mark.slow
 def test_grid_search_runs_on_a_dask_cluster():
     distributed = pytest.importorskip("distributed")
-    from prcontact.learn.evaluate import grid_search
 
     X = synthetic_samples(n=400)
     y = (X["contact_type"] == "clamping").to_numpy().astype(int)
     groups = X["configuration"].to_numpy()
-    local = grid_search(
-        contact_type_classifier(max_iter=60), X, y, groups, TrainingConfig(n_jobs=1)
+    pipe = contact_type_classifier(max_iter=60)
+    (local,) = run_searches(
+        [search_plan(pipe, X, y, groups, TrainingConfig(n_jobs=1))], TrainingConfig(n_jobs=1)
     )
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
-        remote = grid_search(
-            contact_type_classifier(max_iter=60),
-            X,
-            y,
-            groups,
-            TrainingConfig(scheduler=cluster.scheduler_address),
-        )
-    assert remote.best_params_ == local.best_params_
-    np.testing.assert_allclose(
-        remote.cv_results_["mean_test_score"], local.cv_results_["mean_test_score"]
-    )
+        config = TrainingConfig(scheduler=cluster.scheduler_address)
+        (remote,) = run_searches([search_plan(pipe, X, y, groups, config)], config)
+    assert remote.best_params == local.best_params
+    np.testing.assert_allclose(remote.mean_scores, local.mean_scores)
 
 
 def test_spatial_blocks_group_nearby_configurations():
@@ -386,23 +417,21 @@ def test_spatial_blocks_group_nearby_configurations():
 
 def test_grid_search_folds_by_block_when_asked(robot):
     samples = synthetic_samples(n=600, configurations=("a", "b", "c", "d", "e", "f"))
-    config = TrainingConfig(n_jobs=1, cv_blocks=3)
-    search = grid_search(
-        contact_type_classifier(),
-        samples,
-        samples["contact_type"] == "clamping",
-        samples["configuration"].to_numpy(),
-        config,
+    y = (samples["contact_type"] == "clamping").to_numpy().astype(int)
+    configurations = samples["configuration"].to_numpy()
+    plan = search_plan(
+        contact_type_classifier(), samples, y, configurations, TrainingConfig(cv_blocks=3)
     )
-    assert search.n_splits_ == 3
-    search = grid_search(
-        contact_type_classifier(),
-        samples,
-        samples["contact_type"] == "clamping",
-        samples["configuration"].to_numpy(),
-        TrainingConfig(n_jobs=1, cv_blocks=0),
+    assert len(plan.splits) == 3 and all(n.startswith("block_") for n in plan.fold_names)
+    plan = search_plan(
+        contact_type_classifier(), samples, y, configurations, TrainingConfig(cv_blocks=0)
     )
-    assert search.n_splits_ == 6  # one fold per configuration, as the paper
+    assert plan.fold_names == list("abcdef")  # one fold per configuration, as the paper
+    one = samples.assign(configuration="a")
+    plan = search_plan(contact_type_classifier(), one, y, one["configuration"], TrainingConfig())
+    assert plan.fold_names == ["events_0", "events_1"]  # one configuration: whole events
+    for train, test in plan.splits:
+        assert not set(one["event_id"].iloc[train]) & set(one["event_id"].iloc[test])
 
 
 def test_held_out_blocks_keep_each_samples_configuration(robot):

@@ -109,7 +109,7 @@ def evaluation_dir(tmp_path_factory):
         "reactions": {"retraction_distance": 0.05, "opening_angle_rad": 0.1745},
         "accuracy": accuracies(predictions),
         "seconds": {
-            "grid_searches": {c: 1.0 for c in CONFIGURATIONS},
+            "training": {"grid searches": 1.0, "networks": 1.0},
             "train_total": 2.0,
             "total": 2.5,
         },

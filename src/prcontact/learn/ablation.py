@@ -25,7 +25,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
 from prcontact.learn.classifiers import mlp
-from prcontact.learn.evaluate import TrainingConfig, _backend, held_out_units
+from prcontact.learn.evaluate import TrainingConfig, _backend, held_out_units, training_samples
 from prcontact.learn.features import InputFeatures
 from prcontact.monitor.networks import (
     CHAIN_INPUTS,
@@ -177,8 +177,8 @@ def feature_ablation(
     data, units = held_out_units(samples, config)
     tasks = []
     for held_out in units:
-        is_test = (data["configuration"] == held_out).to_numpy()
-        train, test = data[~is_test].iloc[:: config.decimate], data[is_test]
+        train = training_samples(data, held_out, config.decimate)
+        test = data[(data["configuration"] == held_out).to_numpy()]
         for network, variants in VARIANTS.items():
             for variant, features in variants.items():
                 for seed in range(config.random_state, config.random_state + SEEDS):

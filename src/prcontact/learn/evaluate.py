@@ -20,10 +20,10 @@ from sklearn.base import clone
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.frozen import FrozenEstimator
 from sklearn.mixture import GaussianMixture
-from sklearn.model_selection import GridSearchCV, GroupKFold, LeaveOneGroupOut
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
+from prcontact.learn import search
 from prcontact.learn.classifiers import (
     chain_classifier,
     contact_type_classifier,
@@ -35,6 +35,7 @@ from prcontact.learn.features import (
     add_time_course,
     check_time_course_history,
 )
+from prcontact.learn.search import SearchPlan, SearchResult
 from prcontact.monitor.networks import F_EXT_HAT
 from prcontact.robot.parameters import RobotParameters
 
@@ -70,7 +71,7 @@ class TrainingConfig:
         training ones; else, and for 0, one configuration each (the paper's).
     learning_curve : tuple of int
         Numbers of training configurations of the learning curve
-        (:func:`learning_curve_predictions`), each below the number the held-out unit
+        (:func:`learning_curve_tasks`), each below the number the held-out unit
         leaves for training; the curve's last point is the evaluation itself (all of
         them). Empty for none.
     feature_ablation : bool
@@ -121,14 +122,15 @@ def _backend(scheduler: str | None):
         yield
 
 
-def grid_search(
+def search_plan(
     pipeline: Pipeline,
     X: pd.DataFrame,
     y: np.ndarray,
     groups: np.ndarray,
     config: TrainingConfig,
-) -> GridSearchCV:
-    """Fit ``pipeline`` with the configured grid, one fold per group (configuration).
+) -> SearchPlan:
+    """The configured grid over ``pipeline``, one fold per group (configuration), or per
+    spatial block of them (``config.cv_blocks``) once there are more configurations.
 
     Parameters
     ----------
@@ -141,29 +143,35 @@ def grid_search(
     groups : numpy.ndarray
         Configuration of each sample.
     config : TrainingConfig
-        Grid, parallelism.
+        Grid, ``cv_blocks``.
 
     Returns
     -------
-    sklearn.model_selection.GridSearchCV
-        Fitted; ``best_estimator_`` is refitted on all of ``X``.
+    SearchPlan
+        To run with :func:`run_searches`.
     """
     if 0 < config.cv_blocks < len(np.unique(groups)):
         groups = spatial_blocks(X, groups, config.cv_blocks, config.random_state)
-    search = GridSearchCV(
-        clone(pipeline),
-        GRIDS[config.grid](),
-        scoring="balanced_accuracy",
-        cv=LeaveOneGroupOut() if len(np.unique(groups)) > 1 else GroupKFold(2),
-        n_jobs=config.n_jobs,
-        refit=True,
-        error_score="raise",
-    )
-    if len(np.unique(groups)) == 1:  # one configuration: folds of whole events instead
-        groups = X["event_id"].to_numpy()
+    return SearchPlan(clone(pipeline), GRIDS[config.grid](), X, y, groups)
+
+
+def run_searches(plans: list[SearchPlan], config: TrainingConfig) -> list[SearchResult]:
+    """The fits of all ``plans`` in one pool (``n_jobs``, or the Dask ``scheduler``).
+
+    Parameters
+    ----------
+    plans : list of SearchPlan
+        The searches.
+    config : TrainingConfig
+        ``n_jobs``, ``scheduler``.
+
+    Returns
+    -------
+    list of SearchResult
+        In the order of ``plans``.
+    """
     with _backend(config.scheduler):
-        search.fit(X, y, groups=groups)
-    return search
+        return search.run_searches(plans, config.n_jobs)
 
 
 # a platform rotation counts with the coupling radius (m/rad), as the retraction's path
@@ -230,7 +238,8 @@ class Evaluation:
         Grid-search results: held-out configuration, model, parameters, mean fold score,
         whether it was chosen.
     seconds : dict
-        Wall time of the grid searches per held-out configuration.
+        Wall time of the grid searches (every held-out unit's, in one pool) and of the
+        networks the predictions need (``grid searches``, ``networks``).
     inner_predictions : pandas.DataFrame or None
         For each held-out configuration (``outer``), predictions of each training
         configuration by models fitted on the other training configurations only, with
@@ -238,7 +247,7 @@ class Evaluation:
         data to tune and certify decision policies on.
     curve_predictions, curve_inner_predictions : pandas.DataFrame or None
         The learning curve's held-out and inner predictions
-        (:func:`learning_curve_predictions`), with ``training_configurations`` and
+        (:func:`learning_curve_tasks`), with ``training_configurations`` and
         ``every_configuration`` (the evaluation's own predictions, trained on all the
         training configurations of their held-out unit).
     """
@@ -251,30 +260,21 @@ class Evaluation:
     curve_inner_predictions: pd.DataFrame | None = None
 
 
-def _search_table(search: GridSearchCV, held_out: str, model: str) -> pd.DataFrame:
-    r = search.cv_results_
-    return pd.DataFrame(
-        {
-            "held_out": held_out,
-            "model": model,
-            "alpha": [p["mlp__alpha"] for p in r["params"]],
-            "hidden": [str(p["mlp__hidden_layer_sizes"]) for p in r["params"]],
-            "mean_score": r["mean_test_score"],
-            "chosen": r["rank_test_score"] == 1,
-        }
-    )
+# the networks every evaluation searches, by name: their prediction-column suffix
+SEARCHED = {"contact_type": "", "contact_type_time_course": "_time_course", "chain": None}
 
 
-def fit_models(
+def network_searches(
     train: pd.DataFrame, robot: RobotParameters, config: TrainingConfig
-) -> tuple[GridSearchCV, GridSearchCV]:
-    """Grid-search the paper's two classifiers on training samples (the time-course
-    network: :func:`contact_search`).
+) -> dict[str, SearchPlan]:
+    """The grid searches of the three networks on training samples: the paper's
+    contact-type network, the time-course one, and the chain network on the clampings.
 
     Parameters
     ----------
     train : pandas.DataFrame
-        Classified samples of the training configurations (already decimated).
+        Classified samples of the training configurations (already decimated, with the
+        time course).
     robot : RobotParameters
         The robot's model.
     config : TrainingConfig
@@ -282,55 +282,55 @@ def fit_models(
 
     Returns
     -------
-    tuple of GridSearchCV
-        Contact-type search, chain search (fitted on the clamping samples).
+    dict of str to SearchPlan
+        Keyed as :data:`SEARCHED`.
     """
-    contact = contact_search(train, config, False, robot)
-    clamped = train[train["contact_type"] == "clamping"]
-    chain = grid_search(
+    configurations = train["configuration"].astype(str).to_numpy()
+    plans = {}
+    for name, suffix in SEARCHED.items():
+        if suffix is None:
+            continue
+        pipeline = contact_type_classifier(
+            random_state=config.random_state, time_course=bool(suffix), robot=robot
+        )
+        plans[name] = search_plan(pipeline, train, _is_clamping(train), configurations, config)
+    clamped = train["contact_type"] == "clamping"
+    plans["chain"] = search_plan(
         chain_classifier(robot, random_state=config.random_state),
-        clamped,
-        clamped["chain"].to_numpy().astype(int),
-        clamped["configuration"].astype(str).to_numpy(),
+        train[clamped],
+        train.loc[clamped, "chain"].to_numpy().astype(int),
+        configurations[clamped.to_numpy()],
         config,
     )
-    return contact, chain
+    return plans
 
 
 def _is_clamping(samples: pd.DataFrame) -> np.ndarray:
     return (samples["contact_type"] == "clamping").to_numpy().astype(int)
 
 
-def contact_search(
-    train: pd.DataFrame, config: TrainingConfig, time_course: bool, robot: RobotParameters
-) -> GridSearchCV:
-    """The grid search of a contact-type network over the training configurations.
+def network_fit(network: str, model: Pipeline, train: pd.DataFrame) -> tuple:
+    """How a network of :data:`SEARCHED` is fitted on training samples: the contact-type
+    networks on all of them, the chain network on their clampings.
 
     Parameters
     ----------
+    network : str
+        A name of :data:`SEARCHED`.
+    model : sklearn.pipeline.Pipeline
+        The network (cloned here).
     train : pandas.DataFrame
-        Training samples (with the time course, for the time-course network).
-    config : TrainingConfig
-        Grid, folds, parallelism.
-    time_course : bool
-        The time-course network instead of the paper's.
-    robot : RobotParameters
-        The robot's model (the pose features).
+        Training samples.
 
     Returns
     -------
-    sklearn.model_selection.GridSearchCV
-        The fitted search.
+    tuple
+        ``(estimator, X, y)`` for :func:`fit_all`.
     """
-    return grid_search(
-        contact_type_classifier(
-            random_state=config.random_state, time_course=time_course, robot=robot
-        ),
-        train,
-        _is_clamping(train),
-        train["configuration"].astype(str).to_numpy(),
-        config,
-    )
+    if SEARCHED[network] is None:
+        clamped = train[train["contact_type"] == "clamping"]
+        return clone(model), clamped, clamped["chain"].to_numpy().astype(int)
+    return clone(model), train, _is_clamping(train)
 
 
 def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
@@ -353,32 +353,11 @@ def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
     return p
 
 
-def fit_ensemble(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) -> list[Pipeline]:
-    """A deep ensemble of the chosen architecture.
+def ensemble_fits(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) -> list[tuple]:
+    """The fits of a deep ensemble of the chosen architecture, for :func:`fit_all`.
 
     Member ``m`` has its own initial weights (seed ``random_state + 1 + m``) and is fitted
     on a bootstrap sample of the training events (whole events, never single samples).
-    Members are fitted in parallel (``n_jobs``); the draws do not depend on it.
-
-    Parameters
-    ----------
-    model : sklearn.pipeline.Pipeline
-        The chosen contact-type classifier (its hyper-parameters are kept).
-    train : pandas.DataFrame
-        Training samples.
-    config : TrainingConfig
-        ``ensemble_members``, ``random_state`` and ``n_jobs``.
-
-    Returns
-    -------
-    list of sklearn.pipeline.Pipeline
-        The fitted members.
-    """
-    return fit_all(ensemble_fits(model, train, config), config)
-
-
-def ensemble_fits(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) -> list[tuple]:
-    """The fits of :func:`fit_ensemble`'s members, for :func:`fit_all`.
 
     Parameters
     ----------
@@ -392,8 +371,8 @@ def ensemble_fits(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) 
     Returns
     -------
     list of tuple
-        ``(member, its samples, their labels)``, member ``m`` seeded ``random_state + 1 +
-        m``.
+        ``(member, training samples, labels, the rows drawn)``, member ``m`` seeded
+        ``random_state + 1 + m``.
     """
     rng = np.random.default_rng(config.random_state)
     events = train["event_id"].to_numpy()
@@ -409,18 +388,19 @@ def ensemble_fits(model: Pipeline, train: pd.DataFrame, config: TrainingConfig) 
             )
             y = _is_clamping(train.iloc[rows])
         member = clone(model).set_params(mlp__random_state=config.random_state + 1 + m)
-        fits.append((member, train.iloc[rows], y))
+        fits.append((member, train, y, rows))
     return fits
 
 
 def fit_all(fits: list[tuple], config: TrainingConfig) -> list[Pipeline]:
-    """Fit unfitted estimators on their data, in parallel (``n_jobs``; one pool for all,
-    so that a list of small fits keeps every core busy).
+    """Fit unfitted estimators on their data in one pool (``n_jobs``, or the Dask
+    ``scheduler``), so that a list of small fits keeps every core busy; each distinct fit
+    once (:func:`prcontact.learn.search.fit_unique`).
 
     Parameters
     ----------
     fits : list of tuple
-        ``(estimator, X, y)``.
+        ``(estimator, X, y)``, or ``(estimator, X, y, rows)`` to fit on ``X.iloc[rows]``.
     config : TrainingConfig
         ``n_jobs``, ``scheduler``.
 
@@ -430,13 +410,7 @@ def fit_all(fits: list[tuple], config: TrainingConfig) -> list[Pipeline]:
         The fitted estimators, in the order of ``fits``.
     """
     with _backend(config.scheduler):
-        return joblib.Parallel(n_jobs=config.n_jobs)(
-            joblib.delayed(_fit)(estimator, X, y) for estimator, X, y in fits
-        )
-
-
-def _fit(estimator, X, y):
-    return estimator.fit(X, y)
+        return search.fit_unique(fits, config.n_jobs)
 
 
 def unfamiliarity(train: pd.DataFrame, samples: pd.DataFrame, random_state: int = 0) -> np.ndarray:
@@ -499,10 +473,6 @@ def temperature_scaled(
     return calibrated.fit(calibration, y).predict_proba(samples)[:, 1]
 
 
-# prediction-column suffix -> contact-type network with the time-course features
-CONTACT_MODELS = {"": False, "_time_course": True}
-
-
 def held_out_units(samples: pd.DataFrame, config: TrainingConfig) -> tuple[pd.DataFrame, list]:
     """The classified samples with their time course, and the units held out in turn.
 
@@ -543,11 +513,38 @@ def held_out_units(samples: pd.DataFrame, config: TrainingConfig) -> tuple[pd.Da
     return data, configurations
 
 
+def training_samples(data: pd.DataFrame, held_out: str, decimate: int) -> pd.DataFrame:
+    """The training samples when unit ``held_out`` is held out: every ``decimate``-th
+    classified sample of the data, outside that unit.
+
+    The samples are thinned before a unit is left out, so a sample is trained on in every
+    split that trains on its unit, and two splits that train on the same units (an inner
+    fold of one held-out unit and of another) train on the same samples: their fits are
+    one (:func:`prcontact.learn.search.fit_unique`).
+
+    Parameters
+    ----------
+    data : pandas.DataFrame
+        The classified samples (:func:`held_out_units`).
+    held_out : str
+        The unit left out (``data["configuration"]``).
+    decimate : int
+        Keep every ``decimate``-th sample.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Those rows (index kept).
+    """
+    decimated = data.iloc[::decimate]
+    return decimated[(decimated["configuration"] != held_out).to_numpy()]
+
+
 def leave_one_configuration_out(
     samples: pd.DataFrame,
     robot: RobotParameters,
     config: TrainingConfig,
-    on_unit: Callable[[str, int], None] | None = None,
+    on_step: Callable[[str, int], None] | None = None,
 ) -> Evaluation:
     """Train on all configurations but one and predict it, for each in turn; with
     ``config.cv_blocks``, the same over spatial blocks of configurations
@@ -568,8 +565,9 @@ def leave_one_configuration_out(
         The robot's model.
     config : TrainingConfig
         Training settings.
-    on_unit : callable, optional
-        ``on_unit(unit, units)`` after each held-out unit (its name, how many there are),
+    on_step : callable, optional
+        ``on_step(step, steps)`` after the grid searches and after the networks (the
+        step's name, how many there are),
         for progress.
 
     Returns
@@ -578,68 +576,77 @@ def leave_one_configuration_out(
         Held-out predictions, grid-search tables, timings.
     """
     data, configurations = held_out_units(samples, config)
-    predictions, searches, seconds, inner_predictions, curve = [], [], {}, [], []
-    for held_out in configurations:
-        t0 = time.perf_counter()
-        is_test = (data["configuration"] == held_out).to_numpy()
-        train = data[~is_test].iloc[:: config.decimate]
+    trains = {unit: training_samples(data, unit, config.decimate) for unit in configurations}
+    # every grid search of every held-out unit in one pool, then every network the
+    # predictions need in another: no core waits at the end of one unit's search
+    t0 = time.perf_counter()
+    plans = {unit: network_searches(trains[unit], robot, config) for unit in configurations}
+    found = iter(run_searches([p for unit in plans.values() for p in unit.values()], config))
+    searched = {unit: {name: next(found) for name in plans[unit]} for unit in configurations}
+    seconds = {"grid searches": time.perf_counter() - t0}
+    if on_step is not None:
+        on_step("grid searches", 2)
+    t0 = time.perf_counter()
+    batch, curve_tasks, inner_units = _PredictionFits(config), {}, {}
+    for unit in configurations:
+        train, found = trains[unit], searched[unit]
+        chosen = {name: result.best_estimator() for name, result in found.items()}
+        # the held-out unit's networks refitted on every training sample; per fold inside
+        # the training units (out-of-fold predictions with the chosen hyper-parameters, for
+        # tuning decision policies without the held-out data) the search's own networks
+        # of that fold; with the deep ensembles of each
+        batch.add((unit, "held_out"), chosen, train)
+        inner_units[unit] = []
+        for inner in sorted(train["configuration"].astype(str).unique()):
+            fit_on = train[(train["configuration"] != inner).to_numpy()]
+            if fit_on.empty or fit_on["contact_type"].nunique() < 2:
+                continue
+            inner_units[unit].append(inner)
+            folds = {
+                name: result.fold_model(inner)
+                for name, result in found.items()
+                if inner in result.plan.fold_names
+            }
+            batch.add((unit, inner), {**chosen, **folds}, fit_on, fitted=set(folds))
+        if config.learning_curve:
+            curve_tasks[unit] = learning_curve_tasks(
+                data, unit, train, chosen["contact_type_time_course"], chosen["chain"], batch
+            )
+    batch.fit()
+    seconds["networks"] = time.perf_counter() - t0
+    if on_step is not None:
+        on_step("networks", 2)
+    predictions, searches, inner_predictions, curve = [], [], [], []
+    for unit in configurations:
+        is_test = (data["configuration"] == unit).to_numpy()
         test = data[is_test]
-        contact, chain = fit_models(train, robot, config)
-        chosen = {"": contact.best_estimator_}
-        for suffix, time_course in CONTACT_MODELS.items():
-            if time_course:
-                search = contact_search(train, config, time_course, robot)
-                chosen[suffix] = search.best_estimator_
-                searches.append(_search_table(search, held_out, f"contact_type{suffix}"))
-        seconds[held_out] = time.perf_counter() - t0
-        # the networks of the held-out unit and of each inner fold, in one pool: the
-        # held-out unit's ensembles, then per fold inside the training units (out-of-fold
-        # predictions with the chosen hyper-parameters, for tuning decision policies
-        # without the held-out data) its networks refitted and their ensembles
-        inner_folds = [
-            (inner, train[train["configuration"] != inner])
-            for inner in sorted(train["configuration"].astype(str).unique())
-        ]
-        inner_folds = [
-            (inner, fit_on)
-            for inner, fit_on in inner_folds
-            if not fit_on.empty and fit_on["contact_type"].nunique() > 1
-        ]
-        batch = _PredictionFits(config)
-        batch.add("held_out", chosen, chain.best_estimator_, train, refit=False)
-        for inner, fit_on in inner_folds:
-            batch.add(inner, chosen, chain.best_estimator_, fit_on, refit=True)
-        batch.fit()
-        table = batch.table("held_out", test, held_out)
+        table = batch.table((unit, "held_out"), test, unit)
         # temperature scaling on the training configurations' samples the fit left out
         # (every decimate-th sample trained; the others calibrate)
-        calibration = data[~is_test].drop(index=train.index)
+        calibration = data[~is_test].drop(index=trains[unit].index)
         table["p_clamping_temperature"] = temperature_scaled(
-            contact.best_estimator_, calibration, test
+            batch.network((unit, "held_out"), "contact_type"), calibration, test
         )
-        table["unfamiliarity"] = unfamiliarity(train, test, config.random_state)
+        table["unfamiliarity"] = unfamiliarity(trains[unit], test, config.random_state)
         predictions.append(table)
-        for inner, _ in inner_folds:
+        for inner in inner_units[unit]:
             held_in = data[(data["configuration"] == inner).to_numpy()]
-            inner_predictions.append(batch.table(inner, held_in, inner).assign(outer=held_out))
-        searches.append(_search_table(contact, held_out, "contact_type"))
-        searches.append(_search_table(chain, held_out, "chain"))
-        if config.learning_curve and "_time_course" in chosen:
-            fewer = learning_curve_predictions(
-                data, held_out, train, chosen["_time_course"], chain.best_estimator_, config
-            )
-            curve.extend(fewer)
-        if on_unit is not None:
-            on_unit(held_out, len(configurations))
+            table = batch.table((unit, inner), held_in, inner)
+            inner_predictions.append(table.assign(outer=unit))
+        searches += [r.table(unit, name) for name, r in searched[unit].items()]
+        curve += [
+            (kind, n, table if kind == "held_out" else table.assign(outer=unit))
+            for kind, n, table in curve_tables(curve_tasks.get(unit, []), batch)
+        ]
     inner = pd.concat(inner_predictions, ignore_index=True) if inner_predictions else None
     predictions = pd.concat(predictions, ignore_index=True)
-    curve_tables = _with_the_full_curve_point(curve, predictions, inner, data)
+    curve_tables_ = _with_the_full_curve_point(curve, predictions, inner, data)
     return Evaluation(
         predictions,
         pd.concat(searches, ignore_index=True),
         seconds,
         inner,
-        *curve_tables,
+        *curve_tables_,
     )
 
 
@@ -652,15 +659,16 @@ def _pose_configuration(samples: pd.DataFrame) -> pd.Series:
     return samples[column].astype(str)
 
 
-def learning_curve_predictions(
+def learning_curve_tasks(
     data: pd.DataFrame,
     held_out: str,
     train: pd.DataFrame,
     contact: Pipeline,
     chain: Pipeline,
-    config: TrainingConfig,
-) -> list[tuple[str, int, pd.DataFrame]]:
-    """Predictions of a held-out unit by networks trained on fewer configurations.
+    batch: _PredictionFits,
+) -> list[tuple]:
+    """The networks that predict a held-out unit trained on fewer configurations, added
+    to ``batch`` (their tables: :func:`curve_tables`, once it is fitted).
 
     For each ``n`` of ``config.learning_curve`` from 2 (one to tune on, one to fit) to
     below the number of training configurations, the time-course network (``contact``,
@@ -668,7 +676,8 @@ def learning_curve_predictions(
     network are fitted on ``n`` of them: the first ``n`` of one seeded permutation, so
     the sets are nested. They predict the held-out unit; and, to tune decision policies
     on those ``n`` alone, networks fitted on all but one of ``min(3, n)`` spatial blocks
-    of the ``n`` (:func:`spatial_blocks`) predict that block's samples.
+    of the ``n`` (:func:`spatial_blocks`) predict that block's samples. A training set
+    without both contact types, or without a clamping, is skipped.
 
     Parameters
     ----------
@@ -680,15 +689,17 @@ def learning_curve_predictions(
         The decimated training samples of the evaluation.
     contact, chain : sklearn.pipeline.Pipeline
         The chosen contact-type (time-course) and chain networks (refitted here).
-    config : TrainingConfig
-        Sizes, seed.
+    batch : _PredictionFits
+        Where the fits go (its ``config``: sizes, seed).
 
     Returns
     -------
-    list of (str, int, pandas.DataFrame)
-        ``("held_out" or "inner", n, predictions)``: prediction tables with
-        :data:`CURVE_PROBABILITY`, ``training_configurations`` (and ``outer`` for inner).
+    list of tuple
+        ``(kind, n, samples, unit, contact fit, chain fit)``: ``kind`` ``held_out`` or
+        ``inner``, the samples to predict and their unit's name, the fits' indices in
+        ``batch``.
     """
+    config = batch.config
     poses = _pose_configuration(train)
     order = np.random.default_rng(config.random_state).permutation(sorted(poses.unique()))
     test = data[(data["configuration"] == held_out).to_numpy()]
@@ -707,28 +718,37 @@ def learning_curve_predictions(
         for group in sorted(set(groups)):
             held_in = in_subset[groups == group]
             tasks.append(("inner", n, fit_on[fit_groups != group], held_in, group))
-    with _backend(config.scheduler):
-        fitted = joblib.Parallel(n_jobs=config.n_jobs)(
-            joblib.delayed(_fit_pair)(fit_on, contact, chain) for _, _, fit_on, _, _ in tasks
-        )
-    out = []
-    for (kind, n, _, samples, name), pair in zip(tasks, fitted, strict=True):
-        if pair is None:
+    planned = []
+    for kind, n, fit_on, samples, name in tasks:
+        if fit_on["contact_type"].nunique() < 2:  # also: no clamping for the chain
             continue
-        table = _curve_table(samples, name, *pair)
-        out.append((kind, n, table if kind == "held_out" else table.assign(outer=held_out)))
-    return out
+        fits = (
+            batch.add_fit(*network_fit("contact_type_time_course", contact, fit_on)),
+            batch.add_fit(*network_fit("chain", chain, fit_on)),
+        )
+        planned.append((kind, n, samples, name, *fits))
+    return planned
 
 
-def _fit_pair(fit_on: pd.DataFrame, contact: Pipeline, chain: Pipeline):
-    """Both networks refitted on ``fit_on``, or None if it lacks a class."""
-    clamped = fit_on[fit_on["contact_type"] == "clamping"]
-    if fit_on["contact_type"].nunique() < 2 or clamped.empty:
-        return None
-    return (
-        clone(contact).fit(fit_on, _is_clamping(fit_on)),
-        clone(chain).fit(clamped, clamped["chain"].astype(int)),
-    )
+def curve_tables(tasks: list[tuple], batch: _PredictionFits) -> list[tuple]:
+    """The learning curve's prediction tables of :func:`learning_curve_tasks`.
+
+    Parameters
+    ----------
+    tasks : list of tuple
+        From :func:`learning_curve_tasks`.
+    batch : _PredictionFits
+        Fitted.
+
+    Returns
+    -------
+    list of (str, int, pandas.DataFrame)
+        ``(kind, n, predictions)``, tables with :data:`CURVE_PROBABILITY`.
+    """
+    return [
+        (kind, n, _curve_table(samples, name, batch.fitted[contact], batch.fitted[chain]))
+        for kind, n, samples, name, contact, chain in tasks
+    ]
 
 
 def _curve_table(samples, configuration, contact, chain) -> pd.DataFrame:
@@ -807,40 +827,40 @@ def prediction_frame(
 
 
 class _PredictionFits:
-    """The networks behind prediction tables, fitted together (:func:`fit_all`): per
-    table the contact-type networks (refitted, or as given), the chain network, and a deep
-    ensemble of each contact-type network (:func:`ensemble_fits`)."""
+    """The networks behind prediction tables, fitted together in one pool
+    (:func:`fit_all`): per table the networks of :data:`SEARCHED` (fitted on the table's
+    training samples, or given fitted) and a deep ensemble of each contact-type network
+    (:func:`ensemble_fits`); and any other fit (:meth:`add_fit`)."""
 
     def __init__(self, config: TrainingConfig) -> None:
         self.config = config
         self.fits: list[tuple] = []
-        self.slots: dict[str, dict] = {}
+        self.slots: dict = {}
 
-    def _slot(self, estimator: Pipeline, X: pd.DataFrame, y: np.ndarray) -> int:
+    def add_fit(self, estimator: Pipeline, X: pd.DataFrame, y: np.ndarray) -> int:
+        """A clone of ``estimator`` to fit on ``X``, ``y``; its index in ``fitted``."""
         self.fits.append((clone(estimator), X, y))
         return len(self.fits) - 1
 
     def add(
         self,
-        name: str,
-        contact: dict[str, Pipeline],
-        chain: Pipeline,
+        name,
+        networks: dict[str, Pipeline],
         train: pd.DataFrame,
-        refit: bool,
+        fitted: frozenset[str] | set[str] = frozenset(),
     ) -> None:
-        """Networks for table ``name``, trained on ``train`` (the given ones if not
-        ``refit``)."""
-        slot = {"contact": {}, "chain": chain, "ensembles": {}}
-        if refit:
-            clamped = train[train["contact_type"] == "clamping"]
-            slot["chain"] = self._slot(chain, clamped, clamped["chain"].astype(int))
-        for suffix, model in contact.items():
-            slot["contact"][suffix] = (
-                self._slot(model, train, _is_clamping(train)) if refit else model
-            )
-            if self.config.ensemble_members:
+        """The networks of table ``name`` (keyed as :data:`SEARCHED`), fitted on
+        ``train`` (the chain network on its clampings) except those named in ``fitted``,
+        used as given; the ensembles always on ``train``."""
+        slot = {"networks": {}, "ensembles": {}}
+        for network, model in networks.items():
+            if network in fitted:
+                slot["networks"][network] = model
+            else:
+                slot["networks"][network] = self.add_fit(*network_fit(network, model, train))
+            if SEARCHED[network] is not None and self.config.ensemble_members:
                 members = ensemble_fits(model, train, self.config)
-                slot["ensembles"][suffix] = [len(self.fits) + i for i in range(len(members))]
+                slot["ensembles"][network] = [len(self.fits) + i for i in range(len(members))]
                 self.fits.extend(members)
         self.slots[name] = slot
 
@@ -848,23 +868,27 @@ class _PredictionFits:
         """Fit every network added."""
         self.fitted = fit_all(self.fits, self.config)
 
-    def _model(self, model: Pipeline | int) -> Pipeline:
+    def network(self, name, network: str) -> Pipeline:
+        """Table ``name``'s fitted ``network`` (a name of :data:`SEARCHED`)."""
+        model = self.slots[name]["networks"][network]
         return self.fitted[model] if isinstance(model, int) else model
 
-    def table(self, name: str, samples: pd.DataFrame, configuration: str) -> pd.DataFrame:
+    def table(self, name, samples: pd.DataFrame, configuration: str) -> pd.DataFrame:
         """The predictions of ``samples`` by table ``name``'s networks."""
         slot = self.slots[name]
-        chain = self._model(slot["chain"])
-        table = prediction_frame(samples, configuration, chain_probabilities(chain, samples))
+        p_chain = chain_probabilities(self.network(name, "chain"), samples)
+        table = prediction_frame(samples, configuration, p_chain)
         if "pose_configuration" in samples:  # held out by blocks: each sample's own
             table["pose_configuration"] = samples["pose_configuration"].astype(str).to_numpy()
-        for suffix, model in slot["contact"].items():
-            table[f"p_clamping{suffix}"] = self._model(model).predict_proba(samples)[:, 1]
-            if suffix in slot["ensembles"]:
+        for network, suffix in SEARCHED.items():
+            if suffix is None:
+                continue
+            table[f"p_clamping{suffix}"] = self.network(name, network).predict_proba(samples)[:, 1]
+            if network in slot["ensembles"]:
                 members = np.column_stack(
                     [
                         self.fitted[i].predict_proba(samples)[:, 1]
-                        for i in slot["ensembles"][suffix]
+                        for i in slot["ensembles"][network]
                     ]
                 )
                 table[f"p_clamping{suffix}_ensemble"] = members.mean(axis=1)

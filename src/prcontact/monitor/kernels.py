@@ -530,3 +530,33 @@ def monitor_after_stack(
     for j in range(3):
         finite = finite and math.isfinite(m[_P_CHAIN + j])
     return TICK_OK if finite else TICK_NON_FINITE_PROBABILITY
+
+
+@kernel("void", "f8[:, :]", "f8[:, :]", "b1[:]", "f8[:]", "f8", "i1[:, :]")
+def least_cost_choices(expected_harm, expected_optimal, known, prices, tie, out):
+    """The reaction of least cost ``price * expected_harm - expected_optimal`` of each
+    sample at each price, as :func:`prcontact.monitor.policy.least_cost_reactions`
+    defines it, in one pass without temporaries: the first reaction within ``tie`` of the
+    least, where the least is below ``-tie``. ``out`` (samples x prices) is -1 on entry
+    and stays so where nothing is chosen: a price that is not finite, a sample whose
+    probabilities are not (``known`` False: it costs 0), a NaN cost."""
+    for k in range(prices.shape[0]):
+        price = prices[k]
+        if not math.isfinite(price):
+            continue
+        for i in range(expected_harm.shape[0]):
+            if not known[i]:
+                continue
+            least = math.inf
+            for r in range(expected_harm.shape[1]):
+                cost = price * expected_harm[i, r] - expected_optimal[i, r]
+                if cost != cost:  # a NaN makes the least NaN: never below -tie
+                    least = math.nan
+                    break
+                least = min(least, cost)
+            if not least < -tie:
+                continue
+            for r in range(expected_harm.shape[1]):
+                if price * expected_harm[i, r] - expected_optimal[i, r] <= least + tie:
+                    out[i, k] = r
+                    break

@@ -26,6 +26,7 @@ from typing import Protocol
 import numpy as np
 
 from prcontact.control.reactions import CLASS_REACTIONS, Action
+from prcontact.monitor.kernels import least_cost_choices
 
 P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
 # the true classes an expected-harm table has a row for, in the order of the reactions of
@@ -497,18 +498,15 @@ def least_cost_reactions(
         price, -1 for none.
     """
     P = class_probabilities(p_clamping, p_chain)
-    expected_harm = P @ harm
-    expected_optimal = P * (1.0 - np.diag(harm))
-    known = np.isfinite(P).all(axis=1)
     out = np.full((len(P), len(prices)), -1, np.int8)
-    for k, price in enumerate(prices):
-        if not np.isfinite(price):
-            continue
-        cost = np.where(known[:, None], price * expected_harm - expected_optimal, 0.0)
-        least = cost.min(axis=1)
-        best = np.argmax(cost <= least[:, None] + TIE, axis=1)
-        react = least < -TIE
-        out[react, k] = best[react]
+    least_cost_choices(
+        np.ascontiguousarray(P @ harm),
+        np.ascontiguousarray(P * (1.0 - np.diag(harm))),
+        np.isfinite(P).all(axis=1),
+        np.asarray(prices, dtype=float),
+        TIE,
+        out,
+    )
     return out
 
 

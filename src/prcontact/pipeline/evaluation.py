@@ -39,11 +39,13 @@ from prcontact.learn.ablation import ablation_summary, feature_ablation
 from prcontact.learn.evaluate import (
     TrainingConfig,
     classified_samples,
-    contact_search,
-    fit_ensemble,
-    fit_models,
+    ensemble_fits,
+    fit_all,
     leave_one_configuration_out,
+    network_fit,
+    network_searches,
     prediction_frame,
+    run_searches,
 )
 from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import model_inputs, save_model
@@ -188,14 +190,18 @@ def train(
     classified = classified_samples(add_time_course(data.samples))
     check_time_course_history(data.samples, classified.index)
     train_set = classified.iloc[:: config.decimate]
-    with steps("training", 3, progress) as step:
-        contact, chain = fit_models(train_set, robot, config)
-        step("the paper's networks")
-        contact_time_course = contact_search(train_set, config, True, robot)
-        step("the time-course network")
-        # the time-course network's deep ensemble, for the 1 kHz monitor (prcontact.monitor)
-        members = fit_ensemble(contact_time_course.best_estimator_, train_set, config)
-        step("its deep ensemble")
+    with steps("training", 2, progress) as step:
+        plans = network_searches(train_set, robot, config)
+        searches = dict(zip(plans, run_searches(list(plans.values()), config), strict=True))
+        step("the grid searches")
+        # the chosen networks refitted on every sample, with the time-course network's
+        # deep ensemble for the 1 kHz monitor (prcontact.monitor), in one pool
+        chosen = {name: result.best_estimator() for name, result in searches.items()}
+        fits = [network_fit(name, model, train_set) for name, model in chosen.items()]
+        fits += ensemble_fits(chosen["contact_type_time_course"], train_set, config)
+        fitted = fit_all(fits, config)
+        models, members = dict(zip(chosen, fitted, strict=False)), fitted[len(chosen) :]
+        step("the networks and the ensemble")
     metadata = {
         "dataset": str(dataset_dir),
         "dataset_sha256": _dataset_fingerprint(data.manifest),
@@ -204,11 +210,6 @@ def train(
     }
     out = Path(out)
     files = {}
-    searches = {
-        "contact_type": contact,
-        "contact_type_time_course": contact_time_course,
-        "chain": chain,
-    }
     summary = {}
     for m, member in enumerate(members, start=1):
         meta = dict(metadata, ensemble_member=m, of=len(members))
@@ -217,14 +218,14 @@ def train(
     for name, search in searches.items():
         meta = dict(
             metadata,
-            best_params=_jsonable(search.best_params_),
-            cv_balanced_accuracy=float(search.best_score_),
+            best_params=_jsonable(search.best_params),
+            cv_balanced_accuracy=search.best_score,
         )
         kind = "chain" if name == "chain" else "contact_type"
-        files[name] = str(save_model(out / f"{name}.json", search.best_estimator_, kind, meta))
+        files[name] = str(save_model(out / f"{name}.json", models[name], kind, meta))
         summary[name] = {
-            "params": _jsonable(search.best_params_),
-            "cv_balanced_accuracy": float(search.best_score_),
+            "params": _jsonable(search.best_params),
+            "cv_balanced_accuracy": search.best_score,
         }
     return {**summary, "seconds": time.perf_counter() - t0, "files": files}
 
@@ -331,7 +332,7 @@ def evaluate(
                 data.samples,
                 robot,
                 config,
-                lambda unit, units: step(f"held out {unit}", units + analyses),
+                lambda what, steps: step(what, steps + analyses),
             )
             predictions, searches, inner = (
                 result.predictions,
@@ -405,7 +406,7 @@ def evaluate(
         "unknown_labels": {"samples": len(samples), **unknown},
         "accuracy": accuracies(predictions),
         "seconds": {
-            "grid_searches": seconds,
+            "training": seconds,
             "train_total": t_train,
             "total": time.perf_counter() - t0,
         },

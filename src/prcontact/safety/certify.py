@@ -12,9 +12,13 @@ dependent (1 kHz), which overstates the effective sample size; and a new configu
 a shift, not a fresh draw. ``held`` in :func:`certified_points` reports whether the
 bound held on the unseen configuration.
 
-- Conformal (crepes): a Mondrian conformal classifier per class on the hinge score
-  ``1 - p(true class)``; a class's p-value is the share of its calibration samples at
-  least as nonconforming. Read by :class:`prcontact.safety.decision.ConformalPolicy`.
+- Conformal: a Mondrian (class-conditional) conformal classifier on the hinge score
+  ``1 - p(true class)``; a class's p-value is ``(k + 1) / (q + 1)`` for ``k`` of its
+  ``q`` calibration samples at least as nonconforming (Vovk et al., *Algorithmic
+  Learning in a Random World*; crepes' ``ConformalClassifier`` without smoothing, which
+  the tests compare it to: crepes counts with a Python loop per sample, a sorted search
+  counts the same in a thousandth of the time). Read by
+  :class:`prcontact.safety.decision.ConformalPolicy`.
 - Learn-then-Test (MAPIE's ``BinaryClassificationController``): over a grid of class-wise
   thresholds ``(t_low, t_high)``, or of prices of the expected-harm policy, the points
   whose ``R_danger`` is certified at most ``eps`` with confidence ``1 - delta``
@@ -29,7 +33,6 @@ from dataclasses import replace
 
 import numpy as np
 import pandas as pd
-from crepes import ConformalClassifier
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
 from prcontact.monitor.policy import (
@@ -91,11 +94,12 @@ def conformal_p_values(
         raise ValueError("conformal calibration needs samples of both contact types")
     alphas_cal = np.where(y_cal == 1, 1.0 - p_cal, p_cal)  # hinge: 1 - p(true class)
     p = samples[probability].to_numpy(dtype=float)
-    alphas = np.column_stack([p, 1.0 - p])
-    classifier = ConformalClassifier().fit(alphas_cal, bins=y_cal)
-    return np.column_stack(
-        [classifier.predict_p(alphas, np.full(len(p), c), smoothing=False)[:, c] for c in (0, 1)]
-    )
+    out = np.empty((len(p), 2))
+    for c, alpha in ((0, p), (1, 1.0 - p)):  # each sample's score were it of class c
+        calibrated = np.sort(alphas_cal[y_cal == c])
+        at_least = len(calibrated) - np.searchsorted(calibrated, alpha, side="left")
+        out[:, c] = (at_least + 1) / (len(calibrated) + 1)
+    return out
 
 
 def add_conformal_p_values(

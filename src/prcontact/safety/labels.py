@@ -126,12 +126,13 @@ def judge(truth: pd.DataFrame, table: pd.DataFrame, reaction: np.ndarray) -> Out
     Outcomes
         Boolean arrays in the order of the samples.
     """
-    # by column number, not by string: a few distinct names over many samples
-    names, inverse = np.unique(np.asarray(reaction).astype(str), return_inverse=True)
-    unknown = sorted(set(names) - set(table.columns) - {""})
+    # by column number, not by string: a few distinct names over many samples (hashed,
+    # not sorted: this runs for every point of every front)
+    inverse, names = pd.factorize(np.asarray(reaction, dtype=object), use_na_sentinel=False)
+    unknown = sorted({str(n) for n in names} - set(table.columns) - {""})
     if unknown:
         raise ValueError(f"no danger column for the reactions {unknown}")
-    lookup = np.array([-1 if n == "" else table.columns.get_loc(n) for n in names])
+    lookup = np.array([-1 if n == "" else table.columns.get_loc(n) for n in names], dtype=int)
     column = lookup[inverse.reshape(-1)]
     reacted = column >= 0
     chosen = table.to_numpy()[np.arange(len(table)), np.maximum(column, 0)].astype(bool)

@@ -1,7 +1,7 @@
 """How many configurations must be recorded: a decision policy tuned on ``n`` training
 configurations, scored on held-out ones, against ``n``.
 
-For each point of the learning curve (:func:`prcontact.learn.evaluate.learning_curve_predictions`)
+For each point of the learning curve (:func:`prcontact.learn.evaluate.learning_curve_tasks`)
 the time-course network's class-wise thresholds on the evidence since detection
 (:data:`METHOD`) are tuned on the inner predictions of those ``n`` configurations alone,
 for ``R_danger <= eps`` (the simulated outcomes) in their worst configuration, exactly as
