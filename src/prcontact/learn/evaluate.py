@@ -348,8 +348,12 @@ def chain_probabilities(model: Pipeline, samples: pd.DataFrame) -> np.ndarray:
     numpy.ndarray
         (N, 3).
     """
-    p = np.zeros((len(samples), 3))
-    p[:, model.classes_.astype(int)] = model.predict_proba(samples)
+    return _by_chain(model, model.predict_proba(samples))
+
+
+def _by_chain(model: Pipeline, proba: np.ndarray) -> np.ndarray:
+    p = np.zeros((len(proba), 3))
+    p[:, model.classes_.astype(int)] = proba
     return p
 
 
@@ -826,6 +830,24 @@ def prediction_frame(
     )
 
 
+class _SharedInputs:
+    """One table's input features, computed once per feature set: a network and its
+    ensemble's members read the same features (the pose features cost several times the
+    networks' forward pass)."""
+
+    def __init__(self, samples: pd.DataFrame) -> None:
+        self.samples = samples
+        self.features: dict[str, np.ndarray] = {}
+
+    def predict_proba(self, model: Pipeline) -> np.ndarray:
+        """``model.predict_proba(samples)``, its first step's output shared."""
+        step = model.steps[0][1]
+        key = joblib.hash((type(step), step.get_params()))  # the features it computes
+        if key not in self.features:
+            self.features[key] = step.transform(self.samples)
+        return model[1:].predict_proba(self.features[key])
+
+
 class _PredictionFits:
     """The networks behind prediction tables, fitted together in one pool
     (:func:`fit_all`): per table the networks of :data:`SEARCHED` (fitted on the table's
@@ -876,18 +898,20 @@ class _PredictionFits:
     def table(self, name, samples: pd.DataFrame, configuration: str) -> pd.DataFrame:
         """The predictions of ``samples`` by table ``name``'s networks."""
         slot = self.slots[name]
-        p_chain = chain_probabilities(self.network(name, "chain"), samples)
+        inputs = _SharedInputs(samples)
+        chain = self.network(name, "chain")
+        p_chain = _by_chain(chain, inputs.predict_proba(chain))
         table = prediction_frame(samples, configuration, p_chain)
         if "pose_configuration" in samples:  # held out by blocks: each sample's own
             table["pose_configuration"] = samples["pose_configuration"].astype(str).to_numpy()
         for network, suffix in SEARCHED.items():
             if suffix is None:
                 continue
-            table[f"p_clamping{suffix}"] = self.network(name, network).predict_proba(samples)[:, 1]
+            table[f"p_clamping{suffix}"] = inputs.predict_proba(self.network(name, network))[:, 1]
             if network in slot["ensembles"]:
                 members = np.column_stack(
                     [
-                        self.fitted[i].predict_proba(samples)[:, 1]
+                        inputs.predict_proba(self.fitted[i])[:, 1]
                         for i in slot["ensembles"][network]
                     ]
                 )
