@@ -106,6 +106,17 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     events = pd.read_csv(tmp_path / "report" / "events.csv")
     assert len(events) == len(load_dataset(tmp_path / "campaign").events)
     assert 'id="event-browser"' in html
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert list(timing["seconds"]) == [
+        "robot at home and example scenarios",
+        "campaign",
+        "final models",
+        "evaluation",
+        "comparison",
+        "report",
+        "monitor runs",
+    ]
+    assert sum(timing["seconds"].values()) == pytest.approx(timing["total_seconds"], rel=1e-6)
     # trained models scored on a dataset (here their own: the summary and the CLI say so)
     capsys.readouterr()
     scored = tmp_path / "scored"

@@ -4,6 +4,7 @@ comparison, the report, and the example scenarios with the contact monitor decid
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from prcontact.errors import ConfigError
@@ -26,6 +27,8 @@ def reproduce(
     echo=print,
 ) -> None:
     """Run every step into ``out``; an interrupted run resumes the campaign.
+
+    The wall time of each step goes to ``out/timing.json`` and is printed at the end.
 
     Parameters
     ----------
@@ -53,6 +56,14 @@ def reproduce(
     from prcontact.sim.config import load_bench
     from prcontact.sim.scenario import load_scenario
 
+    seconds: dict[str, float] = {}
+    started = last = time.perf_counter()
+
+    def stage(name: str) -> None:  # the step that just ended
+        nonlocal last
+        now = time.perf_counter()
+        seconds[name], last = now - last, now
+
     sets = load_robot_sets(config)
     home_pose(sets, config, out, echo)
 
@@ -73,6 +84,7 @@ def reproduce(
             f"{(summary['detection_s'] - summary['first_contact_s']) * 1e3:.0f} ms after the "
             f"first contact; written to {target}"
         )
+    stage("robot at home and example scenarios")
 
     from prcontact.data.store import load_dataset
     from prcontact.report.dataset_figures import counts, save_summary_figure
@@ -93,6 +105,7 @@ def reproduce(
     )
     for warning in manifest.get("warnings", []):
         echo(f"warning: {warning}")
+    stage("campaign")
 
     from prcontact.pipeline.evaluation import evaluate as run_evaluation
     from prcontact.pipeline.evaluation import train as train_models
@@ -100,6 +113,7 @@ def reproduce(
 
     trained = train_models(out / "campaign", sets["model"], training, out / "models")
     echo(f"models: {len(trained['files'])} files in {out / 'models'} ({trained['seconds']:.0f} s)")
+    stage("final models")
     reactions = bench_config.stack.reactions
     summary = run_evaluation(
         out / "campaign",
@@ -112,6 +126,7 @@ def reproduce(
         echo(
             f"held out {name:12s} clamping {acc['clamping']:.1%} collision {acc['collision']:.1%}"
         )
+    stage("evaluation")
     from prcontact.pipeline.compare import compare as run_compare
 
     compared = run_compare(out / "evaluation", out / "compare", training.n_jobs)
@@ -123,8 +138,19 @@ def reproduce(
             f"classifier: {row['oracle_R_danger']:.2%})"
         )
     echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
+    stage("comparison")
     files = write_report(
         out / "evaluation", out / "report", out / "campaign", out / "compare", sets["plant"]
     )
     echo(f"report: {out / 'report' / 'report.html'} ({len(files)} files)")
+    stage("report")
     monitor_runs(paths, sets, bench_config, out / "models", monitor_config, out / "monitor", echo)
+    stage("monitor runs")
+    total = time.perf_counter() - started
+    write_json(out / "timing.json", {"seconds": seconds, "total_seconds": total})
+    minutes, rest = divmod(round(total), 60)
+    echo(
+        f"reproduce: {minutes} min {rest} s ("
+        + ", ".join(f"{name} {value:.0f} s" for name, value in seconds.items())
+        + f"); {out / 'timing.json'}"
+    )
