@@ -27,6 +27,7 @@ from prcontact.learn.evaluate import (
 )
 from prcontact.learn.features import InputFeatures, line_of_action_distances, pose_features
 from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.learn.search import fit_unique
 from prcontact.monitor.networks import CHAIN_INPUTS, CONTACT_INPUTS, ModelFileError, load_model
 from prcontact.robot import RobotModel, load_robot
 from prcontact.safety.sweep import P_TH, sweep
@@ -372,6 +373,28 @@ def test_planned_searches_choose_and_score_as_grid_search_cv(robot):
         )
     table = results[0].table("all", "contact_type")
     assert table["chosen"].sum() >= 1 and len(table) == len(plans[0].candidates)
+
+
+def test_identical_fits_are_made_once():
+    """Fits that agree in parameters, samples and labels are one fit; any difference in
+    the three is another."""
+    X = synthetic_samples(n=300)
+    y = (X["contact_type"] == "clamping").to_numpy().astype(int)
+    rows = np.arange(0, 300, 2)
+    net = contact_type_classifier(max_iter=20)
+    fits = [
+        (clone(net), X, y),
+        (clone(net), X.copy(), y.copy()),  # the same content in other objects
+        (clone(net).set_params(mlp__random_state=1), X, y),
+        (clone(net), X, y[rows], rows),
+        (clone(net), X.iloc[rows], y[rows]),  # the same samples, taken before
+        (clone(net), X, 1 - y),
+    ]
+    fitted = fit_unique(fits, n_jobs=1)
+    assert fitted[0] is fitted[1] and fitted[3] is fitted[4]
+    assert len({id(f) for f in fitted}) == 4
+    alone = clone(net).fit(X.iloc[rows], y[rows])
+    np.testing.assert_array_equal(fitted[3].predict_proba(X), alone.predict_proba(X))
 
 
 @pytest.mark.slow

@@ -1,13 +1,15 @@
-"""Grid searches planned first, so that the fits of several share one pool, and whose
-best candidate keeps its fold networks.
+"""Grid searches planned first, so that the fits of several share one pool, each distinct
+fit is made once, and the best candidate keeps its fold networks.
 
 scikit-learn's ``GridSearchCV`` runs one search at a time: its folds in a pool, then the
 refit of the best candidate alone while the other cores wait, and it keeps only that
 refit. The evaluation runs three searches per held-out unit for every unit, and then
 needs the best candidate fitted without each training unit (the inner folds' networks):
-the very fits the search made. A :class:`SearchPlan` lists its fits; every plan's fits
-go through one pool (:func:`run_searches`); each :class:`SearchResult` then scores,
-ranks and chooses as ``GridSearchCV`` does (the scorer per fold, the unweighted mean
+the very fits the search made. And the inner fold that leaves unit ``j`` out of held-out
+unit ``k``'s training trains on the same samples as the one that leaves ``k`` out of
+``j``'s. So a :class:`SearchPlan` lists its fits; every plan's fits go to one pool, each
+distinct fit once (:func:`fit_unique`); each :class:`SearchResult` then scores, ranks and
+chooses as ``GridSearchCV`` does (the scorer on each held-out fold, the unweighted mean
 over folds, ranked with ties at the lowest rank, the first best-ranked candidate chosen)
 and keeps the best candidate's fold networks. The refit of the chosen candidate on every
 training sample is left to the caller's next pool.

@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -362,39 +363,48 @@ def evaluate(
             config.n_jobs,
         )
         step("danger labels")
-        table = sweep(predictions, danger, n_boot=n_boot)
-        step("p_th sweep")
-        agree = agreement(predictions, danger)
-        tables = [
-            ("predictions", predictions),
-            ("sweep", table),
-            ("agreement", agree),
-            ("searches", searches),
-        ]
-        tables += [
-            (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
-        ]
-        if inner is not None:
-            tables.append(("inner_predictions", inner))
-        curve = None
-        if models is None and result.curve_predictions is not None:
-            curve = learning_curve(
-                result.curve_predictions,
-                result.curve_inner_predictions,
-                danger,
-                TARGET_EPS,
-                DEADLINE,
-                n_boot,
-                config.random_state,
-            )
-            tables.append(("learning_curve", curve))
-        if models is None:
-            step("learning curve")
-        ablation = None
-        if models is None and config.feature_ablation:
-            ablation = feature_ablation(data.samples, robot, config, danger["simulated"])
-            tables.append(("ablation", ablation))
-            step("feature ablation")
+        # the ablation's fits keep the cores busy while the sweep and the learning curve's
+        # statistics (one core, no pool) run here
+        with ThreadPoolExecutor(max_workers=1) as background:
+            ablation_job = None
+            if models is None and config.feature_ablation:
+                ablation_job = background.submit(
+                    feature_ablation, data.samples, robot, config, danger["simulated"]
+                )
+            table = sweep(predictions, danger, n_boot=n_boot)
+            step("p_th sweep")
+            agree = agreement(predictions, danger)
+            tables = [
+                ("predictions", predictions),
+                ("sweep", table),
+                ("agreement", agree),
+                ("searches", searches),
+            ]
+            tables += [
+                (f"danger_{name}", frame.reset_index(names="sample"))
+                for name, frame in danger.items()
+            ]
+            if inner is not None:
+                tables.append(("inner_predictions", inner))
+            curve = None
+            if models is None and result.curve_predictions is not None:
+                curve = learning_curve(
+                    result.curve_predictions,
+                    result.curve_inner_predictions,
+                    danger,
+                    TARGET_EPS,
+                    DEADLINE,
+                    n_boot,
+                    config.random_state,
+                )
+                tables.append(("learning_curve", curve))
+            if models is None:
+                step("learning curve")
+            ablation = None
+            if ablation_job is not None:
+                ablation = ablation_job.result()
+                tables.append(("ablation", ablation))
+                step("feature ablation")
     folder = ResultFolder(out, "evaluation")
     for name, frame in tables:
         folder.write_table(name, frame)
