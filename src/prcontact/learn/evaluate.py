@@ -285,23 +285,17 @@ def network_searches(
     dict of str to SearchPlan
         Keyed as :data:`SEARCHED`.
     """
-    configurations = train["configuration"].astype(str).to_numpy()
     plans = {}
     for name, suffix in SEARCHED.items():
         if suffix is None:
-            continue
-        pipeline = contact_type_classifier(
-            random_state=config.random_state, time_course=bool(suffix), robot=robot
-        )
-        plans[name] = search_plan(pipeline, train, _is_clamping(train), configurations, config)
-    clamped = train["contact_type"] == "clamping"
-    plans["chain"] = search_plan(
-        chain_classifier(robot, random_state=config.random_state),
-        train[clamped],
-        train.loc[clamped, "chain"].to_numpy().astype(int),
-        configurations[clamped.to_numpy()],
-        config,
-    )
+            network = chain_classifier(robot, random_state=config.random_state)
+        else:
+            network = contact_type_classifier(
+                random_state=config.random_state, time_course=bool(suffix), robot=robot
+            )
+        network, X, y = network_fit(name, network, train)
+        configurations = X["configuration"].astype(str).to_numpy()
+        plans[name] = search_plan(network, X, y, configurations, config)
     return plans
 
 
@@ -571,8 +565,7 @@ def leave_one_configuration_out(
         Training settings.
     on_step : callable, optional
         ``on_step(step, steps)`` after the grid searches and after the networks (the
-        step's name, how many there are),
-        for progress.
+        step's name, how many there are), for progress.
 
     Returns
     -------
@@ -585,8 +578,8 @@ def leave_one_configuration_out(
     # predictions need in another: no core waits at the end of one unit's search
     t0 = time.perf_counter()
     plans = {unit: network_searches(trains[unit], robot, config) for unit in configurations}
-    found = iter(run_searches([p for unit in plans.values() for p in unit.values()], config))
-    searched = {unit: {name: next(found) for name in plans[unit]} for unit in configurations}
+    results = iter(run_searches([p for unit in plans.values() for p in unit.values()], config))
+    searched = {unit: {name: next(results) for name in plans[unit]} for unit in configurations}
     seconds = {"grid searches": time.perf_counter() - t0}
     if on_step is not None:
         on_step("grid searches", 2)
@@ -644,13 +637,13 @@ def leave_one_configuration_out(
         ]
     inner = pd.concat(inner_predictions, ignore_index=True) if inner_predictions else None
     predictions = pd.concat(predictions, ignore_index=True)
-    curve_tables_ = _with_the_full_curve_point(curve, predictions, inner, data)
+    curve_frames = _with_the_full_curve_point(curve, predictions, inner, data)
     return Evaluation(
         predictions,
         pd.concat(searches, ignore_index=True),
         seconds,
         inner,
-        *curve_tables_,
+        *curve_frames,
     )
 
 
