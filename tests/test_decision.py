@@ -110,6 +110,7 @@ def test_conformal_p_values_cover_each_class_at_its_level():
     from crepes import ConformalClassifier
 
     rounded = calibration.assign(p_clamping=calibration["p_clamping"].round(2))
+    rounded.loc[::500, "p_clamping"] = np.nan  # a NaN score is never at least as high
     y_cal = (rounded["contact_type"] == "clamping").to_numpy().astype(int)
     p_cal = rounded["p_clamping"].to_numpy()
     reference = ConformalClassifier().fit(np.where(y_cal == 1, 1 - p_cal, p_cal), bins=y_cal)

@@ -27,7 +27,7 @@ from prcontact.learn.evaluate import (
 )
 from prcontact.learn.features import InputFeatures, line_of_action_distances, pose_features
 from prcontact.learn.model_file import model_inputs, save_model
-from prcontact.learn.search import fit_unique
+from prcontact.learn.search import SearchResult, fit_unique
 from prcontact.monitor.networks import CHAIN_INPUTS, CONTACT_INPUTS, ModelFileError, load_model
 from prcontact.robot import RobotModel, load_robot
 from prcontact.safety.sweep import P_TH, sweep
@@ -389,12 +389,26 @@ def test_identical_fits_are_made_once():
         (clone(net), X, y[rows], rows),
         (clone(net), X.iloc[rows], y[rows]),  # the same samples, taken before
         (clone(net), X, 1 - y),
+        # the same values under other column names: another table
+        (
+            clone(net),
+            X.rename(columns={"F_ext_hat_x": "F_ext_hat_y", "F_ext_hat_y": "F_ext_hat_x"}),
+            y,
+        ),
     ]
     fitted = fit_unique(fits, n_jobs=1)
     assert fitted[0] is fitted[1] and fitted[3] is fitted[4]
-    assert len({id(f) for f in fitted}) == 4
+    assert len({id(f) for f in fitted}) == 5
     alone = clone(net).fit(X.iloc[rows], y[rows])
     np.testing.assert_array_equal(fitted[3].predict_proba(X), alone.predict_proba(X))
+
+
+def test_a_failed_candidate_ranks_with_the_worst_as_in_grid_search_cv():
+    scores = np.array([[0.5, 0.5], [np.nan, 0.6], [0.7, 0.7], [0.5, 0.5]])
+    result = SearchResult(None, scores, [])
+    np.testing.assert_array_equal(result.ranks, [2, 4, 1, 2])
+    assert result.best_index == 2
+    assert (SearchResult(None, np.full((2, 2), np.nan), []).ranks == 1).all()
 
 
 @pytest.mark.slow

@@ -111,8 +111,13 @@ class SearchResult:
 
     @property
     def ranks(self) -> np.ndarray:
-        """Rank per candidate, 1 the best; ties share the lowest rank."""
-        return rankdata(-self.mean_scores, method="min").astype(np.int32)
+        """Rank per candidate, 1 the best; ties share the lowest rank, and a NaN score
+        ties with the worst (as ``GridSearchCV``)."""
+        means = self.mean_scores
+        if np.isnan(means).all():
+            return np.ones(len(means), np.int32)
+        means = np.nan_to_num(means, nan=np.nanmin(means) - 1)
+        return rankdata(-means, method="min").astype(np.int32)
 
     @property
     def best_index(self) -> int:
@@ -205,14 +210,15 @@ def fit_unique(fits: list[tuple], n_jobs: int) -> list:
     list
         The fitted estimators, in the order of ``fits``.
     """
-    row_hashes: dict[int, np.ndarray] = {}  # per table, once
+    row_hashes: dict[int, tuple] = {}  # per table, once: its columns and each row's hash
     keys, unique = [], {}
     for fit in fits:
         estimator, X, y, rows = (*fit, None)[:4]
         if id(X) not in row_hashes:
-            row_hashes[id(X)] = pd.util.hash_pandas_object(X, index=True).to_numpy()
-        hashes = row_hashes[id(X)] if rows is None else row_hashes[id(X)][rows]
-        key = joblib.hash((estimator, hashes, np.asarray(y)))
+            columns = (tuple(X.columns), tuple(X.dtypes.astype(str)))
+            row_hashes[id(X)] = columns, pd.util.hash_pandas_object(X, index=True).to_numpy()
+        columns, hashes = row_hashes[id(X)]
+        key = joblib.hash((estimator, columns, hashes if rows is None else hashes[rows], y))
         keys.append(key)
         unique.setdefault(key, (estimator, X, y, rows))
     done = joblib.Parallel(n_jobs=n_jobs)(joblib.delayed(_fit)(*fit) for fit in unique.values())

@@ -316,7 +316,7 @@ def evaluate(
         (``config`` is then unused); ``evaluation.json`` names the models and whether
         they were trained on this very dataset (then the figures are not held out).
     progress : bool
-        Show a progress bar over the held-out units and the analyses.
+        Show a progress bar over the training's two pools and the analyses.
 
     Returns
     -------
@@ -363,29 +363,8 @@ def evaluate(
             config.n_jobs,
         )
         step("danger labels")
-        # the ablation's fits keep the cores busy while the sweep and the learning curve's
-        # statistics (one core, no pool) run here
-        with ThreadPoolExecutor(max_workers=1) as background:
-            ablation_job = None
-            if models is None and config.feature_ablation:
-                ablation_job = background.submit(
-                    feature_ablation, data.samples, robot, config, danger["simulated"]
-                )
-            table = sweep(predictions, danger, n_boot=n_boot)
-            step("p_th sweep")
-            agree = agreement(predictions, danger)
-            tables = [
-                ("predictions", predictions),
-                ("sweep", table),
-                ("agreement", agree),
-                ("searches", searches),
-            ]
-            tables += [
-                (f"danger_{name}", frame.reset_index(names="sample"))
-                for name, frame in danger.items()
-            ]
-            if inner is not None:
-                tables.append(("inner_predictions", inner))
+
+        def statistics():
             curve = None
             if models is None and result.curve_predictions is not None:
                 curve = learning_curve(
@@ -397,14 +376,37 @@ def evaluate(
                     n_boot,
                     config.random_state,
                 )
-                tables.append(("learning_curve", curve))
-            if models is None:
-                step("learning curve")
+            return sweep(predictions, danger, n_boot=n_boot), agreement(predictions, danger), curve
+
+        # the sweep and the learning curve's statistics (one core, no pool) run beside the
+        # ablation's fits; the fits stay in this thread, where joblib answers an interrupt
+        with ThreadPoolExecutor(max_workers=1) as background:
+            computed = background.submit(statistics)
             ablation = None
-            if ablation_job is not None:
-                ablation = ablation_job.result()
-                tables.append(("ablation", ablation))
-                step("feature ablation")
+            if models is None and config.feature_ablation:
+                ablation = feature_ablation(
+                    data.samples, robot, config, danger["simulated"].copy()
+                )
+            table, agree, curve = computed.result()
+        step("p_th sweep")
+        tables = [
+            ("predictions", predictions),
+            ("sweep", table),
+            ("agreement", agree),
+            ("searches", searches),
+        ]
+        tables += [
+            (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
+        ]
+        if inner is not None:
+            tables.append(("inner_predictions", inner))
+        if curve is not None:
+            tables.append(("learning_curve", curve))
+        if models is None:
+            step("learning curve")
+        if ablation is not None:
+            tables.append(("ablation", ablation))
+            step("feature ablation")
     folder = ResultFolder(out, "evaluation")
     for name, frame in tables:
         folder.write_table(name, frame)

@@ -132,6 +132,8 @@ def _inputs(ev: Evaluation) -> list[_Block]:
     seconds = s.get("seconds", {})
     for name, value in seconds.get("training", {}).items():
         rows.append((f"training: {name}, every held-out unit", f"{value:.1f} s"))
+    for name, value in seconds.get("grid_searches", {}).items():  # an older evaluation.json
+        rows.append((f"grid search and fit, {name} held out", f"{value:.1f} s"))
     for key in ("train_total", "total"):
         if key in seconds:
             label = {"train_total": "all training", "total": "whole evaluation"}[key]

@@ -96,9 +96,10 @@ def conformal_p_values(
     p = samples[probability].to_numpy(dtype=float)
     out = np.empty((len(p), 2))
     for c, alpha in ((0, p), (1, 1.0 - p)):  # each sample's score were it of class c
-        calibrated = np.sort(alphas_cal[y_cal == c])
+        of_class = alphas_cal[y_cal == c]
+        calibrated = np.sort(of_class[~np.isnan(of_class)])  # NaN is never at least as high
         at_least = len(calibrated) - np.searchsorted(calibrated, alpha, side="left")
-        out[:, c] = (at_least + 1) / (len(calibrated) + 1)
+        out[:, c] = (at_least + 1) / (len(of_class) + 1)
     return out
 
 
