@@ -2,14 +2,17 @@
 
 Run: ``.venv/bin/python benchmarks/reactions.py [--quick] [--n-jobs 2]``. Each run of the
 default campaign is simulated up to the stack's detection; there the closed loop is forked
-once per variant (a reaction of the true contact's class, with settings overridden), and
-each branch runs for the campaign's counterfactual duration. It prints, per true contact
-type and variant, :func:`prcontact.safety.relief.relief_table` (freed within 0.3 s and by
-the end, final force against zero-g's, harm beyond zero-g's branch, rises against the
-decision-instant force, shortened motions, watchdog stops), with the zero-g branch (its
-variant empty) as the reference. This is how the defaults of ``[reactions]`` in
-``configs/stack.toml`` were chosen (see the issue notes); the campaign's counterfactuals
-give the same figures for the defaults in the report.
+once per variant (a reaction with its settings overridden), and each branch runs for the
+campaign's counterfactual duration. It prints, per true contact
+type and variant, :func:`prcontact.safety.relief.relief_table`: freed within 130 ms (the
+real robot's figure) and 300 ms of detection, the release time's median, 90th percentile
+and maximum, harm beyond zero-g's branch, rises against the decision-instant force,
+shortened motions, watchdog stops; the zero-g branch (its variant empty) is the
+reference. The path retraction runs on clampings too: it is a candidate fallback, the
+reaction of a robot that cannot tell collision from clamping. This is how the defaults of
+``[reactions]`` in ``configs/stack.toml`` and the monitor's fallback were chosen (the
+issue notes give the figures); the campaign's counterfactuals give the same figures for
+the defaults in the report. ``--match TEXT`` runs the variants whose name has TEXT.
 """
 
 from __future__ import annotations
@@ -30,107 +33,87 @@ from prcontact.sim.episode import run_branch
 from prcontact.sim.plant import PlantError
 from prcontact.sim.runner import load_inputs
 
-FAST = MotionLimits((0.5, 0.5, 3.0), (10.0, 10.0, 40.0), (500.0, 500.0, 2000.0))
-SLOW_OPENING = MotionLimits((0.3, 0.3, 1.5), (5.0, 5.0, 20.0), (200.0, 200.0, 800.0))
-SLOW_RETRACTION = MotionLimits((0.3, 0.3, 1.0), (5.0, 5.0, 10.0), (200.0, 200.0, 400.0))
 CAMPAIGN = Path(__file__).resolve().parents[1] / "configs" / "campaign.toml"
-# name -> overrides of [reactions] (configs/stack.toml); "zero_g" and "none" are the references
-CLAMPING_VARIANTS = {
-    "rotation 10 deg (platform_rotation)": {
-        "opening_variant": "platform_rotation",
-        "opening": SLOW_OPENING,
-    },
-    "chain joints, qp 0.1 rad, qa held, position kept": {
-        "opening_passive_angle": 0.1,
-        "opening_keep": "position",
-        "opening": SLOW_OPENING,
-    },
-    "chain joints, qp 0.1 rad, qa 0.1 rad by tau_ext, position kept": {
-        "opening_passive_angle": 0.1,
-        "opening_active_angle": 0.1,
-        "opening_keep": "position",
-        "opening": SLOW_OPENING,
-    },
-    "chain joints, qp 0.2 rad, qa held, orientation kept, fast": {
-        "opening_passive_angle": 0.2,
-        "opening_keep": "orientation",
-        "opening": FAST,
-    },
-    "chain joints, qp 0.2 rad, qa 0.02 by tau_ext, orientation kept, fast": {
-        "opening_passive_angle": 0.2,
-        "opening_active_angle": 0.02,
-        "opening_keep": "orientation",
-        "opening": FAST,
-    },
-    "chain joints, qp 0.2 rad, qa 0.05 by tau_ext, orientation kept, fast": {
-        "opening_passive_angle": 0.2,
-        "opening_active_angle": 0.05,
-        "opening_keep": "orientation",
-        "opening": FAST,
-    },
-    "chain joints, qp 0.3 rad, qa 0.02 by tau_ext, orientation kept, fast": {
-        "opening_passive_angle": 0.3,
-        "opening_active_angle": 0.02,
-        "opening_keep": "orientation",
-        "opening": FAST,
-    },
-    "chain joints, qp 0.2 rad, qa 0.02 by tau_ext, position kept, fast": {
-        "opening_passive_angle": 0.2,
-        "opening_active_angle": 0.02,
-        "opening_keep": "position",
-        "opening": FAST,
-    },
+
+
+def limits(velocity: float, acceleration: float, jerk: float) -> MotionLimits:
+    """Translational limits (m/s, m/s^2, m/s^3); the rotation's scaled as the stack's."""
+    return MotionLimits(
+        (velocity, velocity, 6.0 * velocity),
+        (acceleration, acceleration, 4.0 * acceleration),
+        (jerk, jerk, 4.0 * jerk),
+    )
+
+
+PROFILES = {
+    "0.5 m/s, 10 m/s^2, 500 m/s^3": limits(0.5, 10.0, 500.0),
+    "0.75 m/s, 20 m/s^2, 1000 m/s^3": limits(0.75, 20.0, 1000.0),
+    "1 m/s, 30 m/s^2, 1000 m/s^3": limits(1.0, 30.0, 1000.0),
+    "1 m/s, 30 m/s^2, 3000 m/s^3": limits(1.0, 30.0, 3000.0),
+    "1.5 m/s, 60 m/s^2, 10^4 m/s^3": limits(1.5, 60.0, 1e4),
 }
-COLLISION_VARIANTS = {
-    "along F_ext_hat (force) 0.05 m": {
-        "retraction_direction": "force",
-        "retraction_distance": 0.05,
-        "retraction": SLOW_RETRACTION,
+OPENING = {"opening_variant": "chain_joints", "opening_keep": "orientation"}
+RETRACTION = {"retraction_direction": "path", "retraction_distance": 0.1}
+# name -> (reaction: "class" for the clamped chain's opening, or "retraction" on every
+# contact; overrides of
+# [reactions] in configs/stack.toml); zero-g (variant "") is the reference
+VARIANTS = {
+    **{
+        f"opening, {name}, {start}": ("class", {**OPENING, "opening": lim, "start": start})
+        for name, lim in PROFILES.items()
+        for start in ("moving", "at_rest")
     },
-    "along F_ext_hat (force) 0.1 m": {
-        "retraction_direction": "force",
-        "retraction_distance": 0.1,
-        "retraction": SLOW_RETRACTION,
+    **{
+        f"path retraction 0.1 m, {name}, {start}": (
+            "retraction",
+            {**RETRACTION, "retraction": lim, "start": start},
+        )
+        for name, lim in PROFILES.items()
+        for start in ("moving", "at_rest")
     },
-    "along F_ext_hat (force) 0.1 m, fast": {
-        "retraction_direction": "force",
-        "retraction_distance": 0.1,
-        "retraction": FAST,
+    "opening qp 0.3 rad, 1 m/s, 30 m/s^2, 1000 m/s^3, at_rest": (
+        "class",
+        {
+            **OPENING,
+            "opening_passive_angle": 0.3,
+            "opening": PROFILES["1 m/s, 30 m/s^2, 1000 m/s^3"],
+            "start": "at_rest",
+        },
+    ),
+    "path retraction 0.05 m, 1 m/s, 30 m/s^2, 1000 m/s^3, at_rest": (
+        "retraction",
+        {
+            **RETRACTION,
+            "retraction_distance": 0.05,
+            "retraction": PROFILES["1 m/s, 30 m/s^2, 1000 m/s^3"],
+            "start": "at_rest",
+        },
+    ),
+    **{
+        f"path retraction {d:g} m, 1 m/s, 30 m/s^2, 3000 m/s^3, at_rest": (
+            "retraction",
+            {
+                **RETRACTION,
+                "retraction_distance": d,
+                "retraction": PROFILES["1 m/s, 30 m/s^2, 3000 m/s^3"],
+                "start": "at_rest",
+            },
+        )
+        for d in (0.15, 0.2)
     },
-    "along F_ext_hat (force) 0.3 m (the authors')": {
-        "retraction_direction": "force",
-        "retraction_distance": 0.3,
-        "retraction": SLOW_RETRACTION,
-    },
-    "along J_x,qa tau_ext (joint_torque) 0.1 m": {
-        "retraction_direction": "joint_torque",
-        "retraction_distance": 0.1,
-        "retraction": SLOW_RETRACTION,
-    },
-    "back along the path 0.05 m": {
-        "retraction_direction": "path",
-        "retraction_distance": 0.05,
-        "retraction": SLOW_RETRACTION,
-    },
-    "back along the path 0.1 m": {
-        "retraction_direction": "path",
-        "retraction_distance": 0.1,
-        "retraction": SLOW_RETRACTION,
-    },
-    "back along the path 0.2 m": {
-        "retraction_direction": "path",
-        "retraction_distance": 0.2,
-        "retraction": SLOW_RETRACTION,
-    },
-    "back along the path 0.1 m, fast": {
-        "retraction_direction": "path",
-        "retraction_distance": 0.1,
-        "retraction": FAST,
-    },
+    "force retraction 0.1 m, 1 m/s, 30 m/s^2, 1000 m/s^3, at_rest": (
+        "retraction",
+        {
+            **RETRACTION,
+            "retraction_direction": "force",
+            "retraction": PROFILES["1 m/s, 30 m/s^2, 1000 m/s^3"],
+            "start": "at_rest",
+        },
+    ),
 }
 
 
-def _one(run, inputs) -> list[dict]:
+def _one(run, inputs, variants) -> list[dict]:
     loop = ClosedLoop(run.scenario, inputs.model, inputs.plant, inputs.bench)
     cf = inputs.config.counterfactuals
     contact = run.scenario.contact
@@ -144,19 +127,21 @@ def _one(run, inputs) -> list[dict]:
     except PlantError:
         return []
     clamping = contact.kind == "clamping"
-    variants = CLAMPING_VARIANTS if clamping else COLLISION_VARIANTS
-    reaction = (
+    own = (
         reaction_for(Action.STRUCTURE_OPENING, contact.chain)
         if clamping
         else reaction_for(Action.RETRACTION)
     )
     rows = []
     base = loop.stack.config
-    for name, overrides in {**variants, "": None}.items():
-        if overrides is None:
+    for name, spec in {**variants, "": None}.items():
+        if spec is None:
             r = reaction_for(Action.ZERO_G)
         else:
-            r = reaction
+            which, overrides = spec
+            if which == "class" and not clamping:
+                continue  # the collision's own reaction is the retraction: its rows
+            r = own if which == "class" else reaction_for(Action.RETRACTION)
             loop.stack.config = replace(base, reactions=replace(base.reactions, **overrides))
         outcome = run_branch(loop, r, cf)
         loop.stack.config = base
@@ -165,7 +150,7 @@ def _one(run, inputs) -> list[dict]:
                 "event_id": run.event_id,
                 "decision": 0,
                 # the openings of all chains in one row of the summary
-                "reaction": r.name if overrides is None else r.name.rstrip("123").rstrip("_"),
+                "reaction": r.name.rstrip("123").rstrip("_"),
                 "variant": name,
                 **outcome.row(cf.margin, loop.iso_limit),
             }
@@ -179,13 +164,15 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--n-jobs", type=int, default=2)
     parser.add_argument("--kind", choices=("collision", "clamping"), default=None)
+    parser.add_argument("--match", default="", help="only the variants whose name has this")
     parser.add_argument("--out", default=None, help="write the per-branch table (Parquet)")
     args = parser.parse_args()
     inputs = load_inputs(args.config, quick=args.quick)
     runs = catalogue(inputs.config, inputs.plant, inputs.bench)
     if args.kind:
         runs = [r for r in runs if r.scenario.contact.kind == args.kind]
-    rows = Parallel(n_jobs=args.n_jobs)(delayed(_one)(r, inputs) for r in runs)
+    variants = {k: v for k, v in VARIANTS.items() if args.match in k}
+    rows = Parallel(n_jobs=args.n_jobs)(delayed(_one)(r, inputs, variants) for r in runs)
     frame = pd.DataFrame([row for r in rows for row in r])
     if args.out:
         frame.to_parquet(args.out)
@@ -203,10 +190,13 @@ def main() -> None:
         f"{len(runs)} runs, {frame['event_id'].nunique()} detected contacts; branches of "
         f"{inputs.config.counterfactuals.duration:g} s from detection; shares in %"
     )
-    fixed = ("contact_type", "reaction", "variant", "branches", "median_final_over_decision")
-    shares = [c for c in table.columns if c not in (*fixed, "median_impulse", "failed")]
-    table[shares] *= 100
-    print(table.round(2).to_string(index=False))
+    shown = table[["contact_type", "reaction", "variant", "branches"]].copy()
+    for c in ("freed_0.13s", "freed_0.3s", "harmful", "raised_vs_decision", "shortened"):
+        shown[f"{c} %"] = (100 * table[c]).round(1)
+    for c in ("release_p50", "release_p90", "release_max"):
+        shown[f"{c} ms"] = (1e3 * table[c]).round(0)
+    shown["failed"] = table["failed"]
+    print(shown.to_string(index=False))
 
 
 if __name__ == "__main__":

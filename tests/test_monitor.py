@@ -300,15 +300,17 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
             config = MonitorConfig(contact_models=contact, decision=decision)
             d = replay(monitor_for(sets, models, config), parquet_measurements(log)).columns()
             first = np.flatnonzero(d["action"] != Action.NONE)[0]
+            fell_back = offline["action"].iloc[0] == "fallback"
             expected = {
                 "retraction": Action.RETRACTION,
                 "structure_opening": Action.STRUCTURE_OPENING,
-                "fallback": Action.ZERO_G,
+                "fallback": Action.RETRACTION,  # the default fallback
             }[offline["action"].iloc[0]]
             assert d["action"][first] == expected, (log.name, decision)
             assert d["chain"][first] + 1 == offline["chain"].iloc[0]
             waited = offline["waited"].iloc[0]
-            if expected == Action.ZERO_G:  # the first tick past the deadline
+            if fell_back:  # the first tick past the deadline
+                expected = Action.ZERO_G  # counted as the fallback
                 assert waited == decision.deadline
                 assert d["reason"][first] == MonitorReason.DEADLINE
                 assert decision.deadline < d["waited"][first] <= decision.deadline + 1.5e-3
@@ -321,19 +323,77 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
     assert len({e for k, e in kinds if k == "expected_harm"}) >= 2  # it reacts and waits
 
 
-def test_an_uncertain_contact_falls_back_at_the_deadline(sets, models):
-    never = MonitorConfig(decision=DecisionConfig(t_low=0.0, t_high=1.0, deadline=0.05))
+@pytest.mark.parametrize(
+    ("fallback", "action", "mode"),
+    [("retraction", Action.RETRACTION, Mode.RETRACTION), ("zero_g", Action.ZERO_G, Mode.ZERO_G)],
+)
+def test_an_uncertain_contact_falls_back_at_the_deadline(sets, models, fallback, action, mode):
+    never = MonitorConfig(
+        decision=DecisionConfig(t_low=0.0, t_high=1.0, deadline=0.05, fallback=fallback)
+    )
     log = simulate(sets, models, "platform_collision", never)
     d = log.decisions
     detected = d.index[d["contact"]][0]
     t_detect = d.loc[detected, "t"]
-    fallback = d[d["reason"] == MonitorReason.DEADLINE]
-    assert len(fallback) and (fallback["action"] == Action.ZERO_G).all()
-    first = fallback.iloc[0]
+    fell_back = d[d["reason"] == MonitorReason.DEADLINE]
+    assert len(fell_back) and (fell_back["action"] == action).all()
+    first = fell_back.iloc[0]
     assert first["t"] - t_detect == pytest.approx(0.051, abs=1.5e-3)  # the first tick past it
-    assert (d.loc[: fallback.index[0] - 1, "action"] == Action.NONE).all()
-    # the stack executed it: zero-g from the next tick on
-    assert (log.frame()["mode"].to_numpy()[fallback.index[0] + 1 :] == Mode.ZERO_G).all()
+    assert (d.loc[: fell_back.index[0] - 1, "action"] == Action.NONE).all()
+    # the stack executed it from the next tick on
+    assert (log.frame()["mode"].to_numpy()[fell_back.index[0] + 1 :] == mode).all()
+
+
+def test_an_unknown_fallback_is_refused():
+    with pytest.raises(Exception, match="decision.fallback = 'stop' is unknown"):
+        DecisionConfig(fallback="stop")
+
+
+def test_the_closed_loop_campaign_is_the_monitor_in_the_loop_of_one_scenario(
+    sets, models, tmp_path
+):
+    """A campaign with --monitor runs each event as simulate-one --monitor runs its
+    scenario: the same decision at the same tick, the same contact forces."""
+    from prcontact.data.store import load_dataset
+    from prcontact.sim.campaign import catalogue
+    from prcontact.sim.runner import MonitorSpec, load_inputs, run_campaign
+
+    from conftest import tiny_campaign
+
+    campaign = tiny_campaign(tmp_path)
+    spec = MonitorSpec(models, EAGER)
+    run_campaign(campaign, tmp_path / "out", n_jobs=1, progress=False, monitor=spec)
+    data = load_dataset(tmp_path / "out")
+    inputs = load_inputs(campaign)
+    decided = 0
+    for run in catalogue(inputs.config, inputs.plant, inputs.bench):
+        event = data.events.set_index("event_id").loc[run.event_id]
+        log = run_scenario(
+            run.scenario,
+            inputs.model,
+            inputs.plant,
+            inputs.bench,
+            monitor=spec.factory(inputs.model),
+        )
+        d = log.decisions
+        acted = np.flatnonzero(d["action"].to_numpy() != Action.NONE)
+        if not len(acted):
+            assert event["decision"] == ""
+            continue
+        decided += 1
+        k = acted[0]
+        action, chain = Action(int(d["action"].iloc[k])), int(d["chain"].iloc[k])
+        name = "retraction" if action == Action.RETRACTION else event["decision"]
+        assert event["decision"] == name
+        if action == Action.STRUCTURE_OPENING:
+            assert event["decision"] == f"structure_opening_{chain + 1}"
+        assert event["t_decision"] == d["t"].iloc[k]
+        samples = data.samples[data.samples["event_id"] == run.event_id]
+        ticks = np.searchsorted(log.columns["t"], samples["t"].to_numpy())
+        np.testing.assert_array_equal(
+            samples["contact_force"].to_numpy(), log.columns["contact_force"][ticks]
+        )
+    assert decided >= 2
 
 
 def test_decision_thresholds_are_checked():

@@ -250,15 +250,30 @@ def simulate(
         str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786.")
     ] = None,
     quick: Annotated[bool, typer.Option(help="First configuration, one repetition.")] = False,
+    monitor: Annotated[
+        Path | None,
+        typer.Option(
+            help="Models directory (prcontact train --out): a closed-loop test, the contact "
+            "monitor deciding live in every run."
+        ),
+    ] = None,
+    monitor_config: Annotated[
+        Path, typer.Option(help="Monitor configuration (with --monitor).")
+    ] = DEFAULT_MONITOR,
 ) -> None:
-    """Run a campaign of scenarios into a contact dataset (resumable, loss-free)."""
+    """Run a campaign of scenarios into a contact dataset (resumable, loss-free); with
+    --monitor, a closed-loop test of the contact monitor."""
     from prcontact.data.store import load_dataset
+    from prcontact.safety.outcome import outcome_table
     from prcontact.sim.realism import realism
-    from prcontact.sim.runner import run_campaign
+    from prcontact.sim.runner import load_monitor, run_campaign
 
     if n_jobs == 0 or n_jobs < -1:
         raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
-    manifest = run_campaign(config, out, n_jobs=n_jobs, scheduler=scheduler, quick=quick)
+    spec = None if monitor is None else load_monitor(monitor, monitor_config)
+    manifest = run_campaign(
+        config, out, n_jobs=n_jobs, scheduler=scheduler, quick=quick, monitor=spec
+    )
     timing = manifest["timing"]
     tables = manifest["tables"]
     data = load_dataset(out)
@@ -271,7 +286,10 @@ def simulate(
     )
     for warning in manifest.get("warnings", []):
         typer.echo(f"warning: {warning}")
-    typer.echo(json.dumps(realism(data.events, data.samples), indent=1))
+    if spec is not None:
+        typer.echo(outcome_table(data.events).to_string(index=False))
+    else:
+        typer.echo(json.dumps(realism(data.events, data.samples), indent=1))
 
 
 GridOption = Annotated[
@@ -581,6 +599,13 @@ def reproduce(
         Path, typer.Option(help="Directory of scenario files to run on the bench.")
     ] = DEFAULT_SCENARIO.parent,
     campaign: Annotated[Path, typer.Option(help="Campaign file (TOML).")] = DEFAULT_CAMPAIGN,
+    test_campaign: Annotated[
+        Path,
+        typer.Option(
+            help="Campaign file of the closed-loop test (configurations the campaign does "
+            "not have)."
+        ),
+    ] = CONFIGS / "test_campaign.toml",
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results"),
     n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
     quick: Annotated[bool, typer.Option(help="The quick campaign (smoke runs).")] = False,
@@ -601,8 +626,10 @@ def reproduce(
     blocks of configurations (or configurations, for a campaign of few) with the
     dangerous-reaction analysis (OUT/evaluation/), the report
     (OUT/report/report.html) and the trade-off fronts of the decision policies
-    (OUT/compare/); last, the example scenarios again with the contact monitor deciding,
-    each replayed from its log (OUT/monitor/).
+    (OUT/compare/); then the closed-loop test: the test campaign with the monitor just
+    made (OUT/models/, OUT/compare/monitor.toml) deciding live in every run, and what
+    happened to the people (OUT/closed_loop/outcome.csv); last, the example scenarios
+    again with the contact monitor deciding, each replayed from its log (OUT/monitor/).
     """
     from prcontact.pipeline.reproduce import reproduce as run_reproduce
 
@@ -611,6 +638,7 @@ def reproduce(
         bench,
         scenarios,
         campaign,
+        test_campaign,
         out,
         _training(grid, n_jobs, None, cv_blocks),
         monitor_config,

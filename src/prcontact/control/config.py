@@ -97,23 +97,19 @@ class MotionLimits:
             _all_positive("motion", name, getattr(self, name))
 
 
-def _retraction_limits() -> MotionLimits:
+def _reaction_limits() -> MotionLimits:
+    # fast from a stop: the contact's force falls within tens of ms; from rest (start =
+    # "at_rest") the braking is the controller's, not the profile's, which keeps the
+    # start from pressing harder (benchmarks/reactions.py; docs/bench.md)
     return MotionLimits(
-        velocity=(0.3, 0.3, 1.0), acceleration=(5.0, 5.0, 10.0), jerk=(200.0, 200.0, 400.0)
-    )
-
-
-def _opening_limits() -> MotionLimits:
-    # fast: the chain still closes at detection, and the hand is freed by how soon the
-    # motion reverses (benchmarks/reactions.py)
-    return MotionLimits(
-        velocity=(0.5, 0.5, 3.0), acceleration=(10.0, 10.0, 40.0), jerk=(500.0, 500.0, 2000.0)
+        velocity=(1.0, 1.0, 6.0), acceleration=(30.0, 30.0, 120.0), jerk=(3000.0, 3000.0, 12000.0)
     )
 
 
 OPENING_VARIANTS = ("chain_joints", "platform_rotation")
 OPENING_KEEPS = ("position", "orientation")
 RETRACTION_DIRECTIONS = ("path", "force", "joint_torque")
+REACTION_STARTS = ("moving", "at_rest")
 
 
 @dataclass(frozen=True)
@@ -155,6 +151,12 @@ class ReactionConfig:
         ``platform_rotation``: ``phi_SO``, the platform rotation (deg).
     opening : MotionLimits
         Limits of the structure-opening motion.
+    start : str
+        Where a reaction's reference starts: ``moving``, from the estimated pose and
+        velocity (the reference first brakes within the reaction's limits, still moving
+        into the person); ``at_rest``, from the estimated pose at rest (the reference
+        stops at once and the controller brakes the robot as hard as the reaction
+        stiffness and the torque limits allow).
     stiffness : tuple of float
         Cartesian stiffness while a retraction or an opening runs (N/m, N/m, N m/rad);
         the authors' reaction stiffness is 2 N/mm, 2 N/mm, 85 N m/rad, whatever the
@@ -181,13 +183,14 @@ class ReactionConfig:
 
     retraction_distance: float = 0.1
     retraction_direction: str = "path"
-    retraction: MotionLimits = field(default_factory=_retraction_limits)
+    retraction: MotionLimits = field(default_factory=_reaction_limits)
     opening_variant: str = "chain_joints"
     opening_passive_angle: float = 0.2
     opening_active_angle: float = 0.02
     opening_keep: str = "orientation"
     opening_angle_deg: float = 10.0
-    opening: MotionLimits = field(default_factory=_opening_limits)
+    opening: MotionLimits = field(default_factory=_reaction_limits)
+    start: str = "at_rest"
     stiffness: tuple[float, float, float] = (2000.0, 2000.0, 85.0)
     passive_limits_deg: tuple[float, float] = (25.0, 155.0)
     workspace_radius: float = 0.4
@@ -210,6 +213,7 @@ class ReactionConfig:
             ("opening_variant", self.opening_variant, OPENING_VARIANTS),
             ("opening_keep", self.opening_keep, OPENING_KEEPS),
             ("retraction_direction", self.retraction_direction, RETRACTION_DIRECTIONS),
+            ("start", self.start, REACTION_STARTS),
         ):
             if value not in choices:
                 raise ConfigError(

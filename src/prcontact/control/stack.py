@@ -54,13 +54,26 @@ class RobotStack:
 
     def __init__(self, params: RobotParameters, config: StackConfig) -> None:
         self.params = params
-        self.config = config
         self.model = RealtimeModel(params)
         self.batch_model = RobotModel(params)  # the reactions' goals (once per reaction)
-        fc = config.velocity_cutoff_hz
-        reactions = config.reactions
         self._settings = np.zeros(SETTINGS_SIZE)
         bind(self, self._settings, SETTINGS_FIELDS)
+        self.config = config
+        self._state = np.zeros(STATE_SIZE)
+        bind(self, self._state, STATE_FIELDS)
+        self._flags = np.zeros(3, dtype=np.int64)
+        self.reset()
+
+    @property
+    def config(self) -> StackConfig:
+        """The stack's settings; setting them packs them for the compiled tick."""
+        return self._config
+
+    @config.setter
+    def config(self, config: StackConfig) -> None:
+        self._config = config
+        fc = config.velocity_cutoff_hz
+        reactions = config.reactions
         self._K[:] = config.impedance.stiffness
         self._K_reaction[:] = reactions.stiffness
         self._k_o[:] = config.observer.gain
@@ -74,10 +87,6 @@ class RobotStack:
             config.torque_limit,
             float(reactions.zero_g_friction_compensation),
         )
-        self._state = np.zeros(STATE_SIZE)
-        bind(self, self._state, STATE_FIELDS)
-        self._flags = np.zeros(3, dtype=np.int64)
-        self.reset()
 
     def reset(self) -> None:
         """Forget all state: the next step starts the filters and the observer afresh."""
@@ -302,7 +311,10 @@ class RobotStack:
             return
         reaction = reaction_for(what, extra)
         limits = reactions.retraction if what == Action.RETRACTION else reactions.opening
-        self._start_motion(rt.x.copy(), target.goal, limits, t, mode=reaction.mode, chain=extra)
+        at_rest = reactions.start == "at_rest"
+        self._start_motion(
+            rt.x.copy(), target.goal, limits, t, at_rest, mode=reaction.mode, chain=extra
+        )
         out.reaction_fraction = float(target.fraction)
 
     def reaction_goal(self, action: Action, chain: int = -1) -> ReactionTarget | None:

@@ -158,6 +158,45 @@ EVENTS = (
     Column("n_samples", "int", "rows in the samples table"),
     Column("n_detected_samples", "int", "rows in contact with the detection flag set"),
     Column(
+        "decision",
+        "str",
+        "the contact monitor's reaction in a closed-loop test (retraction, "
+        "structure_opening_<chain 1-3>, zero_g); empty without a monitor or a decision",
+    ),
+    Column("decision_reason", "str", "why the monitor decided so (MonitorReason); or empty"),
+    Column("decision_evidence", "float", "the p(clamping) the decision rests on", nullable=True),
+    Column("t_decision", "float", "the monitor's decision (s); NaN if none", nullable=True),
+    Column(
+        "t_release",
+        "float",
+        "the contact ends: its force falls below the release level and stays there for "
+        "20 ms (s); NaN if not before the recording closed",
+        nullable=True,
+    ),
+    Column("t_wait", "float", "detection -> decision (s)", nullable=True),
+    Column("t_free", "float", "detection -> release (s)", nullable=True),
+    Column("t_total", "float", "first contact -> release (s)", nullable=True),
+    Column(
+        "peak_force_after_detection",
+        "float",
+        "largest contact-point force from the detection on (from the first contact if "
+        "never detected) (N)",
+        nullable=True,
+    ),
+    Column(
+        "peak_iso_ratio_after_detection",
+        "float",
+        "peak_force_after_detection / iso_limit",
+        nullable=True,
+    ),
+    Column(
+        "impulse_after_detection",
+        "float",
+        "force-time integral from the detection to the release or the recording's end (N s)",
+        nullable=True,
+    ),
+    Column("recontact", "bool", "the force rose above the release level again after it"),
+    Column(
         "failure", "str", "empty, or why the watchdogs stopped the run (then it has no samples)"
     ),
 )

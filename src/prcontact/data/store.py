@@ -37,7 +37,7 @@ from prcontact.data.schema import TABLES, DatasetError, conform, validate
 from prcontact.io import write_json, write_with
 
 FORMAT = "prcontact.dataset"
-VERSION = 2  # 2: counterfactual branches with variants and relief columns
+VERSION = 3  # 3: the decision and the person's outcome per event
 PACKAGES = ("prcontact", "numpy", "scipy", "numba", "mujoco", "ruckig", "pandas", "pyarrow")
 
 

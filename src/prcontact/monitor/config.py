@@ -13,6 +13,8 @@ from prcontact.tomlio import load_file
 
 # the policies a monitor file can name (prcontact.monitor.policy)
 POLICY_KINDS = ("threshold", "expected_harm")
+# what the monitor does when no class is confident by the deadline
+FALLBACKS = ("retraction", "zero_g")
 
 # a tick at the deadline is still within it: times since detection are differences of
 # time stamps, off by rounding (0.1 s can come out as 0.10000000000000009 s)
@@ -62,8 +64,8 @@ class DecisionConfig:
     detection on, each detected tick gives ``p(clamping)``; with ``evidence`` the
     decision uses the running mean of its logits since the detection (the ``temporal``
     policies of ``prcontact compare``). A collision below ``t_low``, a clamping above
-    ``t_high``; in between the monitor waits, and falls back to zero-g once ``deadline``
-    has passed since the detection.
+    ``t_high``; in between the monitor waits, and falls back once ``deadline`` has passed
+    since the detection.
 
     ``expected_harm`` instead reacts with the reaction of least expected cost under the
     class and chain probabilities (:class:`~prcontact.monitor.policy.ExpectedHarmPolicy`),
@@ -82,6 +84,12 @@ class DecisionConfig:
     deadline : float
         Longest wait after detection (s); ``prcontact.safety.per_contact.DEADLINE`` gives
         the reason for 100 ms.
+    fallback : str
+        What the robot does when no class is confident by the deadline: ``retraction``
+        (back along the commanded path: the collision's reaction, and it frees most
+        clampings, which the path closed; zero-g where it has no direction or no reach)
+        or ``zero_g`` (the seed paper's fallback, which leaves a clamped hand clamped).
+        A fault (a bad measurement, a failed model) is always zero-g with zero torque.
     harm : HarmTable, optional
         ``expected_harm``: how often each reaction harms each class.
     price : float, optional
@@ -103,6 +111,7 @@ class DecisionConfig:
     t_high: float = 0.99
     evidence: bool = True
     deadline: float = 0.1
+    fallback: str = "retraction"
     harm: HarmTable | None = None
     price: float | None = None
 
@@ -128,6 +137,11 @@ class DecisionConfig:
             raise ConfigError(
                 "decision thresholds need 0 <= t_low <= 0.5 <= t_high <= 1, got "
                 f"t_low = {self.t_low}, t_high = {self.t_high}"
+            )
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(
+                f"decision.fallback = '{self.fallback}' is unknown; choose one of "
+                f"{', '.join(FALLBACKS)}"
             )
         if not (math.isfinite(self.deadline) and self.deadline >= 0.0):
             raise ConfigError(f"decision.deadline = {self.deadline} must be >= 0 s")

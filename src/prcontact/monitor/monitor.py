@@ -64,7 +64,7 @@ class MonitorReason(IntEnum):
     NOMINAL = 0  # no contact
     CLASSIFYING = 1  # a contact is detected; waiting for enough evidence
     DECIDED = 2  # the reaction was chosen by the classifiers
-    DEADLINE = 3  # no confident class within the deadline: zero-g
+    DEADLINE = 3  # no confident class within the deadline: the fallback
     HARD_LIMIT = 4  # F_ext_hat above the stack's hard limit: zero-g
     NO_FORCE_DIRECTION = 5  # no force direction, or no part of the motion within reach: zero-g
     NON_FINITE = 10
@@ -445,8 +445,7 @@ class ContactMonitor:
             )
             return d
         if d.waited > self.config.decision.deadline + DEADLINE_TOLERANCE:
-            self.stack.command(Action.ZERO_G)
-            self._latch(Action.ZERO_G, MonitorReason.DEADLINE, -1)
+            self._fall_back()
             return self._latched_decision()
         if out.contact:
             d.p_clamping = float(self._found[0])  # classified in the compiled tick
@@ -517,6 +516,18 @@ class ContactMonitor:
         d.setpoint[:] = goal.goal
         self.stack.command(action, chain, goal)  # the stack moves to this very set-point
         self._latch(action, MonitorReason.DECIDED, chain)
+
+    def _fall_back(self) -> None:
+        """No confident class by the deadline: the configured fallback, else zero-g."""
+        if self.config.decision.fallback == "retraction":
+            goal = self.stack.reaction_goal(Action.RETRACTION)
+            if goal is not None and goal.fraction > 0.0:
+                self.decision.setpoint[:] = goal.goal
+                self.stack.command(Action.RETRACTION, -1, goal)
+                self._latch(Action.RETRACTION, MonitorReason.DEADLINE, -1)
+                return
+        self.stack.command(Action.ZERO_G)
+        self._latch(Action.ZERO_G, MonitorReason.DEADLINE, -1)
 
     # --- latches -------------------------------------------------------------------------
 

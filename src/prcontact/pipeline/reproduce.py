@@ -20,6 +20,7 @@ def reproduce(
     bench: Path,
     scenarios: Path,
     campaign: Path,
+    test_campaign: Path,
     out: Path,
     training: TrainingConfig,
     monitor_config: Path,
@@ -40,10 +41,12 @@ def reproduce(
         Directory of scenario files.
     campaign : Path
         Campaign file.
+    test_campaign : Path
+        Campaign file of the closed-loop test.
     out : Path
         Output directory: ``home_pose.json``, ``robot_home.png``, ``scenarios/``,
-        ``campaign/``, ``models/``, ``evaluation/``, ``compare/``, ``report/``,
-        ``monitor/``.
+        ``campaign/``, ``models/``, ``evaluation/``, ``compare/``, ``closed_loop/``,
+        ``report/``, ``monitor/``.
     training : TrainingConfig
         Grid and workers of the training (its ``n_jobs`` runs the campaign too).
     monitor_config : Path
@@ -139,6 +142,8 @@ def reproduce(
         )
     echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
     stage("comparison")
+    closed_loop_test(test_campaign, out, monitor_config, training.n_jobs, quick, echo)
+    stage("closed-loop test")
     files = write_report(
         out / "evaluation", out / "report", out / "campaign", out / "compare", sets["plant"]
     )
@@ -154,3 +159,51 @@ def reproduce(
         + ", ".join(f"{name} {value:.0f} s" for name, value in seconds.items())
         + f"); {out / 'timing.json'}"
     )
+
+
+def closed_loop_test(
+    campaign: Path, out: Path, monitor_config: Path, n_jobs: int, quick: bool, echo=print
+) -> Path:
+    """The test campaign with the monitor of ``out`` deciding live: its models and the
+    recommended monitor file (``out/compare/monitor.toml``, else ``monitor_config``).
+
+    Parameters
+    ----------
+    campaign : Path
+        The test campaign's file.
+    out : Path
+        The reproduction's directory (``models/``, ``compare/``); the campaign goes to
+        ``closed_loop/``, its outcome table to ``closed_loop/outcome.csv``.
+    monitor_config : Path
+        The monitor file when compare recommended none.
+    n_jobs : int
+        Worker processes.
+    quick : bool
+        The quick campaign.
+    echo : callable
+        Where the progress text goes.
+
+    Returns
+    -------
+    Path
+        The outcome table.
+    """
+    from prcontact.data.store import load_dataset
+    from prcontact.io import write_with
+    from prcontact.safety.outcome import outcome_table
+    from prcontact.sim.runner import load_monitor, run_campaign
+
+    recommended = out / "compare" / "monitor.toml"
+    monitor = load_monitor(
+        out / "models", recommended if recommended.is_file() else monitor_config
+    )
+    target = out / "closed_loop"
+    manifest = run_campaign(campaign, target, n_jobs=n_jobs, quick=quick, monitor=monitor)
+    table = outcome_table(load_dataset(target).events)
+    path = write_with(target / "outcome.csv", lambda tmp: table.to_csv(tmp, index=False))
+    echo(
+        f"closed-loop test ({manifest['tables']['events']['rows']} contacts, the monitor "
+        f"deciding): {path}"
+    )
+    echo(table.to_string(index=False))
+    return path

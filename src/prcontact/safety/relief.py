@@ -15,8 +15,9 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import FALLBACK
+from prcontact.data.outcome import REAL_ROBOT_RELEASE
 
-FREED_WITHIN = 0.3  # s after the decision (the issue's figure)
+FREED_WITHIN = 0.3  # s after the decision
 
 
 def relief_table(
@@ -42,7 +43,9 @@ def relief_table(
     Returns
     -------
     pandas.DataFrame
-        ``contact_type``, ``reaction``, ``variant``, ``branches``, ``freed_0.3s``,
+        ``contact_type``, ``reaction``, ``variant``, ``branches``, ``freed_0.13s`` (the
+        real robot's figure), ``freed_0.3s``, ``release_p50``, ``release_p90``,
+        ``release_max`` (s after the decision; a branch never freed counts as never),
         ``freed_by_end``, ``final_below_zero_g`` (strictly lower, or both freed),
         ``median_final_over_decision``, ``median_impulse``, ``raised_vs_decision``,
         ``harmful`` (beyond zero-g's branch by the margin, or over the limit, or failed),
@@ -93,7 +96,13 @@ def relief_table(
                 "reaction": reaction,
                 "variant": variant,
                 "branches": len(g),
+                "freed_0.13s": float(
+                    (released & (g["release_time"] <= REAL_ROBOT_RELEASE)).mean()
+                ),
                 "freed_0.3s": float((released & (g["release_time"] <= FREED_WITHIN)).mean()),
+                "release_p50": _quantile(g["release_time"], failed, 0.5),
+                "release_p90": _quantile(g["release_time"], failed, 0.9),
+                "release_max": _quantile(g["release_time"], failed, 1.0),
                 "freed_by_end": float(released.mean()),
                 "final_below_zero_g": float(
                     ((g["final_force"] < ref["final_force"]) | (released & ref_released)).mean()
@@ -110,6 +119,12 @@ def relief_table(
             }
         )
     return pd.DataFrame(rows)
+
+
+def _quantile(release: pd.Series, failed: pd.Series, q: float) -> float:
+    """A quantile of the release times, a branch never freed (or failed) as infinity."""
+    t = np.where(failed, np.inf, release.fillna(np.inf).to_numpy(dtype=float))
+    return float(np.quantile(t, q, method="higher")) if len(t) else np.nan
 
 
 __all__ = ["FREED_WITHIN", "relief_table"]

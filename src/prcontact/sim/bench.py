@@ -330,6 +330,34 @@ def summarize(log: ScenarioLog) -> dict:
     }
 
 
+@dataclass(frozen=True)
+class FirstDecision:
+    """The contact monitor's first decision in a closed loop (the one it latches).
+
+    Attributes
+    ----------
+    k : int
+        Its tick.
+    t : float
+        Its time stamp (s).
+    action : Action
+        The action.
+    chain : int
+        The chain (0-based) of a structure opening, else -1.
+    reason : str
+        Why (:class:`~prcontact.monitor.monitor.MonitorReason` name).
+    evidence : float
+        The policy's ``p(clamping)`` it rests on (NaN for a fault).
+    """
+
+    k: int
+    t: float
+    action: Action
+    chain: int
+    reason: str
+    evidence: float
+
+
 class ClosedLoop:
     """Plant and stack of one scenario, stepped one tick at a time; forkable.
 
@@ -361,6 +389,8 @@ class ClosedLoop:
         Ticks done.
     hard_limit_seen : bool
         Whether the stack's hard limit triggered on a tick so far (a branch resets it).
+    first_decision : FirstDecision or None
+        The attached monitor's first decision other than none.
     """
 
     def __init__(
@@ -397,6 +427,7 @@ class ClosedLoop:
         self.output: StackOutput | None = None
         self.monitor: ContactMonitor | None = None
         self.decision: Decision | None = None
+        self.first_decision: FirstDecision | None = None
         self.hard_limit_seen = False
 
     def attach(self, monitor: Callable[[RobotStack], ContactMonitor]) -> ContactMonitor:
@@ -429,9 +460,13 @@ class ClosedLoop:
             self.output = self.stack.step(self.measurement)
             tau = self.output.tau_a
         else:
-            self.decision = self.monitor.step(self.measurement)
+            self.decision = d = self.monitor.step(self.measurement)
             self.output = self.stack.output
-            tau = self.decision.tau_a
+            tau = d.tau_a
+            if self.first_decision is None and d.action != Action.NONE:
+                self.first_decision = FirstDecision(
+                    self.k, d.t, Action(d.action), d.chain, d.reason.name, d.evidence
+                )
         self.plant.apply(tau)
         self.hard_limit_seen |= self.output.hard_limit
         self.k += 1

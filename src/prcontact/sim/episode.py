@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
 
 from prcontact.control.interface import Reason
-from prcontact.control.reactions import REACTIONS, Action, Reaction
+from prcontact.control.reactions import REACTIONS, Action, Reaction, reaction_for
+from prcontact.control.stack import RobotStack
+from prcontact.data.outcome import RELEASE_HOLD, contact_outcome, release_tick
 from prcontact.data.schema import COUNTERFACTUALS, EVENTS, SAMPLES
+from prcontact.monitor.monitor import ContactMonitor
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.bench import ClosedLoop, Recorder
 from prcontact.sim.campaign import CampaignConfig, Counterfactuals, Run
@@ -85,7 +89,7 @@ class BranchOutcome:
         release_force: float,
         hard_limit: bool,
         fraction: float = math.nan,
-        release_hold: float = 0.02,
+        release_hold: float = RELEASE_HOLD,
     ) -> BranchOutcome:
         """The outcome of a branch from its contact force after each tick.
 
@@ -112,13 +116,8 @@ class BranchOutcome:
             The outcome.
         """
         f = np.concatenate([[force_at_decision], np.asarray(forces, dtype=float)])
-        below = f < release_force
-        hold = max(1, round(release_hold / dt))
-        # the first tick that starts a run of `hold` ticks below the release level (a run
-        # cut short by the end of the branch counts only if it reaches the end)
-        runs = np.convolve(below, np.ones(hold, dtype=int), mode="full")[hold - 1 :]
-        ended = np.flatnonzero(runs == np.minimum(hold, len(f) - np.arange(len(f))))
-        release = float(ended[0] * dt) if len(ended) else math.nan
+        k = release_tick(f, release_force, round(release_hold / dt))
+        release = float(k * dt) if k >= 0 else math.nan
         return cls(
             force_at_decision=float(force_at_decision),
             peak=float(f.max()),
@@ -188,6 +187,7 @@ def run_branch(
         ``failure``.
     """
     branch = loop.fork()
+    branch.monitor = None  # the reaction alone: a monitor in the loop does not decide here
     branch.plant.true_wrench = log is not None  # else scored by its contact forces alone
     branch.hard_limit_seen = False
     stack = branch.stack
@@ -233,6 +233,7 @@ def run_event(
     bench: BenchConfig,
     campaign: CampaignConfig,
     logged_decision: int | None = None,
+    monitor: Callable[[RobotStack], ContactMonitor] | None = None,
 ) -> EventResult:
     """Simulate a run, cut its event out of the log and run its counterfactuals.
 
@@ -255,6 +256,11 @@ def run_event(
     logged_decision : int, optional
         Also log every branch of this decision instant (0: at detection) in
         :attr:`EventResult.branch_logs`, for an animation; the outcomes stay the same.
+    monitor : callable, optional
+        ``monitor(stack) -> ContactMonitor``: the contact monitor decides live in the loop
+        (a closed-loop test), and the event row gets its decision and what it did to the
+        person. The branches (if the campaign has them) are each reaction alone from
+        their instant; their ``none`` row is then the run as the monitor steered it.
 
     Returns
     -------
@@ -265,6 +271,8 @@ def run_event(
     contact = scenario.contact
     rec_cfg, cf_cfg = campaign.recording, campaign.counterfactuals
     loop = ClosedLoop(scenario, model_params, plant_params, bench)
+    if monitor is not None:
+        loop.attach(monitor)
     dt = loop.stack.config.dt
     kind = 1 + CONTACT_KINDS.index(contact.kind)
     rec = Recorder(loop.n)
@@ -359,6 +367,7 @@ def run_event(
         "n_detected_samples": int(
             np.count_nonzero(samples["contact_detected"].to_numpy() & in_contact)
         ),
+        **_decision_and_outcome(loop, columns, t_detection, cf_cfg.release_force),
         "failure": "",
     }
 
@@ -401,6 +410,41 @@ def run_event(
             branch_logs[key] = pd.DataFrame({n: v[done] for n, v in branch.items()})
     counterfactuals = pd.DataFrame(rows, columns=COUNTERFACTUAL_COLUMNS)
     return EventResult(samples, event, counterfactuals, branch_logs)
+
+
+def _decision_and_outcome(
+    loop: ClosedLoop, columns: dict, t_detection: float, release_force: float
+) -> dict:
+    """The event row's decision (a monitor's, empty without one) and the person's outcome
+    over the whole run (:func:`prcontact.data.outcome.contact_outcome`)."""
+    first = loop.first_decision
+    t_decision = math.nan if first is None else first.t
+    touching = np.flatnonzero(columns["contact_points"] > 0)
+    t = columns["t"]
+    t_first = t[touching[0]] if len(touching) else math.nan
+    outcome = contact_outcome(
+        t,
+        columns["contact_force"],
+        t_first,
+        t_detection,
+        t_decision,
+        loop.iso_limit,
+        release_force,
+    )
+    return {
+        "decision": "" if first is None else reaction_for(first.action, first.chain).name,
+        "decision_reason": "" if first is None else first.reason,
+        "decision_evidence": math.nan if first is None else first.evidence,
+        "t_decision": t_decision,
+        "t_release": t_first + outcome.t_total,
+        "t_wait": outcome.t_wait,
+        "t_free": outcome.t_free,
+        "t_total": outcome.t_total,
+        "peak_force_after_detection": outcome.peak_after_detection,
+        "peak_iso_ratio_after_detection": outcome.peak_iso_ratio,
+        "impulse_after_detection": outcome.impulse,
+        "recontact": outcome.recontact,
+    }
 
 
 def _log(recorders: dict, reaction: Reaction, variant: str, main: tuple) -> tuple | None:
@@ -450,6 +494,9 @@ def failed_event(run: Run, reason: str) -> EventResult:
             "hard_limit_reached": False,
             "n_samples": 0,
             "n_detected_samples": 0,
+            "decision": "",
+            "decision_reason": "",
+            "recontact": False,
             "failure": reason,
         }
     )

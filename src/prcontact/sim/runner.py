@@ -14,6 +14,8 @@ from tqdm import tqdm
 
 from prcontact.data.store import CampaignStore, sha256
 from prcontact.errors import ConfigError
+from prcontact.monitor.config import MonitorConfig, load_monitor_config
+from prcontact.monitor.monitor import ContactMonitor
 from prcontact.robot.config import load_robot_sets
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.bench import run_scenario
@@ -39,6 +41,8 @@ class CampaignInputs:
         Bench configuration.
     definition : dict
         What binds an output directory to this campaign (configuration and file hashes).
+    monitor : MonitorSpec or None
+        The monitor that decides live in a closed-loop campaign.
     """
 
     config: CampaignConfig
@@ -46,9 +50,12 @@ class CampaignInputs:
     plant: RobotParameters
     bench: BenchConfig
     definition: dict
+    monitor: MonitorSpec | None = None
 
 
-def load_inputs(path: str | Path, quick: bool = False) -> CampaignInputs:
+def load_inputs(
+    path: str | Path, quick: bool = False, monitor: MonitorSpec | None = None
+) -> CampaignInputs:
     """Load a campaign file and the robot and bench files it names.
 
     Parameters
@@ -57,6 +64,8 @@ def load_inputs(path: str | Path, quick: bool = False) -> CampaignInputs:
         Campaign file.
     quick : bool
         Reduce it to :meth:`CampaignConfig.quick`.
+    monitor : MonitorSpec, optional
+        The monitor of a closed-loop campaign (part of its definition).
 
     Returns
     -------
@@ -90,12 +99,77 @@ def load_inputs(path: str | Path, quick: bool = False) -> CampaignInputs:
         "robot_file_sha256": sha256(robot_path),
         "bench_sha256": hashlib.sha256(settings).hexdigest(),
     }
-    return CampaignInputs(config, sets["model"], sets["plant"], bench, definition)
+    if monitor is not None:
+        definition["monitor"] = monitor.definition()
+    return CampaignInputs(config, sets["model"], sets["plant"], bench, definition, monitor)
 
 
-def _run_and_write(root: str, run: Run, model, plant, bench, config) -> dict:
+@dataclasses.dataclass(frozen=True)
+class MonitorSpec:
+    """The contact monitor of a closed-loop campaign: it decides live in every run.
+
+    Attributes
+    ----------
+    models : Path
+        The models directory (``prcontact train --out``).
+    config : MonitorConfig
+        The monitor's settings.
+    """
+
+    models: Path
+    config: MonitorConfig
+
+    def factory(self, model: RobotParameters) -> Callable:
+        """``factory(stack) -> ContactMonitor`` for :meth:`ClosedLoop.attach`."""
+
+        def make(stack):
+            return ContactMonitor.from_files(model, stack.config, self.models, self.config, stack)
+
+        return make
+
+    def definition(self) -> dict:
+        """What binds a campaign directory to this monitor: its settings and model files."""
+        names = (*self.config.contact_models, self.config.chain_model)
+        return {
+            "config": json.loads(json.dumps(dataclasses.asdict(self.config))),
+            "models_sha256": {n: sha256(self.models / n) for n in names},
+        }
+
+
+def load_monitor(models: str | Path, config: str | Path) -> MonitorSpec:
+    """The monitor of a closed-loop campaign, its files checked.
+
+    Parameters
+    ----------
+    models : str or Path
+        The models directory.
+    config : str or Path
+        The monitor file (``configs/monitor.toml``).
+
+    Returns
+    -------
+    MonitorSpec
+        The monitor.
+
+    Raises
+    ------
+    ConfigError
+        For a bad monitor file, or a model file it names that is missing.
+    """
+    models = Path(models)
+    monitor_config = load_monitor_config(config)
+    for name in (*monitor_config.contact_models, monitor_config.chain_model):
+        if not (models / name).is_file():
+            raise ConfigError(
+                f"{models / name}: no model file; train one with prcontact train --out {models}"
+            )
+    return MonitorSpec(models, monitor_config)
+
+
+def _run_and_write(root: str, run: Run, model, plant, bench, config, monitor=None) -> dict:
     try:
-        result = run_event(run, model, plant, bench, config)
+        factory = None if monitor is None else monitor.factory(model)
+        result = run_event(run, model, plant, bench, config, monitor=factory)
     except PlantError as e:  # the watchdogs stopped it: record why, keep the campaign going
         result = failed_event(run, str(e))
     CampaignStore(root).write_run(
@@ -118,6 +192,7 @@ def run_campaign(
     quick: bool = False,
     progress: bool = True,
     on_event: Callable[[dict], None] | None = None,
+    monitor: MonitorSpec | None = None,
 ) -> dict:
     """Run every unfinished run of a campaign, then write the dataset and its manifest.
 
@@ -137,6 +212,9 @@ def run_campaign(
         Show a progress bar (runs done, rate, time left).
     on_event : callable, optional
         Called with each finished run's event row.
+    monitor : MonitorSpec, optional
+        A closed-loop test: the contact monitor decides live in every run
+        (:func:`load_monitor`); the events get its decision and the person's outcome.
 
     Returns
     -------
@@ -144,14 +222,14 @@ def run_campaign(
         The manifest, with ``"timing"`` (seconds, runs done now and before).
     """
     t0 = time.perf_counter()
-    inputs = load_inputs(campaign_file, quick)
+    inputs = load_inputs(campaign_file, quick, monitor)
     store = CampaignStore(out)
     store.prepare(inputs.definition)
     runs = catalogue(inputs.config, inputs.plant, inputs.bench)
     todo = [r for r in runs if not store.is_done(r.scenario.name)]
     code, known = code_fingerprint(), store.codes()
     codes = store.record_code(code) if todo else known
-    args = (inputs.model, inputs.plant, inputs.bench, inputs.config)
+    args = (inputs.model, inputs.plant, inputs.bench, inputs.config, inputs.monitor)
     if todo:
         _warm_up(inputs.model, inputs.plant, inputs.bench)
     bar = tqdm(
