@@ -113,9 +113,17 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
         "final models",
         "evaluation",
         "comparison",
+        "closed-loop test",
         "report",
         "monitor runs",
     ]
+    # the closed-loop test: the quick test campaign with the monitor just made deciding
+    outcome = pd.read_csv(tmp_path / "closed_loop" / "outcome.csv")
+    assert list(outcome["contact_type"])[-1] == "all"
+    tested = load_dataset(tmp_path / "closed_loop").events
+    assert outcome["contacts"].iloc[-1] == len(tested)
+    decided = tested[tested["decision"] != ""]
+    assert len(decided) and (decided["t_decision"] >= decided["t_detection"]).all()
     assert sum(timing["seconds"].values()) == pytest.approx(timing["total_seconds"], rel=1e-6)
     # trained models scored on a dataset (here their own: the summary and the CLI say so)
     capsys.readouterr()

@@ -414,13 +414,19 @@ def report(
     robot: Annotated[
         Path, typer.Option(help="Robot file of the campaign (its plant set is drawn).")
     ] = DEFAULT_ROBOT,
+    closed_loop: Annotated[
+        Path | None,
+        typer.Option(help="A closed-loop test campaign (simulate --monitor): the first section."),
+    ] = None,
 ) -> None:
     """Figures and the report (Markdown and a self-contained HTML page with the event
     browser)."""
     from prcontact.report.document import write_report
 
     sets = load_robot_sets(robot)
-    files = write_report(evaluation, out, data, compared, sets.get("plant", sets.get("model")))
+    files = write_report(
+        evaluation, out, data, compared, sets.get("plant", sets.get("model")), closed_loop
+    )
     typer.echo(f"report: {out / 'report.html'} ({len(files)} files)")
 
 

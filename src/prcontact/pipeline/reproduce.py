@@ -145,7 +145,12 @@ def reproduce(
     closed_loop_test(test_campaign, out, monitor_config, training.n_jobs, quick, echo)
     stage("closed-loop test")
     files = write_report(
-        out / "evaluation", out / "report", out / "campaign", out / "compare", sets["plant"]
+        out / "evaluation",
+        out / "report",
+        out / "campaign",
+        out / "compare",
+        sets["plant"],
+        out / "closed_loop",
     )
     echo(f"report: {out / 'report' / 'report.html'} ({len(files)} files)")
     stage("report")

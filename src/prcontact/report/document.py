@@ -29,6 +29,7 @@ from prcontact.report.evaluation_figures import (
     save_evaluation_figures,
 )
 from prcontact.report.event_browser import browser_data, browser_html
+from prcontact.report.outcome_section import _people
 from prcontact.report.paper_sections import (
     DEFINITIONS,
     _accuracy,
@@ -50,6 +51,7 @@ def write_report(
     dataset_dir: str | Path | None = None,
     compare_dir: str | Path | None = None,
     robot: RobotParameters | None = None,
+    closed_loop_dir: str | Path | None = None,
 ) -> dict[str, Path]:
     """Write the evaluation report (Markdown and self-contained HTML) and its figures.
 
@@ -68,6 +70,9 @@ def write_report(
     robot : RobotParameters, optional
         The robot the dataset was recorded on (its plant set); with ``dataset_dir``, the
         page gets the event browser, which draws it.
+    closed_loop_dir : str or Path, optional
+        A closed-loop test campaign (``prcontact simulate --monitor``); if given, the
+        report opens with what happened to its people.
 
     Returns
     -------
@@ -97,10 +102,13 @@ def write_report(
             "p",
             "Reproduction of 'Quantifying Uncertainties of Contact Classifications in a "
             "Human-Robot Collaboration with Parallel Robots' on simulated data, evaluated "
-            "leave-one-configuration-out. Percentages are shares of classified samples "
-            "(1 ms each, after detection).",
+            "on held-out configurations. Below the first section, percentages are shares "
+            "of classified samples (1 ms each, after detection) unless a table says "
+            "contacts.",
         ),
     ]
+    if closed_loop_dir is not None:
+        blocks += _people(Path(closed_loop_dir), figure_dir)
     blocks += _summary(ev)
     blocks += _inputs(ev)
     if dataset_dir is not None:
