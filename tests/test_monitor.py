@@ -345,7 +345,7 @@ def test_an_uncertain_contact_falls_back_at_the_deadline(sets, models, fallback,
 
 
 def test_an_unknown_fallback_is_refused():
-    with pytest.raises(Exception, match="decision.fallback = 'stop' is unknown"):
+    with pytest.raises(Exception, match=r"decision\.fallback = 'stop' is unknown"):
         DecisionConfig(fallback="stop")
 
 

@@ -99,7 +99,13 @@ class ContactOutcome:
     recontact: bool
 
     def row(self) -> dict:
-        """The outcome as table columns (the names of the attributes)."""
+        """The outcome as table columns.
+
+        Returns
+        -------
+        dict
+            The attributes by name.
+        """
         return asdict(self)
 
 

@@ -120,7 +120,18 @@ class MonitorSpec:
     config: MonitorConfig
 
     def factory(self, model: RobotParameters) -> Callable:
-        """``factory(stack) -> ContactMonitor`` for :meth:`ClosedLoop.attach`."""
+        """The monitor's maker for :meth:`~prcontact.sim.bench.ClosedLoop.attach`.
+
+        Parameters
+        ----------
+        model : RobotParameters
+            The robot's model (the ``model`` set).
+
+        Returns
+        -------
+        callable
+            ``make(stack) -> ContactMonitor``, driving the given stack.
+        """
 
         def make(stack):
             return ContactMonitor.from_files(model, stack.config, self.models, self.config, stack)
@@ -128,7 +139,13 @@ class MonitorSpec:
         return make
 
     def definition(self) -> dict:
-        """What binds a campaign directory to this monitor: its settings and model files."""
+        """What binds a campaign directory to this monitor.
+
+        Returns
+        -------
+        dict
+            Its settings and the SHA-256 of each model file.
+        """
         names = (*self.config.contact_models, self.config.chain_model)
         return {
             "config": json.loads(json.dumps(dataclasses.asdict(self.config))),
