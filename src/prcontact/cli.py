@@ -17,7 +17,7 @@ import typer
 
 from prcontact.errors import ConfigError, PrcontactError
 from prcontact.pipeline.home import format_summary, pose_summary
-from prcontact.pipeline.scenarios import require_models, simulate_and_write
+from prcontact.pipeline.scenarios import simulate_and_write
 from prcontact.robot import RobotModel, load_robot, load_robot_sets
 
 # the default configurations ship inside the package (the repository's configs/ is a link
@@ -54,6 +54,7 @@ dataset_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 monitor_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 
 ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parameter file (TOML).")]
+MonitorConfigOption = Annotated[Path, typer.Option(help="Monitor configuration (with --monitor).")]
 SetOption = Annotated[
     str, typer.Option("--set", "-s", help="Parameter set in the file: model or plant.")
 ]
@@ -145,9 +146,7 @@ def simulate_one(
             "reaction instead of the file's."
         ),
     ] = None,
-    monitor_config: Annotated[
-        Path, typer.Option(help="Monitor configuration (with --monitor).")
-    ] = DEFAULT_MONITOR,
+    monitor_config: MonitorConfigOption = DEFAULT_MONITOR,
 ) -> None:
     """Simulate one scenario; write its 1 kHz log (Parquet) and a figure (PNG)."""
     from prcontact.sim.config import load_bench
@@ -159,14 +158,9 @@ def simulate_one(
     sets = _bench_sets(robot)
     make = None
     if monitor is not None:
-        from prcontact.monitor.config import load_monitor_config
-        from prcontact.monitor.monitor import ContactMonitor
+        from prcontact.sim.runner import load_monitor
 
-        config = load_monitor_config(monitor_config)
-        require_models(monitor, config)
-
-        def make(stack):
-            return ContactMonitor.from_files(sets["model"], stack.config, monitor, config, stack)
+        make = load_monitor(monitor, monitor_config).factory(sets["model"])
 
     summary = simulate_and_write(spec, reaction_spec, sets, load_bench(bench), out, make)
     for key, value in summary.items():
@@ -257,9 +251,7 @@ def simulate(
             "monitor deciding live in every run."
         ),
     ] = None,
-    monitor_config: Annotated[
-        Path, typer.Option(help="Monitor configuration (with --monitor).")
-    ] = DEFAULT_MONITOR,
+    monitor_config: MonitorConfigOption = DEFAULT_MONITOR,
 ) -> None:
     """Run a campaign of scenarios into a contact dataset (resumable, loss-free); with
     --monitor, a closed-loop test of the contact monitor."""
@@ -519,7 +511,7 @@ def monitor_replay(
     (<name>_decisions.parquet beside it) are compared with the replayed ones.
     """
     from prcontact.control.config import load_stack
-    from prcontact.monitor.config import load_monitor_config
+    from prcontact.monitor.config import load_monitor_config, require_model_files
     from prcontact.monitor.monitor import ContactMonitor
     from prcontact.monitor.replay import (
         JointMapping,
@@ -530,7 +522,7 @@ def monitor_replay(
     )
 
     monitor_config = load_monitor_config(config)
-    require_models(models, monitor_config)
+    require_model_files(models, monitor_config)
     names = {}
     for option, value in (
         ("--active-joints", active_joints),

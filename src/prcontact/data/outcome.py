@@ -24,7 +24,7 @@ arXiv:2308.09656); the project reports it beside 300 ms.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -97,16 +97,6 @@ class ContactOutcome:
     peak_iso_ratio: float
     impulse: float
     recontact: bool
-
-    def row(self) -> dict:
-        """The outcome as table columns.
-
-        Returns
-        -------
-        dict
-            The attributes by name.
-        """
-        return asdict(self)
 
 
 def contact_outcome(
@@ -185,6 +175,27 @@ def contact_outcome(
     )
 
 
+def release_quantile(t_free: np.ndarray, q: float) -> float:
+    """A quantile of release times, a contact never released (NaN) counting as never.
+
+    Parameters
+    ----------
+    t_free : numpy.ndarray
+        Release times (s); NaN for contacts not released.
+    q : float
+        The quantile, in [0, 1].
+
+    Returns
+    -------
+    float
+        The quantile (an observed time, or infinity where it falls on a contact never
+        released); NaN for no contact.
+    """
+    t = np.asarray(t_free, dtype=float)
+    t = np.where(np.isnan(t), np.inf, t)
+    return float(np.quantile(t, q, method="higher")) if len(t) else math.nan
+
+
 def release_shares(t_free: np.ndarray, within: tuple[float, ...] = RELEASE_WITHIN) -> dict:
     """The shares of contacts released within each time after detection.
 
@@ -214,6 +225,7 @@ __all__ = [
     "RELEASE_WITHIN",
     "ContactOutcome",
     "contact_outcome",
+    "release_quantile",
     "release_shares",
     "release_tick",
 ]

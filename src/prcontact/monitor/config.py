@@ -238,6 +238,30 @@ class MonitorConfig:
             raise ConfigError("contact_models needs at least one model file")
 
 
+def require_model_files(models: str | Path, config: MonitorConfig) -> None:
+    """A missing model file is an error for a job (the monitor itself would only fall
+    back at every tick).
+
+    Parameters
+    ----------
+    models : str or Path
+        Models directory.
+    config : MonitorConfig
+        The monitor's settings (its model files).
+
+    Raises
+    ------
+    ConfigError
+        Naming the missing file and how to make it.
+    """
+    models = Path(models)
+    for name in (*config.contact_models, config.chain_model):
+        if not (models / name).is_file():
+            raise ConfigError(
+                f"{models / name}: no model file; train one with prcontact train --out {models}"
+            )
+
+
 def load_monitor_config(path: str | Path) -> MonitorConfig:
     """Load a monitor configuration from TOML; absent keys keep their defaults.
 

@@ -508,26 +508,28 @@ class ContactMonitor:
         d.contact_type = int(d.evidence > 0.5)
         if action == Action.NONE:
             return
-        goal = self.stack.reaction_goal(action, chain)
-        if goal is None or goal.fraction <= 0.0:
+        if not self._react(action, chain, MonitorReason.DECIDED):
             self.stack.command(Action.ZERO_G)
             self._latch(Action.ZERO_G, MonitorReason.NO_FORCE_DIRECTION, -1)
-            return
-        d.setpoint[:] = goal.goal
-        self.stack.command(action, chain, goal)  # the stack moves to this very set-point
-        self._latch(action, MonitorReason.DECIDED, chain)
 
     def _fall_back(self) -> None:
         """No confident class by the deadline: the configured fallback, else zero-g."""
-        if self.config.decision.fallback == "retraction":
-            goal = self.stack.reaction_goal(Action.RETRACTION)
-            if goal is not None and goal.fraction > 0.0:
-                self.decision.setpoint[:] = goal.goal
-                self.stack.command(Action.RETRACTION, -1, goal)
-                self._latch(Action.RETRACTION, MonitorReason.DEADLINE, -1)
-                return
+        fallback = self.config.decision.fallback
+        if fallback == "retraction" and self._react(Action.RETRACTION, -1, MonitorReason.DEADLINE):
+            return
         self.stack.command(Action.ZERO_G)
         self._latch(Action.ZERO_G, MonitorReason.DEADLINE, -1)
+
+    def _react(self, action: Action, chain: int, reason: MonitorReason) -> bool:
+        """Command a reaction that moves the robot, to its goal from this tick; False
+        (nothing commanded) where it has no direction or no part of it is in reach."""
+        goal = self.stack.reaction_goal(action, chain)
+        if goal is None or goal.fraction <= 0.0:
+            return False
+        self.decision.setpoint[:] = goal.goal
+        self.stack.command(action, chain, goal)  # the stack moves to this very set-point
+        self._latch(action, reason, chain)
+        return True
 
     # --- latches -------------------------------------------------------------------------
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from prcontact.errors import ConfigError, PrcontactError
+from prcontact.errors import PrcontactError
 from prcontact.io import write_json, write_with
 from prcontact.robot import RobotModel
 
@@ -85,29 +85,6 @@ def simulate_and_write(
     return summary
 
 
-def require_models(models: Path, config) -> None:
-    """A missing model file is an error for a job (the monitor itself would only fall
-    back at every tick).
-
-    Parameters
-    ----------
-    models : Path
-        Models directory.
-    config : MonitorConfig
-        The monitor's settings (its model files).
-
-    Raises
-    ------
-    ConfigError
-        Naming the missing file and how to make it.
-    """
-    for name in (*config.contact_models, config.chain_model):
-        if not (models / name).is_file():
-            raise ConfigError(
-                f"{models / name}: no model file; train one with prcontact train --out {models}"
-            )
-
-
 def monitor_runs(
     paths: list[Path],
     sets: dict,
@@ -142,7 +119,6 @@ def monitor_runs(
     PrcontactError
         If a replay does not repeat the recorded decisions.
     """
-    from prcontact.monitor.config import load_monitor_config
     from prcontact.monitor.monitor import ContactMonitor
     from prcontact.monitor.replay import (
         parquet_measurements,
@@ -151,13 +127,12 @@ def monitor_runs(
         same_decisions,
     )
     from prcontact.report.monitor_figure import save_decision_figure
+    from prcontact.sim.runner import load_monitor
     from prcontact.sim.scenario import load_scenario
 
-    config = load_monitor_config(config_path)
-    require_models(models, config)
-
-    def make(stack):
-        return ContactMonitor.from_files(sets["model"], stack.config, models, config, stack)
+    spec = load_monitor(models, config_path)
+    config = spec.config
+    make = spec.factory(sets["model"])
 
     for path in paths:
         scenario, reaction = load_scenario(path)

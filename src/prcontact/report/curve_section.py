@@ -13,9 +13,8 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from prcontact.data.results import ResultFolder
-from prcontact.io import write_with
 from prcontact.report.blocks import _Block, _with_interval, pct
-from prcontact.report.evaluation_figures import _metadata
+from prcontact.report.evaluation_figures import save_figure
 from prcontact.safety.learning_curve import METHOD
 
 PANELS = (
@@ -61,16 +60,7 @@ def save_curve_figure(curve: pd.DataFrame, eps: float, out_dir: Path) -> list[Pa
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    out = []
-    try:
-        for fmt in ("png", "svg"):
-            path = out_dir / f"learning_curve.{fmt}"
-            out.append(
-                write_with(path, lambda tmp: fig.savefig(tmp, dpi=120, metadata=_metadata(tmp)))
-            )
-    finally:
-        plt.close(fig)
-    return out
+    return save_figure(fig, out_dir, "learning_curve")
 
 
 def _learning_curve(evaluation_dir: Path, summary: dict, figure_dir: Path) -> list[_Block]:

@@ -529,19 +529,39 @@ def save_evaluation_figures(
     for name in names:
         stem = name + suffix if name in DEFINITION_FIGURES else name
         fig = builders[name]()
-        try:
-            if fig.get_layout_engine() is None:
-                fig.tight_layout()
-            written[stem] = [
-                write_with(
-                    out / f"{stem}.{fmt}",
-                    lambda tmp, f=fig: f.savefig(tmp, dpi=120, metadata=_metadata(tmp)),
-                )
-                for fmt in FORMATS
-            ]
-        finally:
-            plt.close(fig)
+        if fig.get_layout_engine() is None:
+            fig.tight_layout()
+        written[stem] = save_figure(fig, out, stem)
     return written
+
+
+def save_figure(fig, out_dir: Path, stem: str) -> list[Path]:
+    """Write a report figure in every format of the report (PNG, SVG), then close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    out_dir : Path
+        The directory.
+    stem : str
+        The file name without suffix.
+
+    Returns
+    -------
+    list of Path
+        The written files, in the order of the formats.
+    """
+    try:
+        return [
+            write_with(
+                Path(out_dir) / f"{stem}.{fmt}",
+                lambda tmp: fig.savefig(tmp, dpi=120, metadata=_metadata(tmp)),
+            )
+            for fmt in FORMATS
+        ]
+    finally:
+        plt.close(fig)
 
 
 def _metadata(path: Path) -> dict:

@@ -15,9 +15,8 @@ import pandas as pd
 
 from prcontact.data.outcome import REAL_ROBOT_RELEASE, RELEASE_WITHIN
 from prcontact.data.store import load_dataset
-from prcontact.io import write_with
 from prcontact.report.blocks import _Block, pct
-from prcontact.report.evaluation_figures import _metadata
+from prcontact.report.evaluation_figures import save_figure
 from prcontact.safety.outcome import outcome_table
 
 
@@ -53,16 +52,7 @@ def save_release_figure(events: pd.DataFrame, out_dir: Path) -> list[Path]:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    out = []
-    try:
-        for fmt in ("png", "svg"):
-            path = out_dir / f"release_times.{fmt}"
-            out.append(
-                write_with(path, lambda tmp: fig.savefig(tmp, dpi=120, metadata=_metadata(tmp)))
-            )
-    finally:
-        plt.close(fig)
-    return out
+    return save_figure(fig, out_dir, "release_times")
 
 
 def _people(closed_loop_dir: Path, figure_dir: Path) -> list[_Block]:

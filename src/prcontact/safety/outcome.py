@@ -12,12 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from prcontact.data.outcome import release_shares
-
-
-def _quantile(values: np.ndarray, q: float) -> float:
-    """A quantile, a contact never released counting as never (infinity)."""
-    return float(np.quantile(values, q, method="higher")) if len(values) else np.nan
+from prcontact.data.outcome import release_quantile, release_shares
 
 
 def outcome_table(events: pd.DataFrame) -> pd.DataFrame:
@@ -55,9 +50,9 @@ def outcome_table(events: pd.DataFrame) -> pd.DataFrame:
             else np.nan,
             **release_shares(t_free),
             "never_released": float(never.mean()) if len(detected) else np.nan,
-            "t_free_p50": _quantile(np.where(never, np.inf, t_free), 0.5),
-            "t_free_p90": _quantile(np.where(never, np.inf, t_free), 0.9),
-            "t_free_max": _quantile(np.where(never, np.inf, t_free), 1.0),
+            "t_free_p50": release_quantile(t_free, 0.5),
+            "t_free_p90": release_quantile(t_free, 0.9),
+            "t_free_max": release_quantile(t_free, 1.0),
             "over_iso_limit": int((detected["peak_iso_ratio_after_detection"] > 1.0).sum()),
             "peak_iso_ratio_max": float(detected["peak_iso_ratio_after_detection"].max())
             if len(detected)

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import FALLBACK
-from prcontact.data.outcome import REAL_ROBOT_RELEASE
+from prcontact.data.outcome import REAL_ROBOT_RELEASE, release_quantile
 
 FREED_WITHIN = 0.3  # s after the decision
 
@@ -100,9 +100,9 @@ def relief_table(
                     (released & (g["release_time"] <= REAL_ROBOT_RELEASE)).mean()
                 ),
                 "freed_0.3s": float((released & (g["release_time"] <= FREED_WITHIN)).mean()),
-                "release_p50": _quantile(g["release_time"], failed, 0.5),
-                "release_p90": _quantile(g["release_time"], failed, 0.9),
-                "release_max": _quantile(g["release_time"], failed, 1.0),
+                "release_p50": release_quantile(g["release_time"].where(~failed), 0.5),
+                "release_p90": release_quantile(g["release_time"].where(~failed), 0.9),
+                "release_max": release_quantile(g["release_time"].where(~failed), 1.0),
                 "freed_by_end": float(released.mean()),
                 "final_below_zero_g": float(
                     ((g["final_force"] < ref["final_force"]) | (released & ref_released)).mean()
@@ -119,12 +119,6 @@ def relief_table(
             }
         )
     return pd.DataFrame(rows)
-
-
-def _quantile(release: pd.Series, failed: pd.Series, q: float) -> float:
-    """A quantile of the release times, a branch never freed (or failed) as infinity."""
-    t = np.where(failed, np.inf, release.fillna(np.inf).to_numpy(dtype=float))
-    return float(np.quantile(t, q, method="higher")) if len(t) else np.nan
 
 
 __all__ = ["FREED_WITHIN", "relief_table"]

@@ -336,8 +336,6 @@ class FirstDecision:
 
     Attributes
     ----------
-    k : int
-        Its tick.
     t : float
         Its time stamp (s).
     action : Action
@@ -350,7 +348,6 @@ class FirstDecision:
         The policy's ``p(clamping)`` it rests on (NaN for a fault).
     """
 
-    k: int
     t: float
     action: Action
     chain: int
@@ -465,7 +462,7 @@ class ClosedLoop:
             tau = d.tau_a
             if self.first_decision is None and d.action != Action.NONE:
                 self.first_decision = FirstDecision(
-                    self.k, d.t, Action(d.action), d.chain, d.reason.name, d.evidence
+                    d.t, Action(d.action), d.chain, d.reason.name, d.evidence
                 )
         self.plant.apply(tau)
         self.hard_limit_seen |= self.output.hard_limit

@@ -367,7 +367,13 @@ def run_event(
         "n_detected_samples": int(
             np.count_nonzero(samples["contact_detected"].to_numpy() & in_contact)
         ),
-        **_decision_and_outcome(loop, columns, t_detection, cf_cfg.release_force),
+        **_decision_and_outcome(
+            loop,
+            columns,
+            t[first_contact] if first_contact >= 0 else math.nan,
+            t_detection,
+            cf_cfg.release_force,
+        ),
         "failure": "",
     }
 
@@ -413,17 +419,14 @@ def run_event(
 
 
 def _decision_and_outcome(
-    loop: ClosedLoop, columns: dict, t_detection: float, release_force: float
+    loop: ClosedLoop, columns: dict, t_first: float, t_detection: float, release_force: float
 ) -> dict:
     """The event row's decision (a monitor's, empty without one) and the person's outcome
     over the whole run (:func:`prcontact.data.outcome.contact_outcome`)."""
     first = loop.first_decision
     t_decision = math.nan if first is None else first.t
-    touching = np.flatnonzero(columns["contact_points"] > 0)
-    t = columns["t"]
-    t_first = t[touching[0]] if len(touching) else math.nan
     outcome = contact_outcome(
-        t,
+        columns["t"],
         columns["contact_force"],
         t_first,
         t_detection,

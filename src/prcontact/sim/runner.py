@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from prcontact.data.store import CampaignStore, sha256
 from prcontact.errors import ConfigError
-from prcontact.monitor.config import MonitorConfig, load_monitor_config
+from prcontact.monitor.config import MonitorConfig, load_monitor_config, require_model_files
 from prcontact.monitor.monitor import ContactMonitor
 from prcontact.robot.config import load_robot_sets
 from prcontact.robot.parameters import RobotParameters
@@ -175,11 +175,7 @@ def load_monitor(models: str | Path, config: str | Path) -> MonitorSpec:
     """
     models = Path(models)
     monitor_config = load_monitor_config(config)
-    for name in (*monitor_config.contact_models, monitor_config.chain_model):
-        if not (models / name).is_file():
-            raise ConfigError(
-                f"{models / name}: no model file; train one with prcontact train --out {models}"
-            )
+    require_model_files(models, monitor_config)
     return MonitorSpec(models, monitor_config)
 
 
