@@ -2,7 +2,7 @@
 
 Run: ``.venv/bin/python benchmarks/robot_model.py [--config FILE] [--n N]``. Prints the
 median time per call over repeated runs (single pose) and poses per second (batched).
-Aims (issue 2): all terms of one tick <= 30 us; ``M_x`` batched >= 1e6 poses/s.
+Aims: all terms of one tick <= 30 us; ``M_x`` batched >= 1e6 poses/s.
 """
 
 from __future__ import annotations

@@ -114,7 +114,7 @@ REACTION_STARTS = ("moving", "at_rest")
 
 @dataclass(frozen=True)
 class ReactionConfig:
-    """Reactions (``../shared/design/REACTIONS.md``; :mod:`prcontact.control.reactions`).
+    """Reactions (:mod:`prcontact.control.reactions`; the authors' in ``docs/sources.md``).
 
     Parameters
     ----------

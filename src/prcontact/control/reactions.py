@@ -5,8 +5,8 @@ branches, the danger and harm labels, the decision policies, the monitor) takes 
 from :data:`REACTIONS`; adding a reaction is one entry there and, if it moves the robot,
 one goal function here.
 
-The goals follow the authors' later code (``../shared/design/REACTIONS.md``, from the
-public repository AranMoha/SafePR; facts only):
+The goals follow the authors' later code (the public repository AranMoha/SafePR; facts
+only, listed in ``docs/sources.md``):
 
 - **retraction**: translate the platform ``d_retr`` (0.3 m) along the estimated force's
   line of action in the plane, orientation held (``retraction_direction = "force"``);

@@ -1,6 +1,6 @@
 """Immutable parameters of a planar 3-RRR parallel robot.
 
-Conventions (``../shared/design/ROBOT.md``, seed paper section 2): plane x-y, angles
+Conventions (seed paper section 2; ``docs/sources.md``): plane x-y, angles
 counter-clockwise, SI units, angles in radians. Leg ``i`` has its actuated base joint at
 ``B_i``, an active link of length ``l1`` to the elbow ``E_i``, a passive link of length
 ``l2`` to the coupling point ``C_i``::

@@ -6,8 +6,8 @@ fall back to zero-g. What a reaction does to a sample is fixed by the classifier
 predictions and the danger labels (:mod:`prcontact.safety.labels`): *optimal* (right
 class and chain), *dangerous* or *less dangerous*. A policy family only chooses which
 samples react; each parameter value gives a point (``R_danger``, ``R_opt``), and the
-non-dominated points are its front. ``../shared/design/EVALUATION.md`` explains why
-temperature scaling alone leaves a binary front unchanged (a self-check below), and what
+non-dominated points are its front. Temperature scaling alone (``docs/sources.md``, how
+safety is measured) leaves a binary front unchanged (a self-check below), and what
 can move it:
 
 - ``baseline``: the paper's single threshold, react if ``max(p, 1 - p) > p_th``;
@@ -66,9 +66,9 @@ from prcontact.safety.expected_harm import (
 from prcontact.safety.labels import judge, true_choice
 from prcontact.safety.sweep import decisions
 
-# budgets on R_danger that the comparison reports (0.5 %: the issue's target)
+# budgets on R_danger that the comparison reports (0.5 %: the project's target)
 BUDGETS = (0.01, 0.005, 0.001)
-# the budget of the project's target (issue 13), on R_danger
+# the budget of the project's target, on R_danger
 TARGET_EPS = 0.005
 DISAGREEMENT_QUANTILES = (0.5, 0.75, 0.9, 0.95, 0.99)
 # react only on samples at most this unfamiliar (share of training samples more typical)

@@ -1,6 +1,6 @@
 """Whether each reaction would be dangerous, or harmful, for each classified sample.
 
-Three definitions (``../shared/design/EVALUATION.md``), each a table with one boolean
+Three definitions (``docs/sources.md``, how safety is measured), each a table with one boolean
 column per class-specific reaction of :data:`prcontact.control.reactions.REACTIONS`:
 
 - **geometric** (the seed paper's rule, on the robot's own reaction targets): the motion

@@ -1,8 +1,8 @@
 """How much each reaction relieves the person: the counterfactual branches summarised.
 
-For every true contact type, reaction and opening variant (``../shared/design/
-REACTIONS.md``, "How relief should be judged"): how often the contact ended within 0.3 s
-of the decision and by the end of the branch, the final force against the decision
+For every true contact type, reaction and opening variant: how often the contact ended
+within 130 ms (the real robot's figure, ``docs/sources.md``) and 300 ms of the decision
+and by the end of the branch, the release time's quantiles, the final force against the decision
 instant's and against the zero-g fallback's branch from the same instant, the force-time
 integral, how often the branch raised the force (against the decision instant, and
 beyond the fallback: harm) or exceeded the ISO/TS 15066 limit, how often the motion was

@@ -1,7 +1,8 @@
 """Configuration of the simulated test bench: sensors, drives, friction, human contacts.
 
-Defaults are the facts of ``../shared/design/ROBOT.md`` and ``PLANT.md`` where published,
-and stated assumptions elsewhere; ``configs/bench.toml`` writes them all out.
+Defaults are published facts where there are some (``docs/sources.md``: the robot, the
+human body, the simulated plant) and stated assumptions elsewhere; ``configs/bench.toml``
+writes them all out.
 """
 
 from __future__ import annotations

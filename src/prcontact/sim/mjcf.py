@@ -1,6 +1,7 @@
 """MJCF of the planar 3-RRR and the human body parts, generated from the parameters.
 
-Following ``../shared/design/PLANT.md``:
+Following the settings measured for this topology (``docs/sources.md``, the simulated
+plant):
 
 - the platform has its own planar joints (slide x, slide y, hinge z) and is closed to each
   leg's passive-link tip by a site ``connect`` equality (9 dof), so the platform pose is
