@@ -80,7 +80,7 @@ def test_pose_prints_the_check_values_as_json(capsys):
 @pytest.mark.slow
 def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     # what CI runs end to end: bench scenarios, quick campaign (2 configurations), training,
-    # leave-one-configuration-out evaluation, dangerous-reaction sweep, report
+    # held-out evaluation, dangerous-reaction sweep, report
     tmp_path = quick_results
     for name in ("platform_collision", "clamping_chain1"):
         summary = json.loads((tmp_path / "scenarios" / f"{name}.json").read_text())
@@ -124,6 +124,19 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     assert outcome["contacts"].iloc[-1] == len(tested)
     decided = tested[tested["decision"] != ""]
     assert len(decided) and (decided["t_decision"] >= decided["t_detection"]).all()
+    # ... and with the networks of the two further training draws: other seeds, other
+    # thinning phase, other weights, the same architecture
+    draws = pd.read_csv(tmp_path / "closed_loop" / "draws.csv")
+    assert sorted(draws["draw"].unique()) == [0, 1, 2]
+    first = json.loads((tmp_path / "models" / "chain.json").read_text())["payload"]
+    for k in (1, 2):
+        drawn = json.loads((tmp_path / "models" / f"draw_{k}" / "chain.json").read_text())
+        drawn = drawn["payload"]
+        assert drawn["metadata"]["draw"] == k and drawn["metadata"]["phase"] == k
+        assert [np.shape(w["weights"]) for w in drawn["layers"]] == [
+            np.shape(w["weights"]) for w in first["layers"]
+        ]
+        assert drawn["layers"][0]["weights"] != first["layers"][0]["weights"]
     assert sum(timing["seconds"].values()) == pytest.approx(timing["total_seconds"], rel=1e-6)
     # trained models scored on a dataset (here their own: the summary and the CLI say so)
     capsys.readouterr()

@@ -316,8 +316,21 @@ def test_contact_decisions_are_the_rows_behind_the_per_contact_rates():
     rng = np.random.default_rng(5)
     predictions["t_since_detection"] = rng.integers(0, 150, len(predictions)) / 1000.0
     policy = ThresholdPolicy(0.2, 0.8, evidence=True)
-    table = contact_decisions(policy, predictions, {"harm": danger, "other": ~danger})
+    # every sample's retraction frees in 10 ms, an opening in 20 ms, zero-g never
+    releases = pd.DataFrame(
+        {
+            "retraction": 0.01,
+            "zero_g": np.nan,
+            **{f"structure_opening_{k}": 0.02 for k in (1, 2, 3)},
+        },
+        index=predictions["sample"].to_numpy(),
+    )
+    table = contact_decisions(policy, predictions, {"harm": danger, "other": ~danger}, releases)
     assert sorted(table["event_id"]) == sorted(predictions["event_id"].unique())
+    # the fallback runs the retraction
+    ran = np.where(table["reaction"] == "", "retraction", table["reaction"])
+    assert (table["ran"] == ran).all()
+    assert (table["t_free"] == np.where(ran == "retraction", 0.01, 0.02)).all()
     rates = sequential_summary(policy, predictions, danger, DEADLINE)
     shares = table["outcome_harm"].value_counts(normalize=True)
     for outcome, key in (

@@ -20,7 +20,7 @@ from prcontact.learn.ablation import (
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier, paper_grid
 from prcontact.learn.evaluate import (
     TrainingConfig,
-    leave_one_configuration_out,
+    leave_one_unit_out,
     run_searches,
     search_plan,
     spatial_blocks,
@@ -275,7 +275,7 @@ def test_sweep_counts_outcomes_exactly():
     assert sorted(table["p_th"].unique()) == list(P_TH)
 
 
-def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
+def test_leave_one_unit_out_predicts_unseen_configurations(robot):
     samples = synthetic_samples(n=900, configurations=("a", "b", "c"))
     # each event's log starts 0.1 s before its first classified sample, as a campaign's do
     events = samples.groupby("event_id").head(1)
@@ -283,9 +283,9 @@ def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
     with_history = pd.concat([history, samples]).reset_index(drop=True)
     config = TrainingConfig(decimate=1, n_jobs=1)
     with pytest.raises(ValueError, match="record more before the contact"):
-        leave_one_configuration_out(samples, robot, config)
+        leave_one_unit_out(samples, robot, config)
     samples = with_history[with_history["contact_detected"]]
-    result = leave_one_configuration_out(with_history, robot, config)
+    result = leave_one_unit_out(with_history, robot, config)
     p = result.predictions
     assert len(p) == len(samples) and set(p["configuration"]) == {"a", "b", "c"}
     assert p["p_clamping"].between(0, 1).all()
@@ -335,7 +335,7 @@ def test_leave_one_configuration_out_predicts_unseen_configurations(robot):
     )
     assert np.all(worst["R_opt"] <= pooled["R_opt"] + 1e-12)
     with pytest.raises(ValueError, match="at least two configurations"):
-        leave_one_configuration_out(with_history.assign(configuration="a"), robot, config)
+        leave_one_unit_out(with_history.assign(configuration="a"), robot, config)
 
 
 def test_planned_searches_choose_and_score_as_grid_search_cv(robot):
@@ -483,7 +483,7 @@ def test_held_out_blocks_keep_each_samples_configuration(robot):
     history = events.assign(t=events["t"] - 0.1, contact_detected=False, contact_points=0)
     with_history = pd.concat([history, samples]).reset_index(drop=True)
     config = TrainingConfig(decimate=1, n_jobs=1, ensemble_members=0, cv_blocks=2)
-    p = leave_one_configuration_out(with_history, robot, config).predictions
+    p = leave_one_unit_out(with_history, robot, config).predictions
     assert set(p["configuration"]) == {"block_0", "block_1"}
     members = p.groupby("configuration")["pose_configuration"].unique().map(set)
     assert sorted(map(sorted, members)) == [["a", "b", "c"], ["d", "e", "f"]]
@@ -503,7 +503,7 @@ def test_the_learning_curve_trains_on_nested_subsets_of_the_training_poses(robot
     config = TrainingConfig(
         decimate=1, n_jobs=1, ensemble_members=0, cv_blocks=3, learning_curve=(1, 2, 3, 7)
     )
-    result = leave_one_configuration_out(with_history, robot, config)
+    result = leave_one_unit_out(with_history, robot, config)
     curve, inner = result.curve_predictions, result.curve_inner_predictions
     points = curve.groupby("every_configuration")["training_configurations"].unique()
     # 1: nothing to tune on; 7 > 4: more than there are

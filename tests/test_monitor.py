@@ -3,8 +3,10 @@ behaviour under injected faults, replay of Parquet logs and ROS 2 bags (MCAP).""
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import re
 import subprocess
 import sys
 import tracemalloc
@@ -825,3 +827,24 @@ def test_kernel_inputs_of_the_wrong_kind_raise_instead_of_crashing(sets):
     out = np.zeros(3)
     rt.actuator_torques([1, 2, 3], out)  # integers are converted
     np.testing.assert_allclose(out, rt.J_x_qa.T @ [1.0, 2.0, 3.0], rtol=1e-14)
+
+
+def test_the_reproduction_says_whether_the_shipped_file_is_its_recommendation(tmp_path):
+    from prcontact.pipeline.reproduce import check_shipped
+
+    shipped = ROOT / "configs" / "monitor.toml"
+    compare_dir = tmp_path / "compare"
+    compare_dir.mkdir()
+    text = shipped.read_text()
+    (compare_dir / "monitor.toml").write_text(text)
+    assert check_shipped(compare_dir, shipped) == []
+    assert json.loads((compare_dir / "shipped.json").read_text())["differences"] == []
+    # a recommendation that waits longer: the warning names the key and both values
+    default = MonitorConfig().decision.deadline
+    (compare_dir / "monitor.toml").write_text(
+        re.sub(r"(?m)^deadline = .*$", "deadline = 0.25", text)
+    )
+    (warning,) = check_shipped(compare_dir, shipped)
+    assert f"decision.deadline: {default!r} != 0.25" in warning
+    (compare_dir / "monitor.toml").unlink()
+    assert "no admissible point" in check_shipped(compare_dir, shipped)[0]

@@ -243,7 +243,20 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     (evaluation / "evaluation.json").write_text(json.dumps({"training": {"ensemble_members": 3}}))
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
+    rng = np.random.default_rng(1)
+    releases = pd.DataFrame(
+        rng.uniform(0.0, 0.4, size=(len(danger), 5)),
+        columns=[*danger.columns, "zero_g"],
+    ).assign(instant=0.0)
+    releases.reset_index(names="sample").to_parquet(evaluation / "release.parquet")
     result = compare(evaluation, tmp_path / "out")
+    # the monitor's settings: classified at detection only, so the deadline is 0
+    chosen = result["monitor"]
+    assert chosen["deadline"] == 0.0 and chosen["fallback"] in ("retraction", "zero_g")
+    text = (tmp_path / "out" / "monitor.toml").read_text()
+    assert "deadline = 0.0" in text and f'fallback = "{chosen["fallback"]}"' in text
+    decisions = pd.read_parquet(tmp_path / "out" / "decisions.parquet")
+    assert decisions["t_free"].notna().all()
     table = pd.read_parquet(tmp_path / "out" / "comparison.parquet")
     assert set(table["method"]) == {
         "baseline",
@@ -466,7 +479,20 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     inner.to_parquet(evaluation / "inner_predictions.parquet")
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
+    rng = np.random.default_rng(1)
+    releases = pd.DataFrame(
+        rng.uniform(0.0, 0.4, size=(len(danger), 5)),
+        columns=[*danger.columns, "zero_g"],
+    ).assign(instant=0.0)
+    releases.reset_index(names="sample").to_parquet(evaluation / "release.parquet")
     result = compare(evaluation, tmp_path / "out")
+    # the monitor's settings: classified at detection only, so the deadline is 0
+    chosen = result["monitor"]
+    assert chosen["deadline"] == 0.0 and chosen["fallback"] in ("retraction", "zero_g")
+    text = (tmp_path / "out" / "monitor.toml").read_text()
+    assert "deadline = 0.0" in text and f'fallback = "{chosen["fallback"]}"' in text
+    decisions = pd.read_parquet(tmp_path / "out" / "decisions.parquet")
+    assert decisions["t_free"].notna().all()
     out = tmp_path / "out"
     certified = pd.read_parquet(out / "certified.parquet")
     assert {"class_wise", "temporal_class_wise"} <= set(certified["method"])
@@ -626,15 +652,16 @@ def test_harm_of_the_correct_reactions_is_the_floor_the_monitor_is_judged_beyond
     harm.loc[1, "retraction"] = True
     oracle = oracle_summary(predictions, harm)
     assert oracle["E_danger"] == 0.25 and oracle["E_opt"] == 0.75
+    releases = pd.DataFrame(0.05, index=np.arange(4), columns=[*columns, "zero_g"])
     # a policy that classifies every contact right adds nothing beyond that floor
-    table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", eps=0.0)
+    table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", releases, eps=0.0)
     assert (table["worst_E_danger_harm"] == 0.25).all()
     assert (table["worst_excess_harm"] == 0.0).all() and table["admissible"].all()
     assert table["E_opt"].max() == 0.75
     # a wrong chain's opening where the right one was harmless is an excess
     harm.loc[3, "structure_opening_1"] = True
     predictions.loc[3, ["p_chain_0", "p_chain_2"]] = [0.9, 0.05]
-    table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", eps=0.0)
+    table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", releases, eps=0.0)
     opens = table[table["t_high"] < 0.999]  # p(clamping) = 0.999 opens below that threshold
     assert (opens["worst_excess_harm"] == 0.25).all() and not opens["admissible"].any()
 

@@ -301,11 +301,22 @@ def test_the_report_compares_the_policies(evaluation_dir, tmp_path):
         ignore_index=True,
     )
     inner.to_parquet(root / "inner_predictions.parquet")
+    columns = [*_danger(predictions, rng)["harm"].columns, "zero_g"]
+    releases = pd.DataFrame(
+        rng.uniform(0.0, 0.4, size=(len(predictions), len(columns))),
+        index=predictions["sample"].to_numpy(),
+        columns=columns,
+    ).assign(instant=0.0)
+    releases.reset_index(names="sample").to_parquet(root / "release.parquet")
     compare(root, tmp_path / "compare")
     out = tmp_path / "report"
     write_report(root, out, compare_dir=tmp_path / "compare")
     text = (out / "report.md").read_text()
     for needle in (
+        # the first screen: the policies by the person's outcome, beside the real robot
+        "What happened to the people",
+        "offline, held-out blocks: a perfect classifier at detection",
+        "the real robot (IROS 2023; SafePR, T-RO 2026)",
         "Beyond the paper: other decision policies",
         "One ingredient at a time",
         "Learn-then-Test (MAPIE) points certified",

@@ -298,7 +298,17 @@ CvBlocksOption = Annotated[
 ]
 
 
-def _training(grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int):
+DrawsOption = Annotated[
+    int,
+    typer.Option(
+        help="Training draws of the monitor's networks: the trained models, and each "
+        "further draw refitted with its own seeds and thinning phase into OUT/draw_<k>/ "
+        "(the closed-loop test runs each)."
+    ),
+]
+
+
+def _training(grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int, draws: int = 1):
     from prcontact.learn.evaluate import GRIDS, TrainingConfig
 
     if grid not in GRIDS:
@@ -309,7 +319,11 @@ def _training(grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int):
         raise ConfigError(
             f"--cv-blocks must be 0 (one fold per configuration) or >= 2, got {cv_blocks}"
         )
-    return TrainingConfig(grid=grid, n_jobs=n_jobs, scheduler=scheduler, cv_blocks=cv_blocks)
+    if draws < 1:
+        raise ConfigError(f"--draws must be >= 1 (the trained models), got {draws}")
+    return TrainingConfig(
+        grid=grid, n_jobs=n_jobs, scheduler=scheduler, cv_blocks=cv_blocks, draws=draws
+    )
 
 
 @app.command()
@@ -325,13 +339,13 @@ def train(
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
     cv_blocks: CvBlocksOption = 4,
+    draws: DrawsOption = 1,
 ) -> None:
     """Fit both classifiers on every configuration; write their model files (JSON)."""
     from prcontact.pipeline.evaluation import train as train_models
 
-    result = train_models(
-        data, load_robot(robot, "model"), _training(grid, n_jobs, scheduler, cv_blocks), out
-    )
+    training = _training(grid, n_jobs, scheduler, cv_blocks, draws)
+    result = train_models(data, load_robot(robot, "model"), training, out)
     typer.echo(json.dumps(result, indent=1))
 
 
@@ -360,8 +374,8 @@ def evaluate(
         ),
     ] = None,
 ) -> None:
-    """Leave one configuration out, or score trained models on --data; label dangerous
-    reactions; sweep p_th."""
+    """Hold out one configuration (or spatial block) at a time, or score trained models on
+    --data; label dangerous reactions; sweep p_th."""
     from prcontact.pipeline.evaluation import evaluate as run_evaluation
     from prcontact.sim.config import load_bench
 
@@ -474,9 +488,11 @@ def compare(
     chosen = result["monitor"]
     if chosen:
         typer.echo(
-            f"monitor thresholds: t_low {chosen['t_low']}, t_high {chosen['t_high']} "
-            f"({chosen['E_opt']:.1%} of the contacts optimal, no configuration over 0.5 % "
-            f"dangerous): {out / 'monitor.toml'}"
+            f"monitor: t_low {chosen['t_low']}, t_high {chosen['t_high']}, deadline "
+            f"{1e3 * chosen['deadline']:.0f} ms, fallback {chosen['fallback']} "
+            f"({chosen['released_130ms']:.1%} of the contacts released within 130 ms, "
+            f"{chosen['released_300ms']:.1%} within 300 ms, harmed {chosen['harmed']:.1%}; "
+            f"no configuration over 0.5 % beyond a perfect classifier): {out / 'monitor.toml'}"
         )
     else:
         typer.echo("monitor thresholds: no grid point keeps every configuration within 0.5 %")
@@ -612,6 +628,7 @@ def reproduce(
         Path, typer.Option(help="Contact monitor configuration.")
     ] = DEFAULT_MONITOR,
     cv_blocks: CvBlocksOption = 4,
+    draws: DrawsOption = 3,
 ) -> None:
     """Run the main job on the default configuration.
 
@@ -626,7 +643,8 @@ def reproduce(
     (OUT/report/report.html) and the trade-off fronts of the decision policies
     (OUT/compare/); then the closed-loop test: the test campaign with the monitor just
     made (OUT/models/, OUT/compare/monitor.toml) deciding live in every run, and what
-    happened to the people (OUT/closed_loop/outcome.csv); last, the example scenarios
+    happened to the people (OUT/closed_loop/outcome.csv), again with the networks of
+    each further training draw (OUT/closed_loop/draws.csv); last, the example scenarios
     again with the contact monitor deciding, each replayed from its log (OUT/monitor/).
     """
     from prcontact.pipeline.reproduce import reproduce as run_reproduce
@@ -638,7 +656,7 @@ def reproduce(
         campaign,
         test_campaign,
         out,
-        _training(grid, n_jobs, None, cv_blocks),
+        _training(grid, n_jobs, None, cv_blocks, draws),
         monitor_config,
         quick,
         typer.echo,

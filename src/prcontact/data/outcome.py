@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+RELEASE_FORCE = 5.0  # N: the default release level (the campaigns' counterfactuals.release_force)
 RELEASE_HOLD = 0.02  # s below the release level: a rebound within it is the same contact
 REAL_ROBOT_RELEASE = 0.13  # s after detection: every contact of the real robot ended within
 RELEASE_WITHIN = (REAL_ROBOT_RELEASE, 0.3)  # s after detection, the shares reported
@@ -221,6 +222,7 @@ def release_shares(t_free: np.ndarray, within: tuple[float, ...] = RELEASE_WITHI
 
 __all__ = [
     "REAL_ROBOT_RELEASE",
+    "RELEASE_FORCE",
     "RELEASE_HOLD",
     "RELEASE_WITHIN",
     "ContactOutcome",

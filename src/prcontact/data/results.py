@@ -4,7 +4,7 @@ Each job writes one folder, and everything that reads it goes through
 :class:`ResultFolder`, so a missing file names the job that makes it::
 
     evaluation/  prcontact evaluate   predictions, inner_predictions, sweep, agreement,
-                                      searches, danger_<definition> (Parquet);
+                                      searches, danger_<definition>, release (Parquet);
                                       evaluation.json
     compare/     prcontact compare    points, comparison, tuned, certified, sequential,
                                       ratios, ladder, monitor (Parquet); self_check.json,

@@ -1,9 +1,10 @@
-"""Training with grouped grid search, and leave-one-configuration-out evaluation.
+"""Training with grouped grid search, and held-out evaluation, one unit out at a time.
 
-Hyper-parameters are chosen on the training configurations only (grid search with one
-fold per training configuration, scored by balanced accuracy); the held-out
-configuration is predicted by the refitted best model. Samples of one event are never
-split: folds are whole configurations.
+A held-out unit is a configuration or, with ``cv_blocks``, a spatial block of
+configurations (:func:`spatial_blocks`). Hyper-parameters are chosen on the training
+units only (grid search with one fold per training configuration, scored by balanced
+accuracy); the held-out unit is predicted by the refitted best model. Samples of one
+event are never split: folds are whole configurations.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import joblib
 import numpy as np
@@ -77,6 +78,11 @@ class TrainingConfig:
     feature_ablation : bool
         Also score which input features carry across poses
         (:func:`prcontact.learn.ablation.feature_ablation`).
+    draws : int
+        Training draws of the monitor's networks (:func:`draw`): the first is the trained
+        models; each further one refits the chosen architectures with its own seeds and
+        thinning phase, so that the closed-loop figures come with the spread the
+        training draw gives them.
     """
 
     grid: str = "small"
@@ -88,6 +94,31 @@ class TrainingConfig:
     cv_blocks: int = 4
     learning_curve: tuple[int, ...] = (3, 6, 12)
     feature_ablation: bool = True
+    draws: int = 1
+
+    def __post_init__(self) -> None:
+        if self.draws < 1:
+            raise ValueError(f"draws = {self.draws}: at least 1 (the trained models)")
+
+    def draw(self, k: int) -> tuple[TrainingConfig, int]:
+        """The settings of training draw ``k`` and its thinning phase: draw 0 is this
+        configuration, with phase 0; draw ``k`` seeds its networks from
+        ``random_state + 1000 k`` and trains on every ``decimate``-th sample from the
+        ``k``-th on.
+
+        Parameters
+        ----------
+        k : int
+            The draw, ``0 <= k < draws``.
+
+        Returns
+        -------
+        tuple of (TrainingConfig, int)
+            The draw's settings and the first training sample.
+        """
+        if not 0 <= k < self.draws:
+            raise ValueError(f"draw {k} is not one of the {self.draws} draws")
+        return replace(self, random_state=self.random_state + 1000 * k), k % self.decimate
 
 
 def classified_samples(samples: pd.DataFrame) -> pd.DataFrame:
@@ -222,7 +253,7 @@ def spatial_blocks(
 
 @dataclass
 class Evaluation:
-    """Result of the leave-one-configuration-out evaluation.
+    """Result of the held-out evaluation (:func:`leave_one_unit_out`).
 
     Attributes
     ----------
@@ -505,7 +536,7 @@ def held_out_units(samples: pd.DataFrame, config: TrainingConfig) -> tuple[pd.Da
     configurations = sorted(data["configuration"].astype(str).unique())
     if len(configurations) < 2:
         raise ValueError(
-            "leave-one-configuration-out needs at least two configurations in the data, got "
+            "the held-out evaluation needs at least two configurations in the data, got "
             f"{configurations}; run a campaign with more configurations (not --quick)"
         )
     return data, configurations
@@ -538,15 +569,15 @@ def training_samples(data: pd.DataFrame, held_out: str, decimate: int) -> pd.Dat
     return decimated[(decimated["configuration"] != held_out).to_numpy()]
 
 
-def leave_one_configuration_out(
+def leave_one_unit_out(
     samples: pd.DataFrame,
     robot: RobotParameters,
     config: TrainingConfig,
     on_step: Callable[[str, int], None] | None = None,
 ) -> Evaluation:
-    """Train on all configurations but one and predict it, for each in turn; with
-    ``config.cv_blocks``, the same over spatial blocks of configurations
-    (:func:`spatial_blocks`): then ``configuration`` names the held-out block and
+    """Train on all units but one and predict it, for each in turn: the units are the
+    configurations or, with ``config.cv_blocks``, spatial blocks of configurations
+    (:func:`spatial_blocks`); then ``configuration`` names the held-out block and
     ``pose_configuration`` each sample's configuration.
 
     Two contact-type networks are evaluated side by side: the paper's (``F_ext_hat``

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from prcontact.control.reactions import CLASS_REACTIONS
@@ -82,8 +82,9 @@ class DecisionConfig:
     evidence : bool
         Decide on the evidence since detection instead of the tick alone.
     deadline : float
-        Longest wait after detection (s); ``prcontact.safety.per_contact.DEADLINE`` gives
-        the reason for 100 ms.
+        Longest wait after detection (s); 0 decides at the detection tick (the fallback
+        where the first evidence is not sure). At most
+        ``prcontact.safety.per_contact.DEADLINE`` is scored offline.
     fallback : str
         What the robot does when no class is confident by the deadline: ``retraction``
         (back along the commanded path: the collision's reaction, and it frees most
@@ -108,9 +109,9 @@ class DecisionConfig:
 
     kind: str = "threshold"
     t_low: float = 0.5
-    t_high: float = 0.99
+    t_high: float = 0.95
     evidence: bool = True
-    deadline: float = 0.1
+    deadline: float = 0.0
     fallback: str = "retraction"
     harm: HarmTable | None = None
     price: float | None = None
@@ -260,6 +261,32 @@ def require_model_files(models: str | Path, config: MonitorConfig) -> None:
             raise ConfigError(
                 f"{models / name}: no model file; train one with prcontact train --out {models}"
             )
+
+
+def decision_differences(config: MonitorConfig, other: MonitorConfig) -> list[str]:
+    """Where two monitor files decide differently: their networks and their ``[decision]``
+    tables (the input checks are not a recommendation).
+
+    Parameters
+    ----------
+    config, other : MonitorConfig
+        The two configurations.
+
+    Returns
+    -------
+    list of str
+        One ``key: value != value`` line per difference; empty if they decide alike.
+    """
+    out = []
+    if config.contact_models != other.contact_models:
+        out.append(
+            f"contact_models: {list(config.contact_models)} != {list(other.contact_models)}"
+        )
+    for f in fields(DecisionConfig):
+        a, b = getattr(config.decision, f.name), getattr(other.decision, f.name)
+        if a != b:
+            out.append(f"decision.{f.name}: {a!r} != {b!r}")
+    return out
 
 
 def load_monitor_config(path: str | Path) -> MonitorConfig:

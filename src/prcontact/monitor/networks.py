@@ -31,7 +31,7 @@ F_EXT_HAT = ("F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi")
 Q_P = ("qp_1", "qp_2", "qp_3")
 # 50 ms: long enough to average the observer's noise (its own time constant is 50 ms),
 # short enough to reach back only to the contact's start at detection; chosen
-# leave-one-configuration-out against 30 and 100 ms (the issue notes have the figures)
+# on held-out configurations against 30 and 100 ms (the issue notes have the figures)
 TIME_COURSE_WINDOW = 0.05
 # the rates over TIME_COURSE_WINDOW of F_ext_hat and of the passive (clamping) angles
 RATES = tuple(f"d{c}_dt" for c in (*F_EXT_HAT, *Q_P))

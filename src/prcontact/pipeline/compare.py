@@ -20,11 +20,17 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``::
                         at p_th = 0.5 / 0.75 / 0.99 and of the best tuned method
     ladder.parquet      what each ingredient buys: R_opt at R_danger <= 0.5 % in the
                         worst configuration, tuned and in hindsight, step by step
-    monitor.parquet     the monitor's thresholds over a grid, one decision per contact
+    monitor.parquet     the monitor's thresholds, deadline and fallback over a grid,
+                        one decision per contact, with the person's outcome
+                        (prcontact.safety.per_contact.monitor_thresholds)
     monitor.toml        the recommended ones, as a monitor file's [decision] table
-    decisions.parquet   what the recommended thresholds decide for each contact, and the
-                        outcome by every definition of danger (``probability``: the
-                        column they decide on)
+    decisions.parquet   what the recommended settings decide for each contact, when
+                        the contact is released, and the outcome by every definition
+                        of danger (``probability``: the column they decide on)
+    policy_outcomes.parquet
+                        the person's outcome per contact under the recommended monitor,
+                        its thresholds with the zero-g fallback, the paper's rule and a
+                        perfect classifier (the report's first screen)
     monitor_expected_harm.parquet, monitor_expected_harm.toml
                         the same for the expected-harm policy over a grid of prices,
                         with the harm table of every sample of the data (harmful by
@@ -56,6 +62,7 @@ from prcontact.monitor.policy import HARM_CLASSES, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
 from prcontact.pipeline.progress import steps
 from prcontact.safety.certify import add_conformal_p_values, certified_points
+from prcontact.safety.decision import SequentialPolicy
 from prcontact.safety.expected_harm import harm_table
 from prcontact.safety.fronts import (
     TARGET_EPS,
@@ -78,8 +85,10 @@ from prcontact.safety.operating_points import (
 from prcontact.safety.per_contact import (
     DEADLINE,
     contact_decisions,
+    contact_outcomes,
     monitor_prices,
     monitor_thresholds,
+    oracle_decisions,
     oracle_summary,
     sequential_summary,
 )
@@ -193,6 +202,10 @@ def compare(
     frames.update(sequential=[], ratios=[], ladder=[])
     checks = {}
     dangers = {d: evaluation.table(f"danger_{d}").set_index("sample") for d in DEFINITIONS}
+    releases = evaluation.table("release").set_index("sample")
+    # the monitor's deadline is chosen among the decision instants that have branches
+    instants = np.unique(releases["instant"].dropna().to_numpy())
+    deadlines = tuple(float(t) for t in instants if t <= DEADLINE + 1e-9)
     # the fronts per definition of danger, the tuned and certified points per definition
     # and held-out unit, the monitor's thresholds and its expected-harm price:
     # independent tasks, enough of them to keep every core busy
@@ -202,8 +215,8 @@ def compare(
     harm = harm_table(predictions, _dangerous_by_any(dangers))
     units = sorted(inner["outer"].unique()) if inner is not None else []
     tasks = [
-        delayed(monitor_thresholds)(predictions, dangers, column),
-        delayed(monitor_prices)(predictions, dangers, column, harm),
+        delayed(monitor_thresholds)(predictions, dangers, column, releases, deadlines),
+        delayed(monitor_prices)(predictions, dangers, column, harm, releases, deadlines),
     ]
     tasks += [delayed(_fronts)(predictions, danger) for danger in dangers.values()]
     tasks += [
@@ -211,6 +224,7 @@ def compare(
             inner[inner["outer"] == unit],
             predictions[predictions["configuration"] == unit],
             danger,
+            releases.loc[predictions.loc[predictions["configuration"] == unit, "sample"]],
         )
         for danger in dangers.values()
         for unit in units
@@ -247,8 +261,18 @@ def compare(
         policy = ThresholdPolicy(
             recommended["t_low"], recommended["t_high"], probability=column, evidence=True
         )
-        decisions = contact_decisions(policy, predictions, dangers)
+        decisions = contact_decisions(
+            policy,
+            predictions,
+            dangers,
+            releases,
+            recommended["deadline"],
+            recommended["fallback"],
+        )
         tables["decisions"] = decisions.assign(probability=column)
+        tables["policy_outcomes"] = _policy_outcomes(
+            predictions, dangers["harm"], releases, recommended, column
+        )
     recommended_harm = _write_monitor_config(
         tables["monitor_expected_harm"],
         column,
@@ -298,8 +322,49 @@ def _fronts(
     return {"points": points, "comparison": comparison(points)}, check
 
 
+def _policy_outcomes(
+    predictions: pd.DataFrame,
+    harm: pd.DataFrame,
+    releases: pd.DataFrame,
+    recommended: dict,
+    column: str,
+) -> pd.DataFrame:
+    """The person's outcome per contact of the policies the report's first screen
+    compares (``policy`` names each)."""
+    chosen = ThresholdPolicy(recommended["t_low"], recommended["t_high"], column, evidence=True)
+    paper = ThresholdPolicy(0.01, 0.99, "p_clamping")
+    wait = f"{1e3 * recommended['deadline']:.0f} ms"
+    named = [
+        (
+            f"the recommended monitor ({recommended['fallback']} at {wait})",
+            SequentialPolicy(chosen, recommended["deadline"]).predict_action(predictions),
+            recommended["fallback"],
+        ),
+        (
+            "its thresholds, zero-g at 100 ms",
+            SequentialPolicy(chosen, DEADLINE).predict_action(predictions),
+            "zero_g",
+        ),
+        (
+            "the paper's rule (p_th = 0.99), zero-g at 100 ms",
+            SequentialPolicy(paper, DEADLINE).predict_action(predictions),
+            "zero_g",
+        ),
+        ("a perfect classifier at detection", oracle_decisions(predictions), "zero_g"),
+    ]
+    return pd.concat(
+        [
+            contact_outcomes(decided, predictions, harm, releases, fallback)
+            .reset_index()
+            .assign(policy=label)
+            for label, decided, fallback in named
+        ],
+        ignore_index=True,
+    )
+
+
 def _held_out_points(
-    inner: pd.DataFrame, held_out: pd.DataFrame, danger: pd.DataFrame
+    inner: pd.DataFrame, held_out: pd.DataFrame, danger: pd.DataFrame, releases: pd.DataFrame
 ) -> dict[str, pd.DataFrame]:
     """The tuned and certified points of one held-out unit (its own rows, without the
     summary), and both as one decision per contact."""
@@ -316,7 +381,7 @@ def _held_out_points(
     certified = certified[~certified["configuration"].isin(["all", "worst"])]
     sequential = pd.concat(
         [
-            _sequential_rows(points, held_out, danger).assign(point=point)
+            _sequential_rows(points, held_out, danger, releases).assign(point=point)
             for point, points in (("tuned", tuned), ("certified", certified))
         ],
         ignore_index=True,
@@ -388,9 +453,13 @@ def _write_monitor_config(
     what = "Thresholds" if harm is None else "The expected-harm policy"
     text = (
         f"# {what} for the contact monitor, chosen by prcontact compare on the held-out\n"
-        f"# predictions of {column}, one decision per contact:\n"
-        f"# {row['E_opt']:.1%} of the contacts optimal ({row['worst_E_opt']:.1%} in the worst\n"
-        f"# configuration); dangerous in the worst configuration: {danger}.\n"
+        f"# predictions of {column}, one decision per contact, for the person's outcome\n"
+        f"# under a harm budget: {row['released_130ms']:.1%} of the contacts released within\n"
+        f"# 130 ms of detection, {row['released_300ms']:.1%} within 300 ms; harmed "
+        f"{row['harmed']:.1%} (beyond a\n# perfect classifier: "
+        f"{row['worst_excess_harmed']:.1%} in the worst configuration); "
+        f"{row['E_opt']:.1%} optimal;\n"
+        f"# dangerous in the worst configuration: {danger}.\n"
         "# Use with --config; chain_model and [checks] keep their defaults.\n"
         f"contact_models = {json.dumps(models)}\n\n"
         "[decision]\n"
@@ -401,7 +470,9 @@ def _write_monitor_config(
     else:
         parameters = ("price",)
         text += f'kind = "expected_harm"\nprice = {row["price"]}\n'
-    text += f"evidence = true\ndeadline = {DEADLINE}\n"
+    text += (
+        f'evidence = true\ndeadline = {float(row["deadline"])}\nfallback = "{row["fallback"]}"\n'
+    )
     if harm is not None:
         text += (
             "\n[decision.harm]  # share of the samples of each class that retraction,\n"
@@ -410,7 +481,11 @@ def _write_monitor_config(
         for name, values in zip(HARM_CLASSES, harm, strict=True):
             text += f"{name} = {json.dumps([round(float(v), 6) for v in values])}\n"
     write_text(path, text)
-    return {k: float(row[k]) for k in (*parameters, "E_opt", "worst_E_opt")}
+    figures = ("deadline", "E_opt", "worst_E_opt", "released_130ms", "released_300ms", "harmed")
+    return {
+        **{k: float(row[k]) for k in (*parameters, *figures)},
+        "fallback": str(row["fallback"]),
+    }
 
 
 def _best(table: pd.DataFrame, members: int, eps: float = TARGET_EPS) -> str:
@@ -431,14 +506,15 @@ def _per_configuration(points: pd.DataFrame):
 
 
 def _sequential_rows(
-    points: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame
+    points: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame, releases: pd.DataFrame
 ) -> pd.DataFrame:
     """Tuned or certified points of held-out units as sequential decisions (first
-    reaction within DEADLINE), one row per point and unit."""
+    reaction within DEADLINE, the retraction at the deadline), with the person's outcome,
+    one row per point and unit."""
     rows = []
     for method, eps, config, policy in _per_configuration(points):
         held_out = predictions[predictions["configuration"] == config]
-        summary = sequential_summary(policy, held_out, danger, DEADLINE)
+        summary = sequential_summary(policy, held_out, danger, DEADLINE, releases)
         rows.append({"method": method, "eps": eps, "configuration": config, **summary})
     return pd.DataFrame(rows)
 
@@ -446,6 +522,7 @@ def _sequential_rows(
 def _pooled_sequential(table: pd.DataFrame) -> pd.DataFrame:
     """:func:`_sequential_rows` of every unit and, per point, the pooled row (``all``)."""
     rates = ["E_opt", "E_danger", "E_ldanger", "E_fb"]
+    rates += ["released_130ms", "released_300ms", "never_released"]
     pooled = []
     for (point, method, eps), group in table.groupby(["point", "method", "eps"], sort=False):
         w = group["events"].to_numpy(dtype=float)
@@ -456,10 +533,11 @@ def _pooled_sequential(table: pd.DataFrame) -> pd.DataFrame:
                 "configuration": "all",
                 "events": int(w.sum()),
                 **{c: float(np.average(group[c], weights=w)) for c in rates},
-                # the latencies of the configurations' reacted contacts, at worst
+                # the latencies and release times of the configurations, at worst
                 "latency_p50": float(group["latency_p50"].max()),
                 "latency_p95": float(group["latency_p95"].max()),
                 "latency_max": float(group["latency_max"].max()),
+                **{c: float(group[c].max()) for c in ("t_free_p50", "t_free_p90", "t_free_max")},
                 "point": point,
             }
         )

@@ -1,15 +1,18 @@
 """Training and evaluation on a dataset: model files, held-out predictions, safety sweeps.
 
 ``train`` fits both classifiers on every configuration of a dataset and writes their
-model files. ``evaluate`` runs the leave-one-configuration-out evaluation, labels the
+model files. ``evaluate`` runs the held-out evaluation (one configuration, or one spatial block of
+configurations, out at a time), labels the
 misclassified samples by both definitions of danger, sweeps ``p_th`` and writes
 everything the report needs into one directory::
 
     predictions.parquet  held-out predictions, one row per classified sample
     inner_predictions.parquet
                          out-of-fold predictions inside the training configurations
-    danger_geometric.parquet, danger_simulated.parquet
+    danger_geometric.parquet, danger_simulated.parquet, danger_harm.parquet
                          whether each reaction would be dangerous, per sample
+    release.parquet      when each reaction started at each sample would release the
+                         contact (prcontact.safety.outcome.release_table)
     sweep.parquet        ratios and rates over p_th (see prcontact.safety.sweep)
     agreement.parquet    geometric rule vs simulated outcome
     searches.parquet     grid-search results per held-out configuration
@@ -31,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from sklearn.base import clone
 
 from prcontact.control.config import ReactionConfig
 from prcontact.data.results import ResultFolder
@@ -42,7 +46,7 @@ from prcontact.learn.evaluate import (
     classified_samples,
     ensemble_fits,
     fit_all,
-    leave_one_configuration_out,
+    leave_one_unit_out,
     network_fit,
     network_searches,
     prediction_frame,
@@ -56,6 +60,7 @@ from prcontact.robot.parameters import RobotParameters
 from prcontact.safety.fronts import TARGET_EPS
 from prcontact.safety.labels import danger_tables
 from prcontact.safety.learning_curve import configurations_needed, learning_curve
+from prcontact.safety.outcome import release_table
 from prcontact.safety.per_contact import DEADLINE
 from prcontact.safety.sweep import agreement, decisions, sweep
 
@@ -70,6 +75,8 @@ CONTACT_MODEL_FILES = {
     "p_clamping_time_course": "contact_type_time_course.json",
 }
 _MEMBER = "contact_type_time_course_member_{}.json"
+# the monitor's networks of a further training draw, in the models directory
+DRAW = "draw_{}"
 # the columns of searches.parquet
 SEARCH_COLUMNS = ("held_out", "model", "alpha", "hidden", "mean_score", "chosen")
 
@@ -177,7 +184,9 @@ def train(
         Directory for ``contact_type.json`` (the paper's inputs),
         ``contact_type_time_course.json`` (with the time course), the members of its deep
         ensemble ``contact_type_time_course_member_1.json`` .. (``ensemble_members`` of
-        them) and ``chain.json``.
+        them) and ``chain.json``; per further training draw ``k``
+        (:meth:`~prcontact.learn.evaluate.TrainingConfig.draw`), the monitor's networks
+        again in ``draw_<k>/`` (the members and ``chain.json``).
     progress : bool
         Show a progress bar over the grid searches and the ensemble.
 
@@ -200,8 +209,22 @@ def train(
         chosen = {name: result.best_estimator() for name, result in searches.items()}
         fits = [network_fit(name, model, train_set) for name, model in chosen.items()]
         fits += ensemble_fits(chosen["contact_type_time_course"], train_set, config)
+        # the further training draws of the monitor's networks (the chain network and the
+        # ensemble): the chosen architectures with the draw's seeds and thinning phase
+        for k in range(1, config.draws):
+            drawn, phase = config.draw(k)
+            drawn_set = classified.iloc[phase :: config.decimate]
+            chain = clone(chosen["chain"]).set_params(mlp__random_state=drawn.random_state)
+            fits.append(network_fit("chain", chain, drawn_set))
+            fits += ensemble_fits(chosen["contact_type_time_course"], drawn_set, drawn)
         fitted = fit_all(fits, config)
-        models, members = dict(zip(chosen, fitted, strict=False)), fitted[len(chosen) :]
+        models = dict(zip(chosen, fitted, strict=False))
+        per_draw = 1 + config.ensemble_members
+        members = fitted[len(chosen) : len(chosen) + config.ensemble_members]
+        draws = [
+            fitted[start : start + per_draw]
+            for start in range(len(chosen) + config.ensemble_members, len(fitted), per_draw)
+        ]
         step("the networks and the ensemble")
     metadata = {
         "dataset": str(dataset_dir),
@@ -228,6 +251,17 @@ def train(
             "params": _jsonable(search.best_params),
             "cv_balanced_accuracy": search.best_score,
         }
+    for k, (chain, *drawn_members) in enumerate(draws, start=1):
+        drawn, phase = config.draw(k)
+        meta = dict(metadata, draw=k, random_state=drawn.random_state, phase=phase)
+        target = out / DRAW.format(k)
+        files[f"draw_{k}/chain"] = str(save_model(target / "chain.json", chain, "chain", meta))
+        for m, member in enumerate(drawn_members, start=1):
+            path = target / _MEMBER.format(m)
+            member_meta = dict(meta, ensemble_member=m, of=len(drawn_members))
+            files[f"draw_{k}/{path.stem}"] = str(
+                save_model(path, member, "contact_type", member_meta)
+            )
     return {**summary, "seconds": time.perf_counter() - t0, "files": files}
 
 
@@ -329,7 +363,7 @@ def evaluate(
     analyses = 2 if models is not None else 3 + config.feature_ablation  # steps after training
     with steps("evaluation", analyses if models is not None else None, progress) as step:
         if models is None:
-            result = leave_one_configuration_out(
+            result = leave_one_unit_out(
                 data.samples,
                 robot,
                 config,
@@ -362,6 +396,7 @@ def evaluate(
             tuple(variants),
             config.n_jobs,
         )
+        releases = release_table(samples, data.counterfactuals, reactions.opening_variant)
         step("danger labels")
 
         def statistics():
@@ -398,6 +433,7 @@ def evaluate(
         tables += [
             (f"danger_{name}", frame.reset_index(names="sample")) for name, frame in danger.items()
         ]
+        tables.append(("release", releases.reset_index(names="sample")))
         if inner is not None:
             tables.append(("inner_predictions", inner))
         if curve is not None:

@@ -141,8 +141,12 @@ def reproduce(
             f"classifier: {row['oracle_R_danger']:.2%})"
         )
     echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
+    for line in check_shipped(out / "compare", monitor_config):
+        echo(f"warning: {line}")
     stage("comparison")
-    closed_loop_test(test_campaign, out, monitor_config, training.n_jobs, quick, echo)
+    closed_loop_test(
+        test_campaign, out, monitor_config, training.n_jobs, quick, training.draws, echo
+    )
     stage("closed-loop test")
     files = write_report(
         out / "evaluation",
@@ -166,11 +170,57 @@ def reproduce(
     )
 
 
+def check_shipped(compare_dir: Path, shipped: Path) -> list[str]:
+    """Whether the shipped monitor file is the recommendation of this reproduction; the
+    answer goes to ``compare_dir/shipped.json`` (the report shows it).
+
+    Parameters
+    ----------
+    compare_dir : Path
+        The comparison's directory (its ``monitor.toml``).
+    shipped : Path
+        The monitor file the reproduction was given (by default the package's
+        ``configs/monitor.toml``).
+
+    Returns
+    -------
+    list of str
+        Nothing if they decide alike, else what differs and how to update the file.
+    """
+    from prcontact.monitor.config import decision_differences, load_monitor_config
+
+    recommended = compare_dir / "monitor.toml"
+    if recommended.is_file():
+        differences = decision_differences(
+            load_monitor_config(shipped), load_monitor_config(recommended)
+        )
+    else:
+        differences = ["compare recommended no monitor settings (no admissible point)"]
+    write_json(
+        compare_dir / "shipped.json",
+        {"shipped": str(shipped), "recommended": str(recommended), "differences": differences},
+    )
+    if not differences:
+        return []
+    return [
+        f"{shipped} is not this reproduction's recommendation {recommended} "
+        f"(shipped != recommended): {'; '.join(differences)}; copy the recommended "
+        "[decision] table and contact_models into it if these data are the default ones"
+    ]
+
+
 def closed_loop_test(
-    campaign: Path, out: Path, monitor_config: Path, n_jobs: int, quick: bool, echo=print
+    campaign: Path,
+    out: Path,
+    monitor_config: Path,
+    n_jobs: int,
+    quick: bool,
+    draws: int = 1,
+    echo=print,
 ) -> Path:
     """The test campaign with the monitor of ``out`` deciding live: its models and the
-    recommended monitor file (``out/compare/monitor.toml``, else ``monitor_config``).
+    recommended monitor file (``out/compare/monitor.toml``, else ``monitor_config``);
+    then again with the networks of each further training draw.
 
     Parameters
     ----------
@@ -178,13 +228,17 @@ def closed_loop_test(
         The test campaign's file.
     out : Path
         The reproduction's directory (``models/``, ``compare/``); the campaign goes to
-        ``closed_loop/``, its outcome table to ``closed_loop/outcome.csv``.
+        ``closed_loop/`` (each further draw's to ``closed_loop/draw_<k>/``), its outcome
+        table to ``closed_loop/outcome.csv`` and every draw's to
+        ``closed_loop/draws.csv`` (column ``draw``).
     monitor_config : Path
         The monitor file when compare recommended none.
     n_jobs : int
         Worker processes.
     quick : bool
         The quick campaign.
+    draws : int
+        Training draws of the monitor's networks (``models/draw_<k>/`` beyond the first).
     echo : callable
         Where the progress text goes.
 
@@ -193,22 +247,33 @@ def closed_loop_test(
     Path
         The outcome table.
     """
+    import pandas as pd
+
     from prcontact.data.store import load_dataset
     from prcontact.io import write_with
+    from prcontact.pipeline.evaluation import DRAW
     from prcontact.safety.outcome import outcome_table
     from prcontact.sim.runner import load_monitor, run_campaign
 
     recommended = out / "compare" / "monitor.toml"
-    monitor = load_monitor(
-        out / "models", recommended if recommended.is_file() else monitor_config
-    )
+    settings = recommended if recommended.is_file() else monitor_config
     target = out / "closed_loop"
-    manifest = run_campaign(campaign, target, n_jobs=n_jobs, quick=quick, monitor=monitor)
-    table = outcome_table(load_dataset(target).events)
-    path = write_with(target / "outcome.csv", lambda tmp: table.to_csv(tmp, index=False))
+    tables = []
+    for k in range(draws):
+        models = out / "models" if k == 0 else out / "models" / DRAW.format(k)
+        where = target if k == 0 else target / DRAW.format(k)
+        monitor = load_monitor(models, settings)
+        manifest = run_campaign(campaign, where, n_jobs=n_jobs, quick=quick, monitor=monitor)
+        tables.append(outcome_table(load_dataset(where).events).assign(draw=k))
+    path = write_with(target / "outcome.csv", lambda tmp: tables[0].to_csv(tmp, index=False))
+    every = pd.concat(tables, ignore_index=True)
+    write_with(target / "draws.csv", lambda tmp: every.to_csv(tmp, index=False))
     echo(
         f"closed-loop test ({manifest['tables']['events']['rows']} contacts, the monitor "
-        f"deciding): {path}"
+        f"deciding; {draws} training draws): {path}"
     )
-    echo(table.to_string(index=False))
+    echo(tables[0].drop(columns="draw").to_string(index=False))
+    if draws > 1:
+        spread = every[every["contact_type"] == "all"].set_index("draw")
+        echo(spread[["released_130ms", "released_300ms", "never_released", "over_iso_limit"]])
     return path

@@ -4,6 +4,7 @@ each replayed from its log."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from prcontact.errors import PrcontactError
@@ -144,9 +145,15 @@ def monitor_runs(
         save_decision_figure(
             recorded, target / f"{scenario.name}_decisions.png", config.decision, scenario.name
         )
+        freed = summary["t_free_s"]
+        released = (
+            f"released {freed * 1e3:.0f} ms after detection"
+            if math.isfinite(freed)
+            else "not released before the run ends"
+        )
         echo(
-            f"monitor, {scenario.name}: {summary['monitor_decision']}; peak contact force "
-            f"{summary['peak_contact_force_N']:.1f} N; replayed from the log: "
+            f"monitor, {scenario.name}: {summary['monitor_decision']}; {released}; peak "
+            f"contact force {summary['peak_contact_force_N']:.1f} N; replayed from the log: "
             f"{'same decisions' if same else 'DIFFERENT decisions'}"
         )
         if not same:

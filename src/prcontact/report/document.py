@@ -38,7 +38,6 @@ from prcontact.report.paper_sections import (
     _inputs,
     _rates,
     _searches,
-    _summary,
     _wrong_chain,
 )
 from prcontact.report.policy_sections import _policies
@@ -102,14 +101,18 @@ def write_report(
             "p",
             "Reproduction of 'Quantifying Uncertainties of Contact Classifications in a "
             "Human-Robot Collaboration with Parallel Robots' on simulated data, evaluated "
-            "on held-out configurations. Below the first section, percentages are shares "
+            "on held-out spatial blocks of configurations. Below the first section, "
+            "percentages are shares "
             "of classified samples (1 ms each, after detection) unless a table says "
             "contacts.",
         ),
     ]
-    if closed_loop_dir is not None:
-        blocks += _people(Path(closed_loop_dir), figure_dir)
-    blocks += _summary(ev)
+    if closed_loop_dir is not None or compare_dir is not None:
+        blocks += _people(
+            None if closed_loop_dir is None else Path(closed_loop_dir),
+            None if compare_dir is None else Path(compare_dir),
+            figure_dir,
+        )
     blocks += _inputs(ev)
     if dataset_dir is not None:
         blocks += _events(dataset_dir)

@@ -396,31 +396,3 @@ def _agreement(ev: Evaluation) -> list[_Block]:
             rows=rows,
         ),
     ]
-
-
-def _summary(ev: Evaluation) -> list[_Block]:
-    s = ev.sweep
-    acc = ev.summary["accuracy"].get("all", {})
-    lines = []
-    if acc:
-        lines.append(
-            f"Pooled over the held-out configurations, {pct(acc.get('clamping'))} of the "
-            f"clamping samples and {pct(acc.get('collision'))} of the collision samples are "
-            f"classified right (predecessor paper: {pct(PAPER_CONTACT_CONFUSION[1][1])} and "
-            f"{pct(PAPER_CONTACT_CONFUSION[0][0])})."
-        )
-    for kind, what in (
-        ("FCA", "clampings called collision"),
-        ("FCB", "collisions called clamping"),
-    ):
-        paper = PAPER_RATIOS[f"{kind}_DFCR"]
-        for definition in DEFINITIONS:
-            lo = sweep_value(s, definition, f"{kind}_DFCR", 0.50)
-            hi = sweep_value(s, definition, f"{kind}_DFCR", 0.99)
-            if math.isfinite(lo) or math.isfinite(hi):
-                lines.append(
-                    f"Of the {what}, {pct(lo)} get a dangerous reaction at p_th = 50 % and "
-                    f"{pct(hi)} at 99 % by the {definition} definition (paper: "
-                    f"{pct(paper[0.50])} and {pct(paper[0.99])})."
-                )
-    return [_Block("h2", "In short"), *(_Block("p", line) for line in lines)]

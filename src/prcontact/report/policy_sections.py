@@ -14,6 +14,7 @@ from prcontact.io import write_with
 from prcontact.report.blocks import _Block, pct
 from prcontact.report.harm_section import expected_harm_blocks
 from prcontact.report.paper_sections import DEFINITIONS
+from prcontact.safety.per_contact import RANKING
 
 
 def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
@@ -222,8 +223,10 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                 pct(r["E_danger"]),
                 pct(r["E_fb"]),
                 f"{1e3 * r['latency_p50']:.0f}",
-                f"{1e3 * r['latency_p95']:.0f}",
                 f"{1e3 * r['latency_max']:.0f}",
+                pct(r["released_130ms"]),
+                pct(r["released_300ms"]),
+                pct(r["never_released"]),
             )
             for _, r in t.iterrows()
         )
@@ -231,9 +234,11 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
             _Block(
                 "p",
                 "The tuned points (R_danger <= 0.5 %) as one decision per contact: the first "
-                f"reaction within {1e3 * deadline:.0f} ms of detection, else the fallback. "
-                "Shares of contacts, and the decision latency of the contacts reacted to "
-                "(ms; worst configuration's percentile).",
+                f"reaction within {1e3 * deadline:.0f} ms of detection, else the retraction "
+                "(the monitor's fallback). Shares of contacts, the decision latency of the "
+                "contacts reacted to (ms; worst configuration's percentile), and the person's "
+                "outcome: the contacts released within 130 ms and 300 ms of detection, and "
+                "never within the 0.5 s branch of the decided reaction.",
             ),
             _Block(
                 "table",
@@ -244,25 +249,34 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                     "dangerous",
                     "fallback",
                     "latency p50",
-                    "p95",
                     "max",
+                    "released 130 ms",
+                    "300 ms",
+                    "never",
                 ),
                 rows=rows,
             ),
         ]
     if results.has("monitor"):
         t = results.table("monitor")
-        best = t[t["admissible"]].sort_values("E_opt", ascending=False).head(5)
-        definitions = [
-            c.removeprefix("worst_E_danger_") for c in t if c.startswith("worst_E_danger_")
-        ]
+        ranking = [c for c, _ in RANKING]
+        best = (
+            t[t["admissible"]]
+            .sort_values(ranking, ascending=[a for _, a in RANKING], kind="stable")
+            .head(8)
+        )
         rows = tuple(
             (
                 f"{r['t_low']:g}",
                 f"{r['t_high']:g}",
+                f"{1e3 * r['deadline']:.0f}",
+                str(r["fallback"]),
+                pct(r["released_130ms"]),
+                pct(r["worst_released_130ms"]),
+                pct(r["released_300ms"]),
+                pct(r["never_released"]),
+                pct(r["harmed"]),
                 pct(r["E_opt"]),
-                pct(r["worst_E_opt"]),
-                *(pct(r[f"worst_E_danger_{d}"]) for d in definitions),
                 "yes" if r["recommended"] else "",
             )
             for _, r in best.iterrows()
@@ -270,22 +284,30 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
         blocks += [
             _Block(
                 "p",
-                "Thresholds for the 1 kHz monitor (evidence since detection, one decision per "
-                "contact, 100 ms deadline), chosen on these held-out predictions: the points "
-                "where no configuration has more than 0.5 % of its contacts with a dangerous "
-                "reaction beyond those a perfect classifier's reactions would harm there "
-                "(by harm, the correct reactions harm some contacts themselves), by the most "
-                "optimal contacts (compare/monitor.toml holds the recommended one). A choice "
-                "in hindsight on these data.",
+                "Settings of the 1 kHz monitor (thresholds on the evidence since detection, "
+                "deadline, fallback), one decision per contact, chosen on these held-out "
+                "predictions for the person: among the points where no configuration has "
+                "more than 0.5 % of its contacts harmed beyond what a perfect classifier's "
+                "reactions harm there (a wrong class's reaction by the paper's definitions; "
+                "the reaction the robot runs, its fallback included, by harm), the most "
+                "contacts released within 130 ms of detection, then within 300 ms, then the "
+                "fewest harmed and the most optimal (compare/monitor.toml holds the "
+                "recommended one). A choice in hindsight on these data: the closed-loop test "
+                "on new configurations is the held-out figure.",
             ),
             _Block(
                 "table",
                 header=(
                     "t_low",
                     "t_high",
-                    "optimal contacts",
+                    "deadline (ms)",
+                    "fallback",
+                    "released 130 ms",
                     "worst configuration",
-                    *(f"dangerous ({d}), worst" for d in definitions),
+                    "300 ms",
+                    "never",
+                    "harmed",
+                    "optimal",
                     "recommended",
                 ),
                 rows=rows,

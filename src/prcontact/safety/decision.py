@@ -5,7 +5,7 @@ The threshold and expected-harm policies are the robot side's own objects
 (:mod:`prcontact.monitor.policy`, what the 1 kHz monitor streams tick by tick);
 :class:`ConformalPolicy` is offline only. :func:`predict_action` gives, for
 each row of a table (one classified sample: the probabilities of
-:func:`prcontact.learn.evaluate.leave_one_configuration_out`, or of the monitor), the
+:func:`prcontact.learn.evaluate.leave_one_unit_out`, or of the monitor), the
 action ``retraction``, ``structure_opening`` (with its ``chain``, 1-3) or ``fallback``
 (zero-g: the policy is not sure at that sample), and ``waited``, the time since detection
 at which the decision is taken. :class:`SequentialPolicy` turns a per-sample policy into
@@ -159,22 +159,42 @@ class SequentialPolicy:
             One row per event (indexed by ``event_id``): ``action``, ``chain``,
             ``waited`` (s) and ``sample``, the row label of ``X`` where it was decided.
         """
-        per_sample = predict_action(self.policy, X)
-        every = per_sample.assign(event_id=X["event_id"].to_numpy(), sample=X.index)
-        every = every.sort_values(["event_id", "waited"], kind="stable")
-        frame = every[every["waited"].to_numpy() <= self.deadline + DEADLINE_TOLERANCE]
-        reacted = frame[frame["action"] != FALLBACK]
-        first = reacted.groupby("event_id").head(1).set_index("event_id")
-        last = frame.groupby("event_id").tail(1).set_index("event_id")
-        # events with no sample in time: the fallback at the deadline (on their first row,
-        # which only serves to look up the event's truth)
-        late = every.groupby("event_id").head(1).set_index("event_id")
-        late = late.drop(index=last.index)
-        # as the monitor: the fallback comes at the deadline, also for a contact whose
-        # classified samples ended sooner (its last sample stands for its truth)
-        out = pd.concat([last, late]).assign(action=FALLBACK, chain=0, waited=self.deadline)
-        out.loc[first.index] = first[out.columns]
-        return out[["action", "chain", "waited", "sample"]].sort_index()
+        return first_reactions(predict_action(self.policy, X), X, self.deadline)
+
+
+def first_reactions(per_sample: pd.DataFrame, X: pd.DataFrame, deadline: float) -> pd.DataFrame:
+    """:meth:`SequentialPolicy.predict_action` from the per-sample actions already taken
+    (:func:`predict_action`), so that one policy's actions serve several deadlines.
+
+    Parameters
+    ----------
+    per_sample : pandas.DataFrame
+        :func:`predict_action` of the policy on ``X``.
+    X : pandas.DataFrame
+        The samples (``event_id``).
+    deadline : float
+        Longest wait after detection (s).
+
+    Returns
+    -------
+    pandas.DataFrame
+        As :meth:`SequentialPolicy.predict_action`.
+    """
+    every = per_sample.assign(event_id=X["event_id"].to_numpy(), sample=X.index)
+    every = every.sort_values(["event_id", "waited"], kind="stable")
+    frame = every[every["waited"].to_numpy() <= deadline + DEADLINE_TOLERANCE]
+    reacted = frame[frame["action"] != FALLBACK]
+    first = reacted.groupby("event_id").head(1).set_index("event_id")
+    last = frame.groupby("event_id").tail(1).set_index("event_id")
+    # events with no sample in time: the fallback at the deadline (on their first row,
+    # which only serves to look up the event's truth)
+    late = every.groupby("event_id").head(1).set_index("event_id")
+    late = late.drop(index=last.index)
+    # as the monitor: the fallback comes at the deadline, also for a contact whose
+    # classified samples ended sooner (its last sample stands for its truth)
+    out = pd.concat([last, late]).assign(action=FALLBACK, chain=0, waited=deadline)
+    out.loc[first.index] = first[out.columns]
+    return out[["action", "chain", "waited", "sample"]].sort_index()
 
 
 def decision_outcomes(

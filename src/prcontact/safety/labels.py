@@ -262,6 +262,25 @@ def _branch_outcomes(counterfactuals: pd.DataFrame, variant: str, margin: float)
     return pd.DataFrame(out, index=table.index)
 
 
+def nearest_instant(t: np.ndarray, instants: np.ndarray) -> np.ndarray:
+    """Which decision instant's branch stands for each sample: the nearest one (the last
+    one for later samples; the earlier one at a tie).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        The samples' times since detection (s).
+    instants : numpy.ndarray
+        The event's decision instants (s after detection), sorted.
+
+    Returns
+    -------
+    numpy.ndarray
+        Per sample, the position of its instant in ``instants``.
+    """
+    return np.abs(np.asarray(t)[:, None] - np.asarray(instants)[None, :]).argmin(axis=1)
+
+
 def counterfactual_labels(
     samples: pd.DataFrame,
     counterfactuals: pd.DataFrame,
@@ -301,8 +320,7 @@ def counterfactual_labels(
             continue  # no branch at all: unknown, never safe
         rows = table.loc[event]
         instants = rows.index.to_numpy()
-        t = group["t_since_detection"].to_numpy()
-        nearest = np.abs(t[:, None] - instants[None, :]).argmin(axis=1)
+        nearest = nearest_instant(group["t_since_detection"].to_numpy(), instants)
         for kind in out:
             out[kind].loc[group.index, columns] = rows[kind][columns].to_numpy(dtype=bool)[nearest]
     correct = _true_reaction(samples)

@@ -6,15 +6,28 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from prcontact.data.outcome import REAL_ROBOT_RELEASE
 from prcontact.monitor.policy import ExpectedHarmPolicy, Policy, ThresholdPolicy
 from prcontact.safety.decision import (
+    ACTIONS,
     FALLBACK,
     OPEN,
     RETRACT,
     SequentialPolicy,
     decision_outcomes,
+    first_reactions,
     outcome_rates,
+    predict_action,
     reactions_of,
+)
+from prcontact.safety.fronts import TARGET_EPS
+from prcontact.safety.labels import judge
+from prcontact.safety.outcome import (
+    FALLBACK_REACTIONS,
+    decided_harm_reactions,
+    decided_release,
+    executed_reactions,
+    release_summary,
 )
 
 # The longest wait for evidence after detection: the counterfactual reactions of the
@@ -22,13 +35,21 @@ from prcontact.safety.decision import (
 # no simulated outcome to be scored by; and a clamping must not reach its ISO/TS 15066
 # quasi-static limit while the robot waits (the issue notes give the measured margins).
 DEADLINE = 0.1
+# what the monitor may do at its deadline
+FALLBACKS = tuple(FALLBACK_REACTIONS)
 
 
 def sequential_summary(
-    policy: Policy, predictions: pd.DataFrame, danger: pd.DataFrame, deadline: float
+    policy: Policy,
+    predictions: pd.DataFrame,
+    danger: pd.DataFrame,
+    deadline: float,
+    releases: pd.DataFrame | None = None,
+    fallback: str = "retraction",
 ) -> dict[str, float]:
     """One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`):
-    what it does to the contacts, and how long it waits.
+    what it does to the contacts, how long it waits and, with ``releases``, how soon
+    the contacts are released.
 
     Parameters
     ----------
@@ -40,27 +61,37 @@ def sequential_summary(
         A danger table.
     deadline : float
         Longest wait (s).
+    releases : pandas.DataFrame, optional
+        :func:`prcontact.safety.outcome.release_table` of the predictions' samples.
+    fallback : str
+        What the robot does at the deadline, for the release times.
 
     Returns
     -------
     dict
         ``events``; ``E_opt``, ``E_danger``, ``E_ldanger``, ``E_fb`` (shares of the
         contacts); ``latency_p50``, ``latency_p95``, ``latency_max`` (s, over the
-        contacts it reacted to; NaN if none).
+        contacts it reacted to; NaN if none); with ``releases``, the
+        :func:`~prcontact.safety.outcome.release_summary` of the decisions.
     """
     decided = SequentialPolicy(policy, deadline).predict_action(predictions)
-    return _per_contact_rates(decided, predictions, danger)
+    rates = _per_contact_rates(decided, predictions, danger)
+    if releases is not None:
+        rates.update(release_summary(decided_release(decided, predictions, releases, fallback)))
+    return rates
 
 
 def contact_decisions(
     policy: Policy,
     predictions: pd.DataFrame,
     dangers: dict[str, pd.DataFrame],
+    releases: pd.DataFrame,
     deadline: float = DEADLINE,
+    fallback: str = "retraction",
 ) -> pd.DataFrame:
-    """One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`)
-    and what it did by each definition of danger: the table behind the rates of
-    :func:`sequential_summary`, one row per event.
+    """One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`),
+    what it did by each definition of danger and when it released the person: the
+    table behind the rates of :func:`sequential_summary`, one row per event.
 
     Parameters
     ----------
@@ -70,20 +101,27 @@ def contact_decisions(
         Predictions of whole contacts.
     dangers : dict of str to pandas.DataFrame
         Danger tables by the name of their definition.
+    releases : pandas.DataFrame
+        :func:`prcontact.safety.outcome.release_table` of the predictions' samples.
     deadline : float
         Longest wait (s).
+    fallback : str
+        What the robot does at the deadline.
 
     Returns
     -------
     pandas.DataFrame
         ``event_id``, ``action``, ``chain``, ``reaction`` (the danger tables' column, empty
-        for the fallback), ``waited`` (s), ``sample`` (where it was decided) and per
-        definition ``outcome_<name>``: ``optimal``, ``dangerous``, ``less dangerous`` or
-        ``fallback``.
+        for the fallback), ``ran`` (the reaction the robot runs, the fallback's included),
+        ``waited`` (s), ``sample`` (where it was decided), ``t_free`` (detection ->
+        release, s; NaN if not released within the branch) and per definition
+        ``outcome_<name>``: ``optimal``, ``dangerous``, ``less dangerous`` or ``fallback``.
     """
     decided = SequentialPolicy(policy, deadline).predict_action(predictions)
     out = decided.reset_index()
     out.insert(3, "reaction", reactions_of(decided))
+    out.insert(4, "ran", executed_reactions(decided, fallback))
+    out["t_free"] = decided_release(decided, predictions, releases, fallback)
     for name, danger in dangers.items():
         o = decision_outcomes(decided, predictions, danger)
         out[f"outcome_{name}"] = np.select(
@@ -117,6 +155,84 @@ MONITOR_T_HIGH = (0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999
 MONITOR_PRICES = tuple(float(p) for p in np.logspace(-1, 5, 25))
 
 
+def oracle_decisions(predictions: pd.DataFrame) -> pd.DataFrame:
+    """What a perfect classifier decides: the true class's (and chain's) reaction at
+    each event's first sample, as a sequential policy's decisions.
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Predictions (true ``contact_type`` and ``chain``, ``event_id``,
+        ``t_since_detection``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        As :meth:`~prcontact.safety.decision.SequentialPolicy.predict_action`.
+    """
+    rows = predictions.sort_values(["event_id", "t_since_detection"], kind="stable")
+    rows = rows.groupby("event_id").head(1)
+    clamping = (rows["contact_type"] == "clamping").to_numpy()
+    return pd.DataFrame(
+        {
+            "action": pd.Categorical(np.where(clamping, OPEN, RETRACT), dtype=ACTIONS),
+            "chain": np.where(clamping, rows["chain"].to_numpy() + 1, 0),
+            "waited": rows["t_since_detection"].to_numpy(dtype=float),
+            "sample": rows.index,
+        },
+        index=pd.Index(rows["event_id"].to_numpy(), name="event_id"),
+    )
+
+
+def contact_outcomes(
+    decided: pd.DataFrame,
+    predictions: pd.DataFrame,
+    harm: pd.DataFrame,
+    releases: pd.DataFrame,
+    fallback: str,
+) -> pd.DataFrame:
+    """What one decision per contact does to the person.
+
+    Parameters
+    ----------
+    decided : pandas.DataFrame
+        One decision per contact (:class:`~prcontact.safety.decision.SequentialPolicy`
+        or :func:`oracle_decisions`).
+    predictions : pandas.DataFrame
+        The samples decided on.
+    harm : pandas.DataFrame
+        The ``harm`` danger table.
+    releases : pandas.DataFrame
+        :func:`prcontact.safety.outcome.release_table` of the samples.
+    fallback : str
+        What the robot does at the deadline.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Per event: ``contact_type``, ``configuration``, ``action``, ``ran`` (the reaction
+        run, the fallback's included), ``waited`` (s), ``t_free`` (detection -> release,
+        s; NaN: not within the branch) and ``harmed`` (the reaction run pressed harder
+        than zero-g would, or over the ISO/TS 15066 limit).
+    """
+    truth = predictions.loc[decided["sample"].to_numpy()]
+    harmed = judge(
+        truth, harm.loc[truth["sample"].to_numpy()], decided_harm_reactions(decided, fallback)
+    ).dangerous
+    return pd.DataFrame(
+        {
+            "contact_type": truth["contact_type"].to_numpy(),
+            "configuration": truth["configuration"].astype(str).to_numpy(),
+            "action": decided["action"].astype(str).to_numpy(),
+            "ran": executed_reactions(decided, fallback),
+            "waited": decided["waited"].to_numpy(dtype=float),
+            "t_free": decided_release(decided, predictions, releases, fallback),
+            "harmed": harmed,
+        },
+        index=decided.index,
+    )
+
+
 def oracle_summary(
     predictions: pd.DataFrame, danger: pd.DataFrame, per_contact: bool = True
 ) -> dict[str, float]:
@@ -141,18 +257,17 @@ def oracle_summary(
     dict
         As :func:`prcontact.safety.decision.outcome_rates`.
     """
-    rows = predictions
     if per_contact:
-        rows = rows.sort_values(["event_id", "t_since_detection"], kind="stable")
-        rows = rows.groupby("event_id").head(1)
-    clamping = (rows["contact_type"] == "clamping").to_numpy()
-    actions = pd.DataFrame(
-        {
-            "action": np.where(clamping, OPEN, RETRACT),
-            "chain": np.where(clamping, rows["chain"].to_numpy() + 1, 0),
-            "sample": rows.index,
-        }
-    )
+        actions = oracle_decisions(predictions)
+    else:
+        clamping = (predictions["contact_type"] == "clamping").to_numpy()
+        actions = pd.DataFrame(
+            {
+                "action": np.where(clamping, OPEN, RETRACT),
+                "chain": np.where(clamping, predictions["chain"].to_numpy() + 1, 0),
+                "sample": predictions.index,
+            }
+        )
     rates = outcome_rates(actions, predictions, danger)
     return {k.replace("R_", "E_"): v for k, v in rates.items()} if per_contact else rates
 
@@ -161,52 +276,66 @@ def monitor_thresholds(
     predictions: pd.DataFrame,
     dangers: dict[str, pd.DataFrame],
     probability: str,
-    deadline: float = DEADLINE,
-    eps: float = 0.005,
+    releases: pd.DataFrame,
+    deadlines: tuple[float, ...] = (DEADLINE,),
+    fallbacks: tuple[str, ...] = FALLBACKS,
+    eps: float = TARGET_EPS,
 ) -> pd.DataFrame:
-    """Thresholds for the 1 kHz monitor, chosen one decision per contact.
+    """The monitor's decision settings, chosen one decision per contact on the person's
+    outcome under a harm budget.
 
-    For every ``(t_low, t_high)`` of a grid, the sequential policy on the evidence since
-    detection (what :class:`prcontact.monitor.monitor.ContactMonitor` runs) is scored on
-    each held-out configuration. A point is admissible where no configuration has more
-    than ``eps`` of its contacts with a dangerous reaction by any definition, beyond what
-    the reactions of a perfect classifier do there (:func:`oracle_summary`: 0 for the
-    paper's definitions, the correct reactions' own harm for ``harm``); the
-    recommendation is the admissible point with the most optimal reactions pooled.
-    Chosen on leave-one-configuration-out predictions, it suits networks trained on every
-    configuration and deployed on new ones; it is a choice in hindsight on these data,
-    not a held-out result.
+    For every ``(t_low, t_high)`` of a grid, every deadline and every fallback, the
+    sequential policy on the evidence since detection (what
+    :class:`prcontact.monitor.monitor.ContactMonitor` runs) is scored on each held-out
+    configuration (spatial block). A point is admissible where no configuration has more
+    than ``eps`` of its contacts harmed beyond what the reactions of a perfect classifier
+    do there (:func:`oracle_summary`): by the paper's definitions, a wrong class's
+    reaction (the fallback is not judged, as in the paper), and by ``harm``, the reaction
+    the robot runs, its fallback included (a retraction of a clamped chain that presses
+    harder than zero-g would). The recommendation is the admissible point that releases
+    the most contacts within 130 ms of detection (the real robot's figure), then within
+    300 ms, then with the fewest harmed, the most optimal reactions, and the least
+    waiting. It is a choice in hindsight on these held-out predictions, not itself a
+    held-out result: the closed-loop test on new configurations is.
 
     Parameters
     ----------
     predictions : pandas.DataFrame
         Held-out predictions of whole contacts.
     dangers : dict of str to pandas.DataFrame
-        Danger tables by definition.
+        Danger tables by definition; ``harm`` among them.
     probability : str
         The column holding the monitor's ``p(clamping)`` (its ensemble's mean).
-    deadline : float
-        The monitor's deadline (s).
+    releases : pandas.DataFrame
+        :func:`prcontact.safety.outcome.release_table` of the predictions' samples.
+    deadlines : tuple of float
+        The monitor's deadlines to choose from (s).
+    fallbacks : tuple of str
+        What the robot may do at the deadline
+        (:data:`prcontact.safety.outcome.FALLBACK_REACTIONS`).
     eps : float
-        Largest share of contacts, in any configuration, with a dangerous reaction beyond
-        the perfect classifier's.
+        Largest share of contacts, in any configuration, harmed beyond the perfect
+        classifier's.
 
     Returns
     -------
     pandas.DataFrame
-        One row per grid point: ``t_low``, ``t_high``, pooled ``E_opt`` and worst
-        ``E_opt`` (optimal by every definition: the least over them), the worst
-        ``E_danger`` per definition (``worst_E_danger_{name}``) and the most it exceeds
-        the perfect classifier's in any configuration (``worst_excess_{name}``),
-        ``admissible`` and ``recommended`` (one row, if any point is admissible; ties:
-        the smaller ``t_high``).
+        One row per grid point: ``t_low``, ``t_high``, ``deadline``, ``fallback``; the
+        pooled outcome (:func:`prcontact.safety.outcome.release_summary`) and
+        ``worst_released_130ms``; ``harmed`` (pooled) and ``worst_excess_harmed``; pooled
+        ``E_opt`` and worst ``E_opt`` (optimal by every definition: the least over them),
+        the worst ``E_danger`` per definition (``worst_E_danger_{name}``) and the most it
+        exceeds the perfect classifier's in any configuration (``worst_excess_{name}``);
+        ``admissible`` and ``recommended`` (one row, if any point is admissible).
     """
     candidates = [
         ({"t_low": t_low, "t_high": t_high}, ThresholdPolicy(t_low, t_high, "_evidence"))
         for t_low in MONITOR_T_LOW
         for t_high in MONITOR_T_HIGH
     ]
-    table = _monitor_grid(predictions, dangers, probability, candidates, deadline, eps)
+    table = _monitor_grid(
+        predictions, dangers, probability, candidates, releases, deadlines, fallbacks, eps
+    )
     return _recommend(table, ["t_high"], [True])
 
 
@@ -215,15 +344,17 @@ def monitor_prices(
     dangers: dict[str, pd.DataFrame],
     probability: str,
     harm: np.ndarray,
-    deadline: float = DEADLINE,
-    eps: float = 0.005,
+    releases: pd.DataFrame,
+    deadlines: tuple[float, ...] = (DEADLINE,),
+    fallbacks: tuple[str, ...] = FALLBACKS,
+    eps: float = TARGET_EPS,
 ) -> pd.DataFrame:
     """The price of the monitor's expected-harm policy, chosen as :func:`monitor_thresholds`
-    chooses thresholds (the same rule of admission, in hindsight on held-out predictions).
+    chooses thresholds (the same rule of admission and the same ranking).
 
     Parameters
     ----------
-    predictions, dangers, probability, deadline, eps
+    predictions, dangers, probability, releases, deadlines, fallbacks, eps
         As for :func:`monitor_thresholds`.
     harm : numpy.ndarray
         The policy's harm table.
@@ -238,49 +369,99 @@ def monitor_prices(
         ({"price": price}, ExpectedHarmPolicy(harm, price, "_evidence"))
         for price in MONITOR_PRICES
     ]
-    table = _monitor_grid(predictions, dangers, probability, candidates, deadline, eps)
+    table = _monitor_grid(
+        predictions, dangers, probability, candidates, releases, deadlines, fallbacks, eps
+    )
     return _recommend(table, ["price"], [False])
 
 
-def _monitor_grid(predictions, dangers, probability, candidates, deadline, eps) -> pd.DataFrame:
-    """Every candidate (parameters, policy on ``_evidence``) scored one decision per
-    contact in every configuration, by every definition."""
+def _monitor_grid(
+    predictions, dangers, probability, candidates, releases, deadlines, fallbacks, eps
+) -> pd.DataFrame:
+    """Every candidate (parameters, policy on ``_evidence``) at every deadline and
+    fallback, scored one decision per contact in every configuration."""
+    if "harm" not in dangers:
+        raise ValueError("the monitor is tuned under a harm budget: dangers need 'harm'")
+    predictions = predictions.sort_values(["event_id", "t_since_detection"], kind="stable")
+    # the evidence since detection once; each policy's actions once, for every deadline
+    predictions = predictions.assign(
+        _evidence=ThresholdPolicy(0.5, 0.5, probability, evidence=True).score(predictions)
+    )
+    configurations, of_event = np.unique(
+        predictions.groupby("event_id")["configuration"].first().astype(str), return_inverse=True
+    )
+    events = np.bincount(of_event, minlength=len(configurations)).astype(float)
     groups = [g for _, g in predictions.groupby("configuration")]
     floors = {
-        name: [oracle_summary(g, danger)["E_danger"] for g in groups]
+        name: np.array([oracle_summary(g, danger)["E_danger"] for g in groups])
         for name, danger in dangers.items()
     }
-    # the evidence since detection once per configuration; the decisions once per point,
-    # scored by every definition
-    groups = [
-        g.assign(_evidence=ThresholdPolicy(0.5, 0.5, probability, evidence=True).score(g))
-        for g in groups
-    ]
+
+    def shares(flags: np.ndarray) -> tuple[float, np.ndarray]:
+        """Pooled share and the share per configuration."""
+        per = np.bincount(of_event, weights=flags, minlength=len(events)) / events
+        return float(flags.mean()), per
+
     rows = []
     for parameters, policy in candidates:
-        decided = [SequentialPolicy(policy, deadline).predict_action(g) for g in groups]
-        row = {**parameters, "E_opt": 1.0, "worst_E_opt": 1.0}
-        worst = 0.0
-        for name, danger in dangers.items():
-            per = [_per_contact_rates(d, g, danger) for d, g in zip(decided, groups, strict=True)]
-            row[f"worst_E_danger_{name}"] = max(s["E_danger"] for s in per)
-            excess = max(s["E_danger"] - f for s, f in zip(per, floors[name], strict=True))
-            row[f"worst_excess_{name}"] = excess
-            worst = max(worst, excess)
-            weights = [s["events"] for s in per]
-            pooled = float(np.average([s["E_opt"] for s in per], weights=weights))
-            row["E_opt"] = min(row["E_opt"], pooled)
-            row["worst_E_opt"] = min(row["worst_E_opt"], *(s["E_opt"] for s in per))
-        row["admissible"] = worst <= eps
-        rows.append(row)
+        per_sample = predict_action(policy, predictions)
+        for deadline in deadlines:
+            decided = first_reactions(per_sample, predictions, deadline)
+            row = {**parameters, "deadline": deadline}
+            per_definition = {}
+            for name, danger in dangers.items():
+                o = decision_outcomes(decided, predictions, danger)
+                pooled_opt, opt = shares(o.optimal)
+                _, danger_share = shares(o.dangerous)
+                per_definition[name] = (pooled_opt, opt, danger_share)
+            row["E_opt"] = min(v[0] for v in per_definition.values())
+            row["worst_E_opt"] = float(min(v[1].min() for v in per_definition.values()))
+            paper_excess = 0.0
+            for name, (_, _, danger_share) in per_definition.items():
+                row[f"worst_E_danger_{name}"] = float(danger_share.max())
+                row[f"worst_excess_{name}"] = float((danger_share - floors[name]).max())
+                if name != "harm":
+                    paper_excess = max(paper_excess, row[f"worst_excess_{name}"])
+            truth = predictions.loc[decided["sample"].to_numpy()]
+            harm_rows = dangers["harm"].loc[truth["sample"].to_numpy()]
+            for fallback in fallbacks:
+                ran = decided_harm_reactions(decided, fallback)
+                harmed, harmed_share = shares(judge(truth, harm_rows, ran).dangerous)
+                t_free = decided_release(decided, predictions, releases, fallback)
+                _, within = shares(t_free <= REAL_ROBOT_RELEASE)
+                excess = float((harmed_share - floors["harm"]).max())
+                rows.append(
+                    {
+                        **row,
+                        "fallback": fallback,
+                        **release_summary(t_free),
+                        "worst_released_130ms": float(within.min()),
+                        "harmed": harmed,
+                        "worst_excess_harmed": excess,
+                        "admissible": max(paper_excess, excess) <= eps + 1e-12,
+                    }
+                )
     return pd.DataFrame(rows)
 
 
+# how the admissible points are ranked (column, ascending): the person's outcome first
+RANKING = (
+    ("released_130ms", False),
+    ("released_300ms", False),
+    ("harmed", True),
+    ("E_opt", False),
+    ("deadline", False),
+)
+
+
 def _recommend(table: pd.DataFrame, ties: list[str], ascending: list[bool]) -> pd.DataFrame:
-    """Mark the admissible row with the most optimal contacts pooled as recommended."""
+    """Mark the best admissible row by :data:`RANKING` (then ``ties``) as recommended."""
     table["recommended"] = False
     admissible = table[table["admissible"]]
     if len(admissible):
-        order = admissible.sort_values(["E_opt", *ties], ascending=[False, *ascending])
+        columns = [c for c, _ in RANKING] + ties
+        order = admissible.sort_values(
+            columns, ascending=[a for _, a in RANKING] + ascending, kind="stable"
+        )
         table.loc[order.index[0], "recommended"] = True
     return table

@@ -55,7 +55,7 @@ def decisions(predictions: pd.DataFrame, probability: str = "p_clamping") -> pd.
     Parameters
     ----------
     predictions : pandas.DataFrame
-        From :func:`prcontact.learn.evaluate.leave_one_configuration_out`.
+        From :func:`prcontact.learn.evaluate.leave_one_unit_out`.
     probability : str
         The column holding ``p(clamping)``.
 

@@ -20,6 +20,7 @@ from numba import njit
 from prcontact.control.interface import Measurement, StackOutput
 from prcontact.control.reactions import Action
 from prcontact.control.stack import RobotStack
+from prcontact.data.outcome import RELEASE_FORCE, RELEASE_HOLD, release_tick
 from prcontact.data.schema import AXES, CHAINS, log_columns
 from prcontact.io import write_with
 from prcontact.monitor.monitor import ContactMonitor, Decision
@@ -300,10 +301,12 @@ def summarize(log: ScenarioLog) -> dict:
     Returns
     -------
     dict
-        First contact and detection times (s, NaN if none), peak contact-point force (N)
-        and its ratio to the ISO/TS 15066 limit, the contact's duration (s), the peak true
-        and estimated ``F_ext`` per axis, and the RMS observer error per axis over the
-        contact from 0.1 s after its start.
+        First contact and detection times (s, NaN if none), detection -> release
+        (``t_free_s``: the contact force below the default release level for the hold
+        time, :mod:`prcontact.data.outcome`; NaN if not released before the run ends),
+        peak contact-point force (N) and its ratio to the ISO/TS 15066 limit, the
+        contact's duration (s), the peak true and estimated ``F_ext`` per axis, and the
+        RMS observer error per axis over the contact from 0.1 s after its start.
     """
     c = log.columns
     t = c["t"]
@@ -317,11 +320,18 @@ def summarize(log: ScenarioLog) -> dict:
         if len(settled)
         else (np.full(3, np.nan))
     )
+    t_free = math.nan
+    if len(detected):
+        dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+        after = c["contact_force"][detected[0] :]
+        k = release_tick(after, RELEASE_FORCE, round(RELEASE_HOLD / dt))
+        t_free = float(t[detected[0] + k] - t[detected[0]]) if k >= 0 else math.nan
     return {
         "scenario": log.scenario.name,
         "first_contact_s": float(t[touching[0]]) if len(touching) else float("nan"),
         "last_contact_s": float(t[touching[-1]]) if len(touching) else float("nan"),
         "detection_s": float(t[detected[0]]) if len(detected) else float("nan"),
+        "t_free_s": t_free,
         "peak_contact_force_N": float(c["contact_force"].max()),
         "peak_iso_ratio": float(c["iso_ratio"].max()),
         "peak_F_ext_true": np.abs(true).max(axis=0).tolist(),

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from prcontact.control.config import OPENING_VARIANTS
+from prcontact.data.outcome import RELEASE_FORCE
 from prcontact.errors import ConfigError, KinematicsError
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
@@ -156,7 +157,7 @@ class Counterfactuals:
     horizon: float = 0.1
     duration: float = 0.5
     margin: float = 2.0
-    release_force: float = 5.0
+    release_force: float = RELEASE_FORCE
     opening_variants: tuple[str, ...] = OPENING_VARIANTS
 
     def __post_init__(self) -> None:

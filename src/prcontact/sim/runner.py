@@ -25,6 +25,7 @@ from prcontact.sim.episode import failed_event, run_event
 from prcontact.sim.plant import PlantError
 from prcontact.sim.scenario import Scenario
 from prcontact.sim.workspace import draw_configurations
+from prcontact.tomlio import read_toml
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,12 +92,13 @@ def load_inputs(
         config = dataclasses.replace(config, configurations=drawn)
     if quick:
         config = config.quick()
-    # the bench's settings as loaded, the stack's file included (not the files' bytes: a
-    # comment is no other campaign, a changed stack.toml is)
+    # the robot's and the bench's settings as read, the stack's file included (not the
+    # files' bytes: a comment is no other campaign, a changed value is)
     settings = json.dumps(dataclasses.asdict(bench), sort_keys=True).encode()
+    robot = json.dumps(read_toml(robot_path), sort_keys=True).encode()
     definition = {
         "campaign": json.loads(json.dumps(dataclasses.asdict(config))),
-        "robot_file_sha256": sha256(robot_path),
+        "robot_sha256": hashlib.sha256(robot).hexdigest(),
         "bench_sha256": hashlib.sha256(settings).hexdigest(),
     }
     if monitor is not None:
