@@ -155,3 +155,60 @@ def test_the_monitor_is_tuned_on_the_release_within_the_harm_budget():
     chosen = table[table["recommended"]].iloc[0]
     assert chosen["deadline"] == 0.04 and chosen["released_130ms"] == 1.0
     assert chosen["harmed"] == 0.0
+
+
+def test_the_fast_threshold_grid_is_the_sequential_policy_grid():
+    from prcontact.safety.per_contact import (
+        MONITOR_T_HIGH,
+        MONITOR_T_LOW,
+        _monitor_grid,
+        _threshold_grid,
+    )
+
+    rng = np.random.default_rng(11)
+    rows = []
+    for event in range(60):
+        kind = "clamping" if event % 3 else "collision"
+        chain = int(rng.integers(0, 3)) if kind == "clamping" else -1
+        n = int(rng.integers(1, 9))
+        p = 1.0 / (1.0 + np.exp(-rng.normal(1.0 if kind == "clamping" else -1.0, 2.0, n)))
+        p[rng.uniform(size=n) < 0.05] = np.nan  # a non-finite tick reacts nowhere
+        chains = rng.dirichlet([1, 1, 1], n)
+        for k in range(n):
+            rows.append(
+                {
+                    "sample": 100 * event + k,
+                    "event_id": event,
+                    "configuration": "ab"[event % 2],
+                    "t_since_detection": round(0.013 * k, 3),
+                    "contact_type": kind,
+                    "chain": chain,
+                    "p": p[k],
+                    **{f"p_chain_{j}": chains[k, j] for j in range(3)},
+                }
+            )
+    predictions = pd.DataFrame(rows).sample(frac=1.0, random_state=3)  # any row order
+    index = predictions["sample"].to_numpy()
+    dangers = {
+        name: pd.DataFrame(
+            rng.uniform(size=(len(index), 4)) < 0.2, index=index, columns=CLASS_COLUMNS
+        )
+        for name in ("simulated", "harm")
+    }
+    releases = pd.DataFrame(
+        np.where(
+            rng.uniform(size=(len(index), 5)) < 0.1, np.nan, rng.uniform(0, 0.3, (len(index), 5))
+        ),
+        index=index,
+        columns=list(RELEASE_COLUMNS),
+    )
+    candidates = [
+        ({"t_low": lo, "t_high": hi}, ThresholdPolicy(lo, hi, "_evidence"))
+        for lo in MONITOR_T_LOW
+        for hi in MONITOR_T_HIGH
+    ]
+    arguments = (predictions, dangers, "p")
+    settings = (releases, (0.0, 0.03, 0.1), ("retraction", "zero_g"), 0.005)
+    fast = _threshold_grid(*arguments, *settings)
+    general = _monitor_grid(*arguments, candidates, *settings)
+    pd.testing.assert_frame_equal(fast, general)

@@ -7,7 +7,8 @@ import numpy as np
 import pandas as pd
 
 from prcontact.data.outcome import REAL_ROBOT_RELEASE
-from prcontact.monitor.policy import ExpectedHarmPolicy, Policy, ThresholdPolicy
+from prcontact.monitor.config import DEADLINE_TOLERANCE
+from prcontact.monitor.policy import P_CHAIN, ExpectedHarmPolicy, Policy, ThresholdPolicy
 from prcontact.safety.decision import (
     ACTIONS,
     FALLBACK,
@@ -21,9 +22,10 @@ from prcontact.safety.decision import (
     reactions_of,
 )
 from prcontact.safety.fronts import TARGET_EPS
-from prcontact.safety.labels import judge
+from prcontact.safety.labels import REACTION_COLUMNS, judge, true_choice
 from prcontact.safety.outcome import (
     FALLBACK_REACTIONS,
+    RELEASE_COLUMNS,
     decided_harm_reactions,
     decided_release,
     executed_reactions,
@@ -328,14 +330,7 @@ def monitor_thresholds(
         exceeds the perfect classifier's in any configuration (``worst_excess_{name}``);
         ``admissible`` and ``recommended`` (one row, if any point is admissible).
     """
-    candidates = [
-        ({"t_low": t_low, "t_high": t_high}, ThresholdPolicy(t_low, t_high, "_evidence"))
-        for t_low in MONITOR_T_LOW
-        for t_high in MONITOR_T_HIGH
-    ]
-    table = _monitor_grid(
-        predictions, dangers, probability, candidates, releases, deadlines, fallbacks, eps
-    )
+    table = _threshold_grid(predictions, dangers, probability, releases, deadlines, fallbacks, eps)
     return _recommend(table, ["t_high"], [True])
 
 
@@ -375,72 +370,154 @@ def monitor_prices(
     return _recommend(table, ["price"], [False])
 
 
+class _Grid:
+    """The held-out contacts as arrays, for scoring many monitor settings fast: each
+    setting is given as the decided sample of every event (its position in the sorted
+    samples) and the reaction's column (-1 for the fallback).
+
+    The scoring is :func:`~prcontact.safety.labels.judge`'s, the releases
+    :func:`~prcontact.safety.outcome.decided_release`'s, on arrays.
+    """
+
+    def __init__(self, predictions, dangers, probability, releases):
+        if "harm" not in dangers:
+            raise ValueError("the monitor is tuned under a harm budget: dangers need 'harm'")
+        X = predictions.sort_values(["event_id", "t_since_detection"], kind="stable")
+        # the evidence since detection once, for every policy
+        self.X = X.assign(_evidence=ThresholdPolicy(0.5, 0.5, probability, evidence=True).score(X))
+        self.evidence = self.X["_evidence"].to_numpy(dtype=float)
+        self.waited = X["t_since_detection"].to_numpy(dtype=float)
+        event = X["event_id"].to_numpy()
+        self.n = len(X)
+        self.start = np.flatnonzero(np.r_[True, event[1:] != event[:-1]])
+        self.position = np.arange(self.n)
+        self.label = pd.Series(self.position, index=X.index)
+        self.chain = X[list(P_CHAIN)].to_numpy(dtype=float).argmax(axis=1)
+        configuration = X["configuration"].astype(str).to_numpy()[self.start]
+        names, self.of_event = np.unique(configuration, return_inverse=True)
+        self.events = np.bincount(self.of_event, minlength=len(names)).astype(float)
+        ids = X["sample"].to_numpy()
+        self.truth = true_choice(X)  # the true reaction's column of REACTION_COLUMNS
+        self.dangers = {
+            name: table.loc[ids, list(REACTION_COLUMNS)].to_numpy(dtype=bool)
+            for name, table in dangers.items()
+        }
+        self.release = releases.loc[ids, list(RELEASE_COLUMNS)].to_numpy(dtype=float)
+        groups = [g for _, g in predictions.groupby("configuration")]
+        self.floors = {
+            name: np.array([oracle_summary(g, table)["E_danger"] for g in groups])
+            for name, table in dangers.items()
+        }
+
+    def shares(self, flags: np.ndarray) -> tuple[float, np.ndarray]:
+        """Pooled share of the events and the share per configuration."""
+        per = np.bincount(self.of_event, weights=flags, minlength=len(self.events))
+        return float(flags.mean()), per / self.events
+
+    def fallback_samples(self, deadline: float) -> tuple[np.ndarray, np.ndarray]:
+        """Which samples are in time, and per event where the fallback is judged: its
+        last sample in time, or its first if none is."""
+        in_time = self.waited <= deadline + DEADLINE_TOLERANCE
+        last = np.maximum.reduceat(np.where(in_time, self.position, -1), self.start)
+        return in_time, np.where(last >= 0, last, self.start)
+
+    def of_decisions(self, decided: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+        """A sequential policy's decisions as (decided sample, column)."""
+        at = self.label.loc[decided["sample"].to_numpy()].to_numpy()
+        names = reactions_of(decided)
+        column = np.array([-1 if r == "" else REACTION_COLUMNS.index(r) for r in names])
+        return at, column
+
+    def rows(self, parameters, deadline, at, column, fallbacks, eps) -> list[dict]:
+        """The grid's rows of one setting, one per fallback."""
+        reacted = column >= 0
+        row = {**parameters, "deadline": deadline}
+        true_reaction = reacted & (column == self.truth[at])
+        paper_excess, pooled = 0.0, []
+        worst_opt = 1.0
+        for name, table in self.dangers.items():
+            dangerous = reacted & table[at, np.maximum(column, 0)]
+            pooled_opt, opt = self.shares(true_reaction & ~dangerous)
+            _, danger_share = self.shares(dangerous)
+            pooled.append(pooled_opt)
+            worst_opt = min(worst_opt, float(opt.min()))
+            row[f"worst_E_danger_{name}"] = float(danger_share.max())
+            row[f"worst_excess_{name}"] = float((danger_share - self.floors[name]).max())
+            if name != "harm":
+                paper_excess = max(paper_excess, row[f"worst_excess_{name}"])
+        row["E_opt"], row["worst_E_opt"] = min(pooled), worst_opt
+        out = []
+        for fallback in fallbacks:
+            # the reaction run: the decided one, or the fallback's (zero-g: no column)
+            runs = FALLBACK_REACTIONS[fallback]
+            ran = np.where(
+                reacted, column, REACTION_COLUMNS.index(runs) if runs in REACTION_COLUMNS else -1
+            )
+            harmed, harmed_share = self.shares(
+                (ran >= 0) & self.dangers["harm"][at, np.maximum(ran, 0)]
+            )
+            t_free = self.release[at, np.where(ran >= 0, ran, RELEASE_COLUMNS.index(runs))]
+            _, within = self.shares(t_free <= REAL_ROBOT_RELEASE)
+            excess = float((harmed_share - self.floors["harm"]).max())
+            out.append(
+                {
+                    **row,
+                    "fallback": fallback,
+                    **release_summary(t_free),
+                    "worst_released_130ms": float(within.min()),
+                    "harmed": harmed,
+                    "worst_excess_harmed": excess,
+                    "admissible": max(paper_excess, excess) <= eps + 1e-12,
+                }
+            )
+        return out
+
+
 def _monitor_grid(
     predictions, dangers, probability, candidates, releases, deadlines, fallbacks, eps
 ) -> pd.DataFrame:
     """Every candidate (parameters, policy on ``_evidence``) at every deadline and
     fallback, scored one decision per contact in every configuration."""
-    if "harm" not in dangers:
-        raise ValueError("the monitor is tuned under a harm budget: dangers need 'harm'")
-    predictions = predictions.sort_values(["event_id", "t_since_detection"], kind="stable")
-    # the evidence since detection once; each policy's actions once, for every deadline
-    predictions = predictions.assign(
-        _evidence=ThresholdPolicy(0.5, 0.5, probability, evidence=True).score(predictions)
-    )
-    configurations, of_event = np.unique(
-        predictions.groupby("event_id")["configuration"].first().astype(str), return_inverse=True
-    )
-    events = np.bincount(of_event, minlength=len(configurations)).astype(float)
-    groups = [g for _, g in predictions.groupby("configuration")]
-    floors = {
-        name: np.array([oracle_summary(g, danger)["E_danger"] for g in groups])
-        for name, danger in dangers.items()
-    }
-
-    def shares(flags: np.ndarray) -> tuple[float, np.ndarray]:
-        """Pooled share and the share per configuration."""
-        per = np.bincount(of_event, weights=flags, minlength=len(events)) / events
-        return float(flags.mean()), per
-
+    grid = _Grid(predictions, dangers, probability, releases)
     rows = []
     for parameters, policy in candidates:
-        per_sample = predict_action(policy, predictions)
+        per_sample = predict_action(policy, grid.X)  # once for every deadline
         for deadline in deadlines:
-            decided = first_reactions(per_sample, predictions, deadline)
-            row = {**parameters, "deadline": deadline}
-            per_definition = {}
-            for name, danger in dangers.items():
-                o = decision_outcomes(decided, predictions, danger)
-                pooled_opt, opt = shares(o.optimal)
-                _, danger_share = shares(o.dangerous)
-                per_definition[name] = (pooled_opt, opt, danger_share)
-            row["E_opt"] = min(v[0] for v in per_definition.values())
-            row["worst_E_opt"] = float(min(v[1].min() for v in per_definition.values()))
-            paper_excess = 0.0
-            for name, (_, _, danger_share) in per_definition.items():
-                row[f"worst_E_danger_{name}"] = float(danger_share.max())
-                row[f"worst_excess_{name}"] = float((danger_share - floors[name]).max())
-                if name != "harm":
-                    paper_excess = max(paper_excess, row[f"worst_excess_{name}"])
-            truth = predictions.loc[decided["sample"].to_numpy()]
-            harm_rows = dangers["harm"].loc[truth["sample"].to_numpy()]
-            for fallback in fallbacks:
-                ran = decided_harm_reactions(decided, fallback)
-                harmed, harmed_share = shares(judge(truth, harm_rows, ran).dangerous)
-                t_free = decided_release(decided, predictions, releases, fallback)
-                _, within = shares(t_free <= REAL_ROBOT_RELEASE)
-                excess = float((harmed_share - floors["harm"]).max())
-                rows.append(
-                    {
-                        **row,
-                        "fallback": fallback,
-                        **release_summary(t_free),
-                        "worst_released_130ms": float(within.min()),
-                        "harmed": harmed,
-                        "worst_excess_harmed": excess,
-                        "admissible": max(paper_excess, excess) <= eps + 1e-12,
-                    }
-                )
+            decided = first_reactions(per_sample, grid.X, deadline)
+            at, column = grid.of_decisions(decided)
+            rows += grid.rows(parameters, deadline, at, column, fallbacks, eps)
+    return pd.DataFrame(rows)
+
+
+def _threshold_grid(
+    predictions, dangers, probability, releases, deadlines, fallbacks, eps
+) -> pd.DataFrame:
+    """:func:`_monitor_grid` of the threshold policies on the evidence, every pair of
+    :data:`MONITOR_T_LOW` and :data:`MONITOR_T_HIGH` at once: an event's first reaction
+    is its first sample whose evidence is below ``t_low`` or above ``t_high``, found for
+    each threshold in one pass over the samples (a test holds the two grids equal)."""
+    grid = _Grid(predictions, dangers, probability, releases)
+
+    def first(flags: np.ndarray) -> np.ndarray:
+        """Per event, the first sample where ``flags`` holds (``n`` where none does)."""
+        return np.minimum.reduceat(np.where(flags, grid.position, grid.n), grid.start)
+
+    # NaN evidence is neither below nor above: no reaction, as the policy
+    retract = {t: first(grid.evidence < t) for t in MONITOR_T_LOW}
+    opening = {t: first(grid.evidence > t) for t in MONITOR_T_HIGH}
+    rows = []
+    for t_low in MONITOR_T_LOW:
+        for t_high in MONITOR_T_HIGH:
+            ThresholdPolicy(t_low, t_high)  # the policy's own check of the pair
+            r, o = retract[t_low], opening[t_high]
+            k = np.minimum(r, o)
+            for deadline in deadlines:
+                in_time, fallback_at = grid.fallback_samples(deadline)
+                reacted = (k < grid.n) & in_time[np.minimum(k, grid.n - 1)]
+                at = np.where(reacted, k, fallback_at)
+                column = np.where(reacted, np.where(r < o, 0, 1 + grid.chain[at]), -1)
+                parameters = {"t_low": t_low, "t_high": t_high}
+                rows += grid.rows(parameters, deadline, at, column, fallbacks, eps)
     return pd.DataFrame(rows)
 
 
