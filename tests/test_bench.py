@@ -333,6 +333,13 @@ def test_simulate_one_writes_log_figure_and_summary(tmp_path, capsys):
     summary = json.loads((out / "platform_collision.json").read_text())
     assert summary["peak_contact_force_N"] > 20.0
     assert "peak_contact_force_N" in capsys.readouterr().out
+    # the reaction frees the hand: below the 5 N release level for 20 ms from the release
+    # on, and not at the tick before
+    released = summary["detection_s"] + summary["t_free_s"]
+    force = frame.set_index(frame["t"].round(6))["contact_force"]
+    hold = force[(force.index >= released - 1e-9) & (force.index < released + 0.02 - 1e-9)]
+    assert len(hold) == 20 and (hold < 5.0).all()
+    assert force[force.index < released - 1e-9].iloc[-1] >= 5.0
     # a bad reaction name is a one-line error
     assert main(["simulate-one", "--reaction", "dance", "--out", str(out)]) == 2
 

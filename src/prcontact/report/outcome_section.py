@@ -77,7 +77,12 @@ def save_release_figure(curves: dict[str, np.ndarray], out_dir: Path) -> list[Pa
         )
     ax.axvline(1e3 * REAL_ROBOT_RELEASE, color="tab:red", ls=":", lw=1.2)
     ax.text(
-        1e3 * REAL_ROBOT_RELEASE, 3, " the real robot: every contact", fontsize=8, color="tab:red"
+        1e3 * REAL_ROBOT_RELEASE,
+        3,
+        "the real robot: every contact ",
+        fontsize=8,
+        color="tab:red",
+        ha="right",
     )
     ax.set_xlim(0, 500)
     ax.set_ylim(0, 101)
@@ -125,7 +130,7 @@ def _people(
                     str(len(group)),
                     pct(s["released_130ms"]),
                     pct(s["released_300ms"]),
-                    f"harmed {pct(group['harmed'].mean())}",
+                    f"harmed {100 * group['harmed'].mean():.2f} %",
                 )
             )
     rows += [REAL_ROBOT, SEED_PAPER]

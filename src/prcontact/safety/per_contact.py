@@ -1,5 +1,7 @@
 """One decision per contact, as the 1 kHz monitor takes it: the per-contact rates of a
-policy, what a perfect classifier would do, and the monitor's thresholds."""
+policy, what it does to the person (how soon the contact is released, whom it harms),
+what a perfect classifier would do, and the monitor's settings (thresholds or price,
+deadline, fallback) chosen for the person's outcome under a harm budget."""
 
 from __future__ import annotations
 
@@ -7,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.data.outcome import REAL_ROBOT_RELEASE
-from prcontact.monitor.config import DEADLINE_TOLERANCE
+from prcontact.monitor.config import DEADLINE_TOLERANCE, FALLBACKS
 from prcontact.monitor.policy import P_CHAIN, ExpectedHarmPolicy, Policy, ThresholdPolicy
 from prcontact.safety.decision import (
     ACTIONS,
@@ -32,13 +34,10 @@ from prcontact.safety.outcome import (
     release_summary,
 )
 
-# The longest wait for evidence after detection: the counterfactual reactions of the
-# dataset start at most 100 ms after detection (campaign.toml), so later reactions have
-# no simulated outcome to be scored by; and a clamping must not reach its ISO/TS 15066
-# quasi-static limit while the robot waits (the issue notes give the measured margins).
+# The longest wait for evidence after detection that can be scored offline: the
+# counterfactual reactions of the dataset start at most 100 ms after detection
+# (campaign.toml), so later reactions have no simulated outcome to be scored by.
 DEADLINE = 0.1
-# what the monitor may do at its deadline
-FALLBACKS = tuple(FALLBACK_REACTIONS)
 
 
 def sequential_summary(
