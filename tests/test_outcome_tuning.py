@@ -212,3 +212,29 @@ def test_the_fast_threshold_grid_is_the_sequential_policy_grid():
     fast = _threshold_grid(*arguments, *settings)
     general = _monitor_grid(*arguments, candidates, *settings)
     pd.testing.assert_frame_equal(fast, general)
+
+
+def test_each_configuration_is_judged_beyond_its_own_perfect_classifier():
+    # configuration "b" (listed first) has a collision its correct retraction harms;
+    # "a" has none: a policy that reacts correctly everywhere adds no harm in either
+    predictions = pd.DataFrame(
+        {
+            "sample": [0, 1, 2, 3],
+            "event_id": [0, 1, 2, 3],
+            "configuration": pd.Categorical(["b", "b", "a", "a"], categories=["b", "a"]),
+            "t_since_detection": 0.0,
+            "contact_type": ["collision", "clamping", "collision", "clamping"],
+            "chain": [-1, 0, -1, 0],
+            "p": [0.001, 0.999, 0.001, 0.999],
+            "p_chain_0": 0.9,
+            "p_chain_1": 0.05,
+            "p_chain_2": 0.05,
+        }
+    )
+    harm = pd.DataFrame(False, index=np.arange(4), columns=CLASS_COLUMNS)
+    harm.loc[0, "retraction"] = True
+    releases = pd.DataFrame(0.05, index=np.arange(4), columns=list(RELEASE_COLUMNS))
+    table = monitor_thresholds(predictions, {"harm": harm}, "p", releases, (0.0,), eps=0.0)
+    decides = table[table["t_high"] < 0.999]
+    assert (decides["worst_excess_harmed"] == 0.0).all() and decides["admissible"].all()
+    assert (decides["harmed"] == 0.25).all()

@@ -402,7 +402,9 @@ class _Grid:
             for name, table in dangers.items()
         }
         self.release = releases.loc[ids, list(RELEASE_COLUMNS)].to_numpy(dtype=float)
-        groups = [g for _, g in predictions.groupby("configuration")]
+        # the perfect classifier's floor of each configuration, in the order of `names`
+        of_sample = predictions["configuration"].astype(str).to_numpy()
+        groups = [predictions[of_sample == name] for name in names]
         self.floors = {
             name: np.array([oracle_summary(g, table)["E_danger"] for g in groups])
             for name, table in dangers.items()
