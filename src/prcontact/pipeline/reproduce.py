@@ -160,7 +160,7 @@ def reproduce(
     stage("report")
     monitor_runs(paths, sets, bench_config, out / "models", monitor_config, out / "monitor", echo)
     stage("monitor runs")
-    total = time.perf_counter() - started
+    total = last - started  # the end of the last step, on the same clock reading
     write_json(out / "timing.json", {"seconds": seconds, "total_seconds": total})
     minutes, rest = divmod(round(total), 60)
     echo(
