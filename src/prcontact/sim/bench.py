@@ -20,7 +20,7 @@ from numba import njit
 from prcontact.control.interface import Measurement, StackOutput
 from prcontact.control.reactions import Action
 from prcontact.control.stack import RobotStack
-from prcontact.data.outcome import RELEASE_FORCE, RELEASE_HOLD, release_tick
+from prcontact.data.outcome import RELEASE_FORCE, contact_outcome
 from prcontact.data.schema import AXES, CHAINS, log_columns
 from prcontact.io import write_with
 from prcontact.monitor.monitor import ContactMonitor, Decision
@@ -320,18 +320,18 @@ def summarize(log: ScenarioLog) -> dict:
         if len(settled)
         else (np.full(3, np.nan))
     )
-    t_free = math.nan
-    if len(detected):
-        dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
-        after = c["contact_force"][detected[0] :]
-        k = release_tick(after, RELEASE_FORCE, round(RELEASE_HOLD / dt))
-        t_free = float(t[detected[0] + k] - t[detected[0]]) if k >= 0 else math.nan
+    t_first = float(t[touching[0]]) if len(touching) else math.nan
+    t_detection = float(t[detected[0]]) if len(detected) else math.nan
+    # the one scorer of a force trace; no limit here (the ratio is the log's own column)
+    outcome = contact_outcome(
+        t, c["contact_force"], t_first, t_detection, math.nan, math.nan, RELEASE_FORCE
+    )
     return {
         "scenario": log.scenario.name,
-        "first_contact_s": float(t[touching[0]]) if len(touching) else float("nan"),
+        "first_contact_s": t_first,
         "last_contact_s": float(t[touching[-1]]) if len(touching) else float("nan"),
-        "detection_s": float(t[detected[0]]) if len(detected) else float("nan"),
-        "t_free_s": t_free,
+        "detection_s": t_detection,
+        "t_free_s": float(outcome.t_free),
         "peak_contact_force_N": float(c["contact_force"].max()),
         "peak_iso_ratio": float(c["iso_ratio"].max()),
         "peak_F_ext_true": np.abs(true).max(axis=0).tolist(),
