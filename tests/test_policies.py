@@ -235,6 +235,27 @@ def test_front_and_budget():
     np.testing.assert_allclose(exact, [[0.0, 1 / 3], [1 / 3, 2 / 3]])
 
 
+def write_releases(evaluation, danger):
+    """A release table for the evaluation directory: random release times per sample,
+    every sample at the detection instant."""
+    rng = np.random.default_rng(1)
+    releases = pd.DataFrame(
+        rng.uniform(0.0, 0.4, size=(len(danger), 5)),
+        columns=[*danger.columns, "zero_g"],
+    ).assign(instant=0.0)
+    releases.reset_index(names="sample").to_parquet(evaluation / "release.parquet")
+
+
+def check_monitor_settings(result, out):
+    """The monitor's settings: classified at detection only, so the deadline is 0."""
+    chosen = result["monitor"]
+    assert chosen["deadline"] == 0.0 and chosen["fallback"] in ("retraction", "zero_g")
+    text = (out / "monitor.toml").read_text()
+    assert "deadline = 0.0" in text and f'fallback = "{chosen["fallback"]}"' in text
+    decisions = pd.read_parquet(out / "decisions.parquet")
+    assert decisions["t_free"].notna().all()
+
+
 def test_compare_writes_fronts_and_budgets(tmp_path):
     predictions, danger = synthetic()
     evaluation = tmp_path / "evaluation"
@@ -243,20 +264,9 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     (evaluation / "evaluation.json").write_text(json.dumps({"training": {"ensemble_members": 3}}))
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
-    rng = np.random.default_rng(1)
-    releases = pd.DataFrame(
-        rng.uniform(0.0, 0.4, size=(len(danger), 5)),
-        columns=[*danger.columns, "zero_g"],
-    ).assign(instant=0.0)
-    releases.reset_index(names="sample").to_parquet(evaluation / "release.parquet")
+    write_releases(evaluation, danger)
     result = compare(evaluation, tmp_path / "out")
-    # the monitor's settings: classified at detection only, so the deadline is 0
-    chosen = result["monitor"]
-    assert chosen["deadline"] == 0.0 and chosen["fallback"] in ("retraction", "zero_g")
-    text = (tmp_path / "out" / "monitor.toml").read_text()
-    assert "deadline = 0.0" in text and f'fallback = "{chosen["fallback"]}"' in text
-    decisions = pd.read_parquet(tmp_path / "out" / "decisions.parquet")
-    assert decisions["t_free"].notna().all()
+    check_monitor_settings(result, tmp_path / "out")
     table = pd.read_parquet(tmp_path / "out" / "comparison.parquet")
     assert set(table["method"]) == {
         "baseline",
@@ -479,20 +489,9 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     inner.to_parquet(evaluation / "inner_predictions.parquet")
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
-    rng = np.random.default_rng(1)
-    releases = pd.DataFrame(
-        rng.uniform(0.0, 0.4, size=(len(danger), 5)),
-        columns=[*danger.columns, "zero_g"],
-    ).assign(instant=0.0)
-    releases.reset_index(names="sample").to_parquet(evaluation / "release.parquet")
+    write_releases(evaluation, danger)
     result = compare(evaluation, tmp_path / "out")
-    # the monitor's settings: classified at detection only, so the deadline is 0
-    chosen = result["monitor"]
-    assert chosen["deadline"] == 0.0 and chosen["fallback"] in ("retraction", "zero_g")
-    text = (tmp_path / "out" / "monitor.toml").read_text()
-    assert "deadline = 0.0" in text and f'fallback = "{chosen["fallback"]}"' in text
-    decisions = pd.read_parquet(tmp_path / "out" / "decisions.parquet")
-    assert decisions["t_free"].notna().all()
+    check_monitor_settings(result, tmp_path / "out")
     out = tmp_path / "out"
     certified = pd.read_parquet(out / "certified.parquet")
     assert {"class_wise", "temporal_class_wise"} <= set(certified["method"])
