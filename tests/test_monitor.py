@@ -325,6 +325,68 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
     assert len({e for k, e in kinds if k == "expected_harm"}) >= 2  # it reacts and waits
 
 
+@pytest.fixture(scope="module")
+def outcome_model(tmp_path_factory):
+    """An outcome model learned from synthetic branches (test_outcome_policy's law)."""
+    from prcontact.learn.outcome_model import (
+        fit_outcome_model,
+        outcome_targets,
+        save_outcome_model,
+        training_rows,
+    )
+    from test_outcome_policy import synthetic_table
+
+    table, harm, releases = synthetic_table()
+    targets = outcome_targets(table, harm, releases)
+    pipeline = fit_outcome_model(*training_rows(table, targets), random_state=0)
+    return save_outcome_model(tmp_path_factory.mktemp("outcome") / "outcome.json", pipeline, {})
+
+
+def test_the_outcome_policy_decides_live_as_offline(sets, models, outcome_model):
+    """The monitor streaming the outcome policy decides at the detection tick what the
+    policy object decides offline on the monitor's own table of that tick (its
+    probabilities, time since detection, F_ext_hat and pose), zero-g included, and runs it."""
+    from prcontact.monitor.policy import OutcomePolicy
+
+    chosen = set()
+    # (the test model opens chain 2 of the clamping at price 0, which drives this plant
+    # into a singular pose: a failed run, not the comparison this test makes)
+    for scenario, price in (
+        ("clamping_chain1", 1e4),
+        ("platform_collision", 0.0),
+        ("platform_collision", 1e4),
+    ):
+        decision = DecisionConfig(kind="outcome", price=price, fallback="zero_g")
+        config = MonitorConfig(decision=decision, outcome_model=str(outcome_model))
+        log = simulate(sets, models, scenario, config)
+        d = log.decisions
+        first = np.flatnonzero(d["action"].to_numpy() != Action.NONE)[0]
+        assert d["reason"].iloc[first] == MonitorReason.DECIDED
+        assert d["waited"].iloc[first] == 0.0  # at the detection tick
+        row = d.iloc[[first]].assign(event_id=0, t_since_detection=d["waited"].iloc[first])
+        row = row.rename(columns={f"p_chain_{j + 1}": f"p_chain_{j}" for j in range(3)})
+        policy = OutcomePolicy(load_model(outcome_model), price, evidence=True)
+        action, chain = policy.decide(row)
+        assert (action[0], chain[0]) == (d["action"].iloc[first], d["chain"].iloc[first])
+        mode = {
+            Action.RETRACTION: Mode.RETRACTION,
+            Action.STRUCTURE_OPENING: Mode.STRUCTURE_OPENING,
+            Action.ZERO_G: Mode.ZERO_G,
+        }[Action(int(action[0]))]
+        assert log.frame()["mode"].to_numpy()[first + 1] == mode
+        chosen.add(int(action[0]))
+    assert int(Action.ZERO_G) in chosen and len(chosen) >= 2
+
+
+def test_a_missing_outcome_model_falls_back_at_every_step(sets, models, stream, tmp_path):
+    decision = DecisionConfig(kind="outcome", price=1.0)
+    config = MonitorConfig(decision=decision, outcome_model=str(tmp_path / "none.json"))
+    monitor = monitor_for(sets, models, config)
+    assert "none.json" in monitor.unavailable
+    d = monitor.step(stream[0])
+    assert d.action == Action.ZERO_G and d.reason == MonitorReason.MODEL_UNAVAILABLE
+
+
 @pytest.mark.parametrize(
     ("fallback", "action", "mode"),
     [("retraction", Action.RETRACTION, Mode.RETRACTION), ("zero_g", Action.ZERO_G, Mode.ZERO_G)],

@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 from scipy.special import expit
 
+from prcontact.monitor.networks import TICK_STATE
 from prcontact.pipeline.compare import compare, temperature_self_check
 from prcontact.safety.fronts import (
     THRESHOLDS,
@@ -43,6 +44,8 @@ def synthetic(n=3000, seed=0):
             "p_clamping": expit(z),
             "p_clamping_temperature": expit(z / temperature),
             **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
+            # the tick state the outcome policy learns from (no law in it here)
+            **{c: rng.normal(0.0, 1.0, n) for c in TICK_STATE[1:]},
         }
     )
     danger = pd.DataFrame(
@@ -254,6 +257,27 @@ def check_monitor_settings(result, out):
     assert "deadline = 0.0" in text and f'fallback = "{chosen["fallback"]}"' in text
     decisions = pd.read_parquet(out / "decisions.parquet")
     assert decisions["t_free"].notna().all()
+    # the outcome policy: its model for the monitor, its prices scored held out
+    from prcontact.monitor.config import load_monitor_config
+    from prcontact.monitor.networks import load_model
+    from prcontact.safety.per_contact import OUTCOME_PRICES
+
+    assert load_model(out / "outcome_model.json").kind == "outcome"
+    prices = pd.read_parquet(out / "monitor_outcome.parquet")
+    assert list(prices["price"]) == list(OUTCOME_PRICES)
+    held_out = pd.read_parquet(out / "outcome_held_out.parquet")
+    assert len(held_out) == len(pd.read_parquet(out.parent / "evaluation" / "predictions.parquet"))
+    assert held_out.drop(columns="row").notna().all().all()
+    if result["monitor_outcome"] is None:
+        assert not prices["admissible"].any()
+        return
+    config = load_monitor_config(out / "monitor_outcome.toml")
+    assert config.decision.kind == "outcome" and config.decision.price == pytest.approx(
+        result["monitor_outcome"]["price"]
+    )
+    assert (out.parent / "models" / config.outcome_model).resolve() == (
+        out / "outcome_model.json"
+    ).resolve()
 
 
 def test_compare_writes_fronts_and_budgets(tmp_path):
@@ -261,7 +285,9 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     evaluation = tmp_path / "evaluation"
     evaluation.mkdir()
     predictions.to_parquet(evaluation / "predictions.parquet")
-    (evaluation / "evaluation.json").write_text(json.dumps({"training": {"ensemble_members": 3}}))
+    (evaluation / "evaluation.json").write_text(
+        json.dumps({"training": {"ensemble_members": 3, "random_state": 0}})
+    )
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
     write_releases(evaluation, danger)
@@ -485,7 +511,9 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     evaluation = tmp_path / "evaluation"
     evaluation.mkdir()
     predictions.to_parquet(evaluation / "predictions.parquet")
-    (evaluation / "evaluation.json").write_text(json.dumps({"training": {"ensemble_members": 3}}))
+    (evaluation / "evaluation.json").write_text(
+        json.dumps({"training": {"ensemble_members": 3, "random_state": 0}})
+    )
     inner.to_parquet(evaluation / "inner_predictions.parquet")
     for name in ("geometric", "simulated", "harm"):
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")

@@ -37,7 +37,7 @@ from prcontact.learn.features import (
     check_time_course_history,
 )
 from prcontact.learn.search import SearchPlan, SearchResult
-from prcontact.monitor.networks import F_EXT_HAT
+from prcontact.monitor.networks import F_EXT_HAT, TICK_STATE
 from prcontact.robot.parameters import RobotParameters
 
 GRIDS = {"small": small_grid, "paper": paper_grid}
@@ -823,8 +823,9 @@ def _with_the_full_curve_point(curve, predictions, inner, data):
 def prediction_frame(
     samples: pd.DataFrame, configuration: str | np.ndarray, p_chain: np.ndarray
 ) -> pd.DataFrame:
-    """The columns every table of predictions starts with: each sample's identity, truth
-    and chain probabilities (the contact-type probabilities are added to it).
+    """The columns every table of predictions starts with: each sample's identity, truth,
+    chain probabilities and the tick's state that a policy may use (the contact-type
+    probabilities are added to it).
 
     Parameters
     ----------
@@ -839,7 +840,8 @@ def prediction_frame(
     -------
     pandas.DataFrame
         ``sample``, ``event_id``, ``configuration``, ``t_since_detection``,
-        ``contact_type``, ``chain``, ``p_chain_0`` .. ``p_chain_2``.
+        ``contact_type``, ``chain``, ``p_chain_0`` .. ``p_chain_2``, ``F_ext_hat_*`` and
+        ``x_hat_*`` (:data:`~prcontact.monitor.networks.TICK_STATE`).
     """
     return pd.DataFrame(
         {
@@ -850,6 +852,7 @@ def prediction_frame(
             "contact_type": samples["contact_type"].astype(str).to_numpy(),
             "chain": samples["chain"].to_numpy(),
             **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
+            **{c: samples[c].to_numpy(dtype=float) for c in TICK_STATE[1:]},
         }
     )
 

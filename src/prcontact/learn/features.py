@@ -26,10 +26,9 @@ from prcontact.monitor.networks import (
     RATES,
     TAU_EXT,
     TIME_COURSE_WINDOW,
+    X_HAT,
 )
 from prcontact.robot.model import RobotModel
-
-X_HAT = ("x_hat_x", "x_hat_y", "x_hat_phi")
 
 
 def add_time_course(samples: pd.DataFrame, window: float = TIME_COURSE_WINDOW) -> pd.DataFrame:

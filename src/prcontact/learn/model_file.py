@@ -27,17 +27,28 @@ from prcontact.monitor.networks import (
 from prcontact.robot.parameters import RobotParameters
 
 
-def export_model(pipeline: Pipeline, kind: str, metadata: dict) -> dict:
-    """The JSON document of a fitted pipeline from :mod:`prcontact.learn.classifiers`.
+def export_model(
+    pipeline: Pipeline,
+    kind: str,
+    metadata: dict,
+    features: tuple[str, ...] | None = None,
+    classes: tuple[str, ...] | None = None,
+) -> dict:
+    """The JSON document of a fitted pipeline from :mod:`prcontact.learn.classifiers`
+    (or of the outcome model, :mod:`prcontact.learn.outcome_model`).
 
     Parameters
     ----------
     pipeline : sklearn.pipeline.Pipeline
-        Fitted ``features -> scaler -> mlp``.
+        Fitted ``features -> scaler -> mlp`` (or ``scaler -> mlp`` with ``features``).
     kind : str
-        ``contact_type`` or ``chain``.
+        ``contact_type``, ``chain`` or ``outcome``.
     metadata : dict
         JSON-serialisable facts about the model (data hash, configuration, versions).
+    features : tuple of str, optional
+        The inputs' names, for a pipeline without a ``features`` step.
+    classes : tuple of str, optional
+        The names of a multi-label network's outputs (its targets).
 
     Returns
     -------
@@ -47,11 +58,13 @@ def export_model(pipeline: Pipeline, kind: str, metadata: dict) -> dict:
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     scaler, mlp = pipeline.named_steps["scaler"], pipeline.named_steps["mlp"]
+    if features is None:
+        features = pipeline.named_steps["features"].get_feature_names_out()
     payload = {
         "format": FORMAT,
         "version": VERSION,
         "kind": kind,
-        "features": list(pipeline.named_steps["features"].get_feature_names_out()),
+        "features": list(features),
         "scaler": {"mean": scaler.mean_.tolist(), "scale": scaler.scale_.tolist()},
         "layers": [
             {"weights": W.tolist(), "biases": b.tolist()}
@@ -59,13 +72,20 @@ def export_model(pipeline: Pipeline, kind: str, metadata: dict) -> dict:
         ],
         "hidden_activation": mlp.activation,
         "output_activation": mlp.out_activation_,
-        "classes": [int(c) for c in mlp.classes_],
+        "classes": list(classes) if classes is not None else [int(c) for c in mlp.classes_],
         "metadata": metadata,
     }
     return {"payload": payload, "sha256": digest(payload)}
 
 
-def save_model(path: str | Path, pipeline: Pipeline, kind: str, metadata: dict) -> Path:
+def save_model(
+    path: str | Path,
+    pipeline: Pipeline,
+    kind: str,
+    metadata: dict,
+    features: tuple[str, ...] | None = None,
+    classes: tuple[str, ...] | None = None,
+) -> Path:
     """Write a fitted pipeline's model file atomically.
 
     Parameters
@@ -75,16 +95,19 @@ def save_model(path: str | Path, pipeline: Pipeline, kind: str, metadata: dict) 
     pipeline : sklearn.pipeline.Pipeline
         Fitted pipeline.
     kind : str
-        ``contact_type`` or ``chain``.
+        ``contact_type``, ``chain`` or ``outcome``.
     metadata : dict
         JSON-serialisable facts about the model.
+    features, classes : tuple of str, optional
+        As for :func:`export_model`.
 
     Returns
     -------
     Path
         The written file.
     """
-    return write_text(path, json.dumps(export_model(pipeline, kind, metadata)) + "\n")
+    document = export_model(pipeline, kind, metadata, features, classes)
+    return write_text(path, json.dumps(document) + "\n")
 
 
 def model_inputs(

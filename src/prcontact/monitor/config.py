@@ -8,11 +8,18 @@ from pathlib import Path
 
 from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.errors import ConfigError
-from prcontact.monitor.policy import HARM_CLASSES, ExpectedHarmPolicy, Policy, ThresholdPolicy
+from prcontact.monitor.networks import ExportedModel
+from prcontact.monitor.policy import (
+    HARM_CLASSES,
+    ExpectedHarmPolicy,
+    OutcomePolicy,
+    Policy,
+    ThresholdPolicy,
+)
 from prcontact.tomlio import load_file
 
 # the policies a monitor file can name (prcontact.monitor.policy)
-POLICY_KINDS = ("threshold", "expected_harm")
+POLICY_KINDS = ("threshold", "expected_harm", "outcome")
 # what the monitor does when no class is confident by the deadline
 FALLBACKS = ("retraction", "zero_g")
 
@@ -69,12 +76,15 @@ class DecisionConfig:
 
     ``expected_harm`` instead reacts with the reaction of least expected cost under the
     class and chain probabilities (:class:`~prcontact.monitor.policy.ExpectedHarmPolicy`),
-    from ``harm`` and ``price``; it ignores the thresholds.
+    from ``harm`` and ``price``; it ignores the thresholds. ``outcome`` reacts at the
+    first classified tick with the reaction, zero-g included, of least expected outcome
+    for the person (:class:`~prcontact.monitor.policy.OutcomePolicy`), from the outcome
+    model (``MonitorConfig.outcome_model``) and ``price``.
 
     Parameters
     ----------
     kind : str
-        The policy: ``threshold`` or ``expected_harm``.
+        The policy: ``threshold``, ``expected_harm`` or ``outcome``.
     t_low : float
         Retract where ``p(clamping) < t_low`` (at most 0.5).
     t_high : float
@@ -94,7 +104,8 @@ class DecisionConfig:
     harm : HarmTable, optional
         ``expected_harm``: how often each reaction harms each class.
     price : float, optional
-        ``expected_harm``: how many optimal reactions one harmful reaction costs.
+        ``expected_harm``: how many optimal reactions one harmful reaction costs;
+        ``outcome``: how many missed release deadlines one harmful reaction costs.
 
     Notes
     -----
@@ -116,16 +127,30 @@ class DecisionConfig:
     harm: HarmTable | None = None
     price: float | None = None
 
-    def policy(self) -> Policy:
+    def policy(self, outcome_model: ExportedModel | None = None) -> Policy:
         """The policy object the monitor streams (and offline evaluation scores).
+
+        Parameters
+        ----------
+        outcome_model : ExportedModel, optional
+            The loaded outcome model (``outcome`` needs it).
 
         Returns
         -------
-        ThresholdPolicy or ExpectedHarmPolicy
+        ThresholdPolicy or ExpectedHarmPolicy or OutcomePolicy
             A new one, reset.
+
+        Raises
+        ------
+        ValueError
+            For ``outcome`` without an outcome model, or with one that does not fit.
         """
         if self.kind == "expected_harm":
             return ExpectedHarmPolicy(self.harm.rows(), self.price, evidence=self.evidence)
+        if self.kind == "outcome":
+            if outcome_model is None:
+                raise ValueError("decision.kind = 'outcome' needs its outcome model file")
+            return OutcomePolicy(outcome_model, self.price, evidence=self.evidence)
         return ThresholdPolicy(self.t_low, self.t_high, evidence=self.evidence)
 
     def __post_init__(self) -> None:
@@ -152,8 +177,15 @@ class DecisionConfig:
                 "decision.price; prcontact compare writes both, learned from a dataset "
                 "(results/compare/monitor_expected_harm.toml)"
             )
+        if self.kind == "outcome" and self.price is None:
+            raise ConfigError(
+                "decision.kind = 'outcome' needs decision.price; prcontact compare writes it "
+                "with the outcome model (results/compare/monitor_outcome.toml)"
+            )
         if self.price is not None and not self.price >= 0.0:
             raise ConfigError(f"decision.price = {self.price} must be >= 0")
+        if self.kind == "outcome" and not math.isfinite(self.price):
+            raise ConfigError(f"decision.price = {self.price} must be finite for 'outcome'")
 
 
 @dataclass(frozen=True)
@@ -225,6 +257,11 @@ class MonitorConfig:
         of the time-course network's ensemble that ``prcontact train`` writes.
     chain_model : str
         Model file of the chain network.
+    outcome_model : str
+        Model file of the outcome model (relative to the models directory), for
+        ``decision.kind = 'outcome'``; ``prcontact compare`` writes it beside its
+        ``monitor_outcome.toml``, which names it from the models directory of
+        ``make reproduce``.
     """
 
     decision: DecisionConfig = field(default_factory=DecisionConfig)
@@ -233,10 +270,27 @@ class MonitorConfig:
         f"contact_type_time_course_member_{m}.json" for m in range(1, 6)
     )
     chain_model: str = "chain.json"
+    outcome_model: str = ""
 
     def __post_init__(self) -> None:
         if not self.contact_models:
             raise ConfigError("contact_models needs at least one model file")
+        if self.decision.kind == "outcome" and not self.outcome_model:
+            raise ConfigError(
+                "decision.kind = 'outcome' needs outcome_model, the outcome model's file "
+                "(prcontact compare writes it: results/compare/outcome_model.json)"
+            )
+
+    def model_files(self) -> tuple[str, ...]:
+        """Every model file the monitor reads, relative to the models directory.
+
+        Returns
+        -------
+        tuple of str
+            The contact-type models, the chain model and, for ``outcome``, its model.
+        """
+        outcome = (self.outcome_model,) if self.decision.kind == "outcome" else ()
+        return (*self.contact_models, self.chain_model, *outcome)
 
 
 def require_model_files(models: str | Path, config: MonitorConfig) -> None:
@@ -256,7 +310,7 @@ def require_model_files(models: str | Path, config: MonitorConfig) -> None:
         Naming the missing file and how to make it.
     """
     models = Path(models)
-    for name in (*config.contact_models, config.chain_model):
+    for name in config.model_files():
         if not (models / name).is_file():
             raise ConfigError(
                 f"{models / name}: no model file; train one with prcontact train --out {models}"
@@ -282,6 +336,8 @@ def decision_differences(config: MonitorConfig, other: MonitorConfig) -> list[st
         out.append(
             f"contact_models: {list(config.contact_models)} != {list(other.contact_models)}"
         )
+    if config.outcome_model != other.outcome_model:
+        out.append(f"outcome_model: {config.outcome_model!r} != {other.outcome_model!r}")
     for f in fields(DecisionConfig):
         a, b = getattr(config.decision, f.name), getattr(other.decision, f.name)
         if a != b:

@@ -49,10 +49,12 @@ from prcontact.monitor.kernels import (
 from prcontact.monitor.networks import (
     INPUT_FEATURES,
     RATES,
+    TICK_STATE,
     TIME_COURSE_WINDOW,
     ExportedModel,
     load_model,
 )
+from prcontact.monitor.policy import ThresholdPolicy
 from prcontact.robot.buffers import bind, copy_with_views
 from prcontact.robot.parameters import BPX, BPY, RobotParameters, pack
 from prcontact.robot.realtime import ModelStatus
@@ -195,6 +197,9 @@ class ContactMonitor:
     stack : RobotStack, optional
         An existing stack to drive (the simulated bench passes its own); by default one
         is made from ``params`` and ``stack_config``.
+    outcome_model : ExportedModel, optional
+        The loaded outcome model, for ``decision.kind = 'outcome'``; missing or unfit,
+        every step decides zero-g with reason ``MODEL_UNAVAILABLE``.
     """
 
     def __init__(
@@ -205,15 +210,22 @@ class ContactMonitor:
         chain_model: ExportedModel | None,
         config: MonitorConfig | None = None,
         stack: RobotStack | None = None,
+        outcome_model: ExportedModel | None = None,
     ) -> None:
         self.config = config or MonitorConfig()
-        self._policy = self.config.decision.policy()
         self.stack = stack or RobotStack(params, stack_config)
         self.dt = self.stack.config.dt
         if isinstance(contact_models, ExportedModel):
             contact_models = [contact_models]
         contact_models = [m for m in (contact_models or []) if m is not None]
         self.unavailable = _check_models(contact_models, chain_model)
+        try:
+            self._policy = self.config.decision.policy(outcome_model)
+        except ValueError as e:  # an outcome model missing or unfit: falls back at every step
+            self.unavailable = "; ".join(filter(None, [self.unavailable, str(e)]))
+            self._policy = ThresholdPolicy(0.0, 1.0)  # never streamed while unavailable
+        # the tick's state a policy may use (TICK_STATE): time since detection, F_ext_hat, pose
+        self._state = np.zeros(len(TICK_STATE))
         checks = self.config.checks
         self._buffer = np.zeros(MONITOR_SIZE)
         bind(self, self._buffer, MONITOR_FIELDS)
@@ -293,7 +305,7 @@ class ContactMonitor:
         """
         config = config or MonitorConfig()
         loaded, problems = {}, []
-        for name in (*config.contact_models, config.chain_model):
+        for name in config.model_files():
             try:
                 loaded[name] = load_model(Path(models) / name)
             except Exception as e:  # any unreadable file: the monitor falls back, naming it
@@ -305,6 +317,7 @@ class ContactMonitor:
             loaded.get(config.chain_model),
             config,
             stack,
+            loaded.get(config.outcome_model),
         )
         if problems:
             monitor.unavailable = "; ".join(problems)
@@ -503,10 +516,18 @@ class ContactMonitor:
     def _choose(self) -> None:
         """Stream the tick through the policy; command its reaction to the stack."""
         d = self.decision
-        action, chain = self._policy.update(d.p_clamping, d.p_chain)
+        state = self._state
+        state[0] = d.waited
+        state[1:4] = d.F_ext_hat
+        state[4:7] = d.x_hat
+        action, chain = self._policy.update(d.p_clamping, d.p_chain, state)
         d.evidence = self._policy.score_
         d.contact_type = int(d.evidence > 0.5)
         if action == Action.NONE:
+            return
+        if action == Action.ZERO_G:  # the policy's own choice (the outcome policy's)
+            self.stack.command(Action.ZERO_G)
+            self._latch(Action.ZERO_G, MonitorReason.DECIDED, -1)
             return
         if not self._react(action, chain, MonitorReason.DECIDED):
             self.stack.command(Action.ZERO_G)

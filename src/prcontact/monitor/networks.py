@@ -25,7 +25,9 @@ from prcontact.errors import PrcontactError
 
 FORMAT = "prcontact.model"
 VERSION = 1
-KINDS = ("contact_type", "chain")
+# the classifiers, and the outcome model of prcontact.monitor.policy.OutcomePolicy (one
+# logistic output per target: what each reaction would do to the person)
+KINDS = ("contact_type", "chain", "outcome")
 
 F_EXT_HAT = ("F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi")
 Q_P = ("qp_1", "qp_2", "qp_3")
@@ -56,6 +58,17 @@ CONTACT_INPUTS = {
 # the chain network: F_ext_hat and the motor torques (the ablation preferred them to the
 # line of action's distances, the paper's)
 CHAIN_INPUTS = (*F_EXT_HAT, *TAU_EXT)
+# the stack's estimated pose
+X_HAT = ("x_hat_x", "x_hat_y", "x_hat_phi")
+P_CHAIN = ("p_chain_0", "p_chain_1", "p_chain_2")
+# what the monitor knows of the contact at a classified tick besides the probabilities:
+# the time since detection (s), F_ext_hat and the pose (the state a policy may use)
+TICK_STATE = ("t_since_detection", *F_EXT_HAT, *X_HAT)
+# the outcome model's inputs: the class of the contact (one-hot: a collision, a clamping of
+# chain 1, 2, 3; the policy asks for each and weighs the answers by the classifiers'
+# probabilities) and the tick's state
+CLASS_INPUTS = ("is_collision", "is_clamping_1", "is_clamping_2", "is_clamping_3")
+OUTCOME_INPUTS = (*CLASS_INPUTS, *TICK_STATE)
 
 
 class ModelFileError(PrcontactError, ValueError):
@@ -89,7 +102,8 @@ class ExportedModel:
     features : list of str
         Its inputs.
     classes : numpy.ndarray
-        Class labels of the columns of :meth:`predict_proba_features`.
+        Class labels of the columns of :meth:`predict_proba_features` (for an
+        ``outcome`` model, the names of its targets).
     metadata : dict
         As saved.
     """
@@ -115,12 +129,15 @@ class ExportedModel:
         Returns
         -------
         numpy.ndarray
-            (N, n_classes), rows summing to 1.
+            (N, n_classes), rows summing to 1; for an ``outcome`` model, one independent
+            probability per target.
         """
         a = (np.asarray(X, dtype=float) - self.mean) / self.scale
         for W, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
             a = np.tanh(a @ W + b)
         z = a @ self.weights[-1] + self.biases[-1]
+        if self.kind == "outcome":
+            return 1.0 / (1.0 + np.exp(-z))
         if self.output == "logistic":
             p = 1.0 / (1.0 + np.exp(-z[:, 0]))
             return np.column_stack([1.0 - p, p])
@@ -198,15 +215,18 @@ def _consistent(model: ExportedModel, hidden: str) -> bool:
     W, b = model.weights, model.biases
     if not W or len(W) != len(b):
         return False
+    inputs = OUTCOME_INPUTS if model.kind == "outcome" else INPUT_FEATURES
     ok = model.kind in KINDS and hidden == "tanh"
-    ok = ok and n_in == len(set(model.features)) and set(model.features) <= set(INPUT_FEATURES)
+    ok = ok and n_in == len(set(model.features)) and set(model.features) <= set(inputs)
     ok = ok and model.mean.shape == (n_in,) and model.scale.shape == (n_in,)
     ok = ok and bool(np.all(model.scale > 0)) and model.classes.ndim == 1
     ok = ok and all(w.ndim == 2 for w in W) and W[0].shape[0] == n_in
     ok = ok and all(a.shape[1] == c.shape[0] for a, c in itertools.pairwise(W))
     ok = ok and all(c.shape == (w.shape[1],) for w, c in zip(W, b, strict=True))
     n_out, n_classes = W[-1].shape[1], len(model.classes)
-    if model.output == "logistic":
+    if model.kind == "outcome":  # one logistic unit per named target
+        ok = ok and model.output == "logistic" and n_out == n_classes >= 1
+    elif model.output == "logistic":
         ok = ok and n_out == 1 and n_classes == 2
     else:
         ok = ok and model.output == "softmax" and n_out == n_classes >= 2

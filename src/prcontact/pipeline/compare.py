@@ -35,6 +35,11 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``::
                         the same for the expected-harm policy over a grid of prices,
                         with the harm table of every sample of the data (harmful by
                         any definition)
+    monitor_outcome.parquet, monitor_outcome.toml
+                        the same for the outcome policy, scored with an outcome model
+                        held out per unit (outcome_held_out.parquet: each sample's
+                        probabilities)
+    outcome_model.json  the outcome model learned from every unit, for the monitor
     self_check.json     temperature scaling keeps each configuration's front (max gap)
     expected_harm.json  the harm table of the monitor's expected-harm policy and its
                         recommended price
@@ -57,12 +62,21 @@ from joblib import Parallel, delayed
 
 from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.data.results import ResultFolder
+from prcontact.errors import PrcontactError
 from prcontact.io import write_text, write_with
-from prcontact.monitor.policy import HARM_CLASSES, ThresholdPolicy
+from prcontact.learn.outcome_model import (
+    fit_outcome_model,
+    held_out_outcomes,
+    outcome_targets,
+    save_outcome_model,
+    training_rows,
+)
+from prcontact.monitor.networks import TICK_STATE
+from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
 from prcontact.pipeline.progress import steps
 from prcontact.safety.certify import add_conformal_p_values, certified_points
-from prcontact.safety.decision import SequentialPolicy
+from prcontact.safety.decision import CrossFittedOutcomePolicy, SequentialPolicy
 from prcontact.safety.expected_harm import harm_table
 from prcontact.safety.fronts import (
     TARGET_EPS,
@@ -86,6 +100,7 @@ from prcontact.safety.per_contact import (
     DEADLINE,
     contact_decisions,
     contact_outcomes,
+    monitor_outcome_prices,
     monitor_prices,
     monitor_thresholds,
     oracle_decisions,
@@ -93,6 +108,8 @@ from prcontact.safety.per_contact import (
     sequential_summary,
 )
 
+# the outcome model compare writes into its directory
+OUTCOME_MODEL = "outcome_model.json"
 # one ingredient at a time, from the paper to everything (method, what it adds)
 LADDER = (
     ("baseline", "the paper: one p_th on F_ext_hat"),
@@ -212,8 +229,20 @@ def compare(
     column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
     # the expected-harm policy, with what the reactions did to every contact of the data:
     # harmful where any definition says so, since the monitor must be safe by every one
-    harm = harm_table(predictions, _dangerous_by_any(dangers))
+    any_danger = _dangerous_by_any(dangers)
+    harm = harm_table(predictions, any_danger)
     units = sorted(inner["outer"].unique()) if inner is not None else []
+    missing = [c for c in TICK_STATE if c not in predictions]
+    if missing:
+        raise PrcontactError(
+            f"{evaluation_dir}: the predictions lack {missing}, which the outcome policy "
+            "learns from; run prcontact evaluate again"
+        )
+    # the outcome policy's model, held out per unit: what each reaction did, per sample
+    # (dangerous by any definition, as the expected-harm policy's table)
+    seed = int(evaluation.json("evaluation")["training"]["random_state"])
+    targets = outcome_targets(predictions, any_danger, releases)
+    outcome_units = sorted(predictions["configuration"].astype(str).unique())
     tasks = [
         delayed(monitor_thresholds)(predictions, dangers, column, releases, deadlines),
         delayed(monitor_prices)(predictions, dangers, column, harm, releases, deadlines),
@@ -229,6 +258,10 @@ def compare(
         for danger in dangers.values()
         for unit in units
     ]
+    tasks += [
+        delayed(held_out_outcomes)(predictions, targets, column, unit, seed)
+        for unit in outcome_units
+    ]
     parallel = Parallel(
         n_jobs=min(n_jobs, len(tasks)) if n_jobs > 0 else n_jobs, return_as="generator"
     )
@@ -238,6 +271,8 @@ def compare(
             done.append(result)
             step(f"{len(done)} of {len(tasks)} tasks")
     monitor, monitor_harm, *done = done
+    held_out = _held_out_table(predictions, outcome_units, done[len(done) - len(outcome_units) :])
+    done = done[: len(done) - len(outcome_units)]
     for k, (definition, danger) in enumerate(dangers.items()):
         found, check = done[k]
         if check is not None:
@@ -280,6 +315,29 @@ def compare(
         out / "monitor_expected_harm.toml",
         harm,
     )
+    tables["outcome_held_out"] = held_out.reset_index(names="row")
+    tables["monitor_outcome"] = monitor_outcome_prices(
+        predictions, dangers, column, held_out, releases
+    )
+    final = fit_outcome_model(*training_rows(predictions, targets), seed)
+    save_outcome_model(
+        out / OUTCOME_MODEL,
+        final,
+        {"probability": column, "random_state": seed, "units": outcome_units},
+    )
+    recommended_outcome = _write_monitor_config(
+        tables["monitor_outcome"], column, models, out / "monitor_outcome.toml", outcome=True
+    )
+    if recommended is not None and recommended_outcome is not None:
+        tables["policy_outcomes"] = pd.concat(
+            [
+                tables["policy_outcomes"],
+                _outcome_policy_outcomes(
+                    predictions, dangers["harm"], releases, held_out, recommended_outcome
+                ),
+            ],
+            ignore_index=True,
+        )
     for name, frame in tables.items():
         results.write_table(name, frame)
     results.write_json("self_check", checks)
@@ -306,6 +364,7 @@ def compare(
         "self_check": checks,
         "monitor": recommended,
         "monitor_expected_harm": recommended_harm,
+        "monitor_outcome": recommended_outcome,
         "figures": [str(f) for f in figures],
     }
 
@@ -360,6 +419,38 @@ def _policy_outcomes(
             for label, decided, fallback in named
         ],
         ignore_index=True,
+    )
+
+
+def _held_out_table(
+    predictions: pd.DataFrame, units: list[str], parts: list[np.ndarray]
+) -> pd.DataFrame:
+    """The held-out outcome probabilities of each unit (:func:`held_out_outcomes`), as
+    one table indexed like ``predictions``."""
+    of_unit = predictions["configuration"].astype(str)
+    frames = [
+        pd.DataFrame(part, index=predictions.index[of_unit == unit], columns=list(OUTCOME_TARGETS))
+        for unit, part in zip(units, parts, strict=True)
+    ]
+    return pd.concat(frames).loc[predictions.index]
+
+
+def _outcome_policy_outcomes(
+    predictions: pd.DataFrame,
+    harm: pd.DataFrame,
+    releases: pd.DataFrame,
+    held_out: pd.DataFrame,
+    recommended: dict,
+) -> pd.DataFrame:
+    """The person's outcome per contact under the recommended outcome policy, its model
+    held out per unit."""
+    policy = CrossFittedOutcomePolicy(held_out, recommended["price"])
+    decided = SequentialPolicy(policy, 0.0).predict_action(predictions)
+    label = f"the outcome policy (price {recommended['price']:.3g}, model held out)"
+    return (
+        contact_outcomes(decided, predictions, harm, releases, "zero_g")
+        .reset_index()
+        .assign(policy=label)
     )
 
 
@@ -437,9 +528,11 @@ def _write_monitor_config(
     models: list[str],
     path: Path,
     harm: np.ndarray | None = None,
+    outcome: bool = False,
 ) -> dict | None:
     """The recommended point as a monitor file: the networks of ``column`` and the
-    ``[decision]`` table (the thresholds, or with ``harm`` the expected-harm policy)."""
+    ``[decision]`` table (the thresholds; with ``harm`` the expected-harm policy; with
+    ``outcome`` the outcome policy and its model file)."""
     chosen = table[table["recommended"]]
     if chosen.empty:
         path.unlink(missing_ok=True)
@@ -450,7 +543,8 @@ def _write_monitor_config(
         for c in table.columns
         if c.startswith("worst_E_danger_")
     )
-    what = "Thresholds" if harm is None else "The expected-harm policy"
+    what = "The outcome policy" if outcome else "Thresholds"
+    what = what if harm is None else "The expected-harm policy"
     text = (
         f"# {what} for the contact monitor, chosen by prcontact compare on the held-out\n"
         f"# predictions of {column}, one decision per contact, for the person's outcome\n"
@@ -461,10 +555,18 @@ def _write_monitor_config(
         f"{row['E_opt']:.1%} optimal;\n"
         f"# dangerous in the worst configuration: {danger}.\n"
         "# Use with --config; chain_model and [checks] keep their defaults.\n"
-        f"contact_models = {json.dumps(models)}\n\n"
-        "[decision]\n"
+        f"contact_models = {json.dumps(models)}\n"
     )
-    if harm is None:
+    if outcome:
+        text += (
+            "# the outcome model, from a models directory beside this one (results/models)\n"
+            f'outcome_model = "../{path.parent.name}/{OUTCOME_MODEL}"\n'
+        )
+    text += "\n[decision]\n"
+    if outcome:
+        parameters = ("price",)
+        text += f'kind = "outcome"\nprice = {row["price"]}\n'
+    elif harm is None:
         parameters = ("t_low", "t_high")
         text += f'kind = "threshold"\nt_low = {row["t_low"]}\nt_high = {row["t_high"]}\n'
     else:

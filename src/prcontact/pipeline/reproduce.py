@@ -230,7 +230,9 @@ def closed_loop_test(
         The reproduction's directory (``models/``, ``compare/``); the campaign goes to
         ``closed_loop/`` (each further draw's to ``closed_loop/draw_<k>/``), its outcome
         table to ``closed_loop/outcome.csv`` and every draw's to
-        ``closed_loop/draws.csv`` (column ``draw``).
+        ``closed_loop/draws.csv`` (column ``draw``); with the outcome policy of
+        ``compare/monitor_outcome.toml`` (the first draw's networks) to
+        ``closed_loop/outcome_policy/`` and ``closed_loop/outcome_policy.csv``.
     monitor_config : Path
         The monitor file when compare recommended none.
     n_jobs : int
@@ -252,7 +254,7 @@ def closed_loop_test(
     from prcontact.data.store import load_dataset
     from prcontact.io import write_with
     from prcontact.pipeline.evaluation import DRAW
-    from prcontact.safety.outcome import outcome_table
+    from prcontact.safety.outcome import OUTCOME_POLICY, outcome_table
     from prcontact.sim.runner import load_monitor, run_campaign
 
     recommended = out / "compare" / "monitor.toml"
@@ -268,6 +270,16 @@ def closed_loop_test(
     path = write_with(target / "outcome.csv", lambda tmp: tables[0].to_csv(tmp, index=False))
     every = pd.concat(tables, ignore_index=True)
     write_with(target / "draws.csv", lambda tmp: every.to_csv(tmp, index=False))
+    # the outcome policy, with the first draw's networks and compare's outcome model
+    outcome_settings = out / "compare" / "monitor_outcome.toml"
+    if outcome_settings.is_file():
+        where = target / OUTCOME_POLICY
+        monitor = load_monitor(out / "models", outcome_settings)
+        run_campaign(campaign, where, n_jobs=n_jobs, quick=quick, monitor=monitor)
+        table = outcome_table(load_dataset(where).events)
+        write_with(target / f"{OUTCOME_POLICY}.csv", lambda tmp: table.to_csv(tmp, index=False))
+        echo(f"closed-loop test, the outcome policy deciding: {target / OUTCOME_POLICY}.csv")
+        echo(table.to_string(index=False))
     echo(
         f"closed-loop test ({manifest['tables']['events']['rows']} contacts, the monitor "
         f"deciding; {draws} training draws): {path}"

@@ -20,9 +20,10 @@ from prcontact.data.results import ResultFolder
 from prcontact.data.store import load_dataset
 from prcontact.report.blocks import _Block, pct
 from prcontact.report.evaluation_figures import save_figure
-from prcontact.safety.outcome import outcome_table, release_summary
+from prcontact.safety.outcome import OUTCOME_POLICY, outcome_table, release_summary
 
 LIVE = "closed-loop test: the recommended monitor, live"
+LIVE_OUTCOME = "closed-loop test: the outcome policy, live"
 # what the real robot published (docs/sources.md): every contact ended within 130 ms on
 # the IMES 3-RRR (IROS 2023); 72 contacts at up to 1.5 m/s ended within 25-275 ms, below
 # the ISO/TS 15066 limits (SafePR, T-RO 2026)
@@ -101,22 +102,10 @@ def _people(
     rows = []
     live = None
     if closed_loop_dir is not None:
-        events = load_dataset(closed_loop_dir).events
-        live = outcome_table(events)
-        ok = events[(events["failure"].astype(str) == "") & events["detected"].astype(bool)]
-        curves[LIVE] = ok["t_free"].to_numpy(dtype=float)
-        everything = live[live["contact_type"] == "all"].iloc[0]
-        spread = _draws(Path(closed_loop_dir))
-        rows.append(
-            (
-                LIVE,
-                f"{len(ok)} of {int(everything['contacts'])} detected",
-                pct(everything["released_130ms"]) + spread.get("released_130ms", ""),
-                pct(everything["released_300ms"]) + spread.get("released_300ms", ""),
-                f"{int(everything['over_iso_limit'])} over the limit (largest peak "
-                f"{everything['peak_iso_ratio_max']:.2f} of it)",
-            )
-        )
+        live = _live_row(Path(closed_loop_dir), LIVE, _draws(Path(closed_loop_dir)), rows, curves)
+        outcome_policy = Path(closed_loop_dir) / OUTCOME_POLICY
+        if (outcome_policy / "events.parquet").is_file():
+            _live_row(outcome_policy, LIVE_OUTCOME, {}, rows, curves)
     offline = None
     if compare_dir is not None and ResultFolder(compare_dir, "compare").has("policy_outcomes"):
         offline = ResultFolder(compare_dir, "compare").table("policy_outcomes")
@@ -164,6 +153,29 @@ def _people(
     if compare_dir is not None:
         blocks += _shipped(Path(compare_dir))
     return blocks
+
+
+def _live_row(
+    directory: Path, label: str, spread: dict[str, str], rows: list, curves: dict
+) -> pd.DataFrame:
+    """A closed-loop campaign's row of the first table and its release times (added to
+    ``rows`` and ``curves``); its outcome table."""
+    events = load_dataset(directory).events
+    table = outcome_table(events)
+    ok = events[(events["failure"].astype(str) == "") & events["detected"].astype(bool)]
+    curves[label] = ok["t_free"].to_numpy(dtype=float)
+    everything = table[table["contact_type"] == "all"].iloc[0]
+    rows.append(
+        (
+            label,
+            f"{len(ok)} of {int(everything['contacts'])} detected",
+            pct(everything["released_130ms"]) + spread.get("released_130ms", ""),
+            pct(everything["released_300ms"]) + spread.get("released_300ms", ""),
+            f"{int(everything['over_iso_limit'])} over the limit (largest peak "
+            f"{everything['peak_iso_ratio_max']:.2f} of it)",
+        )
+    )
+    return table
 
 
 def _draws(closed_loop_dir: Path) -> dict[str, str]:

@@ -26,7 +26,13 @@ import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION, Action
 from prcontact.monitor.config import DEADLINE_TOLERANCE
-from prcontact.monitor.policy import P_CHAIN, Policy
+from prcontact.monitor.policy import (
+    OUTCOME_TARGETS,
+    P_CHAIN,
+    Policy,
+    choice_actions,
+    outcome_choices,
+)
 from prcontact.safety.labels import Outcomes, judge
 
 # how the tables name the actions (control.reactions.Action): where a policy does not react
@@ -126,6 +132,43 @@ class ConformalPolicy:
         )
         chain = np.where(opening, X[list(P_CHAIN)].to_numpy().argmax(axis=1), -1)
         return action, chain
+
+
+@dataclass(frozen=True, eq=False)
+class CrossFittedOutcomePolicy:
+    """:class:`~prcontact.monitor.policy.OutcomePolicy` on outcome probabilities already
+    predicted: each held-out sample's from a model that never saw its block
+    (:func:`prcontact.learn.outcome_model.cross_fitted_outcomes`), as one deployed model
+    meets a new configuration.
+
+    Parameters
+    ----------
+    predicted : pandas.DataFrame
+        The outcome model's probabilities, indexed like the tables it decides,
+        columns :data:`~prcontact.monitor.policy.OUTCOME_TARGETS`.
+    price : float
+        How many missed release deadlines one harmful reaction costs.
+    """
+
+    predicted: pd.DataFrame
+    price: float
+
+    def decide(self, X: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+        """The reaction for each sample (as a threshold policy's ``decide``).
+
+        Parameters
+        ----------
+        X : pandas.DataFrame
+            Samples, indexed as :attr:`predicted`.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            The :class:`~prcontact.control.reactions.Action` value (``ZERO_G`` for the
+            outcome policy's zero-g) and the chain (0-based, -1 unless an opening).
+        """
+        p = self.predicted.loc[X.index, list(OUTCOME_TARGETS)].to_numpy(dtype=float)
+        return choice_actions(outcome_choices(p, [self.price])[:, 0])
 
 
 @dataclass(frozen=True)

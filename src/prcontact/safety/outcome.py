@@ -20,16 +20,21 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from prcontact.control.reactions import CLASS_REACTIONS, FALLBACK, RETRACTION
+from prcontact.control.reactions import FALLBACK, RETRACTION
 from prcontact.data.outcome import release_quantile, release_shares
+from prcontact.monitor.policy import OUTCOME_REACTIONS
 from prcontact.safety.decision import reactions_of
 from prcontact.safety.labels import nearest_instant
 
-# the reactions a release table holds: the class reactions and zero-g
-RELEASE_COLUMNS = (*CLASS_REACTIONS, FALLBACK)
+# the reactions a release table holds: the class reactions and zero-g, the reactions the
+# outcome policy chooses among
+RELEASE_COLUMNS = OUTCOME_REACTIONS
 # what the monitor may do at its deadline (monitor.config.DecisionConfig.fallback), by the
 # reaction it runs
 FALLBACK_REACTIONS = {"retraction": RETRACTION, "zero_g": FALLBACK}
+# the closed-loop test of the outcome policy, in a folder of this name under the closed-loop
+# test's (make reproduce writes it, the report reads it)
+OUTCOME_POLICY = "outcome_policy"
 
 
 def release_summary(t_free: np.ndarray) -> dict[str, float]:

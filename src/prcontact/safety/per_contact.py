@@ -16,6 +16,7 @@ from prcontact.safety.decision import (
     FALLBACK,
     OPEN,
     RETRACT,
+    CrossFittedOutcomePolicy,
     SequentialPolicy,
     decision_outcomes,
     first_reactions,
@@ -154,6 +155,9 @@ MONITOR_T_LOW = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
 MONITOR_T_HIGH = (0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999)
 # and the expected-harm policy's price on (how many optimal reactions one harmful one costs)
 MONITOR_PRICES = tuple(float(p) for p in np.logspace(-1, 5, 25))
+# the outcome policy's (how many missed release deadlines one harmful reaction costs): 0
+# minds only the release, 1e4 only harm
+OUTCOME_PRICES = (0.0, *(float(p) for p in np.logspace(-2, 4, 25)))
 
 
 def oracle_decisions(predictions: pd.DataFrame) -> pd.DataFrame:
@@ -365,6 +369,47 @@ def monitor_prices(
     ]
     table = _monitor_grid(
         predictions, dangers, probability, candidates, releases, deadlines, fallbacks, eps
+    )
+    return _recommend(table, ["price"], [False])
+
+
+def monitor_outcome_prices(
+    predictions: pd.DataFrame,
+    dangers: dict[str, pd.DataFrame],
+    probability: str,
+    predicted: pd.DataFrame,
+    releases: pd.DataFrame,
+    eps: float = TARGET_EPS,
+) -> pd.DataFrame:
+    """The price of the monitor's outcome policy, chosen as :func:`monitor_thresholds`
+    chooses thresholds (the same rule of admission and the same ranking).
+
+    The policy reacts at each contact's first classified sample (deadline 0) with the
+    reaction of least expected cost under the outcome model's probabilities
+    (:class:`~prcontact.safety.decision.CrossFittedOutcomePolicy`); its zero-g is scored
+    as the fallback (``zero_g``): not judged by the paper's definitions, never harmful,
+    released as zero-g's branch.
+
+    Parameters
+    ----------
+    predictions, dangers, probability, releases, eps
+        As for :func:`monitor_thresholds`.
+    predicted : pandas.DataFrame
+        The outcome model's probabilities of every sample, indexed like ``predictions``,
+        columns :data:`~prcontact.monitor.policy.OUTCOME_TARGETS`; held out for the
+        sample's block (:func:`prcontact.learn.outcome_model.cross_fitted_outcomes`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        As :func:`monitor_thresholds`, with ``price`` instead of the thresholds (ties:
+        the larger price).
+    """
+    candidates = [
+        ({"price": price}, CrossFittedOutcomePolicy(predicted, price)) for price in OUTCOME_PRICES
+    ]
+    table = _monitor_grid(
+        predictions, dangers, probability, candidates, releases, (0.0,), ("zero_g",), eps
     )
     return _recommend(table, ["price"], [False])
 

@@ -148,7 +148,7 @@ class MonitorSpec:
         dict
             Its settings and the SHA-256 of each model file.
         """
-        names = (*self.config.contact_models, self.config.chain_model)
+        names = self.config.model_files()
         return {
             "config": json.loads(json.dumps(dataclasses.asdict(self.config))),
             "models_sha256": {n: sha256(self.models / n) for n in names},
