@@ -137,6 +137,12 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
             np.shape(w["weights"]) for w in first["layers"]
         ]
         assert drawn["layers"][0]["weights"] != first["layers"][0]["weights"]
+    # the outcome policy: its model learned from the branches, its closed-loop test where
+    # compare recommended a price
+    assert load_model(tmp_path / "compare" / "outcome_model.json").kind == "outcome"
+    if (tmp_path / "compare" / "monitor_outcome.toml").exists():
+        live = pd.read_csv(tmp_path / "closed_loop" / "outcome_policy.csv")
+        assert live["contacts"].iloc[-1] == len(tested)
     assert sum(timing["seconds"].values()) == pytest.approx(timing["total_seconds"], rel=1e-6)
     # trained models scored on a dataset (here their own: the summary and the CLI say so)
     capsys.readouterr()

@@ -270,6 +270,14 @@ def closed_loop_test(
     path = write_with(target / "outcome.csv", lambda tmp: tables[0].to_csv(tmp, index=False))
     every = pd.concat(tables, ignore_index=True)
     write_with(target / "draws.csv", lambda tmp: every.to_csv(tmp, index=False))
+    echo(
+        f"closed-loop test ({manifest['tables']['events']['rows']} contacts, the monitor "
+        f"deciding; {draws} training draws): {path}"
+    )
+    echo(tables[0].drop(columns="draw").to_string(index=False))
+    if draws > 1:
+        spread = every[every["contact_type"] == "all"].set_index("draw")
+        echo(spread[["released_130ms", "released_300ms", "never_released", "over_iso_limit"]])
     # the outcome policy, with the first draw's networks and compare's outcome model
     outcome_settings = out / "compare" / "monitor_outcome.toml"
     if outcome_settings.is_file():
@@ -280,12 +288,4 @@ def closed_loop_test(
         write_with(target / f"{OUTCOME_POLICY}.csv", lambda tmp: table.to_csv(tmp, index=False))
         echo(f"closed-loop test, the outcome policy deciding: {target / OUTCOME_POLICY}.csv")
         echo(table.to_string(index=False))
-    echo(
-        f"closed-loop test ({manifest['tables']['events']['rows']} contacts, the monitor "
-        f"deciding; {draws} training draws): {path}"
-    )
-    echo(tables[0].drop(columns="draw").to_string(index=False))
-    if draws > 1:
-        spread = every[every["contact_type"] == "all"].set_index("draw")
-        echo(spread[["released_130ms", "released_300ms", "never_released", "over_iso_limit"]])
     return path
