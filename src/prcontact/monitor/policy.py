@@ -679,6 +679,7 @@ class OutcomePolicy:
             raise ValueError(f"price = {self.price} must be finite and >= 0")
         # where each of the model's inputs sits in a row of OUTCOME_INPUTS
         self._index = np.array([OUTCOME_INPUTS.index(f) for f in self.model.features])
+        self._identity = tuple(self.model.features) == OUTCOME_INPUTS
         # the tick's four rows, one per class: its one-hot column and the tick's state
         self._x = np.zeros((len(HARM_CLASSES), len(OUTCOME_INPUTS)))
         self._x[:, : len(CLASS_INPUTS)] = np.eye(len(HARM_CLASSES))
@@ -714,13 +715,18 @@ class OutcomePolicy:
         self.score_, self.cost_ = p, math.nan
         if state is None:
             return Action.NONE, -1
-        P = class_probabilities(np.array([p]), np.asarray(p_chain, dtype=float)[None, :])
+        c1, c2, c3 = p_chain.tolist()
         x = self._x
         x[:, len(CLASS_INPUTS) :] = state
-        if not (np.isfinite(x).all() and np.isfinite(P).all()):
+        # a sum is finite where each term is (numpy's small-array calls cost microseconds)
+        if not (math.isfinite(p + c1 + c2 + c3) and math.isfinite(float(x.sum()))):
             return Action.NONE, -1
-        mixed = P @ self.model.predict_proba_features(x[:, self._index])
-        costs = outcome_costs(mixed, self.price)[0]
+        P = np.array([1.0 - p, p * c1, p * c2, p * c3])  # class_probabilities of the tick
+        inputs = x if self._identity else x[:, self._index]
+        mixed = P @ self.model.predict_proba_features(inputs)
+        n = len(OUTCOME_REACTIONS)
+        costs = mixed[:n] + mixed[n : 2 * n]  # outcome_costs of the tick
+        costs[: n - 1] += self.price * mixed[2 * n :]
         self.cost_ = float(costs.min())
         return _action_of(int(np.argmax(costs <= self.cost_ + TIE)))
 
