@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from prcontact.monitor.networks import TICK_STATE
 from prcontact.pipeline.evaluation import accuracies
 from prcontact.report import dataset_sections
 from prcontact.report.blocks import pct
@@ -57,6 +58,8 @@ def _predictions(rng: np.random.Generator) -> pd.DataFrame:
                         "p_chain_0": chain_p[0],
                         "p_chain_1": chain_p[1],
                         "p_chain_2": chain_p[2],
+                        # the tick state the outcome policy learns from (no law here)
+                        **dict.fromkeys(TICK_STATE[1:], 0.01 * k),
                     }
                 )
             event_id += 1

@@ -43,10 +43,11 @@ from prcontact.monitor.policy import (
     tick_states,
 )
 
-# the network: one tanh layer is enough for a handful of inputs (a wider one and two
-# layers gave the same held-out loss; the issue notes have the figures)
+# the network: one tanh layer of 16 for eleven inputs; its inputs (the class, the time,
+# F_ext_hat and the pose) and its L2 penalty were chosen on the held-out blocks against
+# fewer inputs and a stronger penalty (the issue notes have the figures)
 HIDDEN = (16,)
-ALPHA = 1e-3  # L2 penalty
+ALPHA = 1e-3
 MAX_ITER = 200  # epochs of adam
 # the samples it learns from: the ones the monitor can still decide at, within the
 # longest deadline scored offline (prcontact.safety.per_contact.DEADLINE), one every
