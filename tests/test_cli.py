@@ -137,6 +137,14 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
             np.shape(w["weights"]) for w in first["layers"]
         ]
         assert drawn["layers"][0]["weights"] != first["layers"][0]["weights"]
+    # ... and held out offline: the draws' networks refitted per unit, and the recommended
+    # monitor's outcome on each draw's predictions
+    drawn = pd.read_parquet(tmp_path / "evaluation" / "draw_predictions.parquet")
+    assert sorted(drawn["draw"].unique()) == [1, 2]
+    if (tmp_path / "compare" / "decisions.parquet").exists():
+        per_draw = pd.read_parquet(tmp_path / "compare" / "draws.parquet")
+        assert list(per_draw["draw"]) == [0, 1, 2]
+        assert "over 3 training draws)" in html
     # the outcome policy: its model learned from the branches, its closed-loop test where
     # compare recommended a price
     assert load_model(tmp_path / "compare" / "outcome_model.json").kind == "outcome"

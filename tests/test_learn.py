@@ -338,6 +338,36 @@ def test_leave_one_unit_out_predicts_unseen_configurations(robot):
         leave_one_unit_out(with_history.assign(configuration="a"), robot, config)
 
 
+def test_each_training_draw_refits_the_monitors_networks_held_out(robot):
+    """A further training draw: the monitor's networks (chain, time-course ensemble)
+    refitted for every held-out unit with the draw's seeds and thinning phase, predicting
+    the same held-out samples, differently and as well."""
+    samples = synthetic_samples(n=900, configurations=("a", "b", "c"))
+    events = samples.groupby("event_id").head(1)
+    history = events.assign(t=events["t"] - 0.1, contact_detected=False, contact_points=0)
+    with_history = pd.concat([history, samples]).reset_index(drop=True)
+    config = TrainingConfig(
+        decimate=2,
+        n_jobs=1,
+        draws=2,
+        ensemble_members=2,
+        learning_curve=(),
+        feature_ablation=False,
+    )
+    result = leave_one_unit_out(with_history, robot, config)
+    p, drawn = result.predictions, result.draw_predictions
+    assert set(drawn["draw"]) == {1}
+    merged = p.merge(drawn, on="sample", suffixes=("", "_drawn"))
+    assert len(merged) == len(p) == len(drawn)
+    assert (merged["configuration"] == merged["configuration_drawn"]).all()
+    column = "p_clamping_time_course_ensemble"
+    assert not np.allclose(merged[column], merged[f"{column}_drawn"])
+    for table in (p, drawn):
+        right = (table[column] > 0.5) == (table["contact_type"] == "clamping")
+        assert right.mean() > 0.85
+    np.testing.assert_allclose(drawn[["p_chain_0", "p_chain_1", "p_chain_2"]].sum(axis=1), 1.0)
+
+
 def test_planned_searches_choose_and_score_as_grid_search_cv(robot):
     """Searches sharing one pool score, rank and choose as scikit-learn's GridSearchCV,
     its refit is theirs, and their fold networks are the fits without each unit."""

@@ -281,6 +281,12 @@ class Evaluation:
         (:func:`learning_curve_tasks`), with ``training_configurations`` and
         ``every_configuration`` (the evaluation's own predictions, trained on all the
         training configurations of their held-out unit).
+    draw_predictions : pandas.DataFrame or None
+        With ``config.draws > 1``: the held-out predictions of the monitor's networks (the
+        chain network and the time-course ensemble, the architectures chosen for each
+        unit) refitted with each further training draw's seeds and thinning phase
+        (:meth:`TrainingConfig.draw`), column ``draw``: the spread of the offline
+        figures over training draws (:func:`draw_tables`).
     """
 
     predictions: pd.DataFrame
@@ -289,6 +295,7 @@ class Evaluation:
     inner_predictions: pd.DataFrame | None = None
     curve_predictions: pd.DataFrame | None = None
     curve_inner_predictions: pd.DataFrame | None = None
+    draw_predictions: pd.DataFrame | None = None
 
 
 # the networks every evaluation searches, by name: their prediction-column suffix
@@ -615,7 +622,7 @@ def leave_one_unit_out(
     if on_step is not None:
         on_step("grid searches", 2)
     t0 = time.perf_counter()
-    batch, curve_tasks, inner_units = _PredictionFits(config), {}, {}
+    batch, curve_tasks, inner_units, draw_fits = _PredictionFits(config), {}, {}, {}
     for unit in configurations:
         train, found = trains[unit], searched[unit]
         chosen = {name: result.best_estimator() for name, result in found.items()}
@@ -640,6 +647,7 @@ def leave_one_unit_out(
             curve_tasks[unit] = learning_curve_tasks(
                 data, unit, train, chosen["contact_type_time_course"], chosen["chain"], batch
             )
+        draw_fits[unit] = add_draw_fits(data, unit, chosen, config, batch)
     batch.fit()
     seconds["networks"] = time.perf_counter() - t0
     if on_step is not None:
@@ -669,13 +677,102 @@ def leave_one_unit_out(
     inner = pd.concat(inner_predictions, ignore_index=True) if inner_predictions else None
     predictions = pd.concat(predictions, ignore_index=True)
     curve_frames = _with_the_full_curve_point(curve, predictions, inner, data)
+    drawn = [
+        table
+        for unit in configurations
+        for table in draw_tables(
+            data[(data["configuration"] == unit).to_numpy()], unit, draw_fits[unit], batch
+        )
+    ]
     return Evaluation(
         predictions,
         pd.concat(searches, ignore_index=True),
         seconds,
         inner,
         *curve_frames,
+        pd.concat(drawn, ignore_index=True) if drawn else None,
     )
+
+
+# the probability column of the monitor's contact-type networks (the time-course ensemble)
+# in the predictions of the further training draws
+DRAW_PROBABILITY = "p_clamping_time_course_ensemble"
+
+
+def add_draw_fits(
+    data: pd.DataFrame,
+    unit: str,
+    chosen: dict[str, Pipeline],
+    config: TrainingConfig,
+    batch: _PredictionFits,
+) -> dict[int, list[int]]:
+    """The fits of the monitor's networks of each further training draw for one held-out
+    unit, added to ``batch``: the chain network and the time-course ensemble, with the
+    architectures chosen for the unit, the draw's seeds and its thinning phase (as
+    ``prcontact train`` makes the draws of the deployed networks).
+
+    Parameters
+    ----------
+    data : pandas.DataFrame
+        Every classified sample of every unit.
+    unit : str
+        The unit held out.
+    chosen : dict of str to Pipeline
+        The networks chosen for the unit (:data:`SEARCHED`).
+    config : TrainingConfig
+        ``draws`` and the draw-0 seeds.
+    batch : _PredictionFits
+        Where the fits go.
+
+    Returns
+    -------
+    dict of int to list of int
+        Per draw ``k >= 1``, the indices of its fits in ``batch``: the chain network,
+        then the ensemble's members.
+    """
+    out = {}
+    for k in range(1, config.draws):
+        drawn, phase = config.draw(k)
+        train = training_samples(data.iloc[phase:], unit, config.decimate)
+        chain = clone(chosen["chain"]).set_params(mlp__random_state=drawn.random_state)
+        fits = [network_fit("chain", chain, train)]
+        fits += ensemble_fits(chosen["contact_type_time_course"], train, drawn)
+        out[k] = list(range(len(batch.fits), len(batch.fits) + len(fits)))
+        batch.fits.extend(fits)
+    return out
+
+
+def draw_tables(
+    test: pd.DataFrame, unit: str, fits: dict[int, list[int]], batch: _PredictionFits
+) -> list[pd.DataFrame]:
+    """The held-out predictions of one unit by each further draw's networks
+    (:func:`add_draw_fits`, fitted).
+
+    Parameters
+    ----------
+    test : pandas.DataFrame
+        The unit's samples.
+    unit : str
+        The unit.
+    fits : dict of int to list of int
+        From :func:`add_draw_fits`.
+    batch : _PredictionFits
+        Fitted.
+
+    Returns
+    -------
+    list of pandas.DataFrame
+        Per draw: :func:`prediction_frame` with :data:`DRAW_PROBABILITY` and ``draw``.
+    """
+    inputs = _SharedInputs(test)
+    tables = []
+    for k, (chain, *members) in fits.items():
+        chain = batch.fitted[chain]
+        table = prediction_frame(test, unit, _by_chain(chain, inputs.predict_proba(chain)))
+        p = [inputs.predict_proba(batch.fitted[m])[:, 1] for m in members]
+        table[DRAW_PROBABILITY] = np.mean(p, axis=0)
+        tables.append(table.assign(draw=k))
+    return tables
 
 
 # the network of the learning curve: its column in the predictions

@@ -40,6 +40,8 @@ Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``::
                         held out per unit (outcome_held_out.parquet: each sample's
                         probabilities)
     outcome_model.json  the outcome model learned from every unit, for the monitor
+    draws.parquet       the recommended monitor's outcome on the held-out predictions of
+                        each training draw (with the evaluation's draw_predictions)
     self_check.json     temperature scaling keeps each configuration's front (max gap)
     expected_harm.json  the harm table of the monitor's expected-harm policy and its
                         recommended price
@@ -96,6 +98,7 @@ from prcontact.safety.operating_points import (
     summarise_operating_points,
     tuned_operating_points,
 )
+from prcontact.safety.outcome import release_summary
 from prcontact.safety.per_contact import (
     DEADLINE,
     contact_decisions,
@@ -308,6 +311,15 @@ def compare(
         tables["policy_outcomes"] = _policy_outcomes(
             predictions, dangers["harm"], releases, recommended, column
         )
+        if evaluation.has("draw_predictions"):
+            tables["draws"] = _draw_outcomes(
+                predictions,
+                evaluation.table("draw_predictions"),
+                dangers["harm"],
+                releases,
+                recommended,
+                column,
+            )
     recommended_harm = _write_monitor_config(
         tables["monitor_expected_harm"],
         column,
@@ -392,10 +404,9 @@ def _policy_outcomes(
     compares (``policy`` names each)."""
     chosen = ThresholdPolicy(recommended["t_low"], recommended["t_high"], column, evidence=True)
     paper = ThresholdPolicy(0.01, 0.99, "p_clamping")
-    wait = f"{1e3 * recommended['deadline']:.0f} ms"
     named = [
         (
-            f"the recommended monitor ({recommended['fallback']} at {wait})",
+            _recommended_label(recommended),
             SequentialPolicy(chosen, recommended["deadline"]).predict_action(predictions),
             recommended["fallback"],
         ),
@@ -433,6 +444,35 @@ def _held_out_table(
         for unit, part in zip(units, parts, strict=True)
     ]
     return pd.concat(frames).loc[predictions.index]
+
+
+def _recommended_label(recommended: dict) -> str:
+    """The recommended monitor's name in the tables of the person's outcome."""
+    wait = f"{1e3 * recommended['deadline']:.0f} ms"
+    return f"the recommended monitor ({recommended['fallback']} at {wait})"
+
+
+def _draw_outcomes(
+    predictions: pd.DataFrame,
+    drawn: pd.DataFrame,
+    harm: pd.DataFrame,
+    releases: pd.DataFrame,
+    recommended: dict,
+    column: str,
+) -> pd.DataFrame:
+    """The recommended monitor's outcome on the held-out predictions of every training
+    draw (draw 0: the evaluation's own; :func:`prcontact.learn.evaluate.add_draw_fits`),
+    one row per draw."""
+    policy = ThresholdPolicy(recommended["t_low"], recommended["t_high"], column, evidence=True)
+    rows = []
+    tables = [(0, predictions), *((int(k), t) for k, t in drawn.groupby("draw"))]
+    for k, table in tables:
+        table = table.reset_index(drop=True)
+        decided = SequentialPolicy(policy, recommended["deadline"]).predict_action(table)
+        o = contact_outcomes(decided, table, harm, releases, recommended["fallback"])
+        summary = release_summary(o["t_free"].to_numpy(dtype=float))
+        rows.append({"draw": k, **summary, "harmed": float(o["harmed"].mean())})
+    return pd.DataFrame(rows).assign(policy=_recommended_label(recommended))
 
 
 def _outcome_policy_outcomes(

@@ -9,6 +9,10 @@ everything the report needs into one directory::
     predictions.parquet  held-out predictions, one row per classified sample
     inner_predictions.parquet
                          out-of-fold predictions inside the training configurations
+    draw_predictions.parquet
+                         with further training draws: the monitor's networks refitted
+                         with each draw's seeds and thinning phase, held out as the
+                         predictions (column ``draw``)
     danger_geometric.parquet, danger_simulated.parquet, danger_harm.parquet
                          whether each reaction would be dangerous, per sample
     release.parquet      when each reaction started at each sample would release the
@@ -374,10 +378,12 @@ def evaluate(
                 result.searches,
                 result.inner_predictions,
             )
+            drawn = result.draw_predictions
             training, seconds = dataclasses.asdict(config), result.seconds
         else:
             predictions, metadata = apply_models(data.samples, robot, models)
             searches, inner, seconds = pd.DataFrame(columns=list(SEARCH_COLUMNS)), None, {}
+            drawn = None
             training = {**metadata["training"], "ensemble_members": metadata["members"]}
         t_train = time.perf_counter() - t0
         samples = classified_samples(data.samples)
@@ -436,6 +442,8 @@ def evaluate(
         tables.append(("release", releases.reset_index(names="sample")))
         if inner is not None:
             tables.append(("inner_predictions", inner))
+        if drawn is not None:
+            tables.append(("draw_predictions", drawn))
         if curve is not None:
             tables.append(("learning_curve", curve))
         if models is None:

@@ -107,19 +107,22 @@ def _people(
         if (outcome_policy / "events.parquet").is_file():
             _live_row(outcome_policy, LIVE_OUTCOME, {}, rows, curves)
     offline = None
-    if compare_dir is not None and ResultFolder(compare_dir, "compare").has("policy_outcomes"):
-        offline = ResultFolder(compare_dir, "compare").table("policy_outcomes")
+    compared = ResultFolder(compare_dir, "compare") if compare_dir is not None else None
+    if compared is not None and compared.has("policy_outcomes"):
+        offline = compared.table("policy_outcomes")
+        drawn = compared.table("draws") if compared.has("draws") else None
         for label, group in offline.groupby("policy", sort=False):
             t_free = group["t_free"].to_numpy(dtype=float)
             curves[f"offline: {label}"] = t_free
             s = release_summary(t_free)
+            spread = _offline_draws(drawn, label)
             rows.append(
                 (
                     f"offline, held-out blocks: {label}",
                     str(len(group)),
-                    pct(s["released_130ms"]),
-                    pct(s["released_300ms"]),
-                    f"harmed {100 * group['harmed'].mean():.2f} %",
+                    pct(s["released_130ms"]) + spread.get("released_130ms", ""),
+                    pct(s["released_300ms"]) + spread.get("released_300ms", ""),
+                    f"harmed {100 * group['harmed'].mean():.2f} %" + spread.get("harmed", ""),
                 )
             )
     rows += [REAL_ROBOT, SEED_PAPER]
@@ -176,6 +179,24 @@ def _live_row(
         )
     )
     return table
+
+
+def _offline_draws(drawn: pd.DataFrame | None, label: str) -> dict[str, str]:
+    """The range of a policy's offline figures over the training draws (compare's
+    ``draws`` table), as `` (a-b over n draws)``; empty without it."""
+    if drawn is None:
+        return {}
+    rows = drawn[drawn["policy"] == label]
+    if rows["draw"].nunique() < 2:
+        return {}
+    n = rows["draw"].nunique()
+    out = {
+        c: f" ({pct(rows[c].min())}-{pct(rows[c].max())} over {n} training draws)"
+        for c in ("released_130ms", "released_300ms")
+    }
+    low, high = 100 * rows["harmed"].min(), 100 * rows["harmed"].max()
+    out["harmed"] = f" ({low:.2f}-{high:.2f} % over {n} training draws)"
+    return out
 
 
 def _draws(closed_loop_dir: Path) -> dict[str, str]:
