@@ -106,6 +106,12 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     events = pd.read_csv(tmp_path / "report" / "events.csv")
     assert len(events) == len(load_dataset(tmp_path / "campaign").events)
     assert 'id="event-browser"' in html
+    # how soon the contacts were detected, per event and summarised, and in the report
+    detection = pd.read_csv(tmp_path / "campaign" / "detection.csv")
+    assert len(detection) == len(events)
+    summary = pd.read_csv(tmp_path / "campaign" / "detection_summary.csv")
+    assert set(summary["grouping"]) == {"contact_type", "contact_type x body_part", "speed"}
+    assert "How soon contacts are detected" in html
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert list(timing["seconds"]) == [
         "robot at home and example scenarios",

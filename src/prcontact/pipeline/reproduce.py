@@ -100,6 +100,15 @@ def reproduce(
     save_summary_figure(data, out / "campaign" / "summary.png")
     figures = realism(data.events, data.samples)
     write_json(out / "campaign" / "realism.json", figures)
+    detection = write_detection(data, bench_config.stack.detection.threshold, out / "campaign")
+    for _, row in detection.iterrows():
+        echo(
+            f"detection, {row['contact_type']}: {row['detected']} of {row['contacts']} "
+            f"detected, {row['missed']} missed of {row['crossed']} whose true wrench stayed "
+            f"above the threshold; from that crossing median "
+            f"{1e3 * row['from_crossing_p50']:.0f} ms, p95 {1e3 * row['from_crossing_p95']:.0f} "
+            f"ms; from the first touch median {1e3 * row['from_contact_p50']:.0f} ms"
+        )
     echo(
         f"campaign: {manifest['tables']['events']['rows']} events, "
         f"{int(data.events['n_detected_samples'].sum())} detected samples in contact, "
@@ -168,6 +177,43 @@ def reproduce(
         + ", ".join(f"{name} {value:.0f} s" for name, value in seconds.items())
         + f"); {out / 'timing.json'}"
     )
+
+
+def write_detection(data, threshold, directory: Path):
+    """How soon the campaign's contacts were detected (:mod:`prcontact.data.detection`):
+    per event to ``directory/detection.csv``, per contact type, body part and speed to
+    ``directory/detection_summary.csv``.
+
+    Parameters
+    ----------
+    data : Dataset
+        The campaign's tables.
+    threshold : tuple of float
+        The stack's detection threshold ``eps``.
+    directory : Path
+        The campaign's directory.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The summary per contact type (and ``all``).
+    """
+    import pandas as pd
+
+    from prcontact.data.detection import detection_summary, detection_table
+    from prcontact.io import write_with
+
+    table = detection_table(data.events, data.samples, threshold)
+    write_with(directory / "detection.csv", lambda tmp: table.to_csv(tmp))
+    parts = [
+        detection_summary(table, by).assign(
+            grouping=" x ".join([by] if isinstance(by, str) else by)
+        )
+        for by in ("contact_type", ["contact_type", "body_part"], "speed")
+    ]
+    summary = pd.concat(parts, ignore_index=True)
+    write_with(directory / "detection_summary.csv", lambda tmp: summary.to_csv(tmp, index=False))
+    return parts[0]
 
 
 def check_shipped(compare_dir: Path, shipped: Path) -> list[str]:

@@ -3,6 +3,7 @@ each reaction does to the contact force (the relief table)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -125,6 +126,61 @@ def _realism(data) -> list[_Block]:
     ]
 
 
+def _ms(seconds: float) -> str:
+    return f"{1e3 * seconds:.0f}" if math.isfinite(seconds) else "-"
+
+
+def _detection(dataset_dir: Path) -> list[_Block]:
+    """How soon the contacts were detected (``detection_summary.csv`` of make reproduce:
+    :mod:`prcontact.data.detection`)."""
+    path = dataset_dir / "detection_summary.csv"
+    if not path.is_file():
+        return []
+    summary = pd.read_csv(path)
+    header = (
+        "contacts",
+        "crossed",
+        "detected",
+        "missed",
+        "from crossing p50 (ms)",
+        "p95 (ms)",
+        "from first touch p50 (ms)",
+        "p95 (ms)",
+    )
+
+    def rows(grouping: str, keys: list[str]) -> tuple:
+        part = summary[summary["grouping"] == grouping]
+        return tuple(
+            (
+                *(str(r[k]) for k in keys),
+                *(str(int(r[c])) for c in ("contacts", "crossed", "detected", "missed")),
+                _ms(r["from_crossing_p50"]),
+                _ms(r["from_crossing_p95"]),
+                _ms(r["from_contact_p50"]),
+                _ms(r["from_contact_p95"]),
+            )
+            for _, r in part.iterrows()
+        )
+
+    return [
+        _Block("h2", "How soon contacts are detected"),
+        _Block(
+            "p",
+            "From the first instant the true external wrench stays above the detection "
+            "threshold for 5 ms (*crossed*: a contact the observer should see) to the "
+            "robot's detection on `F_ext_hat`, and from the first touch; *missed*: crossed, "
+            "never detected. With the momentum observer the real robot detected collisions "
+            "and clampings at 0.4-0.9 m/s within 9-58 ms (ICRA 2023, arXiv 2308.09633).",
+        ),
+        _Block(
+            "table",
+            header=("contact", "body part", *header),
+            rows=rows("contact_type x body_part", ["contact_type", "body_part"]),
+        ),
+        _Block("table", header=("speed (m/s)", *header), rows=rows("speed", ["speed"])),
+    ]
+
+
 def _events(dataset_dir: str | Path) -> list[_Block]:
     data = load_dataset(dataset_dir)
     ev = data.events
@@ -167,5 +223,6 @@ def _events(dataset_dir: str | Path) -> list[_Block]:
             rows=tuple(rows),
         ),
         *_realism(data),
+        *_detection(Path(dataset_dir)),
         *_relief(data),
     ]
