@@ -65,6 +65,8 @@ bench: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/python benchmarks/encoder_checks.py
 	$(BIN)/python benchmarks/reactions.py
 	$(BIN)/python benchmarks/monitor.py
+	$(BIN)/python benchmarks/outcome_policy.py
+	$(BIN)/python benchmarks/false_alarms.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis src/prcontact/_kernels_* \
