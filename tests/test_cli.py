@@ -112,6 +112,7 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     summary = pd.read_csv(tmp_path / "campaign" / "detection_summary.csv")
     assert set(summary["grouping"]) == {"contact_type", "contact_type x body_part", "speed"}
     assert "How soon contacts are detected" in html
+    assert (tmp_path / "closed_loop" / "detection_summary.csv").exists()
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert list(timing["seconds"]) == [
         "robot at home and example scenarios",

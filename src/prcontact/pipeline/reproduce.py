@@ -156,6 +156,18 @@ def reproduce(
     closed_loop_test(
         test_campaign, out, monitor_config, training.n_jobs, quick, training.draws, echo
     )
+    tested = write_detection(
+        load_dataset(out / "closed_loop"),
+        bench_config.stack.detection.threshold,
+        out / "closed_loop",
+    )
+    everything = tested.iloc[-1]
+    echo(
+        f"closed-loop test, detection: {everything['detected']} of {everything['contacts']} "
+        f"detected, {everything['missed']} missed of {everything['crossed']} crossed; from "
+        f"the crossing median {1e3 * everything['from_crossing_p50']:.0f} ms; "
+        f"{out / 'closed_loop' / 'detection_summary.csv'}"
+    )
     stage("closed-loop test")
     files = write_report(
         out / "evaluation",
