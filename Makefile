@@ -1,26 +1,31 @@
 # Two commands set everything up on a fresh machine (Python >= 3.11 with venv):
 #   make reproduce   create .venv, install, run the main job on the default configuration
+#   make analyses    the main job with the analyses beyond it (learning curve, ablation, families)
 #   make test        create .venv with the dev extras, lint, run all tests
 #   make docs        the documentation site in docs/_build/html (its tutorials run)
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: reproduce test test-fast lint format bench kernels docs clean
+.PHONY: reproduce analyses test test-fast lint format bench kernels docs clean
 
 # the robot side's kernels, built ahead of time (src/prcontact/compiled.py lists the sources)
 KERNEL_SOURCES := $(addprefix src/prcontact/,compiled.py robot/buffers.py robot/parameters.py \
 	robot/realtime.py control/reactions.py control/kernels.py monitor/kernels.py sim/kernels.py)
 
+# uv installs in seconds what pip takes minutes for; pip installs uv itself
+UV := $(BIN)/uv pip install --quiet --python $(BIN)/python
+
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet "uv>=0.9,<1"
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[all]"
+	$(UV) -e ".[all]"
 	touch $@
 
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(UV) -e ".[dev]"
 	touch $@ $(VENV)/.installed
 
 $(VENV)/.kernels: $(KERNEL_SOURCES) | $(VENV)/.installed
@@ -30,7 +35,7 @@ $(VENV)/.kernels: $(KERNEL_SOURCES) | $(VENV)/.installed
 kernels: $(VENV)/.kernels
 
 $(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[all,docs]"
+	$(UV) -e ".[all,docs]"
 	touch $@ $(VENV)/.installed
 
 # warnings are errors: a broken reference or docstring fails the build
@@ -41,6 +46,9 @@ docs: $(VENV)/.installed-docs $(VENV)/.kernels
 
 reproduce: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/prcontact reproduce
+
+analyses: $(VENV)/.installed $(VENV)/.kernels
+	$(BIN)/prcontact reproduce --analyses
 
 test: $(VENV)/.installed-dev $(VENV)/.kernels lint
 	$(BIN)/python -m pytest

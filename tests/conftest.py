@@ -113,12 +113,12 @@ duration = 0.05
 
 @pytest.fixture(scope="session")
 def quick_results(tmp_path_factory):
-    """``prcontact reproduce --quick`` once per session, from a directory without
-    ``configs/`` (the defaults ship with the package): its output directory."""
+    """``prcontact reproduce --quick --analyses`` once per session, from a directory
+    without ``configs/`` (the defaults ship with the package): its output directory."""
     from prcontact.cli import main
 
     out = tmp_path_factory.mktemp("quick")
     with pytest.MonkeyPatch.context() as patch:
         patch.chdir(out)
-        assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+        assert main(["reproduce", "--quick", "--analyses", "--out", str(out)]) == 0
     return out

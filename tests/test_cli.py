@@ -183,6 +183,27 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     assert (tmp_path / "c2" / "comparison.parquet").exists()
 
 
+def test_main_job_tunes_the_monitor_without_the_family_analyses(quick_results, tmp_path):
+    # make reproduce without --analyses: the monitor's settings as with them, and no
+    # family table left over from an earlier run with them to be read as this run's
+    import shutil
+
+    from prcontact.pipeline.compare import FAMILY_RESULTS, compare
+
+    out = tmp_path / "compare"
+    shutil.copytree(quick_results / "compare", out)
+    assert (out / "comparison.parquet").exists() and (out / "fronts.png").exists()
+    result = compare(quick_results / "evaluation", out, 1, progress=False, families=False)
+    assert result["ladder"] == [] and result["best"] == {} and result["figures"] == []
+    left = [name for name in FAMILY_RESULTS if list(out.glob(f"{name}.*"))]
+    assert left == [] and not list(out.glob("fronts.*"))
+    for name in ("monitor", "monitor_expected_harm", "monitor_outcome"):
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(out / f"{name}.parquet"),
+            pd.read_parquet(quick_results / "compare" / f"{name}.parquet"),
+        )
+
+
 def test_scoring_model_files_names_a_missing_one(tmp_path):
     from prcontact.pipeline.evaluation import apply_models
 

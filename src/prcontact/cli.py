@@ -629,6 +629,14 @@ def reproduce(
     ] = DEFAULT_MONITOR,
     cv_blocks: CvBlocksOption = 4,
     draws: DrawsOption = 3,
+    analyses: Annotated[
+        bool,
+        typer.Option(
+            help="Also the analyses beyond the main job (make analyses): the learning "
+            "curve, the feature ablation and every decision-policy family's fronts, tuned "
+            "and certified points (with the out-of-fold predictions they are tuned on)."
+        ),
+    ] = False,
 ) -> None:
     """Run the main job on the default configuration.
 
@@ -639,13 +647,15 @@ def reproduce(
     dataset in OUT/campaign/ (resumed if interrupted), with its summary figure and
     realism figures; then the classifiers (OUT/models/), their evaluation on held-out
     blocks of configurations (or configurations, for a campaign of few) with the
-    dangerous-reaction analysis (OUT/evaluation/), the report
-    (OUT/report/report.html) and the trade-off fronts of the decision policies
-    (OUT/compare/); then the closed-loop test: the test campaign with the monitor just
-    made (OUT/models/, OUT/compare/monitor.toml) deciding live in every run, and what
-    happened to the people (OUT/closed_loop/outcome.csv), again with the networks of
-    each further training draw (OUT/closed_loop/draws.csv); last, the example scenarios
-    again with the contact monitor deciding, each replayed from its log (OUT/monitor/).
+    dangerous-reaction analysis (OUT/evaluation/), the monitor's settings tuned on the
+    person's outcome (OUT/compare/; with --analyses also the trade-off fronts of every
+    decision-policy family, the learning curve and the feature ablation); then the
+    closed-loop test: the test campaign with the monitor just made (OUT/models/,
+    OUT/compare/monitor.toml) deciding live in every run, and what happened to the people
+    (OUT/closed_loop/outcome.csv), again with the networks of each further training draw
+    (OUT/closed_loop/draws.csv); then the report (OUT/report/report.html); last, the
+    example scenarios again with the contact monitor deciding, each replayed from its log
+    (OUT/monitor/).
     """
     from prcontact.pipeline.reproduce import reproduce as run_reproduce
 
@@ -660,6 +670,7 @@ def reproduce(
         monitor_config,
         quick,
         typer.echo,
+        analyses,
     )
 
 

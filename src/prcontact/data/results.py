@@ -127,6 +127,19 @@ class ResultFolder:
             self.root / f"{name}.parquet", lambda tmp: frame.to_parquet(tmp, index=False)
         )
 
+    def remove(self, *names: str) -> None:
+        """Remove the tables and JSON files ``names`` where an earlier run wrote them, so
+        that a run which does not make them leaves none to be read as its own.
+
+        Parameters
+        ----------
+        *names : str
+            Tables or JSON files, without their suffix.
+        """
+        for name in names:
+            for suffix in (".parquet", ".json"):
+                (self.root / f"{name}{suffix}").unlink(missing_ok=True)
+
     def write_json(self, name: str, data: Any) -> Path:
         """Write a JSON file atomically.
 

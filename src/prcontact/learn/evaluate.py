@@ -78,6 +78,11 @@ class TrainingConfig:
     feature_ablation : bool
         Also score which input features carry across poses
         (:func:`prcontact.learn.ablation.feature_ablation`).
+    inner_predictions : bool
+        Also predict each training unit of every held-out unit out of fold, with the
+        chosen hyper-parameters and the deep ensembles (``inner_predictions``): what
+        ``prcontact compare`` tunes and certifies the policy families on without the
+        held-out data. The monitor's own settings are tuned without them.
     draws : int
         Training draws of the monitor's networks (:func:`draw`): the first is the trained
         models; each further one refits the chosen architectures with its own seeds and
@@ -94,6 +99,7 @@ class TrainingConfig:
     cv_blocks: int = 4
     learning_curve: tuple[int, ...] = (3, 6, 12)
     feature_ablation: bool = True
+    inner_predictions: bool = True
     draws: int = 1
 
     def __post_init__(self) -> None:
@@ -632,7 +638,8 @@ def leave_one_unit_out(
         # of that fold; with the deep ensembles of each
         batch.add((unit, "held_out"), chosen, train)
         inner_units[unit] = []
-        for inner in sorted(train["configuration"].astype(str).unique()):
+        training_units = sorted(train["configuration"].astype(str).unique())
+        for inner in training_units if config.inner_predictions else ():
             fit_on = train[(train["configuration"] != inner).to_numpy()]
             if fit_on.empty or fit_on["contact_type"].nunique() < 2:
                 continue

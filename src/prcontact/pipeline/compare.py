@@ -1,6 +1,11 @@
 """Comparing decision policies on the held-out configurations: fronts, budgets, figure.
 
-Reads an evaluation directory (``prcontact evaluate``) and writes into ``out``::
+Reads an evaluation directory (``prcontact evaluate``) and writes into ``out`` the
+monitor's settings (``monitor*``, ``decisions``, ``policy_outcomes``, ``outcome_*``,
+``draws``, ``expected_harm.json``) and, with ``families`` (the default; ``make reproduce``
+runs them with ``--analyses``), every policy family's analysis (``points``,
+``comparison``, ``tuned``, ``certified``, ``sequential``, ``ratios``, ``ladder``,
+``self_check.json``, ``fronts``)::
 
     points.parquet      every operating point of every policy family
                         (prcontact.safety.fronts), per danger definition and
@@ -130,6 +135,17 @@ CONFORMAL_SOURCES = {
     "time_course_ensemble_conformal": "p_clamping_time_course_ensemble",
 }
 DEFINITIONS = ("geometric", "simulated", "harm")
+# what the families' analysis writes (compare(families=True)), beside the fronts figure
+FAMILY_RESULTS = (
+    "points",
+    "comparison",
+    "tuned",
+    "certified",
+    "sequential",
+    "ratios",
+    "ladder",
+    "self_check",
+)
 # the families drawn in the figure (all are in the tables)
 STYLES = {
     "baseline": ("k", "-", "paper: single p_th"),
@@ -189,7 +205,11 @@ def temperature_self_check(predictions: pd.DataFrame, danger: pd.DataFrame) -> d
 
 
 def compare(
-    evaluation_dir: str | Path, out: str | Path, n_jobs: int = -1, progress: bool = True
+    evaluation_dir: str | Path,
+    out: str | Path,
+    n_jobs: int = -1,
+    progress: bool = True,
+    families: bool = True,
 ) -> dict:
     """Operating points, fronts and budgets of every policy family; writes the files above.
 
@@ -203,18 +223,22 @@ def compare(
         Worker processes; -1 for every core.
     progress : bool
         Show a progress bar over the tasks.
+    families : bool
+        Also analyse every policy family (fronts, tuned and certified points, the
+        paper's ratios, the ladder); without, only the monitor's settings are tuned.
 
     Returns
     -------
     dict
-        ``comparison``, ``tuned``, ``certified``, ``ladder`` (records), ``self_check``,
-        ``best`` (the best tuned method at the target budget) and the figure files.
+        ``comparison``, ``tuned``, ``certified``, ``ladder`` (records; empty without
+        ``families``), ``self_check``, ``best`` (the best tuned method at the target
+        budget), the monitor's recommendations and the figure files.
     """
     evaluation, out = ResultFolder(evaluation_dir, "evaluation"), Path(out)
     results = ResultFolder(out, "compare")
     predictions = evaluation.table("predictions")
     inner = evaluation.table("inner_predictions") if evaluation.has("inner_predictions") else None
-    if inner is not None:
+    if families and inner is not None:
         sources = {k: v for k, v in CONFORMAL_SOURCES.items() if v in inner and v in predictions}
         predictions = add_conformal_p_values(predictions, inner, sources)
     members = evaluation.json("evaluation")["training"]["ensemble_members"]
@@ -234,7 +258,7 @@ def compare(
     # harmful where any definition says so, since the monitor must be safe by every one
     any_danger = _dangerous_by_any(dangers)
     harm = harm_table(predictions, any_danger)
-    units = sorted(inner["outer"].unique()) if inner is not None else []
+    units = sorted(inner["outer"].unique()) if families and inner is not None else []
     missing = [c for c in TICK_STATE if c not in predictions]
     if missing:
         raise PrcontactError(
@@ -250,7 +274,8 @@ def compare(
         delayed(monitor_thresholds)(predictions, dangers, column, releases, deadlines),
         delayed(monitor_prices)(predictions, dangers, column, harm, releases, deadlines),
     ]
-    tasks += [delayed(_fronts)(predictions, danger) for danger in dangers.values()]
+    if families:
+        tasks += [delayed(_fronts)(predictions, danger) for danger in dangers.values()]
     tasks += [
         delayed(_held_out_points)(
             inner[inner["outer"] == unit],
@@ -276,7 +301,7 @@ def compare(
     monitor, monitor_harm, *done = done
     held_out = _held_out_table(predictions, outcome_units, done[len(done) - len(outcome_units) :])
     done = done[: len(done) - len(outcome_units)]
-    for k, (definition, danger) in enumerate(dangers.items()):
+    for k, (definition, danger) in enumerate(dangers.items() if families else ()):
         found, check = done[k]
         if check is not None:
             checks[definition] = check
@@ -287,9 +312,10 @@ def compare(
             frame.insert(0, "definition", definition)
             frames[name].append(frame)
     tables = {k: pd.concat(v, ignore_index=True) for k, v in frames.items() if v}
-    tables["comparison"]["monitor_models"] = tables["comparison"]["method"].map(
-        lambda method: ", ".join(_monitor_models(method, members) or [])
-    )
+    if "comparison" in tables:
+        tables["comparison"]["monitor_models"] = tables["comparison"]["method"].map(
+            lambda method: ", ".join(_monitor_models(method, members) or [])
+        )
     models = monitor_models(column, members)
     tables["monitor"], tables["monitor_expected_harm"] = monitor, monitor_harm
     recommended = _write_monitor_config(tables["monitor"], column, models, out / "monitor.toml")
@@ -352,7 +378,12 @@ def compare(
         )
     for name, frame in tables.items():
         results.write_table(name, frame)
-    results.write_json("self_check", checks)
+    if families:
+        results.write_json("self_check", checks)
+    else:
+        results.remove(*FAMILY_RESULTS)
+        for suffix in (".png", ".svg"):
+            (out / f"fronts{suffix}").unlink(missing_ok=True)
     results.write_json(
         "expected_harm",
         {
@@ -362,7 +393,7 @@ def compare(
             "recommended": recommended_harm,
         },
     )
-    figures = save_front_figure(tables["points"], out / "fronts")
+    figures = save_front_figure(tables["points"], out / "fronts") if families else []
 
     def records(name):
         return json.loads(tables[name].to_json(orient="records")) if name in tables else []
@@ -372,7 +403,10 @@ def compare(
         "tuned": records("tuned"),
         "certified": records("certified"),
         "ladder": records("ladder"),
-        "best": {d: _best(g, members) for d, g in tables["comparison"].groupby("definition")},
+        "best": {
+            d: _best(g, members)
+            for d, g in (tables["comparison"].groupby("definition") if families else ())
+        },
         "self_check": checks,
         "monitor": recommended,
         "monitor_expected_harm": recommended_harm,

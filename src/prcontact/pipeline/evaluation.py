@@ -68,6 +68,10 @@ from prcontact.safety.outcome import release_table
 from prcontact.safety.per_contact import DEADLINE
 from prcontact.safety.sweep import agreement, decisions, sweep
 
+# the tables an evaluation writes only with some settings: an earlier run's are removed
+# where this one does not write them, lest they be read as this run's
+OPTIONAL_TABLES = ("inner_predictions", "draw_predictions", "learning_curve", "ablation")
+
 
 def _dataset_fingerprint(manifest: dict) -> dict:
     return {name: entry["sha256"] for name, entry in manifest["tables"].items()}
@@ -364,7 +368,8 @@ def evaluate(
     data = load_dataset(dataset_dir)
     out = Path(out)
     t0 = time.perf_counter()
-    analyses = 2 if models is not None else 3 + config.feature_ablation  # steps after training
+    # the steps after training: labels, sweep, and the learning curve and ablation if run
+    analyses = 2 + (models is None) * (bool(config.learning_curve) + config.feature_ablation)
     with steps("evaluation", analyses if models is not None else None, progress) as step:
         if models is None:
             result = leave_one_unit_out(
@@ -446,7 +451,7 @@ def evaluate(
             tables.append(("draw_predictions", drawn))
         if curve is not None:
             tables.append(("learning_curve", curve))
-        if models is None:
+        if curve is not None:
             step("learning curve")
         if ablation is not None:
             tables.append(("ablation", ablation))
@@ -454,6 +459,8 @@ def evaluate(
     folder = ResultFolder(out, "evaluation")
     for name, frame in tables:
         folder.write_table(name, frame)
+    written = {name for name, _ in tables}
+    folder.remove(*(name for name in OPTIONAL_TABLES if name not in written))
     summary = {
         "dataset": str(dataset_dir),
         "dataset_sha256": _dataset_fingerprint(data.manifest),

@@ -5,6 +5,7 @@ comparison, the report, and the example scenarios with the contact monitor decid
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from prcontact.errors import ConfigError
@@ -26,6 +27,7 @@ def reproduce(
     monitor_config: Path,
     quick: bool = False,
     echo=print,
+    analyses: bool = False,
 ) -> None:
     """Run every step into ``out``; an interrupted run resumes the campaign.
 
@@ -55,7 +57,15 @@ def reproduce(
         The quick campaign (smoke runs).
     echo : callable
         Where the progress text goes.
+    analyses : bool
+        Also the analyses beyond the main job: the learning curve and the feature
+        ablation of ``training`` (else off), the out-of-fold predictions and every
+        decision-policy family's analysis in ``compare/``.
     """
+    if not analyses:
+        training = replace(
+            training, learning_curve=(), feature_ablation=False, inner_predictions=False
+        )
     from prcontact.sim.config import load_bench
     from prcontact.sim.scenario import load_scenario
 
@@ -141,7 +151,7 @@ def reproduce(
     stage("evaluation")
     from prcontact.pipeline.compare import compare as run_compare
 
-    compared = run_compare(out / "evaluation", out / "compare", training.n_jobs)
+    compared = run_compare(out / "evaluation", out / "compare", training.n_jobs, families=analyses)
     for row in compared["ladder"]:
         echo(
             f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "

@@ -76,52 +76,8 @@ def expected_harm_blocks(compare_dir: Path) -> list[_Block]:
             ),
         ),
     ]
-    table = results.table("comparison")
-    points = {k: results.table(k) for k in ("tuned", "certified") if results.has(k)}
-    sequential = results.table("sequential") if results.has("sequential") else None
-    rows = []
-    for definition in DEFINITIONS:
-        for pair in PAIRS:
-            for method in pair:
-                here = (table["method"] == method) & (table["definition"] == definition)
-                if not here.any():
-                    continue
-                row = [
-                    definition,
-                    method,
-                    pct(_value(table, method, "worst", "R_opt", definition)),
-                ]
-                for kind, t in points.items():
-                    held = _value(t, method, "worst", "held", definition)
-                    row += [
-                        pct(_value(t, method, "worst", "R_opt", definition)),
-                        pct(_value(t, method, "worst", "R_danger", definition)),
-                        "" if held != held else ("yes" if held else "no"),
-                    ]
-                    if sequential is not None and "point" in sequential:
-                        per_contact = sequential[sequential["point"] == kind]
-                        row += [
-                            pct(_value(per_contact, method, "all", "E_opt", definition)),
-                            pct(_value(per_contact, method, "all", "E_danger", definition)),
-                        ]
-                rows.append(tuple(row))
-    header = ["danger", "policy", "hindsight, worst R_opt"]
-    for kind in points:
-        header += [f"{kind}: worst R_opt", "worst R_danger", "held"]
-        if sequential is not None and "point" in sequential:
-            header += ["per contact: optimal", "dangerous"]
-    blocks += [
-        _Block(
-            "p",
-            "Each threshold family beside the expected-harm policy on the same "
-            "probabilities, at R_danger <= 0.5 %: the best point in hindsight in the worst "
-            "held-out block; the point tuned on the training blocks (price and harm table "
-            "from their samples; the budget must hold in the worst training configuration); "
-            "the Learn-then-Test point certified on them (90 % confidence); and each as one "
-            "decision per contact (pooled over the held-out blocks).",
-        ),
-        _Block("table", header=tuple(header), rows=tuple(rows)),
-    ]
+    if results.has("comparison"):  # the families analysed (reproduce --analyses)
+        blocks += _family_table(results)
     if results.has("monitor_expected_harm"):
         t = results.table("monitor_expected_harm")
         definitions = [
@@ -160,3 +116,53 @@ def expected_harm_blocks(compare_dir: Path) -> list[_Block]:
             ),
         ]
     return blocks
+
+
+def _family_table(results: ResultFolder) -> list[_Block]:
+    """Each threshold family beside the expected-harm policy on the same probabilities."""
+    table = results.table("comparison")
+    points = {k: results.table(k) for k in ("tuned", "certified") if results.has(k)}
+    sequential = results.table("sequential") if results.has("sequential") else None
+    rows = []
+    for definition in DEFINITIONS:
+        for pair in PAIRS:
+            for method in pair:
+                here = (table["method"] == method) & (table["definition"] == definition)
+                if not here.any():
+                    continue
+                row = [
+                    definition,
+                    method,
+                    pct(_value(table, method, "worst", "R_opt", definition)),
+                ]
+                for kind, t in points.items():
+                    held = _value(t, method, "worst", "held", definition)
+                    row += [
+                        pct(_value(t, method, "worst", "R_opt", definition)),
+                        pct(_value(t, method, "worst", "R_danger", definition)),
+                        "" if held != held else ("yes" if held else "no"),
+                    ]
+                    if sequential is not None and "point" in sequential:
+                        per_contact = sequential[sequential["point"] == kind]
+                        row += [
+                            pct(_value(per_contact, method, "all", "E_opt", definition)),
+                            pct(_value(per_contact, method, "all", "E_danger", definition)),
+                        ]
+                rows.append(tuple(row))
+    header = ["danger", "policy", "hindsight, worst R_opt"]
+    for kind in points:
+        header += [f"{kind}: worst R_opt", "worst R_danger", "held"]
+        if sequential is not None and "point" in sequential:
+            header += ["per contact: optimal", "dangerous"]
+    return [
+        _Block(
+            "p",
+            "Each threshold family beside the expected-harm policy on the same "
+            "probabilities, at R_danger <= 0.5 %: the best point in hindsight in the worst "
+            "held-out block; the point tuned on the training blocks (price and harm table "
+            "from their samples; the budget must hold in the worst training configuration); "
+            "the Learn-then-Test point certified on them (90 % confidence); and each as one "
+            "decision per contact (pooled over the held-out blocks).",
+        ),
+        _Block("table", header=tuple(header), rows=tuple(rows)),
+    ]

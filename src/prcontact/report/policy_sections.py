@@ -18,7 +18,17 @@ from prcontact.safety.per_contact import RANKING
 
 
 def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
-    """Beyond the paper: the decision policies of ``prcontact compare``."""
+    """The decision policies of ``prcontact compare``: every family beside the paper's,
+    where the comparison analysed them (``prcontact reproduce --analyses``), and the
+    monitor's settings."""
+    blocks = []
+    if ResultFolder(compare_dir, "compare").has("comparison"):
+        blocks += _family_blocks(compare_dir, figure_dir)
+    return blocks + _monitor_blocks(compare_dir)
+
+
+def _family_blocks(compare_dir: Path, figure_dir: Path) -> list[_Block]:
+    """Beyond the paper: the policy families, their fronts and operating points."""
     table = ResultFolder(compare_dir, "compare").table("comparison")
     budgets = sorted(table["eps"].unique(), reverse=True)
     blocks = [
@@ -66,7 +76,6 @@ def _policies(compare_dir: Path, figure_dir: Path) -> list[_Block]:
         blocks.append(_Block("table", header=header, rows=tuple(rows)))
     blocks += _ladder_blocks(compare_dir)
     blocks += _operating_point_blocks(compare_dir)
-    blocks += expected_harm_blocks(compare_dir)
     fronts = compare_dir / "fronts.png"
     if fronts.is_file():
         target = figure_dir / "fronts.png"
@@ -257,6 +266,53 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                 rows=rows,
             ),
         ]
+    if results.has("ratios"):
+        t = results.table("ratios")
+        columns = (
+            ("FCA", "DFCR"),
+            ("FCA", "LDFCR"),
+            ("FCA", "SFR"),
+            ("FCB", "DFCR"),
+            ("FCB", "LDFCR"),
+            ("FCB", "SFR"),
+            ("correct_clamping", "SFR"),
+            ("correct_collision", "SFR"),
+        )
+        rows = tuple(
+            (
+                str(r["definition"]),
+                str(r["method"]),
+                str(r["operating_point"]),
+                *(pct(r[f"{g}_{m}"]) for g, m in columns),
+            )
+            for _, r in t.iterrows()
+        )
+        blocks += [
+            _Block(
+                "p",
+                "The paper's ratios, pooled over the held-out configurations: the baseline at "
+                "the paper's thresholds beside the best family (largest worst-configuration "
+                "R_opt at 0.5 % in hindsight) at its tuned points.",
+            ),
+            _Block(
+                "table",
+                header=(
+                    "danger",
+                    "policy",
+                    "operating point",
+                    *(f"{g.replace('correct_', 'correct ')} {m}" for g, m in columns),
+                ),
+                rows=rows,
+            ),
+        ]
+    return blocks
+
+
+def _monitor_blocks(compare_dir: Path) -> list[_Block]:
+    """The 1 kHz monitor's settings as ``prcontact compare`` tuned them: its thresholds,
+    deadline and fallback, and the expected-harm policy's price."""
+    results = ResultFolder(compare_dir, "compare")
+    blocks = [_Block("h2", "The monitor's settings, tuned on the person's outcome")]
     if results.has("monitor"):
         t = results.table("monitor")
         ranking = [c for c, _ in RANKING]
@@ -313,43 +369,5 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
                 rows=rows,
             ),
         ]
-    if results.has("ratios"):
-        t = results.table("ratios")
-        columns = (
-            ("FCA", "DFCR"),
-            ("FCA", "LDFCR"),
-            ("FCA", "SFR"),
-            ("FCB", "DFCR"),
-            ("FCB", "LDFCR"),
-            ("FCB", "SFR"),
-            ("correct_clamping", "SFR"),
-            ("correct_collision", "SFR"),
-        )
-        rows = tuple(
-            (
-                str(r["definition"]),
-                str(r["method"]),
-                str(r["operating_point"]),
-                *(pct(r[f"{g}_{m}"]) for g, m in columns),
-            )
-            for _, r in t.iterrows()
-        )
-        blocks += [
-            _Block(
-                "p",
-                "The paper's ratios, pooled over the held-out configurations: the baseline at "
-                "the paper's thresholds beside the best family (largest worst-configuration "
-                "R_opt at 0.5 % in hindsight) at its tuned points.",
-            ),
-            _Block(
-                "table",
-                header=(
-                    "danger",
-                    "policy",
-                    "operating point",
-                    *(f"{g.replace('correct_', 'correct ')} {m}" for g, m in columns),
-                ),
-                rows=rows,
-            ),
-        ]
-    return blocks
+    blocks += expected_harm_blocks(compare_dir)
+    return blocks if len(blocks) > 1 else []
