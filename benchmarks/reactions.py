@@ -101,6 +101,15 @@ VARIANTS = {
         )
         for d in (0.15, 0.2)
     },
+    "joint-torque retraction 0.1 m, 1 m/s, 30 m/s^2, 3000 m/s^3, at_rest": (
+        "retraction",
+        {
+            **RETRACTION,
+            "retraction_direction": "joint_torque",
+            "retraction": PROFILES["1 m/s, 30 m/s^2, 3000 m/s^3"],
+            "start": "at_rest",
+        },
+    ),
     "force retraction 0.1 m, 1 m/s, 30 m/s^2, 1000 m/s^3, at_rest": (
         "retraction",
         {

@@ -189,6 +189,7 @@ def test_main_job_tunes_the_monitor_without_the_family_analyses(quick_results, t
     import shutil
 
     from prcontact.pipeline.compare import FAMILY_RESULTS, compare
+    from prcontact.report.document import write_report
 
     out = tmp_path / "compare"
     shutil.copytree(quick_results / "compare", out)
@@ -202,6 +203,11 @@ def test_main_job_tunes_the_monitor_without_the_family_analyses(quick_results, t
             pd.read_parquet(out / f"{name}.parquet"),
             pd.read_parquet(quick_results / "compare" / f"{name}.parquet"),
         )
+    # the report shows the monitor's settings, and no family it did not analyse
+    write_report(quick_results / "evaluation", tmp_path / "report", compare_dir=out)
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert "settings, tuned on the person" in html
+    assert "Beyond the paper: other decision policies" not in html
 
 
 def test_scoring_model_files_names_a_missing_one(tmp_path):

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from prcontact.data.results import ResultFolder
 from prcontact.io import write_text, write_with
 from prcontact.report.ablation_section import _ablation
 from prcontact.report.blocks import _Block, _html, _markdown
@@ -124,7 +123,7 @@ def write_report(
     blocks += _agreement(ev)
     blocks += _learning_curve(Path(evaluation_dir), ev.summary, figure_dir)
     blocks += _ablation(ev.summary)
-    if compare_dir is not None and ResultFolder(compare_dir, "compare").has("comparison"):
+    if compare_dir is not None:
         blocks += _policies(Path(compare_dir), figure_dir)
     written: dict[str, Path] = {}
     if dataset_dir is not None and robot is not None:
