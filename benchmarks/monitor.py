@@ -21,7 +21,12 @@ Prints:
    whether its kernels were built ahead of time (``make kernels``) or compiled by numba's
    JIT; then this machine's own jitter: one fixed compiled call (the contact-type
    networks on one input, a few microseconds of arithmetic) timed the same way, whose
-   p99 is the floor under any tick's p99 here.
+   p99 is the floor under any tick's p99 here;
+6. the slowest tick where it matters: the default campaign's runs in closed loop with the
+   monitor deciding live (``results/compare/monitor.toml``, else ``configs/monitor.toml``),
+   pass after pass until at least 10^6 ticks (``--decision-ticks N``), collector off: the
+   slowest tick of all, of the ticks that decide a reaction, and of those that plan a
+   motion; the ticks over the 1 ms period. ``--decisions`` runs this section alone.
 """
 
 from __future__ import annotations
@@ -100,6 +105,63 @@ def split(us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return us[planning], us[~planning]
 
 
+def deciding_soak(sets, bench, models: Path, min_ticks: int) -> None:
+    """Section 6: every tick of the campaign's runs timed with the monitor deciding."""
+    from prcontact.control.reactions import Action
+    from prcontact.monitor.config import load_monitor_config
+    from prcontact.sim.campaign import catalogue
+    from prcontact.sim.runner import load_inputs
+
+    recommended = models.parent / "compare" / "monitor.toml"
+    settings = recommended if recommended.is_file() else ROOT / "configs" / "monitor.toml"
+    config = load_monitor_config(settings)
+    inputs = load_inputs(ROOT / "configs" / "campaign.toml")
+    runs = catalogue(inputs.config, inputs.plant, inputs.bench)
+    clock = time.perf_counter_ns
+    every, deciding, planning, starting = [], [], [], []
+    passes = 0
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    while len(every) < min_ticks:
+        passes += 1
+        for run in runs:
+            loop = ClosedLoop(run.scenario, sets["model"], inputs.plant, bench)
+            monitor = loop.attach(
+                lambda stack: ContactMonitor.from_files(
+                    sets["model"], stack.config, models, config, stack
+                )
+            )
+            plant, stack, decided = loop.plant, loop.stack, False
+            while loop.k < loop.n:
+                m = plant.measure()
+                plans = not stack.steady  # the first tick, or a command to plan
+                t0 = clock()
+                d = monitor.step(m)
+                us = (clock() - t0) / 1e3
+                plant.apply(d.tau_a)
+                loop.k += 1
+                every.append(us)
+                if not decided and d.action != Action.NONE:
+                    decided = True
+                    deciding.append(us)
+                elif loop.k == 1:
+                    starting.append(us)
+                elif plans:
+                    planning.append(us)
+    gc.enable()
+    every, deciding, planning, starting = map(np.array, (every, deciding, planning, starting))
+    print(
+        f"6. {len(every)} closed-loop ticks of the default campaign ({len(runs)} runs x "
+        f"{passes}), the monitor deciding ({settings.name}), collector off"
+    )
+    print(f"   all ticks:                    {percentiles(every)}")
+    print(f"   deciding a reaction ({len(deciding):5d}): {percentiles(deciding)}")
+    print(f"   planning a reaction ({len(planning):5d}): {percentiles(planning)}")
+    print(f"   a run's first tick ({len(starting):5d}):  {percentiles(starting)}")
+    print(f"   ticks over the 1 ms period:   {int((every > 1e3).sum())}")
+
+
 def main() -> None:
     given = [a for a in sys.argv[1:] if not a.startswith("--")]
     models = Path(given[0]) if given else ROOT / "results" / "models"
@@ -107,6 +169,9 @@ def main() -> None:
     bench = load_bench(ROOT / "configs" / "bench.toml")
     rng = np.random.default_rng(0)
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, one used")
+    if "--decisions" in sys.argv:
+        deciding_soak(sets, bench, models, _decision_ticks())
+        return
     closed_loop_latency(sets, bench, models, 2000, rng)  # compile and warm up
 
     us, _ = closed_loop_latency(sets, bench, models, 100_000, rng)
@@ -156,6 +221,13 @@ def main() -> None:
     for k, rss, blocks in marks:
         print(f"   after {k:>7d} ticks: resident {rss:7.1f} MiB, Python blocks {blocks}")
     robot_side_process(ticks, models)
+    deciding_soak(sets, bench, models, _decision_ticks())
+
+
+def _decision_ticks() -> int:
+    if "--decision-ticks" in sys.argv:
+        return int(sys.argv[sys.argv.index("--decision-ticks") + 1])
+    return 1_000_000
 
 
 ROBOT_SIDE = """

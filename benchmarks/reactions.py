@@ -110,6 +110,18 @@ VARIANTS = {
             "start": "at_rest",
         },
     ),
+    **{
+        f"path retraction 0.1 m, 1 m/s, 30 m/s^2, 3000 m/s^3, at_rest, stiffness {k:g} N/m": (
+            "retraction",
+            {
+                **RETRACTION,
+                "retraction": PROFILES["1 m/s, 30 m/s^2, 3000 m/s^3"],
+                "start": "at_rest",
+                "stiffness": (k, k, 85.0 * k / 2000.0),
+            },
+        )
+        for k in (500.0, 1000.0, 4000.0)
+    },
     "force retraction 0.1 m, 1 m/s, 30 m/s^2, 1000 m/s^3, at_rest": (
         "retraction",
         {

@@ -22,6 +22,7 @@ from prcontact.control.reactions import (
     feasible,
     opening_target,
     reaction_for,
+    reaction_target,
     retraction_target,
 )
 from prcontact.robot.config import load_robot_sets
@@ -36,7 +37,7 @@ from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import Counterfactuals
 from prcontact.sim.config import load_bench
 from prcontact.sim.episode import BranchOutcome, _branches, run_branch
-from prcontact.sim.scenario import ACTION_NAMES, load_scenario
+from prcontact.sim.scenario import ACTION_NAMES, Scenario, load_scenario
 
 X = np.array([0.05, -0.03, 0.2])
 ROOT = Path(__file__).resolve().parents[1]
@@ -164,6 +165,52 @@ def _sample(x_hat, x_true, F_hat, F_true, kind, chain, event=0, t=0.0, x_d=None)
         "contact_type": kind,
         "chain": chain,
     }
+
+
+@pytest.mark.parametrize("direction", ["path", "force", "joint_torque"])
+def test_the_compiled_goal_of_the_deciding_tick_is_the_batched_one(direction):
+    # the stack's goal (compiled, one pose) against reaction_target (numpy, batched) in
+    # states of the closed loop: moving or holding, every chain, both ways to keep the
+    # platform, the active joint held or moved, shortened where the motion leaves reach
+    sets = load_robot_sets(ROOT / "configs" / "imes_3rrr.toml")
+    bench = load_bench(ROOT / "configs" / "bench.toml")
+    rng = np.random.default_rng(7)
+    compared = shortened = 0
+    for trial in range(12):
+        goal = (*rng.uniform(-0.12, 0.12, 2), rng.uniform(-0.4, 0.4))
+        scenario = Scenario("goals", (0.0, 0.0, 0.0), goal, speed=0.3, duration=1.0)
+        loop = ClosedLoop(scenario, sets["model"], sets["plant"], bench)
+        loop.run(int(rng.integers(50, 900)))
+        stack = loop.stack
+        stack.output.F_ext_hat[:] = rng.normal(0.0, 15.0, 3) * [1.0, 1.0, 0.1]
+        for keep in ("orientation", "position"):
+            reactions = replace(
+                bench.stack.reactions,
+                retraction_direction=direction,
+                opening_keep=keep,
+                opening_active_angle=0.02 * (trial % 2),
+                retraction_distance=0.1 + 0.2 * (trial % 3 == 0),
+            )
+            stack.config = replace(stack.config, reactions=reactions)
+            for reaction in [r for r in REACTIONS if r.class_specific]:
+                got = stack.reaction_goal(reaction.action, reaction.chain)
+                want = reaction_target(
+                    reaction,
+                    stack.batch_model,
+                    stack.model.x,
+                    stack.output.F_ext_hat,
+                    reactions,
+                    stack.model.J_x_qa,
+                    stack.path_velocity,
+                )
+                if got is None:
+                    assert not np.isfinite(want.goal).all()
+                    continue
+                assert got.fraction == float(want.fraction)
+                np.testing.assert_allclose(got.goal, want.goal, rtol=0, atol=1e-12)
+                compared += 1
+                shortened += 0.0 < got.fraction < 1.0
+    assert compared >= 80 and shortened > 0
 
 
 def test_geometric_rule_by_hand_with_an_estimated_pose_off_the_true_one(imes):

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from prcontact.compiled import kernel
 from prcontact.control.reactions import Mode
 from prcontact.robot.buffers import offsets
+from prcontact.robot.parameters import BPX, BPY, BX, BY, L1, L2, MODE, PSI
 from prcontact.robot.realtime import (
     AT_C_VEC,
     AT_C_X,
@@ -381,3 +384,203 @@ def stack_control(t, model, s, c, mode):
     saturated_torques(
         model[AT_J_X_QA : AT_J_X_QA + 9].reshape((3, 3)), F_m, c[_TORQUE_LIMIT], s[_TAU:_T0]
     )
+
+
+# --- the reactions' goals for one pose (control.reactions' batched functions, compiled) ---
+
+# the settings of reaction_goal, in this order (control.reactions.goal_settings packs them)
+GOAL_FIELDS = (
+    "retraction_distance",
+    "retraction_direction",  # 0 path, 1 force, 2 joint_torque
+    "opening_passive_angle",
+    "opening_active_angle",
+    "opening_keep_position",  # 0 keeps the orientation, 1 the position
+    "cos_passive_low",  # cosines of the passive angles' limits
+    "cos_passive_high",
+    "workspace_radius",
+    "orientation_limit",  # rad
+    "min_platform_measure",
+    "min_leg_measure",
+    "reach_checks",
+    "path_min_speed",
+    "coupling_radius",  # mean |b_i|: a rotation's length on the path; the measure's L_ref
+)
+_G = {name: k for k, name in enumerate(GOAL_FIELDS)}
+GOAL_SIZE = len(GOAL_FIELDS)
+_D_RETR, _DIRECTION, _DQP, _DQA, _KEEP_POSITION = (_G[k] for k in GOAL_FIELDS[:5])
+_COS_LO, _COS_HI, _RADIUS, _ORIENTATION, _MIN_PLATFORM, _MIN_LEG = (
+    _G[k] for k in GOAL_FIELDS[5:11]
+)
+_CHECKS, _MIN_SPEED, _R_REF = (_G[k] for k in GOAL_FIELDS[11:])
+GOAL_RETRACTION, GOAL_OPENING = 1, 2  # the actions (control.reactions.Action)
+
+
+@kernel()
+def pose_feasible(legs, x, y, phi, g):
+    """:func:`~prcontact.control.reactions.feasible` for one pose ``(x, y, phi)``."""
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(phi)):
+        return False
+    if math.hypot(x, y) > g[_RADIUS] or abs(phi) > g[_ORIENTATION]:
+        return False
+    c, s = math.cos(phi), math.sin(phi)
+    a = np.empty((3, 3))
+    sines = 1.0
+    for i in range(3):
+        l1, l2 = legs[i, L1], legs[i, L2]
+        # the passive angle's limits from the coupling point (kinematics.coupling_points)
+        dx = (x + c * legs[i, BPX]) - s * legs[i, BPY] - legs[i, BX]
+        dy = (y + s * legs[i, BPX]) + c * legs[i, BPY] - legs[i, BY]
+        cos_qp = (dx * dx + dy * dy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        if not (cos_qp <= g[_COS_LO] and cos_qp >= g[_COS_HI]):
+            return False
+        # the measures from the leg's inverse kinematics (kinematics.leg_kinematics)
+        rbx = c * legs[i, BPX] - s * legs[i, BPY]
+        rby = s * legs[i, BPX] + c * legs[i, BPY]
+        dx, dy = x + rbx - legs[i, BX], y + rby - legs[i, BY]
+        cos_qp = (dx * dx + dy * dy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        sin_qp = math.sin(legs[i, MODE] * math.acos(cos_qp))
+        k1, k2 = l1 + l2 * cos_qp, l2 * sin_qp
+        rho2 = dx * dx + dy * dy
+        c1, s1 = (dx * k1 + dy * k2) / rho2, (dy * k1 - dx * k2) / rho2
+        c2, s2 = c1 * cos_qp - s1 * sin_qp, s1 * cos_qp + c1 * sin_qp
+        a[i, 0], a[i, 1], a[i, 2] = c2, s2, (s2 * rbx - c2 * rby) / g[_R_REF]
+        sines *= sin_qp
+    det = (
+        a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+        - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+        + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0])
+    )
+    return abs(det) >= g[_MIN_PLATFORM] and abs(sines) >= g[_MIN_LEG]
+
+
+@kernel()
+def _opening_pose(legs, x, chain, qa, qp, keep_position, out):
+    """The pose once chain ``chain``'s joints are at ``qa``, ``qp`` (as
+    ``control.reactions._chain_joint_pose``)."""
+    t1 = legs[chain, PSI] + qa
+    t2 = t1 + qp
+    cx = legs[chain, BX] + legs[chain, L1] * math.cos(t1) + legs[chain, L2] * math.cos(t2)
+    cy = legs[chain, BY] + legs[chain, L1] * math.sin(t1) + legs[chain, L2] * math.sin(t2)
+    bx, by = legs[chain, BPX], legs[chain, BPY]
+    phi = x[2]
+    if keep_position:
+        # the platform turns about C_i so that P stays as close as it can to where it was
+        rbx = math.cos(x[2]) * bx - math.sin(x[2]) * by
+        rby = math.sin(x[2]) * bx + math.cos(x[2]) * by
+        turn = math.atan2(cy - x[1], cx - x[0]) - math.atan2(rby, rbx)
+        phi = x[2] + (turn + math.pi) % (2.0 * math.pi) - math.pi
+    c, s = math.cos(phi), math.sin(phi)
+    out[0], out[1], out[2] = cx - (c * bx - s * by), cy - (s * bx + c * by), phi
+
+
+@kernel("f8", "f8[:, :]", "f8[:]", "f8[:]", "f8[:, :]", "f8[:]", "i8", "i8", "f8[:]", "f8[:]")
+def reaction_goal(legs, x, F, J, xd_d, action, chain, g, goal):
+    """The goal of a retraction or of the ``chain_joints`` opening of ``chain`` at pose
+    ``x``: :func:`~prcontact.control.reactions.reaction_target` for one pose, to the last
+    bit, in the tick that decides it.
+
+    Parameters
+    ----------
+    legs : numpy.ndarray
+        The packed legs of the robot's model, ``(3, N_LEG_COLUMNS)``.
+    x, F : numpy.ndarray
+        The estimated pose and ``F_ext_hat``.
+    J : numpy.ndarray
+        ``J_x,qa`` at ``x``.
+    xd_d : numpy.ndarray
+        The commanded platform velocity of the path back; NaN where there is no path.
+    action, chain : int
+        ``GOAL_RETRACTION`` or ``GOAL_OPENING``, and the chain (0-based) to open.
+    g : numpy.ndarray
+        :data:`GOAL_FIELDS`.
+    goal : numpy.ndarray
+        Out: the goal pose; NaN where the retraction has no direction.
+
+    Returns
+    -------
+    float
+        The share of the configured motion commanded (0: none of it is in reach).
+    """
+    step = np.zeros(3)
+    start = np.zeros(2)  # the opening's joint angles at x
+    dq = np.zeros(2)
+    if action == GOAL_RETRACTION:
+        d = g[_D_RETR]
+        px, py = F[0], F[1]
+        if g[_DIRECTION] == 2.0:  # the platform motion of J_x,qa J_x,qa^T F_ext_hat
+            tau = np.zeros(3)
+            for i in range(3):
+                for j in range(3):
+                    tau[i] += J[j, i] * F[j]
+            px = J[0, 0] * tau[0] + J[0, 1] * tau[1] + J[0, 2] * tau[2]
+            py = J[1, 0] * tau[0] + J[1, 1] * tau[1] + J[1, 2] * tau[2]
+        norm = math.sqrt(px * px + py * py)
+        found = norm > 1e-9
+        if found:
+            step[0], step[1] = d * (px / norm), d * (py / norm)
+        if g[_DIRECTION] == 0.0 and math.isfinite(xd_d[0]):
+            r = g[_R_REF]
+            speed = math.sqrt(xd_d[0] ** 2 + xd_d[1] ** 2 + (r * xd_d[2]) ** 2)
+            if speed >= g[_MIN_SPEED]:
+                for i in range(3):
+                    step[i] = (-d * xd_d[i]) / speed
+                found = True
+        if not found:
+            goal[:] = np.nan
+            return 0.0
+    else:
+        # inverse kinematics of the chain at x, as prcontact.robot.kinematics
+        c, s = math.cos(x[2]), math.sin(x[2])
+        rbx = c * legs[chain, BPX] - s * legs[chain, BPY]
+        rby = s * legs[chain, BPX] + c * legs[chain, BPY]
+        dx, dy = x[0] + rbx - legs[chain, BX], x[1] + rby - legs[chain, BY]
+        l1, l2 = legs[chain, L1], legs[chain, L2]
+        cos_qp = (dx * dx + dy * dy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        qp = legs[chain, MODE] * math.acos(min(1.0, max(-1.0, cos_qp)))
+        sin_qp = math.sin(qp)
+        k1, k2 = l1 + l2 * cos_qp, l2 * sin_qp
+        rho2 = dx * dx + dy * dy
+        theta1 = math.atan2((dy * k1 - dx * k2) / rho2, (dx * k1 + dy * k2) / rho2)
+        start[0] = (theta1 - legs[chain, PSI] + math.pi) % (2.0 * math.pi) - math.pi
+        start[1] = qp
+        if g[_DQA] > 0.0:
+            tau_i = J[0, chain] * F[0] + J[1, chain] * F[1] + J[2, chain] * F[2]
+            dq[0] = g[_DQA] * (1.0 if tau_i > 0.0 else (-1.0 if tau_i < 0.0 else 0.0))
+        dq[1] = -g[_DQP]
+    checks = int(g[_CHECKS])
+    pose = np.empty(3)
+    fraction = 0.0
+    for k in range(checks):  # (0, 1] ascending, as numpy.linspace makes them
+        f = (checks - 1 - k) * (-1.0 / checks) + 1.0
+        if action == GOAL_RETRACTION:
+            for i in range(3):
+                pose[i] = x[i] + f * step[i]
+        else:
+            _opening_pose(
+                legs,
+                x,
+                chain,
+                start[0] + f * dq[0],
+                start[1] + f * dq[1],
+                g[_KEEP_POSITION] != 0.0,
+                pose,
+            )
+        if not pose_feasible(legs, pose[0], pose[1], pose[2], g):
+            break  # the path is feasible up to its first infeasible check
+        fraction = f
+    if fraction <= 0.0:
+        goal[:] = x
+    elif action == GOAL_RETRACTION:
+        for i in range(3):
+            goal[i] = x[i] + fraction * step[i]
+    else:
+        _opening_pose(
+            legs,
+            x,
+            chain,
+            start[0] + fraction * dq[0],
+            start[1] + fraction * dq[1],
+            g[_KEEP_POSITION] != 0.0,
+            goal,
+        )
+    return fraction

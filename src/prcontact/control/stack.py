@@ -14,20 +14,25 @@ import math
 
 import numpy as np
 
-from prcontact.control.config import MotionLimits, StackConfig
+from prcontact.control.config import RETRACTION_DIRECTIONS, MotionLimits, StackConfig
 from prcontact.control.interface import Measurement, Reason, StackOutput
 from prcontact.control.kernels import (
     FLAG_CONTACT,
     FLAG_HARD,
     FLAG_STATUS,
+    GOAL_FIELDS,
+    GOAL_OPENING,
+    GOAL_RETRACTION,
     SETTINGS_FIELDS,
     SETTINGS_SIZE,
     STATE_FIELDS,
     STATE_SIZE,
+    reaction_goal,
     stack_control,
     stack_tick,
 )
 from prcontact.control.reactions import (
+    PATH_MIN_SPEED,
     Action,
     Mode,
     ReactionTarget,
@@ -37,7 +42,7 @@ from prcontact.control.reactions import (
 from prcontact.control.trajectory import PointToPoint
 from prcontact.robot.buffers import as_vector, bind, copy_with_views
 from prcontact.robot.model import RobotModel
-from prcontact.robot.parameters import RobotParameters
+from prcontact.robot.parameters import BPX, BPY, RobotParameters
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
 
 
@@ -87,6 +92,9 @@ class RobotStack:
             config.torque_limit,
             float(reactions.zero_g_friction_compensation),
         )
+        # packed once, so that the tick that decides a reaction computes only its goal
+        self._goal_settings = goal_settings(reactions, self.batch_model.packed.legs)
+        self._goal = np.empty(3)
 
     def reset(self) -> None:
         """Forget all state: the next step starts the filters and the observer afresh."""
@@ -317,6 +325,15 @@ class RobotStack:
         )
         out.reaction_fraction = float(target.fraction)
 
+    @property
+    def path_velocity(self) -> np.ndarray | None:
+        """The commanded platform velocity that a path retraction retraces: the motion's
+        being followed, None in a reaction or zero-g (a reaction's own path is not
+        retraced)."""
+        if self.output.mode == Mode.MOVE and self._trajectory is not None:
+            return self._xd_d
+        return None
+
     def reaction_goal(self, action: Action, chain: int = -1) -> ReactionTarget | None:
         """Where a reaction would move to, from the current pose and ``F_ext_hat``.
 
@@ -341,7 +358,24 @@ class RobotStack:
         if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
             return None
         rt = self.model
-        moving = self.output.mode == Mode.MOVE and self._trajectory is not None
+        path = self.path_velocity
+        reactions = self.config.reactions
+        if action == Action.RETRACTION or reactions.opening_variant == "chain_joints":
+            # compiled: the tick that decides a reaction stays within the period
+            goal = self._goal
+            fraction = reaction_goal(
+                self.batch_model.packed.legs,
+                rt.x,
+                self.output.F_ext_hat,
+                rt.J_x_qa,
+                _NO_PATH if path is None else path,
+                GOAL_RETRACTION if action == Action.RETRACTION else GOAL_OPENING,
+                chain,
+                self._goal_settings,
+                goal,
+            )
+            finite = math.isfinite(goal[0]) and math.isfinite(goal[1]) and math.isfinite(goal[2])
+            return ReactionTarget(goal.copy(), fraction) if finite else None
         target = reaction_target(
             reaction_for(action, chain),
             self.batch_model,
@@ -349,9 +383,47 @@ class RobotStack:
             self.output.F_ext_hat,
             self.config.reactions,
             rt.J_x_qa,
-            # the path back is the commanded motion's; a reaction's own is not retraced
-            self._xd_d if moving else None,
+            path,
         )
         if not np.isfinite(target.goal).all():
             return None
         return ReactionTarget(target.goal.copy(), float(target.fraction))
+
+
+_NO_PATH = np.full(3, np.nan)  # no commanded motion to retrace
+
+
+def goal_settings(reactions, legs: np.ndarray) -> np.ndarray:
+    """The settings of :func:`~prcontact.control.kernels.reaction_goal`
+    (:data:`~prcontact.control.kernels.GOAL_FIELDS`) from the stack's ``[reactions]``.
+
+    Parameters
+    ----------
+    reactions : ReactionConfig
+        The reactions' settings.
+    legs : numpy.ndarray
+        The packed legs of the robot's model.
+
+    Returns
+    -------
+    numpy.ndarray
+        One value per field.
+    """
+    low, high = np.radians(reactions.passive_limits_deg)
+    values = {
+        "retraction_distance": reactions.retraction_distance,
+        "retraction_direction": RETRACTION_DIRECTIONS.index(reactions.retraction_direction),
+        "opening_passive_angle": reactions.opening_passive_angle,
+        "opening_active_angle": reactions.opening_active_angle,
+        "opening_keep_position": reactions.opening_keep == "position",
+        "cos_passive_low": np.cos(low),
+        "cos_passive_high": np.cos(high),
+        "workspace_radius": reactions.workspace_radius,
+        "orientation_limit": np.radians(reactions.orientation_limit_deg),
+        "min_platform_measure": reactions.min_platform_measure,
+        "min_leg_measure": reactions.min_leg_measure,
+        "reach_checks": reactions.reach_checks,
+        "path_min_speed": PATH_MIN_SPEED,
+        "coupling_radius": np.hypot(legs[:, BPX], legs[:, BPY]).mean(),
+    }
+    return np.array([float(values[name]) for name in GOAL_FIELDS])
