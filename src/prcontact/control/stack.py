@@ -256,7 +256,10 @@ class RobotStack:
             return out
         if self._first:
             self._first = False
-            self._start_motion(rt.x, rt.x.copy(), self.config.motion, m.t, from_rest=True)
+            # hold the pose, unless a move is pending: it plans from rest at the pose itself
+            # (the same trajectory, one plan fewer in the first tick)
+            if self._pending is None or self._pending[0] != "move":
+                self._start_motion(rt.x, rt.x.copy(), self.config.motion, m.t, from_rest=True)
         if out.hard_limit and out.mode != Mode.ZERO_G:
             self._enter_zero_g(Reason.HARD_LIMIT)
         if self._pending is not None:
