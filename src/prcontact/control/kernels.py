@@ -416,7 +416,7 @@ GOAL_RETRACTION, GOAL_OPENING = 1, 2  # the actions (control.reactions.Action)
 
 
 @kernel()
-def pose_feasible(legs, x, y, phi, g):
+def _pose_feasible(legs, x, y, phi, g):
     """:func:`~prcontact.control.reactions.feasible` for one pose ``(x, y, phi)``."""
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(phi)):
         return False
@@ -565,7 +565,7 @@ def reaction_goal(legs, x, F, J, xd_d, action, chain, g, goal):
                 g[_KEEP_POSITION] != 0.0,
                 pose,
             )
-        if not pose_feasible(legs, pose[0], pose[1], pose[2], g):
+        if not _pose_feasible(legs, pose[0], pose[1], pose[2], g):
             break  # the path is feasible up to its first infeasible check
         fraction = f
     if fraction <= 0.0:
