@@ -51,9 +51,19 @@ def test_every_command_has_help(command, capsys):
         (["nonsense"], "No such command"),
         (["animate", "--decision", "2"], "--decision and --campaign go with --branches"),
         (["animate", "--branches"], "--branches animates a campaign event: give --event ID"),
+        # the log is checked before the models: the first error is the one the user made
+        (["monitor", "replay", "missing.parquet", "--models", "none"], "no such file"),
+        (["monitor", "replay", "{toml}"], "replay reads .parquet logs and .mcap bags"),
+        (["monitor", "replay", "{broken}.parquet", "--models", "none"], "not a Parquet file"),
+        (["monitor", "replay", "{broken}.mcap", "--models", "none"], "not an MCAP file"),
     ],
 )
-def test_bad_input_gives_one_line_and_exit_code_2(args, message, capsys):
+def test_bad_input_gives_one_line_and_exit_code_2(args, message, capsys, tmp_path):
+    broken = tmp_path / "broken"
+    for suffix in (".parquet", ".mcap"):
+        broken.with_suffix(suffix).write_text("t,qa_1\n0.0,1.0\n")
+    toml = str(ROOT / "configs" / "monitor.toml")
+    args = [a.format(broken=broken, toml=toml) for a in args]
     assert main(args) == 2
     err = capsys.readouterr().err
     assert err.startswith("prcontact: error: ")
@@ -94,6 +104,11 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     for kind in ("contact_type", "chain"):
         assert json.loads((tmp_path / "models" / f"{kind}.json").read_text())["sha256"]
     evaluation = json.loads((tmp_path / "evaluation" / "evaluation.json").read_text())
+    # the evaluation says how soon the contacts were detected, as the campaign's table does
+    by_type = pd.read_csv(tmp_path / "campaign" / "detection_summary.csv")
+    by_type = by_type[by_type["grouping"] == "contact_type"].set_index("contact_type")
+    for row in evaluation["detection"]:
+        assert row["detected"] == by_type.loc[row["contact_type"], "detected"]
     assert set(evaluation["accuracy"]) == {"w00", "w01", "all"}  # too few for blocks
     assert (tmp_path / "compare" / "fronts.png").exists()
     assert (tmp_path / "compare" / "comparison.parquet").exists()
@@ -164,7 +179,10 @@ def test_reproduce_quick_runs_the_whole_pipeline(quick_results, capsys):
     scored = tmp_path / "scored"
     models, campaign = str(tmp_path / "models"), str(tmp_path / "campaign")
     assert main(["evaluate", "--models", models, "--data", campaign, "--out", str(scored)]) == 0
-    assert "not held out" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "not held out" in printed
+    # how soon the contacts were detected, per contact type, as the campaign stage said
+    assert "detection, clamping: " in printed and "detection, all: " in printed
     summary = json.loads((scored / "evaluation.json").read_text())
     assert summary["models"]["trained_on_this_dataset"] is True
     assert summary["training"]["ensemble_members"] == 5

@@ -379,15 +379,16 @@ def evaluate(
     from prcontact.pipeline.evaluation import evaluate as run_evaluation
     from prcontact.sim.config import load_bench
 
-    reactions = load_bench(bench).stack.reactions
+    stack = load_bench(bench).stack
     summary = run_evaluation(
         data,
         load_robot(robot, "model"),
         _training(grid, n_jobs, scheduler, cv_blocks),
         out,
-        reactions,
+        stack.reactions,
         n_boot,
         models,
+        detection_threshold=stack.detection.threshold,
     )
     if summary.get("models", {}).get("trained_on_this_dataset"):
         typer.echo(
@@ -401,6 +402,10 @@ def evaluate(
             f"{acc['collision']:.1%} (balanced {acc['balanced']:.1%}), "
             f"{acc['samples']} samples"
         )
+    from prcontact.data.detection import detection_line
+
+    for row in summary["detection"]:
+        typer.echo(detection_line(row))
     typer.echo(f"evaluation in {out} ({summary['seconds']['total']:.0f} s)")
 
 
@@ -537,8 +542,6 @@ def monitor_replay(
         same_decisions,
     )
 
-    monitor_config = load_monitor_config(config)
-    require_model_files(models, monitor_config)
     names = {}
     for option, value in (
         ("--active-joints", active_joints),
@@ -548,11 +551,14 @@ def monitor_replay(
         if len(names[option]) != 3 or not all(names[option]):
             raise ConfigError(f"{option} needs three joint names, got {value!r}")
     mapping = JointMapping(topic, names["--active-joints"], names["--passive-joints"])
+    stream = measurements(log, mapping)  # the log first: the error a user meets first
+    monitor_config = load_monitor_config(config)
+    require_model_files(models, monitor_config)
     monitor = ContactMonitor.from_files(
         load_robot(robot, "model"), load_stack(stack), models, monitor_config
     )
     t0 = time.perf_counter()
-    decisions = replay(monitor, measurements(log, mapping))
+    decisions = replay(monitor, stream)
     seconds = time.perf_counter() - t0
     stem = log.stem
     decisions.write_parquet(out / f"{stem}_replay.parquet")

@@ -105,6 +105,28 @@ def detection_table(
     )
 
 
+def detection_line(row) -> str:
+    """One row of :func:`detection_summary` (by ``contact_type``) as one line of text.
+
+    Parameters
+    ----------
+    row : mapping
+        The row.
+
+    Returns
+    -------
+    str
+        The counts and the delays, in ms.
+    """
+    return (
+        f"detection, {row['contact_type']}: {row['detected']} of {row['contacts']} detected, "
+        f"{row['missed']} missed of {row['crossed']} whose true wrench stayed above the "
+        f"threshold; from that crossing median {1e3 * row['from_crossing_p50']:.0f} ms, p95 "
+        f"{1e3 * row['from_crossing_p95']:.0f} ms; from the first touch median "
+        f"{1e3 * row['from_contact_p50']:.0f} ms"
+    )
+
+
 def detection_summary(table: pd.DataFrame, by: str | list[str]) -> pd.DataFrame:
     """:func:`detection_table` per group, and over all contacts.
 

@@ -33,6 +33,9 @@ from prcontact.monitor.monitor import ContactMonitor, Decision, MonitorReason
 AXES = ("x", "y", "phi")
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first bytes of every MCAP file (its specification)
+
+
 class ReplayError(PrcontactError, ValueError):
     """A log or bag cannot be replayed (missing columns, topics or joints)."""
 
@@ -196,19 +199,26 @@ def parquet_measurements(path: str | Path) -> Iterator[Measurement]:
     Raises
     ------
     ReplayError
-        If the file lacks a column.
+        If the file is not a Parquet file or lacks a column (here, before the first
+        measurement is asked for).
     """
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     columns = ["t", *(f"{v}_{i}" for v in ("qa", "qp", "tau_meas") for i in (1, 2, 3))]
-    present = set(pq.read_schema(path).names)
+    try:
+        present = set(pq.read_schema(path).names)
+    except (pa.ArrowException, OSError) as e:
+        raise ReplayError(f"{path}: not a Parquet file ({e})") from e
     missing = [c for c in columns if c not in present]
     if missing:
         raise ReplayError(f"{path}: not a measurement log, it lacks the columns {missing}")
     table = pq.read_table(path, columns=columns)
     values = np.column_stack([table.column(c).to_numpy().astype(float) for c in columns])
-    for row in values:
-        yield Measurement(float(row[0]), row[1:4].copy(), row[4:7].copy(), row[7:10].copy())
+    return (
+        Measurement(float(row[0]), row[1:4].copy(), row[4:7].copy(), row[7:10].copy())
+        for row in values
+    )
 
 
 def mcap_measurements(
@@ -294,7 +304,7 @@ def measurements(path: str | Path, mapping: JointMapping | None = None):
     Raises
     ------
     ReplayError
-        For a missing file or another suffix.
+        For a missing file, another suffix, or a file that is not what its suffix says.
     """
     path = Path(path)
     if not path.is_file():
@@ -302,6 +312,9 @@ def measurements(path: str | Path, mapping: JointMapping | None = None):
     if path.suffix == ".parquet":
         return parquet_measurements(path)
     if path.suffix == ".mcap":
+        with path.open("rb") as f:
+            if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise ReplayError(f"{path}: not an MCAP file (it does not start as one)")
         return mcap_measurements(path, mapping)
     raise ReplayError(f"{path}: replay reads .parquet logs and .mcap bags, not {path.suffix!r}")
 

@@ -41,6 +41,7 @@ import pandas as pd
 from sklearn.base import clone
 
 from prcontact.control.config import ReactionConfig
+from prcontact.data.detection import detection_summary, detection_table
 from prcontact.data.results import ResultFolder
 from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset, package_versions
@@ -333,6 +334,7 @@ def evaluate(
     n_boot: int = 200,
     models: str | Path | None = None,
     progress: bool = True,
+    detection_threshold: tuple[float, float, float] | None = None,
 ) -> dict:
     """Leave-one-configuration-out evaluation, or the scores of trained model files on
     another dataset; danger labels and ``p_th`` sweeps.
@@ -359,6 +361,10 @@ def evaluate(
         they were trained on this very dataset (then the figures are not held out).
     progress : bool
         Show a progress bar over the training's two pools and the analyses.
+    detection_threshold : tuple of float, optional
+        The stack's detection threshold ``eps``: ``evaluation.json`` then says how soon
+        the dataset's contacts were detected, per contact type (``detection``:
+        :func:`prcontact.data.detection.detection_summary`).
 
     Returns
     -------
@@ -475,6 +481,10 @@ def evaluate(
         },
         "packages": package_versions(),
     }
+    if detection_threshold is not None:
+        detected = detection_table(data.events, data.samples, detection_threshold)
+        by_type = detection_summary(detected, "contact_type")
+        summary["detection"] = json.loads(by_type.to_json(orient="records"))
     if curve is not None:
         summary["learning_curve"] = configurations_needed(curve, TARGET_EPS)
     if ablation is not None:

@@ -99,6 +99,7 @@ def reproduce(
         )
     stage("robot at home and example scenarios")
 
+    from prcontact.data.detection import detection_line
     from prcontact.data.store import load_dataset
     from prcontact.report.dataset_figures import counts, save_summary_figure
     from prcontact.sim.realism import realism
@@ -112,13 +113,7 @@ def reproduce(
     write_json(out / "campaign" / "realism.json", figures)
     detection = write_detection(data, bench_config.stack.detection.threshold, out / "campaign")
     for _, row in detection.iterrows():
-        echo(
-            f"detection, {row['contact_type']}: {row['detected']} of {row['contacts']} "
-            f"detected, {row['missed']} missed of {row['crossed']} whose true wrench stayed "
-            f"above the threshold; from that crossing median "
-            f"{1e3 * row['from_crossing_p50']:.0f} ms, p95 {1e3 * row['from_crossing_p95']:.0f} "
-            f"ms; from the first touch median {1e3 * row['from_contact_p50']:.0f} ms"
-        )
+        echo(detection_line(row))
     echo(
         f"campaign: {manifest['tables']['events']['rows']} events, "
         f"{int(data.events['n_detected_samples'].sum())} detected samples in contact, "
@@ -143,6 +138,7 @@ def reproduce(
         training,
         out / "evaluation",
         reactions,
+        detection_threshold=bench_config.stack.detection.threshold,
     )
     for name, acc in summary["accuracy"].items():
         echo(
