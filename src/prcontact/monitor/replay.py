@@ -191,9 +191,9 @@ def parquet_measurements(path: str | Path) -> Iterator[Measurement]:
         A log of ``prcontact simulate-one`` (or any Parquet file with ``t``, ``qa_1`` ..
         ``qa_3``, ``qp_1`` .. ``qp_3``, ``tau_meas_1`` .. ``tau_meas_3``).
 
-    Yields
-    ------
-    Measurement
+    Returns
+    -------
+    iterator of Measurement
         One per row, in the file's order.
 
     Raises
