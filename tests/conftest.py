@@ -1,4 +1,4 @@
-"""Shared fixtures: the IMES robot of ROBOT.md, a strongly asymmetric robot, and one quick
+"""Shared fixtures: the IMES robot of docs/sources.md, a strongly asymmetric robot, and one quick
 reproduction of the whole pipeline for the tests that read its results."""
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def imes() -> RobotModel:
     return RobotModel(load_robot(IMES_TOML, "model"))
 
 
-# Poses of the experiments' workspace (ROBOT.md): |[x, y]| <= 0.3 m, |phi| <= 25 deg.
+# Poses of the experiments' workspace (docs/sources.md): |[x, y]| <= 0.3 m, |phi| <= 25 deg.
 poses = st.tuples(st.floats(0.0, 0.3), st.floats(-math.pi, math.pi), st.floats(-25.0, 25.0)).map(
     lambda t: np.array([t[0] * math.cos(t[1]), t[0] * math.sin(t[1]), math.radians(t[2])])
 )

@@ -131,7 +131,7 @@ def test_a_spread_of_a_whole_value_is_refused():
 
 
 def test_measured_torques_miss_the_applied_ones_by_the_published_rmse(sets):
-    # ROBOT.md: the torque constant of the direct drives is identified with an RMSE of
+    # docs/sources.md: the torque constant of the direct drives is identified with an RMSE of
     # 1.1 N m, so the torque a real robot measures from its currents is off by that much
     model, plant = sets
     bench = BenchConfig()

@@ -21,7 +21,7 @@ def fd(f, x, direction):
 
 
 def test_mass_matrix_check_value_at_home(imes):
-    # ROBOT.md: M_x(0) with the measured geometry, within about 0.5 %
+    # docs/sources.md: M_x(0) with the measured geometry, within about 0.5 %
     expected = np.array([[3.916, -0.036, 0.008], [-0.036, 3.897, -0.008], [0.008, -0.008, 0.0517]])
     M = imes.mass_matrix(np.zeros(3))
     np.testing.assert_allclose(np.diag(M), np.diag(expected), rtol=0.005)
@@ -30,7 +30,7 @@ def test_mass_matrix_check_value_at_home(imes):
 
 
 def test_leg_mass_matrix_has_the_published_base_parameters():
-    # ROBOT.md: p1 = 0.6054, p2 = 0.0966, p3 = 0.1357 (kg m^2), leg matrix
+    # docs/sources.md: p1 = 0.6054, p2 = 0.0966, p3 = 0.1357 (kg m^2), leg matrix
     # [[p1 + 2 p3 cos qp, p2 + p3 cos qp], [p2 + p3 cos qp, p2]]
     model = RobotModel(symmetric_robot())
     for x in ([0.0, 0.0, 0.0], [0.12, -0.2, 0.3]):

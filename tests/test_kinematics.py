@@ -24,7 +24,7 @@ def fd(f, x, direction):
 
 
 def test_inverse_kinematics_check_values_at_home(imes):
-    # ROBOT.md: measured base joints and identified link lengths at x = 0
+    # docs/sources.md: measured base joints and identified link lengths at x = 0
     angles = imes.inverse_kinematics(np.zeros(3))
     np.testing.assert_allclose(np.rad2deg(angles.qa), [25.5184, 25.9632, 24.3787], atol=1e-4)
     np.testing.assert_allclose(np.rad2deg(angles.qp), [122.3049, 121.7747, 124.6086], atol=1e-4)

@@ -1,4 +1,5 @@
-"""Configuration of the robot-side stack (ROBOT.md: control, observer, detection, reactions)."""
+"""Configuration of the robot-side stack: control, observer, detection, reactions (the
+published values: docs/sources.md)."""
 
 from __future__ import annotations
 

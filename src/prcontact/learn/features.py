@@ -115,7 +115,7 @@ def line_of_action_distances(
 ) -> np.ndarray:
     """Distances of the force's line of action from the three coupling points.
 
-    ROBOT.md: ``u = f / |f|``, the closest point of the line to the platform origin
+    docs/sources.md: ``u = f / |f|``, the closest point of the line to the platform origin
     ``r0 = [x, y] + M_z [F_y, -F_x] / (F_x^2 + F_y^2)``, ``d_i = |(C_i - r0) x u|``.
 
     Parameters

@@ -185,7 +185,7 @@ def network_forward(x, params, layout, work, out):
 
 @kernel("void", "f8[:]", "f8[:]", "f8[:, :]", "f8[:]")
 def line_of_action_distances(F, x, coupling, out):
-    """Distances of the force's line of action from the three coupling points (ROBOT.md),
+    """Distances of the force's line of action from the three coupling points (docs/sources.md),
     as :func:`prcontact.learn.features.line_of_action_distances` for one sample.
 
     ``coupling`` holds the coupling points in the platform frame, (3, 2).

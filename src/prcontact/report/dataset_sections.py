@@ -103,7 +103,7 @@ def _realism(data) -> list[_Block]:
             "p",
             "The observer's error `F_ext_hat - F_ext_true` over the dataset. On the real "
             "robot the authors report an observer error of about 5 N and a torque constant "
-            "identified with an RMSE of 1.1 N m (ROBOT.md); the bench's drives are set to "
+            "identified with an RMSE of 1.1 N m (docs/sources.md); the bench's drives are set to "
             "that RMSE, and each run draws its own masses, friction, stiction, cogging and "
             "sensor noise around the plant (`configs/bench.toml`, `[randomization]`).",
         ),

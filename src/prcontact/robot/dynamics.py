@@ -1,7 +1,7 @@
 """Operational-space dynamics of the planar 3-RRR by the subsystem method, batched (numpy).
 
 The robot is cut at the (massless) coupling joints into three serial 2-link legs and the
-free platform (seed paper section 2.2, ROBOT.md). With ``G_i`` the map from ``xdot`` to the
+free platform (seed paper section 2.2, docs/sources.md). With ``G_i`` the map from ``xdot`` to the
 leg's joint rates (:mod:`prcontact.robot.kinematics`)::
 
     M_x = M_P + sum_i G_i^T M_i G_i
@@ -22,7 +22,7 @@ frames) and inertias ``I1, I2`` about them, in the coordinates ``[qa, qp]``::
     C_i    = a'(qp) [[qp', qa' + qp'], [-qa', 0]]
 
 (with ``s1y = s2y = 0`` these are the base parameters ``p1 = K1 + K2``, ``p2 = K2``,
-``p3 cos qp = a`` of ROBOT.md). The platform, centre of mass ``s_P`` from ``P``::
+``p3 cos qp = a`` of docs/sources.md). The platform, centre of mass ``s_P`` from ``P``::
 
     M_P = [[m I, m S R s_P], [(m S R s_P)^T, I_P + m |s_P|^2]],
     C_P = [[0, 0, -m phi' (R s_P)_x], [0, 0, -m phi' (R s_P)_y], [0, 0, 0]]

@@ -3,14 +3,14 @@
 This is the batched path for offline work and the reference for the lean single-pose
 path in :mod:`prcontact.robot.realtime`; both implement the same equations:
 
-- inverse kinematics in closed form per leg (seed paper section 2.1, ROBOT.md);
+- inverse kinematics in closed form per leg (seed paper section 2.1, docs/sources.md);
 - joint rates of leg i from the platform twist, ``[qa_i', qp_i'] = G_i xdot`` with
   ``G_i = J_leg,i^-1 [[1, 0, -(R b_i)_y], [0, 1, (R b_i)_x]]`` and the serial leg Jacobian
   ``J_leg,i = [l1 u'(theta1) + l2 u'(theta2), l2 u'(theta2)]``; the rows of ``G_i`` stacked
   with ``qc' = phi' - qa' - qp'`` give ``J_q,x``; its ``qa`` rows give ``J_qa,x`` and
   ``J_x,qa = J_qa,x^-1`` (identical to ``-(d delta_red/dx)^-1 d delta_red/dqa``);
 - forward kinematics by Newton-Raphson on the reduced constraints
-  ``delta_red,i = |C_i(x) - E_i(qa_i)|^2 - l2_i^2`` (ROBOT.md).
+  ``delta_red,i = |C_i(x) - E_i(qa_i)|^2 - l2_i^2`` (docs/sources.md).
 
 Arrays of poses have shape ``(..., 3)``; a single pose of shape ``(3,)`` works too.
 """

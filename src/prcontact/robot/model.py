@@ -36,7 +36,7 @@ class RobotModel:
     params : RobotParameters
         The robot.
     fk_max_iterations : int
-        Most Newton-Raphson iterations of the forward kinematics (ROBOT.md: 10).
+        Most Newton-Raphson iterations of the forward kinematics (docs/sources.md: 10).
     fk_tolerance : float
         Loop-closure tolerance of the forward kinematics (m).
     singular_tolerance : float

@@ -219,7 +219,7 @@ def symmetric_robot(
 ) -> RobotParameters:
     """Build a symmetric 3-RRR with base joints ``B_i = r_b [sin psi_i, -cos psi_i]``.
 
-    The defaults are the nominal IMES robot of ROBOT.md: masses 2.272 / 0.75 / 0.642 kg,
+    The defaults are the nominal IMES robot of docs/sources.md: masses 2.272 / 0.75 / 0.642 kg,
     centres of mass 0.29 m and 0.311 m along the links, rod and disc inertias.
 
     Parameters

@@ -69,7 +69,7 @@ class DriveConfig:
     """Direct drives: torque by motor current, so the applied torque is not the measured one.
 
     The real torque constant is identified only to about 6.1 N m/A with an RMSE of 1.1 N m
-    (ROBOT.md): the plant applies ``(1 + e_i) tau_cmd + cogging(qa)`` while the robot
+    (docs/sources.md): the plant applies ``(1 + e_i) tau_cmd + cogging(qa)`` while the robot
     measures ``tau_cmd + noise``. The defaults make the measured torque's RMS error over
     campaign motions that RMSE (1.08 N m when they were set); with them the observer's
     error in free motion peaks at about the 5 N published for the real robot.

@@ -199,7 +199,7 @@ def _contact_wrench(
     xaxis,
 ):
     """The body parts' wrench on the robot over the step just taken, ``F = G^T J_c^T f_c``
-    (PLANT.md), into the state's ``_F_contact``; returns the model status of ``G`` (0 OK).
+    (docs/bench.md), into the state's ``_F_contact``; returns the model status of ``G`` (0 OK).
 
     ``J_c^T f_c`` is summed over the contact sensors' points: a point force on a robot
     body acts on each joint between it and the world, a hinge by its moment about the
