@@ -16,16 +16,14 @@ from importlib import resources
 import matplotlib.pyplot as plt
 import numpy as np
 
-from prcontact.robot import load_robot_sets
-from prcontact.sim.bench import policy_for, run_scenario, summarize
-from prcontact.sim.config import load_bench
-from prcontact.sim.scenario import load_scenario
+import prcontact
+from prcontact.sim.bench import policy_for, summarize
 
 configs = resources.files("prcontact") / "configs"
-scenario, reaction = load_scenario(configs / "scenarios" / "clamping_chain1.toml")
-sets = load_robot_sets(configs / "imes_3rrr.toml")
-bench = load_bench(configs / "bench.toml")
-log = run_scenario(
+scenario, reaction = prcontact.load_scenario(configs / "scenarios" / "clamping_chain1.toml")
+sets = prcontact.load_robot_sets(configs / "imes_3rrr.toml")
+bench = prcontact.load_bench(configs / "bench.toml")
+log = prcontact.run_scenario(
     scenario, sets["model"], sets["plant"], bench, policy_for(reaction, bench.stack.dt)
 )
 summary = summarize(log)
