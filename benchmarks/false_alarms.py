@@ -13,6 +13,13 @@ observer and the threshold ``eps`` of ``configs/stack.toml``) and for that thres
 scaled, the detections per hour (each rising edge of ``|F_ext_hat,i| > eps_i`` is one
 false alarm), the share of ticks flagged, the hard-limit ticks, and the largest
 ``|F_ext_hat|`` per axis seen in free motion; and the speeds the motions reached.
+
+With a campaign (``--campaign DIR``, default ``results/campaign`` where it exists), each
+scaled threshold's price in delay too: when the robot would have detected the campaign's
+contacts on its logged ``F_ext_hat`` (:func:`prcontact.data.detection.delays_at_threshold`;
+the stack's own threshold reproduces the campaign's detections), from the true wrench's
+sustained crossing of the stack's ``eps`` and from the first touch, and the contacts
+missed within the log: the trade-off between false alarms and delay.
 """
 
 from __future__ import annotations
@@ -84,6 +91,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=int, default=60, help="simulated minutes (runs)")
     parser.add_argument("--jobs", type=int, default=-1, help="worker processes (-1: all)")
+    parser.add_argument(
+        "--campaign", type=Path, default=ROOT / "results" / "campaign", help="its delays"
+    )
     args = parser.parse_args()
     eps = np.array(load_bench(CONFIGS / "bench.toml").stack.detection.threshold)
     t0 = time.perf_counter()
@@ -130,6 +140,43 @@ def main() -> None:
         f"  largest |F_ext_hat| in free motion: {largest[0]:.1f} N, {largest[1]:.1f} N, "
         f"{largest[2]:.2f} N m (p99.9 {p999[0]:.1f} N, {p999[1]:.1f} N, {p999[2]:.2f} N m)"
     )
+    if (args.campaign / "manifest.json").is_file():
+        delays(args.campaign, eps)
+
+
+def delays(campaign: Path, eps: np.ndarray) -> None:
+    """Each scaled threshold's detection delays on a campaign's logs."""
+    from prcontact.data.detection import delays_at_threshold
+    from prcontact.data.store import load_dataset
+
+    data = load_dataset(campaign)
+    events = data.events
+    own = delays_at_threshold(events, data.samples, eps, eps)["t_detection"]
+    logged = events.set_index("event_id")["t_detection"].where(
+        events.set_index("event_id")["detected"]
+    )
+    same = np.isclose(own, logged, rtol=0, atol=1e-9) | (own.isna() & logged.isna())
+    print(
+        f"detection delays on {campaign} ({len(events)} runs), from the logged F_ext_hat; "
+        f"the stack's threshold reproduces {int(same.sum())} of {len(events)} logged "
+        "detections; delays from the true wrench's sustained crossing of eps (and from "
+        "the first touch), median / p95, ms:"
+    )
+    for scale in SCALES:
+        table = delays_at_threshold(events, data.samples, scale * eps, eps)
+        parts = []
+        for kind, g in table.groupby("contact_type"):
+            crossed = g["from_crossing"].dropna()
+            touched = g["from_contact"].dropna()
+            parts.append(
+                f"{kind} {1e3 * crossed.median():.0f} / {1e3 * crossed.quantile(0.95):.0f} "
+                f"({1e3 * touched.median():.0f}), missed {int(g['missed'].sum())}"
+            )
+        print(
+            f"  eps x {scale:<4}: "
+            + "; ".join(parts)
+            + f"; before the first touch {int(table['before_touch'].sum())}"
+        )
 
 
 if __name__ == "__main__":

@@ -105,6 +105,69 @@ def detection_table(
     )
 
 
+F_EXT_HAT = ("F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi")
+
+
+def delays_at_threshold(
+    events: pd.DataFrame,
+    samples: pd.DataFrame,
+    threshold,
+    reference,
+    hold: float = SUSTAINED,
+) -> pd.DataFrame:
+    """When the robot would have detected each contact with another threshold on its
+    own logged estimate ``F_ext_hat``, against a fixed reference.
+
+    A campaign's robot does not react to a detection (its branches do), so until the
+    log ends (``recording.window`` after the stack's own detection) the logged
+    ``F_ext_hat`` is what the robot would have estimated whatever its threshold: the
+    first tick where some ``|F_ext_hat,i|`` is above ``threshold`` is that threshold's
+    detection, as the stack's rule decides it. A later one is beyond the log.
+
+    Parameters
+    ----------
+    events, samples : pandas.DataFrame
+        A dataset's tables.
+    threshold : sequence of float
+        The threshold tried (N, N, N m).
+    reference : sequence of float
+        The threshold of the true wrench's sustained crossing the delays are counted
+        from (the stack's ``eps``, for one reference across thresholds).
+    hold : float
+        :data:`SUSTAINED`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by ``event_id``: ``contact_type``, ``t_detection`` (NaN: none within the
+        log), ``before_touch`` (a detection before the first contact: an alarm of free
+        motion), ``from_crossing``, ``from_contact`` (s) and ``missed`` (crossed, none
+        within the log).
+    """
+    rows = {}
+    for event, g in samples.groupby("event_id", sort=False):
+        t = g["t"].to_numpy()
+        rows[event] = (
+            sustained_crossing(t, g[list(F_EXT_HAT)].to_numpy(), threshold, 0.0),
+            sustained_crossing(t, g[list(F_EXT_TRUE)].to_numpy(), reference, hold),
+        )
+    e = events.set_index("event_id")
+    found = np.array([rows.get(k, (np.nan, np.nan)) for k in e.index]).reshape(-1, 2)
+    t_detection, t_crossing = found[:, 0], found[:, 1]
+    before = t_detection < e["t_first_contact"].to_numpy(dtype=float)
+    return pd.DataFrame(
+        {
+            "contact_type": e["contact_type"].to_numpy(),
+            "t_detection": t_detection,
+            "before_touch": before,
+            "from_crossing": t_detection - t_crossing,
+            "from_contact": t_detection - e["t_first_contact"].to_numpy(dtype=float),
+            "missed": np.isfinite(t_crossing) & ~np.isfinite(t_detection),
+        },
+        index=e.index,
+    )
+
+
 def detection_line(row) -> str:
     """One row of :func:`detection_summary` (by ``contact_type``) as one line of text.
 
