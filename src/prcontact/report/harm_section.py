@@ -60,12 +60,17 @@ def expected_harm_blocks(compare_dir: Path) -> list[_Block]:
             "ones (the Bayes decision of R_opt - price x R_harm: tuning the price tunes the "
             "budget); where every reaction costs more than none, it waits, and falls back "
             "at the deadline. It learns how often each reaction harms each class from the "
-            "danger labels of samples: the tuned and certified points from the training "
-            "blocks' samples only (certified: half of their events learn the table, the "
-            "other half certify the price), the fronts in hindsight from the held-out "
-            "samples themselves. The table it runs with on the "
-            "robot (compare/monitor_expected_harm.toml), learned from every sample of the "
-            "data, a reaction harmful where any definition of danger says so:",
+            "danger labels of samples"
+            + (
+                ": the tuned and certified points from the training blocks' samples only "
+                "(certified: half of their events learn the table, the other half certify "
+                "the price), the fronts in hindsight from the held-out samples themselves"
+                if results.has("comparison")
+                else ""
+            )
+            + ". The table it runs with on the robot (compare/monitor_expected_harm.toml), "
+            "learned from every sample of the data, a reaction harmful where any definition "
+            "of danger says so:",
         ),
         _Block(
             "table",
