@@ -18,13 +18,15 @@ UV := $(BIN)/uv pip install --quiet --python $(BIN)/python
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
+
+$(BIN)/uv: | $(BIN)/python
 	$(BIN)/python -m pip install --quiet "uv>=0.9,<1"
 
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
+$(VENV)/.installed: pyproject.toml | $(BIN)/uv
 	$(UV) -e ".[all]"
 	touch $@
 
-$(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
+$(VENV)/.installed-dev: pyproject.toml | $(BIN)/uv
 	$(UV) -e ".[dev]"
 	touch $@ $(VENV)/.installed
 
@@ -34,7 +36,7 @@ $(VENV)/.kernels: $(KERNEL_SOURCES) | $(VENV)/.installed
 
 kernels: $(VENV)/.kernels
 
-$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/uv
 	$(UV) -e ".[all,docs]"
 	touch $@ $(VENV)/.installed
 
