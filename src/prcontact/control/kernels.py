@@ -550,6 +550,7 @@ def reaction_goal(legs, x, F, J, xd_d, action, chain, g, goal):
     checks = int(g[_CHECKS])
     pose = np.empty(3)
     fraction = 0.0
+    goal[:] = x  # where no part of the motion is feasible
     for k in range(checks):  # (0, 1] ascending, as numpy.linspace makes them
         f = (checks - 1 - k) * (-1.0 / checks) + 1.0
         if action == GOAL_RETRACTION:
@@ -568,19 +569,5 @@ def reaction_goal(legs, x, F, J, xd_d, action, chain, g, goal):
         if not _pose_feasible(legs, pose[0], pose[1], pose[2], g):
             break  # the path is feasible up to its first infeasible check
         fraction = f
-    if fraction <= 0.0:
-        goal[:] = x
-    elif action == GOAL_RETRACTION:
-        for i in range(3):
-            goal[i] = x[i] + fraction * step[i]
-    else:
-        _opening_pose(
-            legs,
-            x,
-            chain,
-            start[0] + fraction * dq[0],
-            start[1] + fraction * dq[1],
-            g[_KEEP_POSITION] != 0.0,
-            goal,
-        )
+        goal[:] = pose  # the goal: the last feasible check
     return fraction
