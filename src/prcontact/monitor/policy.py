@@ -442,11 +442,8 @@ class ExpectedHarmPolicy:
         # as least_cost_reactions: costs within TIE of the least are ties, the first wins
         best = next(r for r, c in enumerate(costs) if c <= least + TIE) if least < -TIE else -1
         self.cost_ = least if best >= 0 else 0.0
-        if best < 0:
-            return Action.NONE, -1
-        if best == 0:
-            return Action.RETRACTION, -1
-        return Action.STRUCTURE_OPENING, best - 1
+        # CLASS_REACTIONS is the start of OUTCOME_REACTIONS: the same indices
+        return (Action.NONE, -1) if best < 0 else _action_of(best)
 
     # --- a whole table at once (offline evaluation) ----------------------------------------
 
@@ -484,12 +481,7 @@ class ExpectedHarmPolicy:
         """
         p_chain = np.column_stack([np.asarray(X[c], dtype=float) for c in P_CHAIN])
         best = least_cost_reactions(self.score(X), p_chain, self.harm, [self.price])[:, 0]
-        action = np.select(
-            [best == 0, best > 0],
-            [int(Action.RETRACTION), int(Action.STRUCTURE_OPENING)],
-            default=int(Action.NONE),
-        )
-        return action, np.where(best > 0, best - 1, -1)
+        return choice_actions(best)  # indices into CLASS_REACTIONS, OUTCOME_REACTIONS' start
 
 
 def least_cost_reactions(
