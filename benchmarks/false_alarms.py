@@ -151,10 +151,10 @@ def delays(campaign: Path, eps: np.ndarray) -> None:
 
     data = load_dataset(campaign)
     events = data.events
-    own = delays_at_threshold(events, data.samples, eps, eps)["t_detection"]
-    logged = events.set_index("event_id")["t_detection"].where(
-        events.set_index("event_id")["detected"]
-    )
+    tables = {s: delays_at_threshold(events, data.samples, s * eps, eps) for s in SCALES}
+    own = tables[1.0]["t_detection"]
+    logged = events.set_index("event_id")
+    logged = logged["t_detection"].where(logged["detected"])
     same = np.isclose(own, logged, rtol=0, atol=1e-9) | (own.isna() & logged.isna())
     print(
         f"detection delays on {campaign} ({len(events)} runs), from the logged F_ext_hat; "
@@ -162,8 +162,7 @@ def delays(campaign: Path, eps: np.ndarray) -> None:
         "detections; delays from the true wrench's sustained crossing of eps (and from "
         "the first touch), median / p95, ms:"
     )
-    for scale in SCALES:
-        table = delays_at_threshold(events, data.samples, scale * eps, eps)
+    for scale, table in tables.items():
         parts = []
         for kind, g in table.groupby("contact_type"):
             crossed = g["from_crossing"].dropna()

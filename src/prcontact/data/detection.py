@@ -78,14 +78,8 @@ def detection_table(
         robot detected before the crossing was sustained), ``from_contact`` (first touch
         -> detection, s) and ``missed`` (crossed, never detected).
     """
-    crossing = {
-        event: sustained_crossing(
-            g["t"].to_numpy(), g[list(F_EXT_TRUE)].to_numpy(), threshold, hold
-        )
-        for event, g in samples.groupby("event_id", sort=False)
-    }
     e = events.set_index("event_id")
-    t_crossing = e.index.map(lambda k: crossing.get(k, np.nan)).to_numpy(dtype=float)
+    t_crossing = _crossings(e.index, samples, F_EXT_TRUE, threshold, hold)
     detected = e["detected"].astype(bool).to_numpy()
     t_detection = np.where(detected, e["t_detection"].to_numpy(dtype=float), np.nan)
     return pd.DataFrame(
@@ -106,6 +100,16 @@ def detection_table(
 
 
 F_EXT_HAT = ("F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi")
+
+
+def _crossings(event_ids, samples, columns, threshold, hold) -> np.ndarray:
+    """:func:`sustained_crossing` of ``columns`` per event of ``event_ids`` (NaN for an
+    event without samples)."""
+    found = {
+        event: sustained_crossing(g["t"].to_numpy(), g[list(columns)].to_numpy(), threshold, hold)
+        for event, g in samples.groupby("event_id", sort=False)
+    }
+    return np.array([found.get(k, np.nan) for k in event_ids], dtype=float)
 
 
 def delays_at_threshold(
@@ -144,16 +148,9 @@ def delays_at_threshold(
         motion), ``from_crossing``, ``from_contact`` (s) and ``missed`` (crossed, none
         within the log).
     """
-    rows = {}
-    for event, g in samples.groupby("event_id", sort=False):
-        t = g["t"].to_numpy()
-        rows[event] = (
-            sustained_crossing(t, g[list(F_EXT_HAT)].to_numpy(), threshold, 0.0),
-            sustained_crossing(t, g[list(F_EXT_TRUE)].to_numpy(), reference, hold),
-        )
     e = events.set_index("event_id")
-    found = np.array([rows.get(k, (np.nan, np.nan)) for k in e.index]).reshape(-1, 2)
-    t_detection, t_crossing = found[:, 0], found[:, 1]
+    t_detection = _crossings(e.index, samples, F_EXT_HAT, threshold, 0.0)
+    t_crossing = _crossings(e.index, samples, F_EXT_TRUE, reference, hold)
     before = t_detection < e["t_first_contact"].to_numpy(dtype=float)
     return pd.DataFrame(
         {
