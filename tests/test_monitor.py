@@ -785,7 +785,7 @@ def test_a_non_finite_observer_state_falls_back(sets, models, stream):
     monitor = monitor_for(sets, models)
     for m in stream[:3]:
         monitor.step(m)
-    monitor.stack._integral[:] = np.nan  # the observer's state corrupted
+    monitor.stack._p_hat[:] = np.nan  # the observer's state corrupted
     d = monitor.step(stream[3])
     assert d.reason == MonitorReason.NON_FINITE and "observer" in d.detail
 

@@ -23,6 +23,7 @@ import importlib
 import os
 import sys
 from collections.abc import Callable
+from functools import cache
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
@@ -89,14 +90,27 @@ def kernel(*types: str) -> Callable[[Callable], Callable]:
     def decorate(fn: Callable) -> Callable:
         if BUILT is not None:
             return getattr(BUILT, fn.__name__) if signature else fn
-        from numba import njit
+        from numba import config, njit
 
+        # numba checks a cached function against its own file only, so a kernel that
+        # calls one of another file would keep the old callee: one cache per build
+        config.CACHE_DIR = str(_jit_cache())
         dispatcher = njit(cache=True)(fn)
         if signature:
             REGISTRY.append((fn.__name__, signature, dispatcher))
         return dispatcher
 
     return decorate
+
+
+@cache
+def _jit_cache() -> Path:
+    """numba's on-disk cache for these sources: under ``NUMBA_CACHE_DIR`` if set, else
+    the user's cache directory, in a folder named by :func:`source_hash`."""
+    home = os.environ.get("NUMBA_CACHE_DIR") or (
+        Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "prcontact"
+    )
+    return Path(home) / f"numba-{source_hash()}"
 
 
 def build(output_dir: Path = PACKAGE) -> Path:

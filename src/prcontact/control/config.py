@@ -37,19 +37,103 @@ class ImpedanceConfig:
             raise ConfigError("impedance.damping_ratio must be >= 0")
 
 
+OBSERVERS = ("momentum", "kalman", "sliding_mode")
+"""The external-wrench observers of the stack, by ``[observer] kind``."""
+
+
 @dataclass(frozen=True)
-class ObserverConfig:
-    """Generalized-momentum observer in platform coordinates.
+class KalmanObserverConfig:
+    """A Kalman filter on the generalized momentum, the external wrench a random walk
+    (Wahrburg et al. 2018; compared on this robot in ICRA 2023: docs/sources.md).
+
+    Per axis the state is ``[p, F_ext]``: ``p`` moves with the platform force
+    ``J_qa,x^T tau_a - beta + F_ext`` and is measured as ``M_x xd``. The stack runs the
+    steady-state gains of these noises (:func:`~prcontact.control.observers.kalman_gains`).
 
     Parameters
     ----------
-    gain : tuple of float
-        ``K_o`` diagonal (1/s): ``1 / 50 ms`` on every axis in the seed.
+    input_noise : tuple of float
+        Standard deviation of the platform force from the measured torques, per tick
+        (N, N, N m): the torque noise mapped to the platform.
+    force_noise : tuple of float
+        Random-walk intensity of ``F_ext`` (N/sqrt(s), N m/sqrt(s)): how fast a contact's
+        force is expected to change. Higher is faster and noisier.
+    momentum_noise : tuple of float
+        Standard deviation of the momentum ``M_x xd`` from the filtered encoder rates
+        (N s, N m s).
     """
 
-    gain: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    input_noise: tuple[float, float, float] = (4.0, 4.0, 0.4)
+    force_noise: tuple[float, float, float] = (2000.0, 2000.0, 200.0)
+    momentum_noise: tuple[float, float, float] = (0.002, 0.002, 0.0002)
 
     def __post_init__(self) -> None:
+        for name in ("input_noise", "force_noise", "momentum_noise"):
+            _all_positive("observer.kalman", name, getattr(self, name))
+
+
+@dataclass(frozen=True)
+class SlidingModeObserverConfig:
+    """A second-order sliding-mode (super-twisting) observer on the generalized momentum
+    with linear terms (Garofalo et al. 2019; compared on this robot in ICRA 2023:
+    docs/sources.md).
+
+    With ``e = M_x xd - p_hat``: ``dp_hat/dt = J_qa,x^T tau_a - beta + F_hat + T_1
+    sqrt|e| sgn(e) + S_1 e`` and ``dF_hat/dt = T_2 sgn(e) + S_2 e``. The linear part is a
+    critically damped second order of ``bandwidth`` (``S_1 = 2 omega``, ``S_2 =
+    omega^2``); the super-twisting part has Levant's gains for a wrench whose rate is at
+    most ``force_rate_bound`` (``T_2 = 1.1 L``, ``T_1 = 1.5 sqrt(L)``).
+
+    Parameters
+    ----------
+    bandwidth : tuple of float
+        ``omega`` (rad/s).
+    force_rate_bound : tuple of float
+        ``L`` (N/s, N m/s): the super-twisting part tracks a wrench changing this fast in
+        finite time; 0 leaves the linear observer.
+    """
+
+    bandwidth: tuple[float, float, float] = (60.0, 60.0, 60.0)
+    force_rate_bound: tuple[float, float, float] = (200.0, 200.0, 20.0)
+
+    def __post_init__(self) -> None:
+        _all_positive("observer.sliding_mode", "bandwidth", self.bandwidth)
+        if not all(math.isfinite(v) and v >= 0.0 for v in self.force_rate_bound):
+            raise ConfigError(
+                f"observer.sliding_mode.force_rate_bound = {list(self.force_rate_bound)} "
+                "must all be >= 0"
+            )
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """The observer of the external wrench in platform coordinates, from encoders and
+    motor torques.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`OBSERVERS`: ``"momentum"``, the generalized-momentum observer of
+        the seed (first order); ``"kalman"`` (:class:`KalmanObserverConfig`);
+        ``"sliding_mode"`` (:class:`SlidingModeObserverConfig`).
+    gain : tuple of float
+        The momentum observer's ``K_o`` diagonal (1/s): ``1 / 50 ms`` on every axis in
+        the seed.
+    kalman, sliding_mode : dataclass
+        The other observers' settings (used with their ``kind``).
+    """
+
+    kind: str = "momentum"
+    gain: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    kalman: KalmanObserverConfig = field(default_factory=KalmanObserverConfig)
+    sliding_mode: SlidingModeObserverConfig = field(default_factory=SlidingModeObserverConfig)
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBSERVERS:
+            raise ConfigError(
+                f"observer.kind = {self.kind!r} is not an observer; choose one of "
+                f"{', '.join(OBSERVERS)}"
+            )
         _all_positive("observer", "gain", self.gain)
 
 

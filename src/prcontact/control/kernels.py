@@ -1,4 +1,4 @@
-"""Compiled per-tick kernels of the stack: velocity filter, momentum observer, impedance law.
+"""Compiled per-tick kernels of the stack: velocity filter, observers, impedance law.
 
 Each works in place on preallocated float64 buffers of shape (3,) or (3, 3), so a tick
 allocates almost nothing and costs a few microseconds (see ``benchmarks/closed_loop.py``).
@@ -65,14 +65,20 @@ def differentiate_lowpass(q, q_prev, q_dot, alpha, dt):
         q_prev[i] = q[i]
 
 
-@kernel()
-def observer_step(M_x, C_x, F_fr, J_qa_x, xd, tau_a, k_o, dt, first, integral, beta, F_hat):
-    """One explicit-Euler step of the generalized-momentum observer (seed eq. 4).
+# the observers (their index in control.config.OBSERVERS)
+OBSERVER_MOMENTUM, OBSERVER_KALMAN, OBSERVER_SLIDING_MODE = range(3)
 
-    ``F_hat = K_o (M_x xd - integral)``, with
-    ``integral <- integral + dt (J_qa,x^T tau_a - beta_prev + F_hat_prev)`` and
-    ``beta = F_fr,x - C_x^T xd`` (``g_x = 0`` in the plane). On the first tick the
-    integral is set to the momentum, so the estimate starts at zero.
+
+@kernel()
+def observer_step(M_x, C_x, F_fr, J_qa_x, xd, tau_a, kind, gains, dt, first, p_hat, beta, F_hat):
+    """One step of the external-wrench observer ``kind`` (:mod:`prcontact.control.observers`).
+
+    Each predicts the momentum ``p_pred = p_hat + dt (J_qa,x^T tau_a - beta_prev +
+    F_hat_prev)``, with ``beta = F_fr,x - C_x^T xd`` (``g_x = 0`` in the plane), and
+    corrects from ``e = M_x xd - p_pred``. The momentum observer (seed eq. 4) is ``F_hat =
+    K_o e`` with ``p_hat = p_pred``, the explicit-Euler step of ``F_hat = K_o (M_x xd -
+    integral)``. On the first tick ``p_hat`` is set to the momentum, so the estimate
+    starts at zero.
 
     Parameters
     ----------
@@ -86,23 +92,35 @@ def observer_step(M_x, C_x, F_fr, J_qa_x, xd, tau_a, k_o, dt, first, integral, b
         Estimated twist, (3,).
     tau_a : numpy.ndarray
         Motor torques measured over the last sample, (3,).
-    k_o : numpy.ndarray
-        Observer gains (1/s), (3,).
+    kind : int
+        :data:`OBSERVER_MOMENTUM`, :data:`OBSERVER_KALMAN` or :data:`OBSERVER_SLIDING_MODE`.
+    gains : numpy.ndarray
+        (4, 3), per kind (:func:`~prcontact.control.observers.observer_settings`).
     dt : float
         Sample time (s).
     first : bool
         True on the first tick.
-    integral, beta, F_hat : numpy.ndarray
+    p_hat, beta, F_hat : numpy.ndarray
         Observer state, updated in place, (3,).
     """
     for i in range(3):
         p = M_x[i, 0] * xd[0] + M_x[i, 1] * xd[1] + M_x[i, 2] * xd[2]
         if first:
-            integral[i] = p
+            p_hat[i] = p
+            F_hat[i] = 0.0
+            continue
+        F_m = J_qa_x[0, i] * tau_a[0] + J_qa_x[1, i] * tau_a[1] + J_qa_x[2, i] * tau_a[2]
+        p_hat[i] += dt * (F_m - beta[i] + F_hat[i])
+        e = p - p_hat[i]
+        if kind == OBSERVER_MOMENTUM:
+            F_hat[i] = gains[0, i] * e
+        elif kind == OBSERVER_KALMAN:
+            p_hat[i] += gains[0, i] * e
+            F_hat[i] += gains[1, i] * e
         else:
-            F_m = J_qa_x[0, i] * tau_a[0] + J_qa_x[1, i] * tau_a[1] + J_qa_x[2, i] * tau_a[2]
-            integral[i] += dt * (F_m - beta[i] + F_hat[i])
-        F_hat[i] = k_o[i] * (p - integral[i])
+            sign = 1.0 if e > 0.0 else (-1.0 if e < 0.0 else 0.0)
+            p_hat[i] += dt * (gains[2, i] * math.sqrt(abs(e)) * sign + gains[0, i] * e)
+            F_hat[i] += dt * (gains[3, i] * sign + gains[1, i] * e)
     for i in range(3):
         beta[i] = F_fr[i] - (C_x[0, i] * xd[0] + C_x[1, i] * xd[1] + C_x[2, i] * xd[2])
 
@@ -261,7 +279,7 @@ def sample_segments_at(segments, t, out):
 STATE_FIELDS = (
     ("_qa_prev", (3,)),
     ("_qa_dot", (3,)),
-    ("_integral", (3,)),
+    ("_p_hat", (3,)),  # the observer's momentum
     ("_beta", (3,)),
     ("_x_d", (3,)),
     ("_xd_d", (3,)),
@@ -273,7 +291,7 @@ STATE_FIELDS = (
     ("_segments", (3, SEGMENTS, 5)),  # the trajectory (jerk_segments)
     ("_work", (3, 3, 3)),  # the control law's
 )
-(_QA_PREV, _QA_DOT, _INTEGRAL, _BETA, _X_D, _XD_D, _XDD_D, _F_M, _F_HAT, _TAU, _T0) = offsets(
+(_QA_PREV, _QA_DOT, _P_HAT, _BETA, _X_D, _XD_D, _XDD_D, _F_M, _F_HAT, _TAU, _T0) = offsets(
     STATE_FIELDS
 )[:11]
 _SEGMENTS, _WORK, STATE_SIZE = offsets(STATE_FIELDS)[11:]
@@ -283,16 +301,18 @@ STACK_X_D, STACK_F_HAT, STACK_TAU = _X_D, _F_HAT, _TAU
 SETTINGS_FIELDS = (
     ("_K", (3,)),  # impedance stiffness
     ("_K_reaction", (3,)),  # stiffness during a reaction
-    ("_k_o", (3,)),  # observer gains
+    ("_observer", (4, 3)),  # observer gains (control.observers.observer_settings)
     ("_eps", (3,)),  # detection thresholds
     ("_hard", (3,)),  # hard limits
     ("_zero_g_damping", (3,)),
-    ("_scalars", (5,)),  # see _ALPHA ...
+    ("_scalars", (6,)),  # see _ALPHA ...
 )
-_K, _K_REACTION, _K_O, _EPS, _HARD, _ZERO_G_D, _SCALARS, SETTINGS_SIZE = offsets(SETTINGS_FIELDS)
+(_K, _K_REACTION, _OBSERVER, _EPS, _HARD, _ZERO_G_D, _SCALARS, SETTINGS_SIZE) = offsets(
+    SETTINGS_FIELDS
+)
 # the scalars: filter coefficient, sample time, damping ratio, torque limit, friction
-# compensation in zero-g (0 or 1)
-_ALPHA, _DT, _ZETA, _TORQUE_LIMIT, _FRICTION_COMP = range(_SCALARS, _SCALARS + 5)
+# compensation in zero-g (0 or 1), the observer (OBSERVER_MOMENTUM ...)
+_ALPHA, _DT, _ZETA, _TORQUE_LIMIT, _FRICTION_COMP, _OBSERVER_KIND = range(_SCALARS, _SCALARS + 6)
 # the flags a tick writes: model status, contact, hard limit
 FLAG_STATUS, FLAG_CONTACT, FLAG_HARD = range(3)
 # numba's types of stack_tick's arguments; the buffers C-contiguous (the tick reshapes
@@ -318,7 +338,7 @@ def stack_tick(
     (:data:`SETTINGS_FIELDS`), ``model`` the realtime model's buffer; ``flags`` gets the
     model status, contact and hard limit. Returns True if the torques were computed.
     """
-    qa_prev, qa_dot = s[_QA_PREV:_QA_DOT], s[_QA_DOT:_INTEGRAL]
+    qa_prev, qa_dot = s[_QA_PREV:_QA_DOT], s[_QA_DOT:_P_HAT]
     if first:
         qa_prev[:] = qa
     differentiate_lowpass(qa, qa_prev, qa_dot, c[_ALPHA], c[_DT])
@@ -334,10 +354,11 @@ def stack_tick(
         model[AT_J_QA_X : AT_J_QA_X + 9].reshape((3, 3)),
         model[AT_XD : AT_XD + 3],
         tau_m,
-        c[_K_O:_EPS],
+        int(c[_OBSERVER_KIND]),
+        c[_OBSERVER:_EPS].reshape((4, 3)),
         c[_DT],
         first,
-        s[_INTEGRAL:_BETA],
+        s[_P_HAT:_BETA],
         s[_BETA:_X_D],
         F,
     )
@@ -376,7 +397,7 @@ def stack_control(t, model, s, c, mode):
             x_d,
             s[_XD_D:_XDD_D],
             s[_XDD_D:_F_M],
-            c[_K_REACTION:_K_O] if reacting else c[_K:_K_REACTION],
+            c[_K_REACTION:_OBSERVER] if reacting else c[_K:_K_REACTION],
             c[_ZETA],
             F_m,
             s[_WORK:STATE_SIZE].reshape((3, 3, 3)),

@@ -31,6 +31,7 @@ from prcontact.control.kernels import (
     stack_control,
     stack_tick,
 )
+from prcontact.control.observers import observer_settings
 from prcontact.control.reactions import (
     PATH_MIN_SPEED,
     Action,
@@ -81,7 +82,7 @@ class RobotStack:
         reactions = config.reactions
         self._K[:] = config.impedance.stiffness
         self._K_reaction[:] = reactions.stiffness
-        self._k_o[:] = config.observer.gain
+        kind, self._observer[:] = observer_settings(config.observer, config.dt)
         self._eps[:] = config.detection.threshold
         self._hard[:] = config.detection.hard_limit
         self._zero_g_damping[:] = reactions.zero_g_damping
@@ -91,6 +92,7 @@ class RobotStack:
             config.impedance.damping_ratio,
             config.torque_limit,
             float(reactions.zero_g_friction_compensation),
+            float(kind),
         )
         # packed once, so that the tick that decides a reaction computes only its goal
         self._goal_settings = goal_settings(reactions, self.batch_model.packed.legs)
