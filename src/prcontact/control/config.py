@@ -64,8 +64,8 @@ class KalmanObserverConfig:
     """
 
     input_noise: tuple[float, float, float] = (4.0, 4.0, 0.4)
-    force_noise: tuple[float, float, float] = (2000.0, 2000.0, 200.0)
-    momentum_noise: tuple[float, float, float] = (0.002, 0.002, 0.0002)
+    force_noise: tuple[float, float, float] = (10.0, 10.0, 1.0)
+    momentum_noise: tuple[float, float, float] = (0.05, 0.05, 0.005)
 
     def __post_init__(self) -> None:
         for name in ("input_noise", "force_noise", "momentum_noise"):
