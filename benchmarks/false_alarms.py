@@ -1,41 +1,52 @@
-"""False alarms of contact detection: contact-free motion on the randomised bench.
+"""False alarms and delays of contact detection, for every observer of the stack.
 
-Run: ``.venv/bin/python benchmarks/false_alarms.py [--minutes M] [--jobs J]`` (default
-60 simulated minutes on every core). Each simulated minute is one run of its own seed:
-the bench draws that run's plant (masses, friction, stiction, cogging, sensor noise,
-drive error: ``configs/bench.toml``, ``[randomization]``) as a campaign's runs do, and
-the robot moves point to point between random poses of the workspace (``|x|, |y| <=
-0.15 m``, ``|phi| <= 20 deg``), a new goal every second, at a peak speed drawn per motion from
-0.1 to 1.5 m/s (SafePR's, T-RO 2026) with accelerations up to 10 m/s^2 and jerks up to
-200 m/s^3 (five times the campaign's, so that the speed is reached within the
-workspace), with no body in reach. Prints, for the stack's detector (the momentum
-observer and the threshold ``eps`` of ``configs/stack.toml``) and for that threshold
-scaled, the detections per hour (each rising edge of ``|F_ext_hat,i| > eps_i`` is one
-false alarm), the share of ticks flagged, the hard-limit ticks, and the largest
-``|F_ext_hat|`` per axis seen in free motion; and the speeds the motions reached.
+Run: ``.venv/bin/python benchmarks/false_alarms.py [--minutes M] [--jobs J] [--observers
+NAMES] [--campaign FILE]`` (default 60 simulated minutes on every core, every observer of
+:data:`OBSERVERS`, the default campaign).
 
-With a campaign (``--campaign DIR``, default ``results/campaign`` where it exists), each
-scaled threshold's price in delay too: when the robot would have detected the campaign's
-contacts on its logged ``F_ext_hat`` (:func:`prcontact.data.detection.delays_at_threshold`;
-the stack's own threshold reproduces the campaign's detections), from the true wrench's
-sustained crossing of the stack's ``eps`` and from the first touch, and the contacts
-missed within the log: the trade-off between false alarms and delay.
+**False alarms.** Each simulated minute is one run of its own seed: the bench draws that
+run's plant (masses, friction, stiction, cogging, sensor noise, drive error:
+``configs/bench.toml``, ``[randomization]``) as a campaign's runs do, and the robot moves
+point to point between random poses of the workspace (``|x|, |y| <= 0.15 m``, ``|phi| <=
+20 deg``), a new goal every second, at a peak speed drawn per motion from 0.1 to 1.5 m/s
+(SafePR's, T-RO 2026) with accelerations up to 10 m/s^2 and jerks up to 200 m/s^3 (five
+times the campaign's, so that the speed is reached within the workspace), with no body in
+reach. Every observer sees the same minutes. Printed per observer: the detections per hour
+(each rising edge of some ``|F_ext_hat,i| > s eps_i`` is one false alarm) for the
+threshold ``eps`` of ``configs/stack.toml`` scaled by ``s``, the alarms by the motion's
+speed, the largest ``|F_ext_hat|`` per axis, and ``s_0``: the smallest scale with no false
+alarm in these minutes (the largest ``|F_ext_hat,i| / eps_i`` seen).
+
+**Delays.** Then the campaign's runs (its contacts, without the counterfactual branches)
+with each observer: when its stack detected each contact at ``eps``, and when it would have
+at ``s_0 eps`` on its logged ``F_ext_hat`` (a campaign's robot does not react to its
+detection; :func:`prcontact.data.detection.delays_at_threshold`), from the true wrench's
+sustained crossing of ``eps`` (5 ms) and from the first touch, and the contacts whose true
+wrench crossed it that the observer missed within the log (recorded here for 1 s after the
+stack's detection): the trade-off between false alarms and delay.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from joblib import Parallel, delayed
 
-from prcontact.control.config import MotionLimits
+from prcontact.control.config import MotionLimits, ObserverConfig
+from prcontact.data.detection import delays_at_threshold
 from prcontact.robot.config import load_robot_sets
 from prcontact.sim.bench import ClosedLoop
-from prcontact.sim.config import load_bench
+from prcontact.sim.campaign import catalogue
+from prcontact.sim.config import BenchConfig, load_bench
+from prcontact.sim.episode import run_event
+from prcontact.sim.plant import PlantError
+from prcontact.sim.runner import load_inputs
 from prcontact.sim.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,14 +54,35 @@ CONFIGS = ROOT / "src" / "prcontact" / "configs"
 SECONDS = 60  # simulated seconds per run
 MOTION = 1.0  # s per point-to-point motion (the longest here takes about 0.6 s)
 # the detection threshold scaled: what a lower or higher eps would have flagged
-SCALES = (0.5, 0.75, 1.0, 1.5, 2.0)
+SCALES = (0.75, 1.0, 1.5, 2.0)
+WINDOW = 1.0  # s logged after the stack's detection: room for a higher threshold's
+# the observers compared: the stack's settings of each kind (configs/stack.toml), and the
+# momentum observer three times faster
+OBSERVERS = {
+    "momentum": ObserverConfig(kind="momentum"),
+    "momentum K_o 60": ObserverConfig(kind="momentum", gain=(60.0, 60.0, 60.0)),
+    "kalman": ObserverConfig(kind="kalman"),
+    "sliding_mode": ObserverConfig(kind="sliding_mode"),
+}
+SAMPLE_COLUMNS = [
+    "event_id",
+    "t",
+    *(f"F_ext_hat_{a}" for a in ("x", "y", "phi")),
+    *(f"F_ext_true_{a}" for a in ("x", "y", "phi")),
+]
+EVENT_COLUMNS = ["event_id", "contact_type", "t_first_contact", "t_detection", "detected"]
 
 
-def one_minute(seed: int) -> dict:
+def with_observer(bench: BenchConfig, observer: ObserverConfig) -> BenchConfig:
+    """The bench with this observer in its stack."""
+    return dataclasses.replace(bench, stack=dataclasses.replace(bench.stack, observer=observer))
+
+
+def one_minute(seed: int, observer: ObserverConfig) -> dict:
     """One run of :data:`SECONDS` of contact-free motion: the largest ``|F_ext_hat|`` per
     axis over time, the stack's flags and the speeds reached."""
     sets = load_robot_sets(CONFIGS / "imes_3rrr.toml")
-    bench = load_bench(CONFIGS / "bench.toml")
+    bench = with_observer(load_bench(CONFIGS / "bench.toml"), observer)
     scenario = Scenario(f"free_{seed}", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), seed=seed)
     loop = ClosedLoop(scenario, sets["model"], sets["plant"], bench)
     rng = np.random.default_rng(seed)
@@ -87,41 +119,15 @@ def rising_edges(flags: np.ndarray) -> int:
     return int(np.count_nonzero(flags[1:] & ~flags[:-1]) + flags[0])
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--minutes", type=int, default=60, help="simulated minutes (runs)")
-    parser.add_argument("--jobs", type=int, default=-1, help="worker processes (-1: all)")
-    parser.add_argument(
-        "--campaign", type=Path, default=ROOT / "results" / "campaign", help="its delays"
-    )
-    args = parser.parse_args()
-    eps = np.array(load_bench(CONFIGS / "bench.toml").stack.detection.threshold)
-    t0 = time.perf_counter()
-    runs = Parallel(n_jobs=args.jobs)(delayed(one_minute)(seed) for seed in range(args.minutes))
-    wall = time.perf_counter() - t0
-    hours = args.minutes / 60.0
-    contact = np.concatenate([r["contact"] for r in runs])
+def free_motion(name: str, runs: list[dict], eps: np.ndarray, hours: float) -> float:
+    """Print one observer's false alarms; return ``s_0``, the smallest threshold scale
+    without any."""
     F = np.concatenate([r["F"] for r in runs])
-    speed = np.concatenate([r["speed"] for r in runs])
-    print(
-        f"{args.minutes} simulated minutes of contact-free motion ({len(contact)} ticks, "
-        f"{args.minutes} randomised plants) in {wall:.0f} s on {os.cpu_count()} cores"
-    )
-    print(
-        f"speed of the platform (|xd_hat|): p50 {np.median(speed):.2f} m/s, p99 "
-        f"{np.percentile(speed, 99):.2f} m/s, max {speed.max():.2f} m/s"
-    )
-    print("momentum observer (the stack's), detections per hour by threshold:")
+    print(f"{name}: false alarms per hour by threshold")
     for scale in SCALES:
-        flagged = [(r["F"] > scale * eps).any(axis=1) for r in runs]
-        alarms = sum(rising_edges(f) for f in flagged)
-        share = np.mean(np.concatenate(flagged))
-        print(
-            f"  eps x {scale:<4} = [{', '.join(f'{e:.1f}' for e in scale * eps)}]: "
-            f"{alarms / hours:8.1f} per hour, {100 * share:.3f} % of ticks flagged"
-        )
-    # where the stack's alarms start, by the peak speed of the motion under way
-    print("  the stack's alarms (eps x 1) by the motion's peak speed:")
+        alarms = sum(rising_edges((r["F"] > scale * eps).any(axis=1)) for r in runs)
+        print(f"  eps x {scale:<4}: {alarms / hours:8.1f} per hour")
+    parts = []
     for low, high in ((0.1, 0.45), (0.45, 0.9), (0.9, 1.5)):
         alarms, seconds = 0, 0.0
         for r in runs:
@@ -129,53 +135,113 @@ def main() -> None:
             starts = np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))
             alarms += int(np.count_nonzero((v[starts] > low) & (v[starts] <= high)))
             seconds += np.count_nonzero((v > low) & (v <= high)) * 1e-3
-        rate = alarms / (seconds / 3600.0)
-        print(f"    {low:.2f}-{high:.2f} m/s: {rate:7.1f} per hour of such motion")
-    stack_alarms = sum(rising_edges(r["contact"]) for r in runs)
-    print(f"  the stack's own flag (eps x 1): {stack_alarms / hours:.1f} per hour")
+        parts.append(f"{low:.2f}-{high:.2f} m/s {alarms / (seconds / 3600.0):.1f}")
+    print(f"  at eps, per hour of motion at: {', '.join(parts)}")
     print(f"  hard-limit ticks: {int(sum(r['hard'].sum() for r in runs))}")
     largest = F.max(axis=0)
     p999 = np.percentile(F, 99.9, axis=0)
     print(
-        f"  largest |F_ext_hat| in free motion: {largest[0]:.1f} N, {largest[1]:.1f} N, "
-        f"{largest[2]:.2f} N m (p99.9 {p999[0]:.1f} N, {p999[1]:.1f} N, {p999[2]:.2f} N m)"
+        f"  largest |F_ext_hat|: {largest[0]:.1f} N, {largest[1]:.1f} N, {largest[2]:.2f} N m "
+        f"(p99.9 {p999[0]:.1f} N, {p999[1]:.1f} N, {p999[2]:.2f} N m)"
     )
-    if (args.campaign / "manifest.json").is_file():
-        delays(args.campaign, eps)
+    s0 = float((F / eps).max())
+    print(f"  no false alarm from eps x {s0:.2f} on")
+    return s0
 
 
-def delays(campaign: Path, eps: np.ndarray) -> None:
-    """Each scaled threshold's detection delays on a campaign's logs."""
-    from prcontact.data.detection import delays_at_threshold
-    from prcontact.data.store import load_dataset
+def one_contact(run, model, plant, bench, config) -> tuple[dict, pd.DataFrame] | str:
+    """A campaign run without its branches: its event row and its logged estimates, or
+    why the plant's watchdogs stopped it."""
+    try:
+        result = run_event(run, model, plant, bench, config)
+    except PlantError as e:
+        return str(e)
+    return {k: result.event[k] for k in EVENT_COLUMNS}, result.samples[SAMPLE_COLUMNS]
 
-    data = load_dataset(campaign)
-    events = data.events
-    tables = {s: delays_at_threshold(events, data.samples, s * eps, eps) for s in SCALES}
-    own = tables[1.0]["t_detection"]
-    logged = events.set_index("event_id")
-    logged = logged["t_detection"].where(logged["detected"])
-    same = np.isclose(own, logged, rtol=0, atol=1e-9) | (own.isna() & logged.isna())
+
+def contacts(name, observer, campaign: Path, s0: float, jobs: int) -> None:
+    """Print one observer's detection delays on the campaign's contacts, at ``eps`` and
+    at ``s0 eps``."""
+    inputs = load_inputs(campaign)
+    bench = with_observer(inputs.bench, observer)
+    config = dataclasses.replace(
+        inputs.config,
+        counterfactuals=dataclasses.replace(inputs.config.counterfactuals, enabled=False),
+        recording=dataclasses.replace(inputs.config.recording, window=WINDOW),
+    )
+    runs = catalogue(config, inputs.plant, bench)
+    t0 = time.perf_counter()
+    done = Parallel(n_jobs=jobs)(
+        delayed(one_contact)(run, inputs.model, inputs.plant, bench, config) for run in runs
+    )
+    stopped = [d for d in done if isinstance(d, str)]
+    done = [d for d in done if not isinstance(d, str)]
+    events = pd.DataFrame([e for e, _ in done])
+    samples = pd.concat([s for _, s in done], ignore_index=True)
+    eps = np.array(bench.stack.detection.threshold)
     print(
-        f"detection delays on {campaign} ({len(events)} runs), from the logged F_ext_hat; "
-        f"the stack's threshold reproduces {int(same.sum())} of {len(events)} logged "
-        "detections; delays from the true wrench's sustained crossing of eps (and from "
-        "the first touch), median / p95, ms:"
+        f"{name}: delays on {campaign.name} ({len(runs)} runs in "
+        f"{time.perf_counter() - t0:.0f} s), from the true wrench's sustained crossing of "
+        "eps (and from the first touch), median / p95 ms, contacts crossed but missed:"
     )
-    for scale, table in tables.items():
+    for scale in (1.0, s0):
+        table = delays_at_threshold(events, samples, scale * eps, eps)
         parts = []
         for kind, g in table.groupby("contact_type"):
-            crossed = g["from_crossing"].dropna()
-            touched = g["from_contact"].dropna()
+            crossed, touched = g["from_crossing"].dropna(), g["from_contact"].dropna()
+            missed = int(g["missed"].sum())
             parts.append(
                 f"{kind} {1e3 * crossed.median():.0f} / {1e3 * crossed.quantile(0.95):.0f} "
-                f"({1e3 * touched.median():.0f}), missed {int(g['missed'].sum())}"
+                f"({1e3 * touched.median():.0f} / {1e3 * touched.quantile(0.95):.0f}), "
+                f"missed {missed} of {len(crossed) + missed}"
             )
         print(
-            f"  eps x {scale:<4}: "
+            f"  eps x {scale:.2f}: "
             + "; ".join(parts)
             + f"; before the first touch {int(table['before_touch'].sum())}"
         )
+    for why in stopped:
+        print(f"  stopped by the plant's watchdogs: {why}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=int, default=60, help="simulated minutes (runs)")
+    parser.add_argument("--jobs", type=int, default=-1, help="worker processes (-1: all)")
+    parser.add_argument(
+        "--observers",
+        default=",".join(OBSERVERS),
+        help=f"comma-separated, of: {', '.join(OBSERVERS)}",
+    )
+    parser.add_argument(
+        "--campaign", type=Path, default=CONFIGS / "campaign.toml", help="its contacts' delays"
+    )
+    parser.add_argument("--no-contacts", action="store_true", help="false alarms only")
+    args = parser.parse_args()
+    names = [n.strip() for n in args.observers.split(",")]
+    unknown = [n for n in names if n not in OBSERVERS]
+    if unknown:
+        parser.error(f"unknown observers {unknown}; choose from {', '.join(OBSERVERS)}")
+    eps = np.array(load_bench(CONFIGS / "bench.toml").stack.detection.threshold)
+    hours = args.minutes / 60.0
+    print(
+        f"{args.minutes} simulated minutes of contact-free motion per observer "
+        f"({args.minutes} randomised plants, {os.cpu_count()} cores), eps = {eps.tolist()}"
+    )
+    for name in names:
+        t0 = time.perf_counter()
+        runs = Parallel(n_jobs=args.jobs)(
+            delayed(one_minute)(seed, OBSERVERS[name]) for seed in range(args.minutes)
+        )
+        if name == names[0]:
+            speed = np.concatenate([r["speed"] for r in runs])
+            print(
+                f"speed of the platform (|xd_hat|): p50 {np.median(speed):.2f} m/s, p99 "
+                f"{np.percentile(speed, 99):.2f} m/s, max {speed.max():.2f} m/s"
+            )
+        s0 = free_motion(f"{name} ({time.perf_counter() - t0:.0f} s)", runs, eps, hours)
+        if not args.no_contacts:
+            contacts(name, OBSERVERS[name], args.campaign, s0, args.jobs)
 
 
 if __name__ == "__main__":

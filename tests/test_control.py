@@ -83,7 +83,9 @@ def test_observer_step_response_is_first_order_with_the_configured_time_constant
 def test_observer_gains_are_per_axis(model_params):
     params = model_params.frictionless()
     gains = (10.0, 20.0, 40.0)
-    config = replace(BenchConfig().stack, observer=ObserverConfig(gain=gains), velocity_cutoff_hz=None)
+    config = replace(
+        BenchConfig().stack, observer=ObserverConfig(gain=gains), velocity_cutoff_hz=None
+    )
     F_hat, _ = step_response(params, config, [20.0, 20.0, 1.5])
     t = np.arange(len(F_hat)) * config.dt
     for axis, gain in enumerate(gains):
