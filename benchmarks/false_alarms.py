@@ -1,8 +1,8 @@
 """False alarms and delays of contact detection, for every observer of the stack.
 
-Run: ``.venv/bin/python benchmarks/false_alarms.py [--minutes M] [--jobs J] [--observers
-NAMES] [--campaign FILE]`` (default 60 simulated minutes on every core, every observer of
-:data:`OBSERVERS`, the default campaign).
+Run: ``.venv/bin/python benchmarks/false_alarms.py [--minutes M] [--jobs J] [--detectors
+NAMES] [--campaign FILE]`` (default 60 simulated minutes on every core, every detector of
+:data:`DETECTORS`, the default campaign).
 
 **False alarms.** Each simulated minute is one run of its own seed: the bench draws that
 run's plant (masses, friction, stiction, cogging, sensor noise, drive error:
@@ -11,19 +11,20 @@ point to point between random poses of the workspace (``|x|, |y| <= 0.15 m``, ``
 20 deg``), a new goal every second, at a peak speed drawn per motion from 0.1 to 1.5 m/s
 (SafePR's, T-RO 2026) with accelerations up to 10 m/s^2 and jerks up to 200 m/s^3 (five
 times the campaign's, so that the speed is reached within the workspace), with no body in
-reach. Every observer sees the same minutes. Printed per observer: the detections per hour
-(each rising edge of some ``|F_ext_hat,i| > s eps_i`` is one false alarm) for the
-threshold ``eps`` of ``configs/stack.toml`` scaled by ``s``, the alarms by the motion's
-speed, the largest ``|F_ext_hat|`` per axis, and ``s_0``: the smallest scale with no false
-alarm in these minutes (the largest ``|F_ext_hat,i| / eps_i`` seen).
+reach. Every detector (an observer of the stack, with or without the threshold's rise
+with the motors' effort, ``detection.motor_force_relative``) sees the same minutes.
+Printed per detector: the detections per hour (each rising edge of some ``|F_ext_hat,i|``
+above ``s`` times its threshold is one false alarm) for the threshold ``eps`` of
+``configs/stack.toml`` scaled by ``s``, the alarms by the motion's speed, the largest
+``|F_ext_hat|`` per axis, and ``s_0``: the smallest scale with no false alarm in these
+minutes (the largest ``|F_ext_hat,i|`` over its threshold seen).
 
 **Delays.** Then the campaign's runs (its contacts, without the counterfactual branches)
-with each observer: when its stack detected each contact at ``eps``, and when it would have
-at ``s_0 eps`` on its logged ``F_ext_hat`` (a campaign's robot does not react to its
-detection; :func:`prcontact.data.detection.delays_at_threshold`), from the true wrench's
-sustained crossing of ``eps`` (5 ms) and from the first touch, and the contacts whose true
-wrench crossed it that the observer missed within the log (recorded here for 1 s after the
-stack's detection): the trade-off between false alarms and delay.
+with each detector, at ``eps`` and at ``s_0 eps``: the delay of the stack's detection from
+the true wrench's sustained crossing of ``eps`` (5 ms) and from the first touch, and the
+contacts whose true wrench crossed it that the detector missed
+(:func:`prcontact.data.detection.detection_table`): the trade-off between false alarms and
+delay.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ import pandas as pd
 from joblib import Parallel, delayed
 
 from prcontact.control.config import MotionLimits, ObserverConfig
-from prcontact.data.detection import delays_at_threshold
+from prcontact.data.detection import detection_table
 from prcontact.robot.config import load_robot_sets
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import catalogue
@@ -55,14 +56,16 @@ SECONDS = 60  # simulated seconds per run
 MOTION = 1.0  # s per point-to-point motion (the longest here takes about 0.6 s)
 # the detection threshold scaled: what a lower or higher eps would have flagged
 SCALES = (0.75, 1.0, 1.5, 2.0)
-WINDOW = 1.0  # s logged after the stack's detection: room for a higher threshold's
-# the observers compared: the stack's settings of each kind (configs/stack.toml), and the
-# momentum observer three times faster
-OBSERVERS = {
-    "momentum": ObserverConfig(kind="momentum"),
-    "momentum K_o 60": ObserverConfig(kind="momentum", gain=(60.0, 60.0, 60.0)),
-    "kalman": ObserverConfig(kind="kalman"),
-    "sliding_mode": ObserverConfig(kind="sliding_mode"),
+EFFORT = 0.2  # detection.motor_force_relative of the detectors that use it
+# the detectors compared: (observer, motor_force_relative); the stack's settings of each
+# observer (configs/stack.toml), and the momentum observer three times faster
+DETECTORS = {
+    "momentum": (ObserverConfig(kind="momentum"), 0.0),
+    "momentum, effort": (ObserverConfig(kind="momentum"), EFFORT),
+    "momentum K_o 60": (ObserverConfig(kind="momentum", gain=(60.0, 60.0, 60.0)), 0.0),
+    "kalman": (ObserverConfig(kind="kalman"), 0.0),
+    "kalman, effort": (ObserverConfig(kind="kalman"), EFFORT),
+    "sliding_mode": (ObserverConfig(kind="sliding_mode"), 0.0),
 }
 SAMPLE_COLUMNS = [
     "event_id",
@@ -70,25 +73,36 @@ SAMPLE_COLUMNS = [
     *(f"F_ext_hat_{a}" for a in ("x", "y", "phi")),
     *(f"F_ext_true_{a}" for a in ("x", "y", "phi")),
 ]
-EVENT_COLUMNS = ["event_id", "contact_type", "t_first_contact", "t_detection", "detected"]
+EVENT_COLUMNS = [
+    *("event_id", "contact_type", "case", "body_part", "speed"),
+    *("t_first_contact", "t_detection", "detected"),
+]
 
 
-def with_observer(bench: BenchConfig, observer: ObserverConfig) -> BenchConfig:
-    """The bench with this observer in its stack."""
-    return dataclasses.replace(bench, stack=dataclasses.replace(bench.stack, observer=observer))
+def with_detector(bench: BenchConfig, detector: tuple, scale: float = 1.0) -> BenchConfig:
+    """The bench with this detector in its stack, its threshold ``eps`` scaled."""
+    observer, effort = detector
+    detection = bench.stack.detection
+    detection = dataclasses.replace(
+        detection,
+        threshold=tuple(scale * e for e in detection.threshold),
+        motor_force_relative=effort,
+    )
+    stack = dataclasses.replace(bench.stack, observer=observer, detection=detection)
+    return dataclasses.replace(bench, stack=stack)
 
 
-def one_minute(seed: int, observer: ObserverConfig) -> dict:
-    """One run of :data:`SECONDS` of contact-free motion: the largest ``|F_ext_hat|`` per
-    axis over time, the stack's flags and the speeds reached."""
+def one_minute(seed: int, detector: tuple) -> dict:
+    """One run of :data:`SECONDS` of contact-free motion: ``|F_ext_hat|`` and its ratio
+    to the threshold per tick, the stack's flags and the speeds reached."""
     sets = load_robot_sets(CONFIGS / "imes_3rrr.toml")
-    bench = with_observer(load_bench(CONFIGS / "bench.toml"), observer)
+    bench = with_detector(load_bench(CONFIGS / "bench.toml"), detector)
     scenario = Scenario(f"free_{seed}", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), seed=seed)
     loop = ClosedLoop(scenario, sets["model"], sets["plant"], bench)
     rng = np.random.default_rng(seed)
     dt = bench.stack.dt
     ticks, per_motion = round(SECONDS / dt), round(MOTION / dt)
-    F = np.empty((ticks, 3))
+    F, ratio = np.empty((ticks, 3)), np.empty(ticks)
     contact, hard = np.empty(ticks, bool), np.empty(ticks, bool)
     speed, commanded = np.empty(ticks), np.empty(ticks)
     for k in range(ticks):
@@ -102,11 +116,13 @@ def one_minute(seed: int, observer: ObserverConfig) -> dict:
             )
         out = loop.step()
         F[k] = out.F_ext_hat
+        ratio[k] = np.max(np.abs(out.F_ext_hat) / out.threshold)
         contact[k], hard[k] = out.contact, out.hard_limit
         speed[k] = np.hypot(out.xd_hat[0], out.xd_hat[1])
         commanded[k] = v
     return {
         "F": np.abs(F),
+        "ratio": ratio,
         "contact": contact,
         "hard": hard,
         "speed": speed,
@@ -125,7 +141,7 @@ def free_motion(name: str, runs: list[dict], eps: np.ndarray, hours: float) -> f
     F = np.concatenate([r["F"] for r in runs])
     print(f"{name}: false alarms per hour by threshold")
     for scale in SCALES:
-        alarms = sum(rising_edges((r["F"] > scale * eps).any(axis=1)) for r in runs)
+        alarms = sum(rising_edges(r["ratio"] > scale) for r in runs)
         print(f"  eps x {scale:<4}: {alarms / hours:8.1f} per hour")
     parts = []
     for low, high in ((0.1, 0.45), (0.45, 0.9), (0.9, 1.5)):
@@ -144,7 +160,7 @@ def free_motion(name: str, runs: list[dict], eps: np.ndarray, hours: float) -> f
         f"  largest |F_ext_hat|: {largest[0]:.1f} N, {largest[1]:.1f} N, {largest[2]:.2f} N m "
         f"(p99.9 {p999[0]:.1f} N, {p999[1]:.1f} N, {p999[2]:.2f} N m)"
     )
-    s0 = float((F / eps).max())
+    s0 = float(max(r["ratio"].max() for r in runs))
     print(f"  no false alarm from eps x {s0:.2f} on")
     return s0
 
@@ -159,33 +175,30 @@ def one_contact(run, model, plant, bench, config) -> tuple[dict, pd.DataFrame] |
     return {k: result.event[k] for k in EVENT_COLUMNS}, result.samples[SAMPLE_COLUMNS]
 
 
-def contacts(name, observer, campaign: Path, s0: float, jobs: int) -> None:
-    """Print one observer's detection delays on the campaign's contacts, at ``eps`` and
-    at ``s0 eps``."""
+def contacts(name: str, detector: tuple, campaign: Path, s0: float, jobs: int) -> None:
+    """Print one detector's delays on the campaign's contacts, at ``eps`` and ``s0 eps``."""
     inputs = load_inputs(campaign)
-    bench = with_observer(inputs.bench, observer)
     config = dataclasses.replace(
         inputs.config,
         counterfactuals=dataclasses.replace(inputs.config.counterfactuals, enabled=False),
-        recording=dataclasses.replace(inputs.config.recording, window=WINDOW),
     )
-    runs = catalogue(config, inputs.plant, bench)
-    t0 = time.perf_counter()
-    done = Parallel(n_jobs=jobs)(
-        delayed(one_contact)(run, inputs.model, inputs.plant, bench, config) for run in runs
-    )
-    stopped = [d for d in done if isinstance(d, str)]
-    done = [d for d in done if not isinstance(d, str)]
-    events = pd.DataFrame([e for e, _ in done])
-    samples = pd.concat([s for _, s in done], ignore_index=True)
-    eps = np.array(bench.stack.detection.threshold)
+    eps = np.array(inputs.bench.stack.detection.threshold)
     print(
-        f"{name}: delays on {campaign.name} ({len(runs)} runs in "
-        f"{time.perf_counter() - t0:.0f} s), from the true wrench's sustained crossing of "
+        f"{name}: delays on {campaign.name} from the true wrench's sustained crossing of "
         "eps (and from the first touch), median / p95 ms, contacts crossed but missed:"
     )
     for scale in (1.0, s0):
-        table = delays_at_threshold(events, samples, scale * eps, eps)
+        bench = with_detector(inputs.bench, detector, scale)
+        runs = catalogue(config, inputs.plant, bench)
+        t0 = time.perf_counter()
+        done = Parallel(n_jobs=jobs)(
+            delayed(one_contact)(run, inputs.model, inputs.plant, bench, config) for run in runs
+        )
+        stopped = [d for d in done if isinstance(d, str)]
+        done = [d for d in done if not isinstance(d, str)]
+        events = pd.DataFrame([e for e, _ in done])
+        samples = pd.concat([s for _, s in done], ignore_index=True)
+        table = detection_table(events, samples, eps)
         parts = []
         for kind, g in table.groupby("contact_type"):
             crossed, touched = g["from_crossing"].dropna(), g["from_contact"].dropna()
@@ -195,13 +208,13 @@ def contacts(name, observer, campaign: Path, s0: float, jobs: int) -> None:
                 f"({1e3 * touched.median():.0f} / {1e3 * touched.quantile(0.95):.0f}), "
                 f"missed {missed} of {len(crossed) + missed}"
             )
+        early = int((table["from_contact"] < 0).sum())
         print(
-            f"  eps x {scale:.2f}: "
-            + "; ".join(parts)
-            + f"; before the first touch {int(table['before_touch'].sum())}"
+            f"  eps x {scale:.2f}: " + "; ".join(parts) + f"; before the first touch {early}"
+            f" ({len(runs)} runs, {time.perf_counter() - t0:.0f} s)"
         )
-    for why in stopped:
-        print(f"  stopped by the plant's watchdogs: {why}")
+        for why in stopped:
+            print(f"    stopped by the plant's watchdogs: {why}")
 
 
 def main() -> None:
@@ -209,29 +222,29 @@ def main() -> None:
     parser.add_argument("--minutes", type=int, default=60, help="simulated minutes (runs)")
     parser.add_argument("--jobs", type=int, default=-1, help="worker processes (-1: all)")
     parser.add_argument(
-        "--observers",
-        default=",".join(OBSERVERS),
-        help=f"comma-separated, of: {', '.join(OBSERVERS)}",
+        "--detectors",
+        default=",".join(DETECTORS),
+        help=f"comma-separated, of: {', '.join(DETECTORS)}",
     )
     parser.add_argument(
         "--campaign", type=Path, default=CONFIGS / "campaign.toml", help="its contacts' delays"
     )
     parser.add_argument("--no-contacts", action="store_true", help="false alarms only")
     args = parser.parse_args()
-    names = [n.strip() for n in args.observers.split(",")]
-    unknown = [n for n in names if n not in OBSERVERS]
+    names = [n.strip() for n in args.detectors.split(",")]
+    unknown = [n for n in names if n not in DETECTORS]
     if unknown:
-        parser.error(f"unknown observers {unknown}; choose from {', '.join(OBSERVERS)}")
+        parser.error(f"unknown detectors {unknown}; choose from {', '.join(DETECTORS)}")
     eps = np.array(load_bench(CONFIGS / "bench.toml").stack.detection.threshold)
     hours = args.minutes / 60.0
     print(
-        f"{args.minutes} simulated minutes of contact-free motion per observer "
+        f"{args.minutes} simulated minutes of contact-free motion per detector "
         f"({args.minutes} randomised plants, {os.cpu_count()} cores), eps = {eps.tolist()}"
     )
     for name in names:
         t0 = time.perf_counter()
         runs = Parallel(n_jobs=args.jobs)(
-            delayed(one_minute)(seed, OBSERVERS[name]) for seed in range(args.minutes)
+            delayed(one_minute)(seed, DETECTORS[name]) for seed in range(args.minutes)
         )
         if name == names[0]:
             speed = np.concatenate([r["speed"] for r in runs])
@@ -241,7 +254,7 @@ def main() -> None:
             )
         s0 = free_motion(f"{name} ({time.perf_counter() - t0:.0f} s)", runs, eps, hours)
         if not args.no_contacts:
-            contacts(name, OBSERVERS[name], args.campaign, s0, args.jobs)
+            contacts(name, DETECTORS[name], args.campaign, s0, args.jobs)
 
 
 if __name__ == "__main__":

@@ -6,9 +6,7 @@ import pandas as pd
 import pytest
 
 from prcontact.data.detection import (
-    F_EXT_HAT,
     F_EXT_TRUE,
-    delays_at_threshold,
     detection_summary,
     detection_table,
     sustained_crossing,
@@ -85,31 +83,3 @@ def test_the_summary_counts_per_group_and_over_all():
     by_speed = detection_summary(table, "speed").set_index("speed")
     assert list(by_speed.index) == ["(0.0, 0.15]", "(0.15, 0.3]", "(0.3, 0.45]", "all"]
     assert by_speed.loc["(0.3, 0.45]", "missed"] == 1
-
-
-def test_another_threshold_on_the_logged_estimate():
-    # the estimate lags the true wrench: above 10 N from 25 ms, above 15 N from 32 ms, a
-    # free-motion alarm of 8 N at 2 ms before the first touch (8 ms)
-    true = trace((10, 39), value=20.0)
-    estimate = trace((25, 39), value=12.0)
-    estimate[32:, 0] = 16.0
-    estimate[2, 0] = 8.0
-    samples = pd.DataFrame(true, columns=list(F_EXT_TRUE)).assign(event_id=1, t=T)
-    for k, name in enumerate(F_EXT_HAT):
-        samples[name] = estimate[:, k]
-    events = pd.DataFrame(
-        {"event_id": [1], "contact_type": ["clamping"], "t_first_contact": [0.008]}
-    )
-    at = {
-        s: delays_at_threshold(events, samples, np.multiply(s, EPS), EPS).loc[1]
-        for s in (0.75, 1.0, 1.5, 2.0)
-    }
-    # from the true wrench's sustained crossing of eps (10 ms), whatever the threshold
-    assert at[1.0]["from_crossing"] == pytest.approx(0.015)
-    assert at[1.5]["from_crossing"] == pytest.approx(0.022)
-    assert at[1.5]["from_contact"] == pytest.approx(0.024)
-    # a lower threshold flags the free-motion alarm, before the first touch
-    assert at[0.75]["before_touch"] and at[0.75]["t_detection"] == pytest.approx(0.002)
-    assert not at[1.0]["before_touch"]
-    # above every logged estimate: missed within the log
-    assert at[2.0]["missed"] and np.isnan(at[2.0]["t_detection"])

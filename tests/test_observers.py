@@ -1,4 +1,5 @@
-"""The stack's external-wrench observers against their analytic responses."""
+"""The stack's external-wrench observers against their analytic responses, and the
+detection threshold."""
 
 from __future__ import annotations
 
@@ -19,12 +20,15 @@ from prcontact.control.kernels import (
     OBSERVER_KALMAN,
     OBSERVER_MOMENTUM,
     OBSERVER_SLIDING_MODE,
+    detection_threshold,
     observer_step,
 )
 from prcontact.control.observers import kalman_gains, observer_settings, sliding_mode_gains
+from prcontact.control.stack import RobotStack
 from prcontact.errors import ConfigError
 from prcontact.robot import load_robot
 from prcontact.sim.config import BenchConfig
+from prcontact.sim.plant import Plant
 from test_control import step_response
 
 from conftest import IMES_TOML
@@ -193,3 +197,48 @@ def test_an_unknown_observer_is_named_with_the_choices():
         KalmanObserverConfig(force_noise=(1.0, 0.0, 1.0))
     with pytest.raises(ConfigError, match="force_rate_bound"):
         SlidingModeObserverConfig(force_rate_bound=(-1.0, 0.0, 0.0))
+
+
+def test_the_detection_threshold_rises_with_the_motors_effort():
+    """``eps_i (1 + rho ||F_m / eps||)`` with ``F_m = J_qa,x^T tau_a`` low-passed, worked
+    by hand for one tick and the next."""
+    J = np.array([[2.0, 0.5, 0.0], [0.0, 1.0, 0.1], [1.0, 0.0, 0.2]])
+    eps, rho, alpha = np.array([10.0, 10.0, 1.0]), 0.2, 0.05
+    F_motor, threshold = np.zeros(3), np.zeros(3)
+    tau = np.array([3.0, -1.0, 2.0])
+    detection_threshold(J, tau, eps, rho, alpha, True, F_motor, threshold)
+    f = J.T @ tau
+    np.testing.assert_allclose(F_motor, f, rtol=1e-15)  # starts at the force
+    np.testing.assert_allclose(threshold, eps * (1 + rho * np.linalg.norm(f / eps)), rtol=1e-15)
+    detection_threshold(J, np.zeros(3), eps, rho, alpha, False, F_motor, threshold)
+    np.testing.assert_allclose(F_motor, (1 - alpha) * f, rtol=1e-15)
+    detection_threshold(J, tau, eps, 0.0, alpha, False, F_motor, threshold)
+    np.testing.assert_array_equal(threshold, eps)  # rho = 0: eps itself
+
+
+def test_a_held_wrench_raises_the_threshold_by_the_motors_answer_to_it():
+    """Pushing on the platform at rest, the impedance controller answers with ``F_m =
+    -F_ext``: the threshold rises by ``rho ||F_ext / eps||`` and the push stays detected."""
+    params = load_robot(IMES_TOML, "model").frictionless()
+    base = BenchConfig().stack
+    stack = replace(
+        base,
+        velocity_cutoff_hz=None,
+        detection=replace(base.detection, motor_force_relative=0.2),
+    )
+    plant = Plant(params, BenchConfig().ideal())
+    robot = RobotStack(params, stack)
+    plant.reset(np.array([0.05, -0.03, 0.1]))
+    wrench = np.array([20.0, 0.0, 0.0])
+    for k in range(1500):
+        if k == 300:
+            plant.set_external_wrench(wrench)
+        out = robot.step(plant.measure())
+        plant.apply(out.tau_a)
+        if k == 299:
+            np.testing.assert_allclose(out.threshold, [10.0, 10.0, 1.0], rtol=0.02)
+    eps = np.array(stack.detection.threshold)
+    np.testing.assert_allclose(
+        out.threshold, eps * (1 + 0.2 * np.linalg.norm(wrench / eps)), rtol=0.02
+    )
+    assert out.contact

@@ -144,17 +144,32 @@ class DetectionConfig:
     Parameters
     ----------
     threshold : tuple of float
-        ``eps``: a contact when any ``|F_ext_hat,i| > eps_i`` (N, N, N m).
+        ``eps``: a contact when any ``|F_ext_hat,i| > eps_i (1 + rho n)`` (N, N, N m).
     hard_limit : tuple of float
         Above any of these the stack switches straight to zero-g (N, N, N m).
+    motor_force_relative : float
+        ``rho``: how much the threshold rises with the motors' effort ``n = ||F_m /
+        eps||``, ``F_m`` the platform force of the measured motor torques through a
+        first-order low-pass. The estimate's error in free motion grows with the effort
+        (a model's mass and torque-constant errors scale with it); 0 keeps ``eps``.
+    motor_force_time_constant : float
+        Of that low-pass (s).
     """
 
     threshold: tuple[float, float, float] = (10.0, 10.0, 1.0)
     hard_limit: tuple[float, float, float] = (60.0, 60.0, 3.0)
+    motor_force_relative: float = 0.0
+    motor_force_time_constant: float = 0.02
 
     def __post_init__(self) -> None:
         _all_positive("detection", "threshold", self.threshold)
         _all_positive("detection", "hard_limit", self.hard_limit)
+        if not (math.isfinite(self.motor_force_relative) and self.motor_force_relative >= 0.0):
+            raise ConfigError(
+                f"detection.motor_force_relative = {self.motor_force_relative} must be >= 0"
+            )
+        if not self.motor_force_time_constant > 0.0:
+            raise ConfigError("detection.motor_force_time_constant must be > 0 s")
         if any(h <= t for h, t in zip(self.hard_limit, self.threshold, strict=True)):
             raise ConfigError("detection.hard_limit must exceed detection.threshold on every axis")
 

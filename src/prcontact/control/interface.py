@@ -82,8 +82,11 @@ class StackOutput:
         Pose from the forward kinematics and twist from the filtered encoder rates, (3,).
     x_d : numpy.ndarray
         Desired pose of the controller, (3,).
+    threshold : numpy.ndarray
+        This tick's detection threshold, (3,): ``eps``, raised with the motors' effort
+        where ``detection.motor_force_relative`` is set.
     contact : bool
-        Some ``|F_ext_hat,i| > eps_i``.
+        Some ``|F_ext_hat,i|`` above its threshold.
     hard_limit : bool
         Some ``|F_ext_hat,i|`` above the hard limit.
     mode : Mode
@@ -104,6 +107,7 @@ class StackOutput:
     x_hat: np.ndarray
     xd_hat: np.ndarray
     x_d: np.ndarray
+    threshold: np.ndarray
     contact: bool = False
     hard_limit: bool = False
     mode: Mode = Mode.MOVE

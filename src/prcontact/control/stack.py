@@ -93,6 +93,8 @@ class RobotStack:
             config.torque_limit,
             float(reactions.zero_g_friction_compensation),
             float(kind),
+            config.detection.motor_force_relative,
+            1.0 - math.exp(-config.dt / config.detection.motor_force_time_constant),
         )
         # packed once, so that the tick that decides a reaction computes only its goal
         self._goal_settings = goal_settings(reactions, self.batch_model.packed.legs)
@@ -110,6 +112,7 @@ class RobotStack:
             x_hat=self.model.x,
             xd_hat=self.model.xd,
             x_d=self._x_d,
+            threshold=self._threshold,
         )
 
     def __deepcopy__(self, memo: dict) -> RobotStack:

@@ -99,9 +99,6 @@ def detection_table(
     )
 
 
-F_EXT_HAT = ("F_ext_hat_x", "F_ext_hat_y", "F_ext_hat_phi")
-
-
 def _crossings(event_ids, samples, columns, threshold, hold) -> np.ndarray:
     """:func:`sustained_crossing` of ``columns`` per event of ``event_ids`` (NaN for an
     event without samples)."""
@@ -110,59 +107,6 @@ def _crossings(event_ids, samples, columns, threshold, hold) -> np.ndarray:
         for event, g in samples.groupby("event_id", sort=False)
     }
     return np.array([found.get(k, np.nan) for k in event_ids], dtype=float)
-
-
-def delays_at_threshold(
-    events: pd.DataFrame,
-    samples: pd.DataFrame,
-    threshold,
-    reference,
-    hold: float = SUSTAINED,
-) -> pd.DataFrame:
-    """When the robot would have detected each contact with another threshold on its
-    own logged estimate ``F_ext_hat``, against a fixed reference.
-
-    A campaign's robot does not react to a detection (its branches do), so until the
-    log ends (``recording.window`` after the stack's own detection) the logged
-    ``F_ext_hat`` is what the robot would have estimated whatever its threshold: the
-    first tick where some ``|F_ext_hat,i|`` is above ``threshold`` is that threshold's
-    detection, as the stack's rule decides it. A later one is beyond the log.
-
-    Parameters
-    ----------
-    events, samples : pandas.DataFrame
-        A dataset's tables.
-    threshold : sequence of float
-        The threshold tried (N, N, N m).
-    reference : sequence of float
-        The threshold of the true wrench's sustained crossing the delays are counted
-        from (the stack's ``eps``, for one reference across thresholds).
-    hold : float
-        :data:`SUSTAINED`.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Indexed by ``event_id``: ``contact_type``, ``t_detection`` (NaN: none within the
-        log), ``before_touch`` (a detection before the first contact: an alarm of free
-        motion), ``from_crossing``, ``from_contact`` (s) and ``missed`` (crossed, none
-        within the log).
-    """
-    e = events.set_index("event_id")
-    t_detection = _crossings(e.index, samples, F_EXT_HAT, threshold, 0.0)
-    t_crossing = _crossings(e.index, samples, F_EXT_TRUE, reference, hold)
-    before = t_detection < e["t_first_contact"].to_numpy(dtype=float)
-    return pd.DataFrame(
-        {
-            "contact_type": e["contact_type"].to_numpy(),
-            "t_detection": t_detection,
-            "before_touch": before,
-            "from_crossing": t_detection - t_crossing,
-            "from_contact": t_detection - e["t_first_contact"].to_numpy(dtype=float),
-            "missed": np.isfinite(t_crossing) & ~np.isfinite(t_detection),
-        },
-        index=e.index,
-    )
 
 
 def detection_line(row) -> str:

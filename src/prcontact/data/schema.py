@@ -43,7 +43,7 @@ def log_columns() -> dict[str, str]:
         cols[f"x_true_{a}"] = f"true pose, {a} (m or rad)"
         cols[f"F_ext_true_{a}"] = f"true external wrench in platform coordinates, {a} (N or N m)"
     cols.update(
-        contact_detected="stack: some |F_ext_hat_i| > eps_i",
+        contact_detected="stack: some |F_ext_hat_i| above its detection threshold",
         hard_limit="stack: some |F_ext_hat_i| above the hard limit",
         mode="stack controller mode (Mode)",
         model_status="stack model status (ModelStatus)",
