@@ -21,7 +21,8 @@ minutes (the largest ``|F_ext_hat,i|`` over its threshold seen).
 
 **Delays.** Then the campaign's runs (its contacts, without the counterfactual branches)
 with each detector, at ``eps`` and at ``s_0 eps``: the delay of the stack's detection from
-the true wrench's sustained crossing of ``eps`` (5 ms) and from the first touch, and the
+the true wrench's sustained crossing of the reference threshold (the authors' ``eps``,
+:data:`~prcontact.data.detection.REFERENCE_THRESHOLD`, for 5 ms) and from the first touch, and the
 contacts whose true wrench crossed it that the detector missed
 (:func:`prcontact.data.detection.detection_table`): the trade-off between false alarms and
 delay.
@@ -40,7 +41,7 @@ import pandas as pd
 from joblib import Parallel, delayed
 
 from prcontact.control.config import MotionLimits, ObserverConfig
-from prcontact.data.detection import detection_table
+from prcontact.data.detection import REFERENCE_THRESHOLD, detection_table
 from prcontact.robot.config import load_robot_sets
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import catalogue
@@ -182,10 +183,10 @@ def contacts(name: str, detector: tuple, campaign: Path, s0: float, jobs: int) -
         inputs.config,
         counterfactuals=dataclasses.replace(inputs.config.counterfactuals, enabled=False),
     )
-    eps = np.array(inputs.bench.stack.detection.threshold)
     print(
         f"{name}: delays on {campaign.name} from the true wrench's sustained crossing of "
-        "eps (and from the first touch), median / p95 ms, contacts crossed but missed:"
+        f"{list(REFERENCE_THRESHOLD)} (and from the first touch), median / p95 ms, "
+        "contacts crossed but missed:"
     )
     for scale in (1.0, s0):
         bench = with_detector(inputs.bench, detector, scale)
@@ -198,7 +199,7 @@ def contacts(name: str, detector: tuple, campaign: Path, s0: float, jobs: int) -
         done = [d for d in done if not isinstance(d, str)]
         events = pd.DataFrame([e for e, _ in done])
         samples = pd.concat([s for _, s in done], ignore_index=True)
-        table = detection_table(events, samples, eps)
+        table = detection_table(events, samples)
         parts = []
         for kind, g in table.groupby("contact_type"):
             crossed, touched = g["from_crossing"].dropna(), g["from_contact"].dropna()

@@ -388,7 +388,7 @@ def evaluate(
         stack.reactions,
         n_boot,
         models,
-        detection_threshold=stack.detection.threshold,
+        detection=True,
     )
     if summary.get("models", {}).get("trained_on_this_dataset"):
         typer.echo(

@@ -3,8 +3,7 @@ true external wrench is above the detection threshold and stays there (a contact
 robot's observer should see) and from the first touch, and the contacts it misses.
 
 Tables in, numbers out: the samples' true wrench (``F_ext_true_*``, simulation truth,
-for scoring only) against the threshold ``eps`` the stack detects with (on
-``F_ext_hat``), and the events' detection time.
+for scoring only) against :data:`REFERENCE_THRESHOLD`, and the events' detection time.
 """
 
 from __future__ import annotations
@@ -13,6 +12,10 @@ import numpy as np
 import pandas as pd
 
 F_EXT_TRUE = ("F_ext_true_x", "F_ext_true_y", "F_ext_true_phi")
+REFERENCE_THRESHOLD = (10.0, 10.0, 1.0)
+"""The contact a robot should detect: its true wrench above the authors' detection
+threshold (N, N, N m; docs/sources.md) for :data:`SUSTAINED`. Fixed, whatever threshold the
+stack detects with, so that every detector is measured against the same contacts."""
 # how long the true wrench must stay above the threshold to count as a contact the robot
 # should detect: an impact spike of a millisecond or two is not one
 SUSTAINED = 0.005
@@ -56,7 +59,10 @@ def sustained_crossing(
 
 
 def detection_table(
-    events: pd.DataFrame, samples: pd.DataFrame, threshold, hold: float = SUSTAINED
+    events: pd.DataFrame,
+    samples: pd.DataFrame,
+    threshold=REFERENCE_THRESHOLD,
+    hold: float = SUSTAINED,
 ) -> pd.DataFrame:
     """Per event, when its contact became detectable and when the robot detected it.
 
@@ -65,9 +71,9 @@ def detection_table(
     events, samples : pandas.DataFrame
         A dataset's tables.
     threshold : sequence of float
-        The stack's detection threshold ``eps`` (N, N, N m).
+        What the true wrench must exceed (N, N, N m): :data:`REFERENCE_THRESHOLD`.
     hold : float
-        :data:`SUSTAINED`.
+        For how long: :data:`SUSTAINED`.
 
     Returns
     -------

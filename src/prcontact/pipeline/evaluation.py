@@ -334,7 +334,7 @@ def evaluate(
     n_boot: int = 200,
     models: str | Path | None = None,
     progress: bool = True,
-    detection_threshold: tuple[float, float, float] | None = None,
+    detection: bool = False,
 ) -> dict:
     """Leave-one-configuration-out evaluation, or the scores of trained model files on
     another dataset; danger labels and ``p_th`` sweeps.
@@ -361,10 +361,10 @@ def evaluate(
         they were trained on this very dataset (then the figures are not held out).
     progress : bool
         Show a progress bar over the training's two pools and the analyses.
-    detection_threshold : tuple of float, optional
-        The stack's detection threshold ``eps``: ``evaluation.json`` then says how soon
-        the dataset's contacts were detected, per contact type (``detection``:
-        :func:`prcontact.data.detection.detection_summary`).
+    detection : bool
+        Say in ``evaluation.json`` how soon the dataset's contacts were detected, per
+        contact type (``detection``: :func:`prcontact.data.detection.detection_summary`);
+        it needs the true wrench of a bench's dataset.
 
     Returns
     -------
@@ -481,8 +481,8 @@ def evaluate(
         },
         "packages": package_versions(),
     }
-    if detection_threshold is not None:
-        detected = detection_table(data.events, data.samples, detection_threshold)
+    if detection:
+        detected = detection_table(data.events, data.samples)
         by_type = detection_summary(detected, "contact_type")
         summary["detection"] = json.loads(by_type.to_json(orient="records"))
     if curve is not None:

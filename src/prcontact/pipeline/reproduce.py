@@ -111,7 +111,7 @@ def reproduce(
     save_summary_figure(data, out / "campaign" / "summary.png")
     figures = realism(data.events, data.samples)
     write_json(out / "campaign" / "realism.json", figures)
-    detection = write_detection(data, bench_config.stack.detection.threshold, out / "campaign")
+    detection = write_detection(data, out / "campaign")
     for _, row in detection.iterrows():
         echo(detection_line(row))
     echo(
@@ -138,7 +138,7 @@ def reproduce(
         training,
         out / "evaluation",
         reactions,
-        detection_threshold=bench_config.stack.detection.threshold,
+        detection=True,
     )
     for name, acc in summary["accuracy"].items():
         echo(
@@ -162,11 +162,7 @@ def reproduce(
     closed_loop_test(
         test_campaign, out, monitor_config, training.n_jobs, quick, training.draws, echo
     )
-    tested = write_detection(
-        load_dataset(out / "closed_loop"),
-        bench_config.stack.detection.threshold,
-        out / "closed_loop",
-    )
+    tested = write_detection(load_dataset(out / "closed_loop"), out / "closed_loop")
     everything = tested.iloc[-1]
     echo(
         f"closed-loop test, detection: {everything['detected']} of {everything['contacts']} "
@@ -197,7 +193,7 @@ def reproduce(
     )
 
 
-def write_detection(data, threshold, directory: Path):
+def write_detection(data, directory: Path):
     """How soon the campaign's contacts were detected (:mod:`prcontact.data.detection`):
     per event to ``directory/detection.csv``, per contact type, body part and speed to
     ``directory/detection_summary.csv``.
@@ -206,8 +202,6 @@ def write_detection(data, threshold, directory: Path):
     ----------
     data : Dataset
         The campaign's tables.
-    threshold : tuple of float
-        The stack's detection threshold ``eps``.
     directory : Path
         The campaign's directory.
 
@@ -221,7 +215,7 @@ def write_detection(data, threshold, directory: Path):
     from prcontact.data.detection import detection_summary, detection_table
     from prcontact.io import write_with
 
-    table = detection_table(data.events, data.samples, threshold)
+    table = detection_table(data.events, data.samples)
     write_with(directory / "detection.csv", lambda tmp: table.to_csv(tmp))
     parts = [
         detection_summary(table, by).assign(
