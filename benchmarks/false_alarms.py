@@ -62,10 +62,10 @@ EFFORT = 0.2  # detection.motor_force_relative of the detectors that use it
 # observer (configs/stack.toml), and the momentum observer three times faster
 DETECTORS = {
     "momentum": (ObserverConfig(kind="momentum"), 0.0),
-    "momentum, effort": (ObserverConfig(kind="momentum"), EFFORT),
+    "momentum+effort": (ObserverConfig(kind="momentum"), EFFORT),
     "momentum K_o 60": (ObserverConfig(kind="momentum", gain=(60.0, 60.0, 60.0)), 0.0),
     "kalman": (ObserverConfig(kind="kalman"), 0.0),
-    "kalman, effort": (ObserverConfig(kind="kalman"), EFFORT),
+    "kalman+effort": (ObserverConfig(kind="kalman"), EFFORT),
     "sliding_mode": (ObserverConfig(kind="sliding_mode"), 0.0),
 }
 SAMPLE_COLUMNS = [
