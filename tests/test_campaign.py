@@ -29,6 +29,7 @@ from prcontact.sim.campaign import (
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.episode import run_event
 from prcontact.sim.runner import load_inputs, run_campaign
+from prcontact.sim.scenario import planned_motion
 
 from conftest import IMES_TOML, ROOT, tiny_campaign
 
@@ -95,6 +96,28 @@ def test_catalogue_is_deterministic_and_draws_within_the_ranges(sets):
             assert s.contact.body_part in config.ranges.collision_body_parts
         else:
             assert s.contact.body_part == "hand"
+
+
+@pytest.mark.parametrize("speed", [0.45, 1.0, 1.5])
+def test_a_run_reaches_its_speed_before_the_contact(sets, speed):
+    """Up to SafePR's 1.5 m/s: a run too fast for the stack's 2 m/s^2 accelerates harder,
+    so that the platform is at (nearly) its speed where the contact is placed; at the
+    default campaign's speeds the stack's limits stay."""
+    _, plant = sets
+    config = replace(PAPER, repetitions=1, ranges=replace(PAPER.ranges, speed=(speed, speed)))
+    bench = BenchConfig()
+    runs = catalogue(config, plant, bench)[:10]  # the first configuration's ten cases
+    for run in runs:
+        s = run.scenario
+        path = planned_motion(s, bench)
+        reached = np.hypot(path[:, 4], path[:, 5])
+        contact = round(s.contact.t_contact * (len(path) - 1))
+        # the limit is per axis: along a diagonal the platform is faster still
+        assert reached[contact] >= 0.95 * speed, (run.case, reached[contact])
+        if speed <= 0.45:
+            assert s.acceleration is None
+        else:
+            assert s.acceleration == pytest.approx(speed**2 / (2 * 0.6 * 0.1))
 
 
 def test_a_run_gives_a_detected_event_with_labels_and_counterfactuals(sets):

@@ -34,6 +34,7 @@ from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.mjcf import robot_geoms
 from prcontact.sim.scenario import (
+    MAX_SPEED,
     ContactSpec,
     Scenario,
     ScenarioError,
@@ -91,6 +92,10 @@ class Ranges:
         that lets the target body meet the body part first.
     collision_body_parts : tuple of str
         Body parts drawn for collisions (clampings are of a hand).
+    speed_reached_within : float
+        Share of ``recording.approach`` within which the motion reaches its speed: a run
+        too fast for the stack's acceleration to do so accelerates at ``speed^2 / (2
+        share approach)`` instead.
     """
 
     speed: tuple[float, float] = (0.05, 0.45)
@@ -98,6 +103,7 @@ class Ranges:
     contact_point: tuple[float, float] = (0.25, 0.85)
     approach_spread_deg: float = 30.0
     collision_body_parts: tuple[str, str, str] = ("hand", "lower_arm", "upper_arm")
+    speed_reached_within: float = 0.6
 
 
 @dataclass(frozen=True)
@@ -246,8 +252,10 @@ class CampaignConfig:
                     f"{', '.join(CLAMPING_TARGETS)}"
                 )
         lo, hi = self.ranges.speed
-        if not 0.0 < lo <= hi <= 1.0:
-            raise ConfigError("ranges.speed must satisfy 0 < low <= high <= 1 m/s")
+        if not 0.0 < lo <= hi <= MAX_SPEED:
+            raise ConfigError(f"ranges.speed must satisfy 0 < low <= high <= {MAX_SPEED} m/s")
+        if not 0.0 < self.ranges.speed_reached_within <= 1.0:
+            raise ConfigError("ranges.speed_reached_within must be in (0, 1]")
 
     def quick(self) -> CampaignConfig:
         """A small campaign for smoke runs: the first two configurations, one repetition
@@ -361,6 +369,13 @@ def _unit(angle: float) -> np.ndarray:
     return np.array([math.cos(angle), math.sin(angle), 0.0])
 
 
+def _acceleration(speed: float, r: Ranges, rec: Recording, bench: BenchConfig) -> float | None:
+    """The acceleration that reaches ``speed`` within ``r.speed_reached_within`` of the
+    approach, where the stack's does not (None: the stack's)."""
+    needed = speed**2 / (2.0 * r.speed_reached_within * rec.approach)
+    return needed if needed > bench.stack.motion.acceleration[0] else None
+
+
 def _well_conditioned(model: RobotModel, path: np.ndarray) -> bool:
     try:
         measure = model.singularity_measure(path[:, 1:4])
@@ -440,6 +455,7 @@ def make_run(
             tuple(goal),
             speed=speed,
             stiffness=stiffness,
+            acceleration=_acceleration(speed, r, rec, bench),
             duration=1.0,
             seed=seed + attempt,
         )

@@ -87,6 +87,10 @@ class ContactSpec:
         return int(self.target[3]) - 1 if self.kind == "clamping" else -1
 
 
+MAX_SPEED = 1.5
+"""The fastest platform motion of a scenario (m/s): SafePR's contacts (T-RO 2026)."""
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One run: the motion, the controller stiffness and the contact.
@@ -98,9 +102,12 @@ class Scenario:
     start, goal : tuple of float
         Start and target pose ``[x, y, phi]`` (m, m, rad).
     speed : float
-        Largest translational speed of the motion (m/s).
+        Largest translational speed of the motion (m/s), at most :data:`MAX_SPEED`.
     stiffness : tuple of float
         ``K_d`` diagonal for this run (N/m, N/m, N m/rad).
+    acceleration : float or None
+        Largest translational acceleration (m/s^2), with the jerk in the stack's ratio
+        of jerk to acceleration; None keeps the stack's motion limits.
     duration : float
         Simulated time (s).
     contact : ContactSpec or None
@@ -114,22 +121,26 @@ class Scenario:
     goal: tuple[float, float, float]
     speed: float = 0.3
     stiffness: tuple[float, float, float] = (2000.0, 2000.0, 85.0)
+    acceleration: float | None = None
     duration: float = 2.0
     contact: ContactSpec | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (0.0 < self.speed <= 1.0):
+        if not (0.0 < self.speed <= MAX_SPEED):
             raise ScenarioError(
-                f"scenario {self.name}: speed = {self.speed} must be in (0, 1] m/s"
+                f"scenario {self.name}: speed = {self.speed} must be in (0, {MAX_SPEED}] m/s"
             )
+        if self.acceleration is not None and not self.acceleration > 0.0:
+            raise ScenarioError(f"scenario {self.name}: acceleration must be > 0 m/s^2")
         if not self.duration > 0.0:
             raise ScenarioError(f"scenario {self.name}: duration must be > 0")
         if not all(k > 0.0 for k in self.stiffness):
             raise ScenarioError(f"scenario {self.name}: stiffness must be > 0 on every axis")
 
     def motion_limits(self, base: MotionLimits) -> MotionLimits:
-        """The stack's motion limits with this scenario's translational speed.
+        """The stack's motion limits with this scenario's translational speed (and
+        acceleration).
 
         Parameters
         ----------
@@ -139,10 +150,15 @@ class Scenario:
         Returns
         -------
         MotionLimits
-            With ``velocity[:2] = speed``.
+            With ``velocity[:2] = speed``; with an ``acceleration``, ``acceleration[:2]``
+            and ``jerk[:2]`` scaled to it.
         """
-        v = base.velocity
-        return MotionLimits((self.speed, self.speed, v[2]), base.acceleration, base.jerk)
+        v, a, j = base.velocity, base.acceleration, base.jerk
+        if self.acceleration is not None:
+            scale = self.acceleration / a[0]
+            a = (self.acceleration, a[1] * scale, a[2])
+            j = (j[0] * scale, j[1] * scale, j[2])
+        return MotionLimits((self.speed, self.speed, v[2]), a, j)
 
 
 @dataclass(frozen=True)
@@ -190,7 +206,8 @@ def load_scenario(path: str | Path) -> tuple[Scenario, ReactionSpec]:
     """Read one scenario (and an optional fixed reaction) from TOML.
 
     The file has ``name``, ``start_xy``, ``start_phi_deg``, ``goal_xy``, ``goal_phi_deg``
-    and optionally ``speed``, ``stiffness``, ``duration``, ``seed``, a ``[contact]`` table
+    and optionally ``speed``, ``acceleration``, ``stiffness``, ``duration``, ``seed``, a
+    ``[contact]`` table
     (``kind``, ``body_part``, ``target``, ``s``, ``t_contact``) and a ``[reaction]`` table
     (``action``, ``chain`` counted from 1, ``delay_ms``); see ``configs/scenarios/``.
 
@@ -244,6 +261,7 @@ def load_scenario(path: str | Path) -> tuple[Scenario, ReactionSpec]:
         goal=(gx, gy, math.radians(t.number("goal_phi_deg", 0.0))),
         speed=t.number("speed", default.speed),
         stiffness=t.vector("stiffness", 3, default.stiffness),
+        acceleration=t.number("acceleration") if "acceleration" in t.data else None,
         duration=t.number("duration", default.duration),
         contact=contact,
         seed=t.integer("seed", default.seed),
