@@ -12,7 +12,8 @@ point to point between random poses of the workspace (``|x|, |y| <= 0.15 m``, ``
 (SafePR's, T-RO 2026) with accelerations up to 10 m/s^2 and jerks up to 200 m/s^3 (five
 times the campaign's, so that the speed is reached within the workspace), with no body in
 reach. Every detector (an observer of the stack, with or without the threshold's rise
-with the motors' effort, ``detection.motor_force_relative``) sees the same minutes.
+with the reference's inertial force, ``detection.inertial_relative``) sees the same
+minutes.
 Printed per detector: the detections per hour (each rising edge of some ``|F_ext_hat,i|``
 above ``s`` times its threshold is one false alarm) for the threshold ``eps`` of
 ``configs/stack.toml`` scaled by ``s``, the alarms by the motion's speed, the largest
@@ -57,15 +58,15 @@ SECONDS = 60  # simulated seconds per run
 MOTION = 1.0  # s per point-to-point motion (the longest here takes about 0.6 s)
 # the detection threshold scaled: what a lower or higher eps would have flagged
 SCALES = (0.75, 1.0, 1.5, 2.0)
-EFFORT = 0.2  # detection.motor_force_relative of the detectors that use it
-# the detectors compared: (observer, motor_force_relative); the stack's settings of each
+INERTIAL = 0.2  # detection.inertial_relative of the detectors that use it
+# the detectors compared: (observer, inertial_relative); the stack's settings of each
 # observer (configs/stack.toml), and the momentum observer three times faster
 DETECTORS = {
     "momentum": (ObserverConfig(kind="momentum"), 0.0),
-    "momentum+effort": (ObserverConfig(kind="momentum"), EFFORT),
+    "momentum+inertial": (ObserverConfig(kind="momentum"), INERTIAL),
     "momentum K_o 60": (ObserverConfig(kind="momentum", gain=(60.0, 60.0, 60.0)), 0.0),
     "kalman": (ObserverConfig(kind="kalman"), 0.0),
-    "kalman+effort": (ObserverConfig(kind="kalman"), EFFORT),
+    "kalman+inertial": (ObserverConfig(kind="kalman"), INERTIAL),
     "sliding_mode": (ObserverConfig(kind="sliding_mode"), 0.0),
 }
 SAMPLE_COLUMNS = [
@@ -82,12 +83,12 @@ EVENT_COLUMNS = [
 
 def with_detector(bench: BenchConfig, detector: tuple, scale: float = 1.0) -> BenchConfig:
     """The bench with this detector in its stack, its threshold ``eps`` scaled."""
-    observer, effort = detector
+    observer, inertial = detector
     detection = bench.stack.detection
     detection = dataclasses.replace(
         detection,
         threshold=tuple(scale * e for e in detection.threshold),
-        motor_force_relative=effort,
+        inertial_relative=inertial,
     )
     stack = dataclasses.replace(bench.stack, observer=observer, detection=detection)
     return dataclasses.replace(bench, stack=stack)

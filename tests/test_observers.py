@@ -199,46 +199,45 @@ def test_an_unknown_observer_is_named_with_the_choices():
         SlidingModeObserverConfig(force_rate_bound=(-1.0, 0.0, 0.0))
 
 
-def test_the_detection_threshold_rises_with_the_motors_effort():
-    """``eps_i (1 + rho ||F_m / eps||)`` with ``F_m = J_qa,x^T tau_a`` low-passed, worked
-    by hand for one tick and the next."""
-    J = np.array([[2.0, 0.5, 0.0], [0.0, 1.0, 0.1], [1.0, 0.0, 0.2]])
+def test_the_detection_threshold_rises_with_the_references_inertial_force():
+    """``eps_i (1 + rho ||F_a / eps||)`` with ``F_a = M_x xdd_d`` low-passed from zero,
+    worked by hand over three ticks; none without a reference (zero-g)."""
+    M = np.array([[3.9, -0.04, 0.01], [-0.04, 3.9, -0.01], [0.01, -0.01, 0.05]])
+    xdd = np.array([2.0, -1.0, 6.0])
     eps, rho, alpha = np.array([10.0, 10.0, 1.0]), 0.2, 0.05
-    F_motor, threshold = np.zeros(3), np.zeros(3)
-    tau = np.array([3.0, -1.0, 2.0])
-    detection_threshold(J, tau, eps, rho, alpha, True, F_motor, threshold)
-    f = J.T @ tau
-    np.testing.assert_allclose(F_motor, f, rtol=1e-15)  # starts at the force
-    np.testing.assert_allclose(threshold, eps * (1 + rho * np.linalg.norm(f / eps)), rtol=1e-15)
-    detection_threshold(J, np.zeros(3), eps, rho, alpha, False, F_motor, threshold)
-    np.testing.assert_allclose(F_motor, (1 - alpha) * f, rtol=1e-15)
-    detection_threshold(J, tau, eps, 0.0, alpha, False, F_motor, threshold)
+    F_a, threshold = np.zeros(3), np.zeros(3)
+    detection_threshold(M, xdd, True, eps, rho, alpha, True, F_a, threshold)
+    np.testing.assert_array_equal(threshold, eps)  # the first tick starts from rest
+    detection_threshold(M, xdd, True, eps, rho, alpha, False, F_a, threshold)
+    np.testing.assert_allclose(F_a, alpha * M @ xdd, rtol=1e-15)
+    expected = eps * (1 + rho * np.linalg.norm(alpha * M @ xdd / eps))
+    np.testing.assert_allclose(threshold, expected, rtol=1e-14)
+    detection_threshold(M, xdd, False, eps, rho, alpha, False, F_a, threshold)
+    np.testing.assert_allclose(F_a, (1 - alpha) * alpha * M @ xdd, rtol=1e-14)
+    detection_threshold(M, xdd, True, eps, 0.0, alpha, False, F_a, threshold)
     np.testing.assert_array_equal(threshold, eps)  # rho = 0: eps itself
 
 
-def test_a_held_wrench_raises_the_threshold_by_the_motors_answer_to_it():
-    """Pushing on the platform at rest, the impedance controller answers with ``F_m =
-    -F_ext``: the threshold rises by ``rho ||F_ext / eps||`` and the push stays detected."""
+def test_the_threshold_rises_while_accelerating_and_not_under_a_push():
+    """On the bench: during a point-to-point motion the threshold follows ``M_x xdd_d``;
+    a wrench pushing on the platform at rest leaves it at ``eps``."""
     params = load_robot(IMES_TOML, "model").frictionless()
     base = BenchConfig().stack
-    stack = replace(
-        base,
-        velocity_cutoff_hz=None,
-        detection=replace(base.detection, motor_force_relative=0.2),
-    )
+    config = replace(base, detection=replace(base.detection, inertial_relative=0.2))
+    eps = np.array(config.detection.threshold)
     plant = Plant(params, BenchConfig().ideal())
-    robot = RobotStack(params, stack)
+    robot = RobotStack(params, config)
     plant.reset(np.array([0.05, -0.03, 0.1]))
-    wrench = np.array([20.0, 0.0, 0.0])
+    highest = 1.0
     for k in range(1500):
-        if k == 300:
-            plant.set_external_wrench(wrench)
+        if k == 100:
+            robot.move_to(np.array([-0.05, 0.05, 0.0]))
+        if k == 1000:
+            plant.set_external_wrench(np.array([20.0, 0.0, 0.0]))
         out = robot.step(plant.measure())
         plant.apply(out.tau_a)
-        if k == 299:
-            np.testing.assert_allclose(out.threshold, [10.0, 10.0, 1.0], rtol=0.02)
-    eps = np.array(stack.detection.threshold)
-    np.testing.assert_allclose(
-        out.threshold, eps * (1 + 0.2 * np.linalg.norm(wrench / eps)), rtol=0.02
-    )
+        highest = max(highest, out.threshold[0] / eps[0])
+    # the stack's 2 m/s^2 on a platform of about 4 kg: some 8 N, a fifth of it on 10 N
+    assert 1.05 < highest < 1.25
+    np.testing.assert_allclose(out.threshold, eps, rtol=1e-3)  # at rest under the push
     assert out.contact

@@ -147,29 +147,30 @@ class DetectionConfig:
         ``eps``: a contact when any ``|F_ext_hat,i| > eps_i (1 + rho n)`` (N, N, N m).
     hard_limit : tuple of float
         Above any of these the stack switches straight to zero-g (N, N, N m).
-    motor_force_relative : float
-        ``rho``: how much the threshold rises with the motors' effort ``n = ||F_m /
-        eps||``, ``F_m`` the platform force of the measured motor torques through a
-        first-order low-pass. The estimate's error in free motion grows with the effort
-        (a model's mass and torque-constant errors scale with it); 0 keeps ``eps``.
-    motor_force_time_constant : float
-        Of that low-pass (s).
+    inertial_relative : float
+        ``rho``: how much the threshold rises with the inertial force the reference
+        demands, ``n = ||M_x xdd_d / eps||`` through a first-order low-pass. The
+        estimate's error in free motion grows with it (the model's mass errors), and a
+        contact does not raise it; 0 keeps ``eps``.
+    inertial_time_constant : float
+        Of that low-pass (s): the momentum observer's time constant, so that the
+        threshold rises as the error does.
     """
 
     threshold: tuple[float, float, float] = (10.0, 10.0, 1.0)
     hard_limit: tuple[float, float, float] = (60.0, 60.0, 3.0)
-    motor_force_relative: float = 0.0
-    motor_force_time_constant: float = 0.02
+    inertial_relative: float = 0.0
+    inertial_time_constant: float = 0.05
 
     def __post_init__(self) -> None:
         _all_positive("detection", "threshold", self.threshold)
         _all_positive("detection", "hard_limit", self.hard_limit)
-        if not (math.isfinite(self.motor_force_relative) and self.motor_force_relative >= 0.0):
+        if not (math.isfinite(self.inertial_relative) and self.inertial_relative >= 0.0):
             raise ConfigError(
-                f"detection.motor_force_relative = {self.motor_force_relative} must be >= 0"
+                f"detection.inertial_relative = {self.inertial_relative} must be >= 0"
             )
-        if not self.motor_force_time_constant > 0.0:
-            raise ConfigError("detection.motor_force_time_constant must be > 0 s")
+        if not self.inertial_time_constant > 0.0:
+            raise ConfigError("detection.inertial_time_constant must be > 0 s")
         if any(h <= t for h, t in zip(self.hard_limit, self.threshold, strict=True)):
             raise ConfigError("detection.hard_limit must exceed detection.threshold on every axis")
 

@@ -83,8 +83,8 @@ class StackOutput:
     x_d : numpy.ndarray
         Desired pose of the controller, (3,).
     threshold : numpy.ndarray
-        This tick's detection threshold, (3,): ``eps``, raised with the motors' effort
-        where ``detection.motor_force_relative`` is set.
+        This tick's detection threshold, (3,): ``eps``, raised with the reference's
+        inertial force where ``detection.inertial_relative`` is set.
     contact : bool
         Some ``|F_ext_hat,i|`` above its threshold.
     hard_limit : bool

@@ -227,17 +227,19 @@ def saturated_torques(J_x_qa, F_m, limit, tau_a):
 
 
 @kernel()
-def detection_threshold(J_qa_x, tau_a, eps, rho, alpha, first, F_motor, threshold):
-    """This tick's detection threshold ``eps_i (1 + rho ||F_motor / eps||)``, with
-    ``F_motor`` the platform force of the measured torques ``J_qa,x^T tau_a`` through a
-    first-order low-pass of coefficient ``alpha`` (updated in place; on the first tick it
-    starts at the force)."""
-    effort = 0.0
+def detection_threshold(M_x, xdd_d, following, eps, rho, alpha, first, F_inertial, threshold):
+    """This tick's detection threshold ``eps_i (1 + rho ||F_inertial / eps||)``, with
+    ``F_inertial`` the inertial force ``M_x xdd_d`` the reference demands (none unless
+    ``following`` one: zero-g has none) through a first-order low-pass of coefficient
+    ``alpha`` (updated in place; from zero)."""
+    demand = 0.0
     for i in range(3):
-        f = J_qa_x[0, i] * tau_a[0] + J_qa_x[1, i] * tau_a[1] + J_qa_x[2, i] * tau_a[2]
-        F_motor[i] = f if first else F_motor[i] + alpha * (f - F_motor[i])
-        effort += (F_motor[i] / eps[i]) ** 2
-    scale = 1.0 + rho * math.sqrt(effort)
+        f = M_x[i, 0] * xdd_d[0] + M_x[i, 1] * xdd_d[1] + M_x[i, 2] * xdd_d[2]
+        if not following:
+            f = 0.0
+        F_inertial[i] = 0.0 if first else F_inertial[i] + alpha * (f - F_inertial[i])
+        demand += (F_inertial[i] / eps[i]) ** 2
+    scale = 1.0 + rho * math.sqrt(demand)
     for i in range(3):
         threshold[i] = eps[i] * scale
 
@@ -306,13 +308,13 @@ STATE_FIELDS = (
     ("_t0", (1,)),  # start time of the trajectory (s)
     ("_segments", (3, SEGMENTS, 5)),  # the trajectory (jerk_segments)
     ("_work", (3, 3, 3)),  # the control law's
-    ("_F_motor", (3,)),  # platform force of the measured torques, low-passed
+    ("_F_inertial", (3,)),  # the reference's inertial force M_x xdd_d, low-passed
     ("_threshold", (3,)),  # this tick's detection threshold
 )
 (_QA_PREV, _QA_DOT, _P_HAT, _BETA, _X_D, _XD_D, _XDD_D, _F_M, _F_HAT, _TAU, _T0) = offsets(
     STATE_FIELDS
 )[:11]
-_SEGMENTS, _WORK, _F_MOTOR, _THRESHOLD, STATE_SIZE = offsets(STATE_FIELDS)[11:]
+_SEGMENTS, _WORK, _F_INERTIAL, _THRESHOLD, STATE_SIZE = offsets(STATE_FIELDS)[11:]
 # where a tick leaves x_d, F_ext_hat and the torque command, for the bench's recorder
 STACK_X_D, STACK_F_HAT, STACK_TAU = _X_D, _F_HAT, _TAU
 # The stack's settings buffer.
@@ -330,8 +332,8 @@ SETTINGS_FIELDS = (
 )
 # the scalars: filter coefficient, sample time, damping ratio, torque limit, friction
 # compensation in zero-g (0 or 1), the observer (OBSERVER_MOMENTUM ...), the threshold's
-# rise with the motors' effort (rho) and its low-pass coefficient
-(_ALPHA, _DT, _ZETA, _TORQUE_LIMIT, _FRICTION_COMP, _OBSERVER_KIND, _RHO, _ALPHA_MOTOR) = range(
+# rise with the reference's inertial force (rho) and its low-pass coefficient
+(_ALPHA, _DT, _ZETA, _TORQUE_LIMIT, _FRICTION_COMP, _OBSERVER_KIND, _RHO, _ALPHA_INERTIAL) = range(
     _SCALARS, _SCALARS + 8
 )
 # the flags a tick writes: model status, contact, hard limit
@@ -385,13 +387,14 @@ def stack_tick(
     )
     threshold = s[_THRESHOLD:STATE_SIZE]
     detection_threshold(
-        model[AT_J_QA_X : AT_J_QA_X + 9].reshape((3, 3)),
-        tau_m,
+        model[AT_M_X : AT_M_X + 9].reshape((3, 3)),
+        s[_XDD_D:_F_M],
+        mode != _ZERO_G,
         c[_EPS:_HARD],
         c[_RHO],
-        c[_ALPHA_MOTOR],
+        c[_ALPHA_INERTIAL],
         first,
-        s[_F_MOTOR:_THRESHOLD],
+        s[_F_INERTIAL:_THRESHOLD],
         threshold,
     )
     hard = exceeds(F, c[_HARD:_ZERO_G_D])
@@ -432,7 +435,7 @@ def stack_control(t, model, s, c, mode):
             c[_K_REACTION:_OBSERVER] if reacting else c[_K:_K_REACTION],
             c[_ZETA],
             F_m,
-            s[_WORK:_F_MOTOR].reshape((3, 3, 3)),
+            s[_WORK:_F_INERTIAL].reshape((3, 3, 3)),
         )
     saturated_torques(
         model[AT_J_X_QA : AT_J_X_QA + 9].reshape((3, 3)), F_m, c[_TORQUE_LIMIT], s[_TAU:_T0]

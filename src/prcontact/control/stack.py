@@ -93,8 +93,8 @@ class RobotStack:
             config.torque_limit,
             float(reactions.zero_g_friction_compensation),
             float(kind),
-            config.detection.motor_force_relative,
-            1.0 - math.exp(-config.dt / config.detection.motor_force_time_constant),
+            config.detection.inertial_relative,
+            1.0 - math.exp(-config.dt / config.detection.inertial_time_constant),
         )
         # packed once, so that the tick that decides a reaction computes only its goal
         self._goal_settings = goal_settings(reactions, self.batch_model.packed.legs)
