@@ -98,6 +98,27 @@ def test_catalogue_is_deterministic_and_draws_within_the_ranges(sets):
             assert s.contact.body_part == "hand"
 
 
+@pytest.mark.parametrize(
+    ("name", "speeds", "direction", "opening"),
+    [
+        ("icra2023", (0.4, 0.9), "path", "chain_joints"),
+        ("iros2023", (0.05, 0.42), "force", "platform_rotation"),
+    ],
+)
+def test_the_real_robots_protocols_are_campaigns(name, speeds, direction, opening):
+    """The published protocols (docs/sources.md): their speeds and stiffnesses, every
+    case, and IROS 2023's reactions in its stack."""
+    inputs = load_inputs(CONFIGS / f"{name}.toml")
+    config = inputs.config
+    assert config.ranges.speed == speeds and config.ranges.stiffness == (100.0, 2000.0)
+    assert len(config.collisions) == 7 and len(config.clampings) == 3
+    reactions = inputs.bench.stack.reactions
+    assert (reactions.retraction_direction, reactions.opening_variant) == (direction, opening)
+    runs = catalogue(config, inputs.plant, inputs.bench)
+    assert len(runs) == len(config.configurations) * 10
+    assert all(speeds[0] <= r.scenario.speed <= speeds[1] for r in runs)
+
+
 @pytest.mark.parametrize("speed", [0.45, 1.0, 1.5])
 def test_a_run_reaches_its_speed_before_the_contact(sets, speed):
     """Up to SafePR's 1.5 m/s: a run too fast for the stack's 2 m/s^2 accelerates harder,
