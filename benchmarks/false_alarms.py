@@ -59,15 +59,18 @@ MOTION = 1.0  # s per point-to-point motion (the longest here takes about 0.6 s)
 # the detection threshold scaled: what a lower or higher eps would have flagged
 SCALES = (0.75, 1.0, 1.5, 2.0)
 INERTIAL = 0.2  # detection.inertial_relative of the detectors that use it
-# the detectors compared: (observer, inertial_relative); the stack's settings of each
-# observer (configs/stack.toml), and the momentum observer three times faster
+# the detectors compared: (observer, inertial_relative, inertial_time_constant); the
+# stack's settings of each observer (configs/stack.toml), the momentum observer three
+# times faster, and the threshold's rise low-passed as the momentum observer (50 ms) or
+# as fast as the Kalman filter responds (15 ms)
 DETECTORS = {
-    "momentum": (ObserverConfig(kind="momentum"), 0.0),
-    "momentum+inertial": (ObserverConfig(kind="momentum"), INERTIAL),
-    "momentum K_o 60": (ObserverConfig(kind="momentum", gain=(60.0, 60.0, 60.0)), 0.0),
-    "kalman": (ObserverConfig(kind="kalman"), 0.0),
-    "kalman+inertial": (ObserverConfig(kind="kalman"), INERTIAL),
-    "sliding_mode": (ObserverConfig(kind="sliding_mode"), 0.0),
+    "momentum": (ObserverConfig(kind="momentum"), 0.0, 0.05),
+    "momentum+inertial": (ObserverConfig(kind="momentum"), INERTIAL, 0.05),
+    "momentum K_o 60": (ObserverConfig(kind="momentum", gain=(60.0, 60.0, 60.0)), 0.0, 0.05),
+    "kalman": (ObserverConfig(kind="kalman"), 0.0, 0.05),
+    "kalman+inertial": (ObserverConfig(kind="kalman"), INERTIAL, 0.05),
+    "kalman+inertial 15 ms": (ObserverConfig(kind="kalman"), INERTIAL, 0.015),
+    "sliding_mode": (ObserverConfig(kind="sliding_mode"), 0.0, 0.05),
 }
 SAMPLE_COLUMNS = [
     "event_id",
@@ -83,12 +86,13 @@ EVENT_COLUMNS = [
 
 def with_detector(bench: BenchConfig, detector: tuple, scale: float = 1.0) -> BenchConfig:
     """The bench with this detector in its stack, its threshold ``eps`` scaled."""
-    observer, inertial = detector
+    observer, inertial, time_constant = detector
     detection = bench.stack.detection
     detection = dataclasses.replace(
         detection,
         threshold=tuple(scale * e for e in detection.threshold),
         inertial_relative=inertial,
+        inertial_time_constant=time_constant,
     )
     stack = dataclasses.replace(bench.stack, observer=observer, detection=detection)
     return dataclasses.replace(bench, stack=stack)
