@@ -114,6 +114,11 @@ def test_the_real_robots_protocols_are_campaigns(name, speeds, direction, openin
     assert len(config.collisions) == 7 and len(config.clampings) == 3
     reactions = inputs.bench.stack.reactions
     assert (reactions.retraction_direction, reactions.opening_variant) == (direction, opening)
+    # the authors' detector
+    stack = inputs.bench.stack
+    assert stack.observer.kind == "momentum" and stack.observer.gain == (20.0, 20.0, 20.0)
+    assert stack.detection.threshold == (10.0, 10.0, 1.0)
+    assert stack.detection.inertial_relative == 0.0
     runs = catalogue(config, inputs.plant, inputs.bench)
     assert len(runs) == len(config.configurations) * 10
     assert all(speeds[0] <= r.scenario.speed <= speeds[1] for r in runs)
