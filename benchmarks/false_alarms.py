@@ -15,8 +15,8 @@ reach. Every detector (an observer of the stack, with or without the threshold's
 with the reference's inertial force, ``detection.inertial_relative``) sees the same
 minutes.
 Printed per detector: the detections per hour (each rising edge of some ``|F_ext_hat,i|``
-above ``s`` times its threshold is one false alarm) for the threshold ``eps`` of
-``configs/stack.toml`` scaled by ``s``, the alarms by the motion's speed, the largest
+above ``s`` times its threshold is one false alarm) for the authors' threshold ``eps =
+[10 N, 10 N, 1 N m]`` scaled by ``s``, the alarms by the motion's speed, the largest
 ``|F_ext_hat|`` per axis, and ``s_0``: the smallest scale with no false alarm in these
 minutes (the largest ``|F_ext_hat,i|`` over its threshold seen).
 
@@ -62,7 +62,8 @@ INERTIAL = 0.2  # detection.inertial_relative of the detectors that use it
 # the detectors compared: (observer, inertial_relative, inertial_time_constant); the
 # stack's settings of each observer (configs/stack.toml), the momentum observer three
 # times faster, and the threshold's rise low-passed as the momentum observer (50 ms) or
-# as fast as the Kalman filter responds (15 ms)
+# as fast as the Kalman filter responds (15 ms): the stack's default detector, at the
+# threshold scale it finds alarm-free
 DETECTORS = {
     "momentum": (ObserverConfig(kind="momentum"), 0.0, 0.05),
     "momentum+inertial": (ObserverConfig(kind="momentum"), INERTIAL, 0.05),
@@ -85,12 +86,12 @@ EVENT_COLUMNS = [
 
 
 def with_detector(bench: BenchConfig, detector: tuple, scale: float = 1.0) -> BenchConfig:
-    """The bench with this detector in its stack, its threshold ``eps`` scaled."""
+    """The bench with this detector in its stack, its threshold the authors' ``eps``
+    scaled."""
     observer, inertial, time_constant = detector
-    detection = bench.stack.detection
     detection = dataclasses.replace(
-        detection,
-        threshold=tuple(scale * e for e in detection.threshold),
+        bench.stack.detection,
+        threshold=tuple(scale * e for e in REFERENCE_THRESHOLD),
         inertial_relative=inertial,
         inertial_time_constant=time_constant,
     )
@@ -241,7 +242,7 @@ def main() -> None:
     unknown = [n for n in names if n not in DETECTORS]
     if unknown:
         parser.error(f"unknown detectors {unknown}; choose from {', '.join(DETECTORS)}")
-    eps = np.array(load_bench(CONFIGS / "bench.toml").stack.detection.threshold)
+    eps = np.array(REFERENCE_THRESHOLD)
     hours = args.minutes / 60.0
     print(
         f"{args.minutes} simulated minutes of contact-free motion per detector "

@@ -114,8 +114,10 @@ class ObserverConfig:
     ----------
     kind : str
         One of :data:`OBSERVERS`: ``"momentum"``, the generalized-momentum observer of
-        the seed (first order); ``"kalman"`` (:class:`KalmanObserverConfig`);
-        ``"sliding_mode"`` (:class:`SlidingModeObserverConfig`).
+        the seed (first order); ``"kalman"`` (:class:`KalmanObserverConfig`, the default:
+        with the threshold of :class:`DetectionConfig` the soonest to detect without a
+        false alarm in ``benchmarks/false_alarms.py``); ``"sliding_mode"``
+        (:class:`SlidingModeObserverConfig`).
     gain : tuple of float
         The momentum observer's ``K_o`` diagonal (1/s): ``1 / 50 ms`` on every axis in
         the seed.
@@ -123,7 +125,7 @@ class ObserverConfig:
         The other observers' settings (used with their ``kind``).
     """
 
-    kind: str = "momentum"
+    kind: str = "kalman"
     gain: tuple[float, float, float] = (20.0, 20.0, 20.0)
     kalman: KalmanObserverConfig = field(default_factory=KalmanObserverConfig)
     sliding_mode: SlidingModeObserverConfig = field(default_factory=SlidingModeObserverConfig)
@@ -145,6 +147,9 @@ class DetectionConfig:
     ----------
     threshold : tuple of float
         ``eps``: a contact when any ``|F_ext_hat,i| > eps_i (1 + rho n)`` (N, N, N m).
+        The authors' is ``[10 N, 10 N, 1 N m]``; the default, 1.1 times it, is the
+        lowest without a false alarm for the default observer and ``rho`` in
+        ``benchmarks/false_alarms.py``.
     hard_limit : tuple of float
         Above any of these the stack switches straight to zero-g (N, N, N m).
     inertial_relative : float
@@ -153,14 +158,14 @@ class DetectionConfig:
         estimate's error in free motion grows with it (the model's mass errors), and a
         contact does not raise it; 0 keeps ``eps``.
     inertial_time_constant : float
-        Of that low-pass (s): the momentum observer's time constant, so that the
-        threshold rises as the error does.
+        Of that low-pass (s): about the observer's response time, so that the threshold
+        rises as the error does.
     """
 
-    threshold: tuple[float, float, float] = (10.0, 10.0, 1.0)
+    threshold: tuple[float, float, float] = (11.0, 11.0, 1.1)
     hard_limit: tuple[float, float, float] = (60.0, 60.0, 3.0)
-    inertial_relative: float = 0.0
-    inertial_time_constant: float = 0.05
+    inertial_relative: float = 0.2
+    inertial_time_constant: float = 0.015
 
     def __post_init__(self) -> None:
         _all_positive("detection", "threshold", self.threshold)
