@@ -67,7 +67,8 @@ def test_observer_step_response_is_first_order_with_the_configured_time_constant
     # With exact sensors the velocity needs no filter: the observer alone is within 5 %;
     # the 30 Hz filter's lag on the momentum shortens the rise by about 6 % (measured).
     params = model_params.frictionless()
-    config = replace(BenchConfig().stack, velocity_cutoff_hz=cutoff)
+    momentum = ObserverConfig(kind="momentum")
+    config = replace(BenchConfig().stack, observer=momentum, velocity_cutoff_hz=cutoff)
     tau = 1.0 / config.observer.gain[0]
     for axis, wrench in enumerate(([20.0, 0.0, 0.0], [0.0, 20.0, 0.0], [0.0, 0.0, 1.5])):
         F_hat, F_true = step_response(params, config, wrench)
@@ -84,7 +85,9 @@ def test_observer_gains_are_per_axis(model_params):
     params = model_params.frictionless()
     gains = (10.0, 20.0, 40.0)
     config = replace(
-        BenchConfig().stack, observer=ObserverConfig(gain=gains), velocity_cutoff_hz=None
+        BenchConfig().stack,
+        observer=ObserverConfig(kind="momentum", gain=gains),
+        velocity_cutoff_hz=None,
     )
     F_hat, _ = step_response(params, config, [20.0, 20.0, 1.5])
     t = np.arange(len(F_hat)) * config.dt

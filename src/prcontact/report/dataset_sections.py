@@ -166,8 +166,9 @@ def _detection(dataset_dir: Path) -> list[_Block]:
         _Block("h2", "How soon contacts are detected"),
         _Block(
             "p",
-            "From the first instant the true external wrench stays above the detection "
-            "threshold for 5 ms (*crossed*: a contact the observer should see) to the "
+            "From the first instant the true external wrench stays above the authors' "
+            "detection threshold `[10 N, 10 N, 1 N m]` for 5 ms (*crossed*: a contact the "
+            "observer should see) to the "
             "robot's detection on `F_ext_hat`, and from the first touch; *missed*: crossed, "
             "never detected. With the momentum observer the real robot detected collisions "
             "and clampings at 0.4-0.9 m/s within 9-58 ms (ICRA 2023, arXiv 2308.09633).",
