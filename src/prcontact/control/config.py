@@ -114,10 +114,10 @@ class ObserverConfig:
     ----------
     kind : str
         One of :data:`OBSERVERS`: ``"momentum"``, the generalized-momentum observer of
-        the seed (first order); ``"kalman"`` (:class:`KalmanObserverConfig`, the default:
-        with the threshold of :class:`DetectionConfig` the soonest to detect without a
-        false alarm in ``benchmarks/false_alarms.py``); ``"sliding_mode"``
-        (:class:`SlidingModeObserverConfig`).
+        the seed (first order, the default); ``"kalman"``
+        (:class:`KalmanObserverConfig`); ``"sliding_mode"``
+        (:class:`SlidingModeObserverConfig`). ``benchmarks/false_alarms.py`` compares
+        them.
     gain : tuple of float
         The momentum observer's ``K_o`` diagonal (1/s): ``1 / 50 ms`` on every axis in
         the seed.
@@ -125,7 +125,7 @@ class ObserverConfig:
         The other observers' settings (used with their ``kind``).
     """
 
-    kind: str = "kalman"
+    kind: str = "momentum"
     gain: tuple[float, float, float] = (20.0, 20.0, 20.0)
     kalman: KalmanObserverConfig = field(default_factory=KalmanObserverConfig)
     sliding_mode: SlidingModeObserverConfig = field(default_factory=SlidingModeObserverConfig)
@@ -147,8 +147,8 @@ class DetectionConfig:
     ----------
     threshold : tuple of float
         ``eps``: a contact when any ``|F_ext_hat,i| > eps_i (1 + rho n)`` (N, N, N m).
-        The authors' is ``[10 N, 10 N, 1 N m]``; the default, 1.1 times it, is the
-        lowest without a false alarm for the default observer and ``rho`` in
+        The authors' is ``[10 N, 10 N, 1 N m]``; the default is 1.05 times it, 5 %
+        above the lowest without a false alarm for the default observer and ``rho`` in
         ``benchmarks/false_alarms.py``.
     hard_limit : tuple of float
         Above any of these the stack switches straight to zero-g (N, N, N m).
@@ -162,10 +162,10 @@ class DetectionConfig:
         rises as the error does.
     """
 
-    threshold: tuple[float, float, float] = (11.0, 11.0, 1.1)
+    threshold: tuple[float, float, float] = (10.5, 10.5, 1.05)
     hard_limit: tuple[float, float, float] = (60.0, 60.0, 3.0)
     inertial_relative: float = 0.2
-    inertial_time_constant: float = 0.015
+    inertial_time_constant: float = 0.05
 
     def __post_init__(self) -> None:
         _all_positive("detection", "threshold", self.threshold)
