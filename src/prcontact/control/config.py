@@ -147,9 +147,7 @@ class DetectionConfig:
     ----------
     threshold : tuple of float
         ``eps``: a contact when any ``|F_ext_hat,i| > eps_i (1 + rho n)`` (N, N, N m).
-        The authors' is ``[10 N, 10 N, 1 N m]``; the default is 1.05 times it, 5 %
-        above the lowest without a false alarm for the default observer and ``rho`` in
-        ``benchmarks/false_alarms.py``.
+        The default is the authors' ``[10 N, 10 N, 1 N m]``.
     hard_limit : tuple of float
         Above any of these the stack switches straight to zero-g (N, N, N m).
     inertial_relative : float
@@ -162,9 +160,9 @@ class DetectionConfig:
         rises as the error does.
     """
 
-    threshold: tuple[float, float, float] = (10.5, 10.5, 1.05)
+    threshold: tuple[float, float, float] = (10.0, 10.0, 1.0)
     hard_limit: tuple[float, float, float] = (60.0, 60.0, 3.0)
-    inertial_relative: float = 0.2
+    inertial_relative: float = 0.0
     inertial_time_constant: float = 0.05
 
     def __post_init__(self) -> None:
