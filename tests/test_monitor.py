@@ -876,6 +876,17 @@ def test_a_stale_build_is_not_used(tmp_path, monkeypatch):
     assert compiled.source_hash() != before
 
 
+def test_numbas_cache_is_one_folder_per_build_of_the_sources(tmp_path, monkeypatch):
+    """numba checks a cached kernel against its own file only: a kernel calling another
+    file's would keep the old callee, so another source is another cache folder."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    compiled._jit_cache.cache_clear()
+    try:
+        assert compiled._jit_cache() == tmp_path / f"numba-{compiled.source_hash()}"
+    finally:
+        compiled._jit_cache.cache_clear()
+
+
 def test_kernel_inputs_of_the_wrong_kind_raise_instead_of_crashing(sets):
     """The built kernels do not check their arguments: the Python side does."""
     rt = RobotStack(sets["model"], BenchConfig().stack).model

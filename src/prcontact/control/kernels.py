@@ -228,10 +228,31 @@ def saturated_torques(J_x_qa, F_m, limit, tau_a):
 
 @kernel()
 def detection_threshold(M_x, xdd_d, following, eps, rho, alpha, first, F_inertial, threshold):
-    """This tick's detection threshold ``eps_i (1 + rho ||F_inertial / eps||)``, with
-    ``F_inertial`` the inertial force ``M_x xdd_d`` the reference demands (none unless
-    ``following`` one: zero-g has none) through a first-order low-pass of coefficient
-    ``alpha`` (updated in place; from zero)."""
+    """This tick's detection threshold ``eps_i (1 + rho ||F_inertial / eps||)``.
+
+    ``F_inertial`` is the inertial force ``M_x xdd_d`` the reference demands through a
+    first-order low-pass: the free-motion error of the estimate grows with it (the
+    model's mass errors), a contact does not.
+
+    Parameters
+    ----------
+    M_x : numpy.ndarray
+        Model mass matrix at this tick, (3, 3).
+    xdd_d : numpy.ndarray
+        The reference's acceleration, (3,).
+    following : bool
+        Whether the stack follows a reference (zero-g has none: no inertial force).
+    eps : numpy.ndarray
+        The base threshold, (3,).
+    rho : float
+        How much the threshold rises with ``||F_inertial / eps||``.
+    alpha : float
+        The low-pass coefficient.
+    first : bool
+        True on the first tick: the low-pass starts from zero.
+    F_inertial, threshold : numpy.ndarray
+        The low-passed inertial force and this tick's threshold, updated in place, (3,).
+    """
     demand = 0.0
     for i in range(3):
         f = M_x[i, 0] * xdd_d[0] + M_x[i, 1] * xdd_d[1] + M_x[i, 2] * xdd_d[2]

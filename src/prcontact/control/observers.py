@@ -74,10 +74,24 @@ def kalman_gains(
     raise ArithmeticError("the Kalman observer's Riccati recursion did not converge")
 
 
-def sliding_mode_gains(bandwidth: tuple[float, ...], force_rate_bound: tuple[float, ...]):
-    """``S_1, S_2, T_1, T_2`` per axis, (4, 3): a critically damped linear part of
-    ``bandwidth`` and Levant's super-twisting gains for ``force_rate_bound`` (see
-    :class:`~prcontact.control.config.SlidingModeObserverConfig`)."""
+def sliding_mode_gains(
+    bandwidth: tuple[float, ...], force_rate_bound: tuple[float, ...]
+) -> np.ndarray:
+    """The sliding-mode observer's gains (see
+    :class:`~prcontact.control.config.SlidingModeObserverConfig`).
+
+    Parameters
+    ----------
+    bandwidth : tuple of float
+        ``omega`` per axis (rad/s): ``S_1 = 2 omega``, ``S_2 = omega^2``, critically damped.
+    force_rate_bound : tuple of float
+        ``L`` per axis (N/s, N m/s): Levant's ``T_2 = 1.1 L``, ``T_1 = 1.5 sqrt(L)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``S_1, S_2, T_1, T_2`` per axis, (4, 3).
+    """
     omega, L = np.asarray(bandwidth), np.asarray(force_rate_bound)
     return np.array([2.0 * omega, omega**2, 1.5 * np.sqrt(L), 1.1 * L])
 
