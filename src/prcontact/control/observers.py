@@ -20,6 +20,7 @@ from functools import lru_cache
 import numpy as np
 
 from prcontact.control.config import OBSERVERS, ObserverConfig
+from prcontact.errors import ConfigError
 
 RICCATI_TOLERANCE = 1e-13  # relative change of the gains at which the iteration stops
 RICCATI_ITERATIONS = 200_000
@@ -69,9 +70,14 @@ def kalman_gains(
         c = pc + q_F
         new = np.array([k1, k2])
         if np.all(np.abs(new - k) <= RICCATI_TOLERANCE * np.abs(new)):
+            new.setflags(write=False)  # cached: shared by every stack of these settings
             return new
         k = new
-    raise ArithmeticError("the Kalman observer's Riccati recursion did not converge")
+    raise ConfigError(
+        f"observer.kalman: the steady-state gains did not converge in {RICCATI_ITERATIONS} "
+        f"steps for input_noise {list(input_noise)}, force_noise {list(force_noise)}, "
+        f"momentum_noise {list(momentum_noise)}; bring the noises closer in scale"
+    )
 
 
 def sliding_mode_gains(
