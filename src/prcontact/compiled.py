@@ -22,6 +22,7 @@ import hashlib
 import importlib
 import os
 import sys
+import tempfile
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -106,11 +107,17 @@ def kernel(*types: str) -> Callable[[Callable], Callable]:
 @cache
 def _jit_cache() -> Path:
     """numba's on-disk cache for these sources: under ``NUMBA_CACHE_DIR`` if set, else
-    the user's cache directory, in a folder named by :func:`source_hash`."""
+    the user's cache directory (the temporary one where that is not writable), in a
+    folder named by :func:`source_hash`."""
     home = os.environ.get("NUMBA_CACHE_DIR") or (
         Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "prcontact"
     )
-    return Path(home) / f"numba-{source_hash()}"
+    folder = Path(home) / f"numba-{source_hash()}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        folder = Path(tempfile.gettempdir()) / "prcontact" / folder.name
+    return folder
 
 
 def build(output_dir: Path = PACKAGE) -> Path:
