@@ -77,6 +77,7 @@ bench: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/python benchmarks/monitor.py
 	$(BIN)/python benchmarks/outcome_policy.py
 	$(BIN)/python benchmarks/false_alarms.py
+	$(BIN)/python benchmarks/real_robot.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis src/prcontact/_kernels_* \
