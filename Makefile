@@ -67,7 +67,8 @@ format: $(VENV)/.installed-dev
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-# every benchmark (monitor.py needs the models of make reproduce)
+# every benchmark (monitor.py needs the models of make reproduce; real_robot.py scores them
+# where they are)
 bench: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/python benchmarks/robot_model.py
 	$(BIN)/python benchmarks/closed_loop.py
