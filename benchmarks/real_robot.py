@@ -16,13 +16,13 @@ Run: ``.venv/bin/python benchmarks/real_robot.py [--out results/real_robot] [--j
 
 "Terminated" is the contact force falling below the release level and staying there; the
 bench measures it from the detection (``release_time`` of the reaction's branch). Where
-the bench differs from the real robot by more than 20 %, the issue notes say why.
+the bench differs from the real robot by more than 20 %, the issue notes say why. The
+figures also go to ``OUT/real_robot.json`` (written atomically).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,7 @@ import pandas as pd
 
 from prcontact.control.reactions import FALLBACK, OPENINGS, RETRACTION
 from prcontact.data.store import load_dataset
+from prcontact.io import write_json
 from prcontact.robot import load_robot
 from prcontact.sim.realism import observer_error
 from prcontact.sim.runner import load_inputs, run_campaign
@@ -66,7 +67,7 @@ def at_detection(data, reaction_of) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def icra(out: Path, jobs: int) -> None:
+def icra(out: Path, jobs: int) -> dict:
     run_campaign(CONFIGS / "icra2023.toml", out / "icra2023", n_jobs=jobs, progress=False)
     data = load_dataset(out / "icra2023")
     e = data.events
@@ -79,7 +80,8 @@ def icra(out: Path, jobs: int) -> None:
         f"-{delay.quantile(0.95):.0f} ms), {int((~touched['detected']).sum())} of "
         f"{len(touched)} contacts not detected"
     )
-    for kind, figures in observer_error(e, data.samples).items():
+    errors = observer_error(e, data.samples)
+    for kind, figures in errors.items():
         print(
             f"  force estimation error ({kind}): real about 5 N; bench RMS "
             f"{figures['force_rms_N']:.1f} N over {figures['samples']} samples"
@@ -87,6 +89,20 @@ def icra(out: Path, jobs: int) -> None:
     zero_g = at_detection(data, lambda event: FALLBACK)
     shares = np.mean(zero_g["release"].fillna(np.inf) <= 0.13)
     print(f"  zero-g at detection releases {shares:.0%} of detected contacts within 130 ms")
+    return {
+        "runs": len(e),
+        "detection_ms": {
+            "real": [9, 58],
+            "min": float(delay.min()),
+            "median": float(delay.median()),
+            "p95": float(delay.quantile(0.95)),
+            "max": float(delay.max()),
+            "not_detected": int((~touched["detected"]).sum()),
+            "touched": len(touched),
+        },
+        "estimation_error_rms_N": {k: v["force_rms_N"] for k, v in errors.items()},
+        "zero_g_released_130ms": float(shares),
+    }
 
 
 def iros_reaction(event) -> str:
@@ -95,14 +111,16 @@ def iros_reaction(event) -> str:
     return OPENINGS[int(event["chain"])]
 
 
-def iros(out: Path, jobs: int, models: Path | None) -> None:
+def iros(out: Path, jobs: int, models: Path | None) -> dict:
     run_campaign(CONFIGS / "iros2023.toml", out / "iros2023", n_jobs=jobs, progress=False)
     data = load_dataset(out / "iros2023")
     e = data.events
     print(f"IROS 2023 protocol ({len(e)} runs, 0.05-0.42 m/s, force retraction, rotation):")
     reacted = at_detection(data, iros_reaction)
+    figures: dict = {"runs": len(e), "terminated_130ms": {}}
     for kind, g in reacted.groupby("contact_type"):
         release = 1e3 * g["release"]
+        figures["terminated_130ms"][kind] = float(np.mean(release.fillna(np.inf) <= 130))
         print(
             f"  {kind}: terminated within 130 ms of detection: real all; bench "
             f"{np.mean(release.fillna(np.inf) <= 130):.0%} of {len(g)} (median "
@@ -114,8 +132,13 @@ def iros(out: Path, jobs: int, models: Path | None) -> None:
         f"  peak force of collisions at 0.33-0.42 m/s: real 70 N at 0.37 m/s; bench median "
         f"{fast['peak'].median():.0f} N, max {fast['peak'].max():.0f} N ({len(fast)} contacts)"
     )
+    figures["peak_force_N_0.33_0.42_m_s"] = {
+        "real": 70.0,
+        "median": float(fast["peak"].median()),
+        "max": float(fast["peak"].max()),
+    }
     if models is None:
-        return
+        return figures
     from prcontact.learn.evaluate import TrainingConfig
     from prcontact.pipeline.evaluation import evaluate
 
@@ -139,7 +162,13 @@ def iros(out: Path, jobs: int, models: Path | None) -> None:
         "  clamped chain: real 91.8 / 95.6 / 98.7 %; bench "
         + " / ".join(f"{c:.1%}" for c in chain)
     )
-    (out / "real_robot.json").write_text(json.dumps({"iros2023": acc}, indent=1))
+    figures["collision_vs_clamping"] = {
+        "real": [0.801, 0.851],
+        "collision": acc["collision"],
+        "clamping": acc["clamping"],
+    }
+    figures["clamped_chain"] = {"real": [0.918, 0.956, 0.987], "bench": chain}
+    return figures
 
 
 def main() -> None:
@@ -151,8 +180,9 @@ def main() -> None:
     models = args.models
     if models is None and (ROOT / "results" / "models" / "contact_type.json").is_file():
         models = ROOT / "results" / "models"
-    icra(args.out, args.jobs)
-    iros(args.out, args.jobs, models)
+    figures = {"icra2023": icra(args.out, args.jobs)}
+    figures["iros2023"] = iros(args.out, args.jobs, models)
+    write_json(args.out / "real_robot.json", figures)
 
 
 if __name__ == "__main__":
