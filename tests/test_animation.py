@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from prcontact.data.schema import DatasetError
+from prcontact.errors import ConfigError
 from prcontact.report.animation import BodyPart, animate, frame_ticks
 from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.bench import run_scenario
@@ -82,10 +84,11 @@ def test_mp4_has_every_frame(run, tmp_path):
 
 def test_bad_input_is_refused_with_the_fix(run, tmp_path):
     log, model, _ = run
-    with pytest.raises(ValueError, match=r"\.mp4 or \.gif"):
+    # prcontact's own errors: the CLI prints them as one line, no traceback
+    with pytest.raises(ConfigError, match=r"\.mp4 or \.gif"):
         animate(log, model, tmp_path / "run.avi")
     decisions = log[["t"]].iloc[:10]
-    with pytest.raises(ValueError, match="decisions file written with this log"):
+    with pytest.raises(DatasetError, match="decisions file written with this log"):
         animate(log, model, tmp_path / "run.gif", decisions)
     assert not list(tmp_path.iterdir())  # nothing half-written
 

@@ -17,6 +17,8 @@ import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin
 
+from prcontact.data.schema import DatasetError
+from prcontact.errors import ConfigError
 from prcontact.monitor.networks import (
     DISTANCES,
     F_CHAIN,
@@ -54,10 +56,10 @@ def add_time_course(samples: pd.DataFrame, window: float = TIME_COURSE_WINDOW) -
         ``samples`` (same index and order) with the columns of :data:`RATES` added.
     """
     if not window > 0:
-        raise ValueError(f"the time-course window must be > 0 s, got {window}")
+        raise ConfigError(f"the time-course window must be > 0 s, got {window}")
     missing = [c for c in ("event_id", "t", *F_EXT_HAT, *Q_P) if c not in samples]
     if missing:
-        raise ValueError(f"time-course features need the columns {missing}")
+        raise DatasetError(f"time-course features need the columns {missing}")
     ordered = samples.sort_values(["event_id", "t"], kind="stable")
     groups = ordered.groupby("event_id", sort=False)
     dt = groups["t"].diff().median()
@@ -103,7 +105,7 @@ def check_time_course_history(
     short = elapsed[elapsed < window - 1e-9]
     if len(short):
         event = samples.loc[short.index[0], "event_id"]
-        raise ValueError(
+        raise DatasetError(
             f"event {event}: a classified sample {1e3 * short.iloc[0]:.0f} ms after the start of "
             f"its log, less than the {1e3 * window:.0f} ms of the time-course window; record "
             "more before the contact (the campaign's recording.pre_contact)"
@@ -216,10 +218,10 @@ class InputFeatures(TransformerMixin, BaseEstimator):
         known = (*F_EXT_HAT, *RATES, *POSE_COLUMNS)
         unknown = [f for f in self.features if f not in known]
         if unknown or not self.features:
-            raise ValueError(f"unknown input features {unknown}; choose from {list(known)}")
+            raise ConfigError(f"unknown input features {unknown}; choose from {list(known)}")
         self.pose_ = any(f in POSE_COLUMNS for f in self.features)
         if self.pose_ and self.robot is None:
-            raise ValueError("pose features need the robot's parameters: InputFeatures(robot=)")
+            raise ConfigError("pose features need the robot's parameters: InputFeatures(robot=)")
         self.model_ = RobotModel(self.robot) if self.pose_ else None
         self.transform(X.iloc[:1])
         return self
@@ -239,7 +241,7 @@ class InputFeatures(TransformerMixin, BaseEstimator):
         """
         missing = [c for c in RATES if c in self.features and c not in X]
         if missing:
-            raise ValueError(
+            raise DatasetError(
                 f"time-course features need the rates {missing}: pass the event logs "
                 "through prcontact.learn.features.add_time_course first"
             )

@@ -29,6 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from prcontact.control.reactions import CLASS_REACTIONS, FALLBACK, Action
+from prcontact.errors import ConfigError
 from prcontact.monitor.kernels import least_cost_choices
 from prcontact.monitor.networks import (
     CLASS_INPUTS,
@@ -238,7 +239,7 @@ class ThresholdPolicy:
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.t_low <= 0.5 <= self.t_high <= 1.0:
-            raise ValueError(
+            raise ConfigError(
                 f"thresholds need 0 <= t_low <= 0.5 <= t_high <= 1, got t_low={self.t_low}, "
                 f"t_high={self.t_high}"
             )
@@ -382,14 +383,14 @@ class ExpectedHarmPolicy:
         harm = np.array(self.harm, dtype=float)
         shape = (len(HARM_CLASSES), len(CLASS_REACTIONS))
         if harm.shape != shape:
-            raise ValueError(
+            raise ConfigError(
                 f"the harm table needs {shape[0]} rows ({', '.join(HARM_CLASSES)}) of "
                 f"{shape[1]} reactions ({', '.join(CLASS_REACTIONS)}), got shape {harm.shape}"
             )
         if not np.all((harm >= 0.0) & (harm <= 1.0)):
-            raise ValueError("the harm table holds probabilities: every entry in [0, 1]")
+            raise ConfigError("the harm table holds probabilities: every entry in [0, 1]")
         if not self.price >= 0.0:  # NaN too
-            raise ValueError(f"price = {self.price} must be >= 0 (inf never reacts)")
+            raise ConfigError(f"price = {self.price} must be >= 0 (inf never reacts)")
         harm.flags.writeable = False
         self.harm = harm
         # the streamed tick runs on floats: numpy's small-array calls cost microseconds;
@@ -661,14 +662,16 @@ class OutcomePolicy:
 
     def __post_init__(self) -> None:
         if self.model.kind != "outcome":
-            raise ValueError(f"the outcome policy needs an outcome model, got {self.model.kind!r}")
+            raise ConfigError(
+                f"the outcome policy needs an outcome model, got {self.model.kind!r}"
+            )
         if tuple(self.model.classes) != OUTCOME_TARGETS:
-            raise ValueError(
+            raise ConfigError(
                 f"the outcome model predicts {list(self.model.classes)}; this prcontact "
                 f"needs {list(OUTCOME_TARGETS)}: learn it again with prcontact compare"
             )
         if not (math.isfinite(self.price) and self.price >= 0.0):
-            raise ValueError(f"price = {self.price} must be finite and >= 0")
+            raise ConfigError(f"price = {self.price} must be finite and >= 0")
         # where each of the model's inputs sits in a row of OUTCOME_INPUTS
         self._index = np.array([OUTCOME_INPUTS.index(f) for f in self.model.features])
         self._identity = tuple(self.model.features) == OUTCOME_INPUTS

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Circle
 
+from prcontact.data.schema import DatasetError
 from prcontact.errors import ConfigError
 from prcontact.io import write_with
 from prcontact.report.robot_figure import CHAIN_COLOURS
@@ -79,9 +80,9 @@ def frame_ticks(t: np.ndarray, fps: float, slowdown: float, most: int) -> np.nda
         Indices into ``t``, ascending and unique.
     """
     if len(t) == 0:
-        raise ValueError("the log has no ticks to animate")
+        raise DatasetError("the log has no ticks to animate")
     if not (fps > 0 and slowdown > 0 and most > 0):
-        raise ValueError(
+        raise ConfigError(
             f"fps ({fps}), slowdown ({slowdown}) and the most frames ({most}) must be positive"
         )
     wanted = np.arange(t[0], t[-1] + 1e-12, 1.0 / (fps * slowdown))
@@ -145,7 +146,7 @@ def animate(
     path = _animation_path(path)
     t = log["t"].to_numpy(dtype=float)
     if decisions is not None and not np.array_equal(decisions["t"].to_numpy(float), t):
-        raise ValueError(
+        raise DatasetError(
             "the decisions are not of the log's ticks: give the decisions file written "
             "with this log (<name>_decisions.parquet)"
         )
@@ -290,7 +291,7 @@ def animate_branches(
     """
     path = _animation_path(path)
     if not branches or before.empty:
-        raise ValueError("an animation of branches needs the log before them and a branch")
+        raise DatasetError("an animation of branches needs the log before them and a branch")
     longest = max(len(b) for b in branches.values())
     logs = {}
     for name, branch in branches.items():
@@ -403,7 +404,7 @@ def _scene(
 def _animation_path(path: str | Path) -> Path:
     path = Path(path)
     if path.suffix not in FORMATS:
-        raise ValueError(f"{path}: an animation is written as {' or '.join(FORMATS)}")
+        raise ConfigError(f"{path}: an animation is written as {' or '.join(FORMATS)}")
     return path
 
 
