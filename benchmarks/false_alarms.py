@@ -42,7 +42,7 @@ import pandas as pd
 from joblib import Parallel, delayed
 
 from prcontact.control.config import MotionLimits, ObserverConfig
-from prcontact.data.detection import REFERENCE_THRESHOLD, detection_table
+from prcontact.data.detection import REFERENCE_THRESHOLD, detection_summary, detection_table
 from prcontact.robot.config import load_robot_sets
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import catalogue
@@ -142,7 +142,7 @@ def rising_edges(flags: np.ndarray) -> int:
     return int(np.count_nonzero(flags[1:] & ~flags[:-1]) + flags[0])
 
 
-def free_motion(name: str, runs: list[dict], eps: np.ndarray, hours: float) -> float:
+def free_motion(name: str, runs: list[dict], hours: float) -> float:
     """Print one observer's false alarms; return ``s_0``, the smallest threshold scale
     without any."""
     F = np.concatenate([r["F"] for r in runs])
@@ -206,15 +206,13 @@ def contacts(name: str, detector: tuple, campaign: Path, s0: float, jobs: int) -
         events = pd.DataFrame([e for e, _ in done])
         samples = pd.concat([s for _, s in done], ignore_index=True)
         table = detection_table(events, samples)
-        parts = []
-        for kind, g in table.groupby("contact_type"):
-            crossed, touched = g["from_crossing"].dropna(), g["from_contact"].dropna()
-            missed = int(g["missed"].sum())
-            parts.append(
-                f"{kind} {1e3 * crossed.median():.0f} / {1e3 * crossed.quantile(0.95):.0f} "
-                f"({1e3 * touched.median():.0f} / {1e3 * touched.quantile(0.95):.0f}), "
-                f"missed {missed} of {len(crossed) + missed}"
-            )
+        summary = detection_summary(table, "contact_type")
+        parts = [
+            f"{r.contact_type} {1e3 * r.from_crossing_p50:.0f} / {1e3 * r.from_crossing_p95:.0f} "
+            f"({1e3 * r.from_contact_p50:.0f} / {1e3 * r.from_contact_p95:.0f}), "
+            f"missed {r.missed} of {r.crossed}"
+            for r in summary[summary["contact_type"] != "all"].itertuples()
+        ]
         early = int((table["from_contact"] < 0).sum())
         print(
             f"  eps x {scale:.2f}: " + "; ".join(parts) + f"; before the first touch {early}"
@@ -259,7 +257,7 @@ def main() -> None:
                 f"speed of the platform (|xd_hat|): p50 {np.median(speed):.2f} m/s, p99 "
                 f"{np.percentile(speed, 99):.2f} m/s, max {speed.max():.2f} m/s"
             )
-        s0 = free_motion(f"{name} ({time.perf_counter() - t0:.0f} s)", runs, eps, hours)
+        s0 = free_motion(f"{name} ({time.perf_counter() - t0:.0f} s)", runs, hours)
         if not args.no_contacts:
             contacts(name, DETECTORS[name], args.campaign, s0, args.jobs)
 

@@ -379,13 +379,13 @@ def evaluate(
     from prcontact.pipeline.evaluation import evaluate as run_evaluation
     from prcontact.sim.config import load_bench
 
-    stack = load_bench(bench).stack
+    reactions = load_bench(bench).stack.reactions
     summary = run_evaluation(
         data,
         load_robot(robot, "model"),
         _training(grid, n_jobs, scheduler, cv_blocks),
         out,
-        stack.reactions,
+        reactions,
         n_boot,
         models,
         detection=True,

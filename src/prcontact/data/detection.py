@@ -84,8 +84,14 @@ def detection_table(
         robot detected before the crossing was sustained), ``from_contact`` (first touch
         -> detection, s) and ``missed`` (crossed, never detected).
     """
+    crossing = {
+        event: sustained_crossing(
+            g["t"].to_numpy(), g[list(F_EXT_TRUE)].to_numpy(), threshold, hold
+        )
+        for event, g in samples.groupby("event_id", sort=False)
+    }
     e = events.set_index("event_id")
-    t_crossing = _crossings(e.index, samples, F_EXT_TRUE, threshold, hold)
+    t_crossing = e.index.map(lambda k: crossing.get(k, np.nan)).to_numpy(dtype=float)
     detected = e["detected"].astype(bool).to_numpy()
     t_detection = np.where(detected, e["t_detection"].to_numpy(dtype=float), np.nan)
     return pd.DataFrame(
@@ -103,16 +109,6 @@ def detection_table(
         },
         index=e.index,
     )
-
-
-def _crossings(event_ids, samples, columns, threshold, hold) -> np.ndarray:
-    """:func:`sustained_crossing` of ``columns`` per event of ``event_ids`` (NaN for an
-    event without samples)."""
-    found = {
-        event: sustained_crossing(g["t"].to_numpy(), g[list(columns)].to_numpy(), threshold, hold)
-        for event, g in samples.groupby("event_id", sort=False)
-    }
-    return np.array([found.get(k, np.nan) for k in event_ids], dtype=float)
 
 
 def detection_line(row) -> str:
