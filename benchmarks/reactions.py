@@ -53,6 +53,8 @@ PROFILES = {
     "1.5 m/s, 60 m/s^2, 10^4 m/s^3": limits(1.5, 60.0, 1e4),
 }
 OPENING = {"opening_variant": "chain_joints", "opening_keep": "orientation"}
+# the default: at least 0.05 m beyond the pose where the estimate rose above 0.3 of the
+# threshold (the variants named "onset" or "no onset" change it)
 RETRACTION = {"retraction_direction": "path", "retraction_distance": 0.1}
 # name -> (reaction: "class" for the clamped chain's opening, or "retraction" on every
 # contact; overrides of
@@ -100,6 +102,24 @@ VARIANTS = {
             },
         )
         for d in (0.15, 0.2)
+    },
+    **{
+        f"path retraction 0.1 m, {name}, 1 m/s, 30 m/s^2, 3000 m/s^3, at_rest": (
+            "retraction",
+            {
+                **RETRACTION,
+                "retraction_onset_level": level,
+                "retraction_onset_margin": margin,
+                "retraction": PROFILES["1 m/s, 30 m/s^2, 3000 m/s^3"],
+                "start": "at_rest",
+            },
+        )
+        for name, level, margin in (
+            ("no onset", 0.0, 0.0),
+            ("onset 0.3 + 0.03 m", 0.3, 0.03),
+            ("onset 0.5 + 0.05 m", 0.5, 0.05),
+            ("onset 0.2 + 0.05 m", 0.2, 0.05),
+        )
     },
     "joint-torque retraction 0.1 m, 1 m/s, 30 m/s^2, 3000 m/s^3, at_rest": (
         "retraction",

@@ -18,6 +18,7 @@ from prcontact.control.reactions import Action, Mode
 from prcontact.control.stack import RobotStack
 from prcontact.control.trajectory import PointToPoint, jerk_segments
 from prcontact.robot import RobotModel, load_robot
+from prcontact.robot.parameters import BPX, BPY
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.plant import Plant
 
@@ -236,6 +237,48 @@ def test_retraction_moves_along_the_estimated_force(model_params):
     d_retr = BenchConfig().stack.reactions.retraction_distance
     np.testing.assert_allclose(moved, d_retr * n_f, atol=1e-3)
     np.testing.assert_allclose(x[-1, :2], stack.output.x_d[:2], atol=1e-3)
+
+
+def test_a_retraction_goes_beyond_the_pose_where_the_contact_began(model_params):
+    # a force rising slowly over 0.8 s pushes the held robot aside before it is detected;
+    # the onset is the last pose whose estimate was below 0.3 of the threshold on every
+    # axis, and the retraction goes the distance from there plus the margin
+    params = model_params.frictionless()
+    plant = Plant(params, BenchConfig().ideal())
+    config = BenchConfig().stack
+    reactions = replace(config.reactions, retraction_distance=0.002, retraction_onset_margin=0.03)
+    stack = RobotStack(
+        params,
+        replace(
+            config,
+            reactions=reactions,
+            impedance=replace(config.impedance, stiffness=(300.0, 300.0, 85.0)),
+        ),
+    )
+    plant.reset(np.array([0.0, 0.05, 0.0]))
+    seen = {"quiet": None}
+
+    def on_tick(k, plant, stack):
+        out = stack.output  # the previous tick's
+        if k > 0 and np.all(np.abs(out.F_ext_hat) < 0.3 * out.threshold):
+            seen["quiet"] = out.x_hat.copy()
+        plant.set_external_wrench([20.0 * min(1.0, max(0.0, (k - 100) / 800)), 0.0, 0.0])
+        if out.contact and "goal" not in seen:
+            np.testing.assert_array_equal(stack.onset_pose, seen["quiet"])
+            seen["x"], seen["goal"] = out.x_hat.copy(), stack.reaction_goal(Action.RETRACTION)
+
+    closed_loop(plant, stack, 1100, on_tick)
+    moved = seen["x"] - seen["quiet"]
+    assert moved[0] > 0.015  # pushed along before the detection
+    legs = RobotModel(params).packed.legs
+    r = np.hypot(legs[:, BPX], legs[:, BPY]).mean()  # a rotation's length: the coupling radius
+    back = seen["goal"].goal - seen["x"]
+    assert np.hypot(*back[:2]) == pytest.approx(math.hypot(*moved[:2], r * moved[2]) + 0.03)
+    assert back[0] > 0.0  # no commanded motion to retrace: along the estimated force
+    # without an onset the retraction is d_retr alone
+    stack.config = replace(stack.config, reactions=replace(reactions, retraction_onset_level=0.0))
+    fixed = stack.reaction_goal(Action.RETRACTION).goal - stack.output.x_hat
+    assert np.hypot(*fixed[:2]) == pytest.approx(0.002)
 
 
 @pytest.mark.parametrize("chain", [0, 1, 2])

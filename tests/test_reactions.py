@@ -183,6 +183,8 @@ def test_the_compiled_goal_of_the_deciding_tick_is_the_batched_one(direction):
         loop.run(int(rng.integers(50, 900)))
         stack = loop.stack
         stack.output.F_ext_hat[:] = rng.normal(0.0, 15.0, 3) * [1.0, 1.0, 0.1]
+        # the contact began up to 0.15 m back: some retractions go beyond d_retr
+        stack.onset_pose[:] = stack.model.x - rng.uniform(0.0, 0.15, 3) * [1.0, 1.0, 0.5]
         for keep in ("orientation", "position"):
             reactions = replace(
                 bench.stack.reactions,
@@ -202,6 +204,7 @@ def test_the_compiled_goal_of_the_deciding_tick_is_the_batched_one(direction):
                     reactions,
                     stack.model.J_x_qa,
                     stack.path_velocity,
+                    stack.onset_pose,
                 )
                 if got is None:
                     assert not np.isfinite(want.goal).all()
@@ -211,6 +214,24 @@ def test_the_compiled_goal_of_the_deciding_tick_is_the_batched_one(direction):
                 compared += 1
                 shortened += 0.0 < got.fraction < 1.0
     assert compared >= 80 and shortened > 0
+
+
+def test_a_path_retraction_goes_beyond_the_contact_onset(imes):
+    config = ReactionConfig(retraction_distance=0.1, retraction_direction="path")
+    xd_d = np.array([0.2, 0.0, 0.0])
+    F = np.array([0.0, 30.0, 0.0])
+    for moved, d in ((0.002, 0.1), (0.08, 0.13), (0.12, 0.17)):  # max(d_retr, moved + 0.05)
+        onset = X - [moved, 0.0, 0.0]
+        target = retraction_target(imes, X, F, config, xd_d=xd_d, x_onset=onset)
+        np.testing.assert_allclose(target.goal, X - [d, 0.0, 0.0], atol=1e-12)
+    # a rotation counts with the coupling radius r, as on the path
+    r = 0.107
+    onset = X - [0.0, 0.0, 1.0]
+    target = retraction_target(imes, X, F, config, xd_d=xd_d, x_onset=onset)
+    assert X[0] - target.goal[0] == pytest.approx(r + 0.05, rel=1e-3)
+    off = replace(config, retraction_onset_level=0.0)
+    target = retraction_target(imes, X, F, off, xd_d=xd_d, x_onset=X - [0.12, 0.0, 0.0])
+    np.testing.assert_allclose(target.goal, X - [0.1, 0.0, 0.0], atol=1e-12)
 
 
 def test_geometric_rule_by_hand_with_an_estimated_pose_off_the_true_one(imes):

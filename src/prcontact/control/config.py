@@ -308,6 +308,16 @@ class ReactionConfig:
         orientation held (the authors'); ``joint_torque``: the platform motion of the
         motors moving along the estimated external joint torques ``J_x,qa^T F_ext_hat``,
         translation part.
+    retraction_onset_level : float
+        Where the contact began, as far as the robot can tell: the last pose whose
+        ``|F_ext_hat,i|`` was below this share of its detection threshold on every axis.
+        A retraction goes at least ``retraction_onset_margin`` beyond it: a body part
+        that gave way under a slowly rising force springs back to that pose once
+        released, and a retraction that stops short meets it there again
+        (``benchmarks/reactions.py``). 0 retracts ``retraction_distance`` alone.
+    retraction_onset_margin : float
+        How far beyond the onset pose a retraction goes (m; rotations count with the
+        platform's coupling radius).
     retraction : MotionLimits
         Limits of the retraction motion.
     opening_variant : str
@@ -361,6 +371,8 @@ class ReactionConfig:
 
     retraction_distance: float = 0.1
     retraction_direction: str = "path"
+    retraction_onset_level: float = 0.3
+    retraction_onset_margin: float = 0.05
     retraction: MotionLimits = field(default_factory=_reaction_limits)
     opening_variant: str = "chain_joints"
     opening_passive_angle: float = 0.2
@@ -386,6 +398,11 @@ class ReactionConfig:
             raise ConfigError(
                 "reactions.retraction_distance must be > 0 and reactions.opening_angle_deg "
                 "in (0, 90)"
+            )
+        if not (0.0 <= self.retraction_onset_level < 1.0 and self.retraction_onset_margin >= 0.0):
+            raise ConfigError(
+                "reactions.retraction_onset_level must be in [0, 1) (0: no onset) and "
+                "reactions.retraction_onset_margin >= 0"
             )
         for name, value, choices in (
             ("opening_variant", self.opening_variant, OPENING_VARIANTS),

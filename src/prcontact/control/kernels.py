@@ -274,6 +274,33 @@ def detection_threshold(M_x, xdd_d, following, eps, rho, alpha, first, F_inertia
 
 
 @kernel()
+def track_onset(F, threshold, level, first, x, x_onset):
+    """Keep ``x_onset``, the pose of the last tick whose estimate was below ``level`` of the
+    threshold on every axis: where the contact began, as far as the robot can tell. A
+    retraction goes at least that far back (:func:`reaction_goal`): a body part that
+    gave way under a slowly rising force (detected long after the first touch) springs
+    back there.
+
+    Parameters
+    ----------
+    F, threshold : numpy.ndarray
+        ``F_ext_hat`` and this tick's detection threshold, (3,).
+    level : float
+        The share of the threshold.
+    first : bool
+        True on the first tick: the onset starts at the pose.
+    x, x_onset : numpy.ndarray
+        The pose, and the onset pose, updated in place, (3,).
+    """
+    quiet = True
+    for i in range(3):
+        if abs(F[i]) >= level * threshold[i]:
+            quiet = False
+    if quiet or first:
+        x_onset[:] = x
+
+
+@kernel()
 def exceeds(F, limit):
     """Whether some ``|F_i| > limit_i``.
 
@@ -342,12 +369,13 @@ STATE_FIELDS = (
     ("_ekf_state", (N_STATE,)),  # the IMU fusion's filter (control.fusion_kernels)
     ("_ekf_covariance", (N_STATE, N_STATE)),
     ("_ekf_work", (3, N_STATE)),
+    ("_x_onset", (3,)),  # the pose where the contact began (track_onset)
 )
 (_QA_PREV, _QA_DOT, _P_HAT, _BETA, _X_D, _XD_D, _XDD_D, _F_M, _F_HAT, _TAU, _T0) = offsets(
     STATE_FIELDS
 )[:11]
 _SEGMENTS, _WORK, _F_INERTIAL, _THRESHOLD = offsets(STATE_FIELDS)[11:15]
-_EKF_STATE, _EKF_COVARIANCE, _EKF_WORK, STATE_SIZE = offsets(STATE_FIELDS)[15:]
+_EKF_STATE, _EKF_COVARIANCE, _EKF_WORK, _X_ONSET, STATE_SIZE = offsets(STATE_FIELDS)[15:]
 # where a tick leaves x_d, F_ext_hat and the torque command, for the bench's recorder
 STACK_X_D, STACK_F_HAT, STACK_TAU = _X_D, _F_HAT, _TAU
 # The stack's settings buffer.
@@ -358,7 +386,7 @@ SETTINGS_FIELDS = (
     ("_eps", (3,)),  # detection thresholds
     ("_hard", (3,)),  # hard limits
     ("_zero_g_damping", (3,)),
-    ("_scalars", (8,)),  # see _ALPHA ...
+    ("_scalars", (9,)),  # see _ALPHA ...
     ("_ekf", (EKF_SIZE,)),  # the IMU fusion's settings (control.observers.imu_settings)
 )
 (_K, _K_REACTION, _OBSERVER, _EPS, _HARD, _ZERO_G_D, _SCALARS, _EKF, SETTINGS_SIZE) = offsets(
@@ -366,10 +394,19 @@ SETTINGS_FIELDS = (
 )
 # the scalars: filter coefficient, sample time, damping ratio, torque limit, friction
 # compensation in zero-g (0 or 1), the observer (OBSERVER_MOMENTUM ...), the threshold's
-# rise with the reference's inertial force (rho) and its low-pass coefficient
-(_ALPHA, _DT, _ZETA, _TORQUE_LIMIT, _FRICTION_COMP, _OBSERVER_KIND, _RHO, _ALPHA_INERTIAL) = range(
-    _SCALARS, _SCALARS + 8
-)
+# rise with the reference's inertial force (rho) and its low-pass coefficient, the share of
+# the threshold below which no contact has begun (track_onset)
+(
+    _ALPHA,
+    _DT,
+    _ZETA,
+    _TORQUE_LIMIT,
+    _FRICTION_COMP,
+    _OBSERVER_KIND,
+    _RHO,
+    _ALPHA_INERTIAL,
+    _ONSET_LEVEL,
+) = range(_SCALARS, _SCALARS + 9)
 # the flags a tick writes: model status, contact, hard limit
 FLAG_STATUS, FLAG_CONTACT, FLAG_HARD = range(3)
 # the status of a tick whose observer needs the IMU's sample and has none finite
@@ -419,7 +456,7 @@ def stack_tick(
             c[_EKF:SETTINGS_SIZE],
             ekf,
             s[_EKF_COVARIANCE:_EKF_WORK].reshape((N_STATE, N_STATE)),
-            s[_EKF_WORK:STATE_SIZE].reshape((3, N_STATE)),
+            s[_EKF_WORK:_X_ONSET].reshape((3, N_STATE)),
         )
         if not found:
             flags[FLAG_STATUS] = STATUS_NO_IMU
@@ -462,6 +499,9 @@ def stack_tick(
         first,
         s[_F_INERTIAL:_THRESHOLD],
         threshold,
+    )
+    track_onset(
+        F, threshold, c[_ONSET_LEVEL], first, model[AT_X : AT_X + 3], s[_X_ONSET:STATE_SIZE]
     )
     hard = exceeds(F, c[_HARD:_ZERO_G_D])
     flags[FLAG_CONTACT] = exceeds(F, threshold)
@@ -514,6 +554,7 @@ def stack_control(t, model, s, c, mode):
 GOAL_FIELDS = (
     "retraction_distance",
     "retraction_direction",  # 0 path, 1 force, 2 joint_torque
+    "retraction_onset_margin",  # m beyond the onset pose; NaN: d_retr alone
     "opening_passive_angle",
     "opening_active_angle",
     "opening_keep_position",  # 0 keeps the orientation, 1 the position
@@ -529,11 +570,11 @@ GOAL_FIELDS = (
 )
 _G = {name: k for k, name in enumerate(GOAL_FIELDS)}
 GOAL_SIZE = len(GOAL_FIELDS)
-_D_RETR, _DIRECTION, _DQP, _DQA, _KEEP_POSITION = (_G[k] for k in GOAL_FIELDS[:5])
+_D_RETR, _DIRECTION, _ONSET_MARGIN, _DQP, _DQA, _KEEP_POSITION = (_G[k] for k in GOAL_FIELDS[:6])
 _COS_LO, _COS_HI, _RADIUS, _ORIENTATION, _MIN_PLATFORM, _MIN_LEG = (
-    _G[k] for k in GOAL_FIELDS[5:11]
+    _G[k] for k in GOAL_FIELDS[6:12]
 )
-_CHECKS, _MIN_SPEED, _R_REF = (_G[k] for k in GOAL_FIELDS[11:])
+_CHECKS, _MIN_SPEED, _R_REF = (_G[k] for k in GOAL_FIELDS[12:])
 GOAL_RETRACTION, GOAL_OPENING = 1, 2  # the actions (control.reactions.Action)
 
 
@@ -595,8 +636,10 @@ def _opening_pose(legs, x, chain, qa, qp, keep_position, out):
     out[0], out[1], out[2] = cx - (c * bx - s * by), cy - (s * bx + c * by), phi
 
 
-@kernel("f8", "f8[:, :]", "f8[:]", "f8[:]", "f8[:, :]", "f8[:]", "i8", "i8", "f8[:]", "f8[:]")
-def reaction_goal(legs, x, F, J, xd_d, action, chain, g, goal):
+@kernel(
+    "f8", "f8[:, :]", "f8[:]", "f8[:]", "f8[:, :]", "f8[:]", "f8[:]", "i8", "i8", "f8[:]", "f8[:]"
+)
+def reaction_goal(legs, x, F, J, xd_d, x_onset, action, chain, g, goal):
     """The goal of a retraction or of the ``chain_joints`` opening of ``chain`` at pose
     ``x``: :func:`~prcontact.control.reactions.reaction_target` for one pose, to the last
     bit, in the tick that decides it.
@@ -611,6 +654,9 @@ def reaction_goal(legs, x, F, J, xd_d, action, chain, g, goal):
         ``J_x,qa`` at ``x``.
     xd_d : numpy.ndarray
         The commanded platform velocity of the path back; NaN where there is no path.
+    x_onset : numpy.ndarray
+        The pose where the contact began (:func:`track_onset`): a retraction goes at
+        least ``retraction_onset_margin`` beyond its distance.
     action, chain : int
         ``GOAL_RETRACTION`` or ``GOAL_OPENING``, and the chain (0-based) to open.
     g : numpy.ndarray
@@ -628,6 +674,10 @@ def reaction_goal(legs, x, F, J, xd_d, action, chain, g, goal):
     dq = np.zeros(2)
     if action == GOAL_RETRACTION:
         d = g[_D_RETR]
+        if math.isfinite(g[_ONSET_MARGIN]):
+            r = g[_R_REF]
+            dx, dy, dphi = x[0] - x_onset[0], x[1] - x_onset[1], r * (x[2] - x_onset[2])
+            d = max(d, math.sqrt(dx * dx + dy * dy + dphi * dphi) + g[_ONSET_MARGIN])
         px, py = F[0], F[1]
         if g[_DIRECTION] == 2.0:  # the platform motion of J_x,qa J_x,qa^T F_ext_hat
             tau = np.zeros(3)

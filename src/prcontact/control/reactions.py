@@ -10,7 +10,8 @@ only, listed in ``docs/sources.md``):
 
 - **retraction**: translate the platform ``d_retr`` (0.3 m) along the estimated force's
   line of action in the plane, orientation held (``retraction_direction = "force"``);
-  the default here, ``path``, moves ``d_retr`` back along the commanded motion instead;
+  the default here, ``path``, moves ``d_retr`` back along the commanded motion instead,
+  and at least ``retraction_onset_margin`` beyond the pose where the contact began;
 - **structure opening** of the clamped chain i, variant ``chain_joints`` (the default):
   in the chain's joint space, its passive angle ``qp_i`` decreases so that the gap
   ``pi - qp_i`` opens, the active joint is held or moved with the sign of the estimated
@@ -217,8 +218,10 @@ def retraction_target(
     config: ReactionConfig,
     J_x_qa: np.ndarray | None = None,
     xd_d: np.ndarray | None = None,
+    x_onset: np.ndarray | None = None,
 ) -> ReactionTarget:
-    """The retraction: ``d_retr`` back along the path or the force, shortened to reach.
+    """The retraction: ``d_retr`` back along the path or the force (at least as far as the
+    contact's onset, and a margin beyond), shortened to reach.
 
     Parameters
     ----------
@@ -237,6 +240,13 @@ def retraction_target(
         The commanded (desired) platform velocities, ``(..., 3)``, for the ``path``
         direction; without them (or where the commanded speed is below
         ``PATH_MIN_SPEED``) it retracts along the force.
+    x_onset : numpy.ndarray, optional
+        The poses where the contacts began, ``(..., 3)``: the last pose whose estimate
+        was below ``retraction_onset_level`` of the detection threshold (the stack's
+        :attr:`~prcontact.control.stack.RobotStack.onset_pose`). Where given (and the
+        level is not 0) the retraction goes at least ``retraction_onset_margin`` beyond
+        the distance from there (rotations counted with the coupling radius); without
+        them, ``d_retr``.
 
     Returns
     -------
@@ -250,10 +260,21 @@ def retraction_target(
     contact, where, by the robot's own motion, nothing was in the way. Along the force
     (the authors' rule) the platform moves away, but on a link contact another link of
     the structure may sweep into the person (``benchmarks/reactions.py``).
+
+    A body part that gives way (a hand on a yielding arm) can be pushed along for a second
+    before the force reaches the threshold; released, it springs back to where the contact
+    began. A retraction that stops short of that pose is met there again, so it goes
+    beyond it (``benchmarks/reactions.py`` measures the margin).
     """
     x = np.asarray(x, dtype=float)
     F = np.asarray(F_ext_hat, dtype=float)
-    d = config.retraction_distance
+    # a rotation moves the coupling points by r phi: that is its length on the path
+    r = np.hypot(model.packed.legs[:, BPX], model.packed.legs[:, BPY]).mean()
+    d = np.full(x.shape[:-1] + (1,), config.retraction_distance)
+    if x_onset is not None and config.retraction_onset_level > 0.0:
+        moved = x - np.asarray(x_onset, dtype=float)
+        since = np.sqrt(moved[..., :1] ** 2 + moved[..., 1:2] ** 2 + (r * moved[..., 2:]) ** 2)
+        d = np.maximum(d, since + config.retraction_onset_margin)
     if config.retraction_direction == "joint_torque":
         # the platform motion of the motors moving along the external joint torques
         # tau_ext = J_x,qa^T F_ext_hat (the motor-space direction, for link contacts)
@@ -267,8 +288,6 @@ def retraction_target(
     step = np.concatenate([d * direction, np.zeros_like(norm)], -1)
     if config.retraction_direction == "path" and xd_d is not None:
         v = np.asarray(xd_d, dtype=float)
-        # a rotation moves the coupling points by r phi: that is its length on the path
-        r = np.hypot(model.packed.legs[:, BPX], model.packed.legs[:, BPY]).mean()
         speed = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2 + (r * v[..., 2]) ** 2)[..., None]
         moving = speed >= PATH_MIN_SPEED
         back = -d * v / np.where(moving, speed, 1.0)
@@ -378,6 +397,7 @@ def reaction_target(
     config: ReactionConfig,
     J_x_qa: np.ndarray | None = None,
     xd_d: np.ndarray | None = None,
+    x_onset: np.ndarray | None = None,
 ) -> ReactionTarget | None:
     """The target of a reaction that moves the robot; None for the others (zero-g, none).
 
@@ -385,7 +405,7 @@ def reaction_target(
     ----------
     reaction : Reaction
         The table entry.
-    model, x, F_ext_hat, config, J_x_qa, xd_d
+    model, x, F_ext_hat, config, J_x_qa, xd_d, x_onset
         As for :func:`retraction_target` and :func:`opening_target`.
 
     Returns
@@ -394,7 +414,7 @@ def reaction_target(
         The target.
     """
     if reaction.action == Action.RETRACTION:
-        return retraction_target(model, x, F_ext_hat, config, J_x_qa, xd_d)
+        return retraction_target(model, x, F_ext_hat, config, J_x_qa, xd_d, x_onset)
     if reaction.action == Action.STRUCTURE_OPENING:
         return opening_target(model, x, reaction.chain, F_ext_hat, config, J_x_qa)
     return None

@@ -96,6 +96,7 @@ class RobotStack:
             float(kind),
             config.detection.inertial_relative,
             1.0 - math.exp(-config.dt / config.detection.inertial_time_constant),
+            reactions.retraction_onset_level,
         )
         # packed once, so that the tick that decides a reaction computes only its goal
         self._goal_settings = goal_settings(reactions, self.batch_model.packed.legs)
@@ -336,6 +337,13 @@ class RobotStack:
         out.reaction_fraction = float(target.fraction)
 
     @property
+    def onset_pose(self) -> np.ndarray:
+        """Where the contact began, as far as the stack can tell: the pose of the last
+        tick whose ``F_ext_hat`` was below ``retraction_onset_level`` of the detection
+        threshold on every axis (the retraction goes beyond it)."""
+        return self._x_onset
+
+    @property
     def path_velocity(self) -> np.ndarray | None:
         """The commanded platform velocity that a path retraction retraces: the motion's
         being followed, None in a reaction or zero-g (a reaction's own path is not
@@ -379,6 +387,7 @@ class RobotStack:
                 self.output.F_ext_hat,
                 rt.J_x_qa,
                 _NO_PATH if path is None else path,
+                self._x_onset,
                 GOAL_RETRACTION if action == Action.RETRACTION else GOAL_OPENING,
                 chain,
                 self._goal_settings,
@@ -394,6 +403,7 @@ class RobotStack:
             self.config.reactions,
             rt.J_x_qa,
             path,
+            self._x_onset,
         )
         if not np.isfinite(target.goal).all():
             return None
@@ -424,6 +434,9 @@ def goal_settings(reactions, legs: np.ndarray) -> np.ndarray:
     values = {
         "retraction_distance": reactions.retraction_distance,
         "retraction_direction": RETRACTION_DIRECTIONS.index(reactions.retraction_direction),
+        "retraction_onset_margin": (
+            reactions.retraction_onset_margin if reactions.retraction_onset_level > 0 else np.nan
+        ),
         "opening_passive_angle": reactions.opening_passive_angle,
         "opening_active_angle": reactions.opening_active_angle,
         "opening_keep_position": reactions.opening_keep == "position",
