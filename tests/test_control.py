@@ -134,13 +134,73 @@ def test_trajectories_are_jerk_limited_and_end_at_rest(xd0):
         assert np.all(np.abs(xd) <= np.array(limits.velocity) * (1 + 1e-9))
 
 
-@pytest.mark.parametrize("xd0", [None, [0.9, -0.6, 2.5]], ids=["from-rest", "braking"])
-def test_the_compiled_sampler_follows_ruckig(xd0):
+def _ruckig(x0, goal, limits, synchronization):
+    from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+    inp = InputParameter(3)
+    inp.current_position, inp.target_position = list(x0), list(goal)
+    inp.max_velocity, inp.max_acceleration = list(limits.velocity), list(limits.acceleration)
+    inp.max_jerk = list(limits.jerk)
+    inp.synchronization = synchronization
+    trajectory = Trajectory(3)
+    assert Ruckig(3).calculate(inp, trajectory) == Result.Working
+    return trajectory
+
+
+@pytest.mark.parametrize(
+    "goal",
+    [[0.2, -0.1, -0.2], [0.004, -0.002, 0.001], [0.02, 0.01, -0.05]],
+    ids=["cruising", "jerk-only", "at-the-acceleration-limit"],
+)
+def test_a_motion_from_rest_is_ruckigs_phase_synchronised_line(goal):
+    """From rest the stack plans in compiled code (rest_to_rest); where one axis is the
+    tightest on every limit, Ruckig's phase-synchronised trajectory is the same."""
+    from ruckig import Synchronization
+
+    limits = MotionLimits((0.3, 0.3, 1.0), (2.0, 2.0, 6.0), (40.0, 40.0, 120.0))
+    x0, goal = np.array([0.0, 0.05, 0.1]), np.array(goal) + [0.0, 0.05, 0.1]
+    traj = PointToPoint(x0, goal, limits)
+    assert not hasattr(traj, "_trajectory")  # not Ruckig's
+    ruckig = _ruckig(x0, goal, limits, Synchronization.Phase)
+    assert traj.duration == pytest.approx(ruckig.duration, rel=1e-12)
+    x, xd, xdd = np.zeros(3), np.zeros(3), np.zeros(3)
+    for t in np.linspace(0.0, traj.duration * 1.1, 997):
+        traj.sample(t, x, xd, xdd)
+        p, v, a = (np.array(s) for s in ruckig.at_time(min(t, ruckig.duration)))
+        np.testing.assert_allclose(x, p, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(xd, v, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(xdd, a, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(x, goal)  # the end state holds, exactly the goal
+
+
+def test_a_motion_from_rest_keeps_every_axis_within_its_limits_on_a_straight_line():
+    # each axis the tightest on another limit: the line's profile keeps all three, and no
+    # synchronised trajectory is faster than Ruckig's time-optimal one
+    from ruckig import Synchronization
+
+    limits = MotionLimits((0.1, 0.3, 1.0), (2.0, 0.5, 6.0), (40.0, 40.0, 5.0))
+    x0, goal = np.array([0.0, 0.05, 0.1]), np.array([0.1, -0.05, 0.05])
+    traj = PointToPoint(x0, goal, limits)
+    t = np.arange(0.0, traj.duration + 0.01, 1e-4)
+    states = traj.sample_times(t)
+    along = (states[:, :3] - x0) / (goal - x0)
+    np.testing.assert_allclose(along, along[:, :1].repeat(3, 1), atol=1e-12)  # one line
+    for k, name in enumerate(("velocity", "acceleration")):
+        peak = np.abs(states[:, 3 * (k + 1) : 3 * (k + 2)]).max(0)
+        assert np.all(peak <= np.array(getattr(limits, name)) * (1 + 1e-9)), name
+    jerk = np.abs(np.diff(states[:, 6:], axis=0)).max(0) / 1e-4
+    assert np.all(jerk <= np.array(limits.jerk) * (1 + 1e-6))
+    fastest = _ruckig(x0, goal, limits, Synchronization.Time).duration
+    assert fastest <= traj.duration < 1.5 * fastest
+
+
+def test_the_compiled_sampler_follows_ruckig():
     """The tick samples the trajectory's table of constant-jerk segments; Ruckig's own
     evaluation gives the same states (a start beyond the limits brakes first)."""
     limits = MotionLimits((0.3, 0.3, 1.0), (2.0, 2.0, 6.0), (40.0, 40.0, 120.0))
+    xd0 = [0.9, -0.6, 2.5]
     traj = PointToPoint(np.array([0.0, 0.05, 0.1]), np.array([0.2, -0.1, -0.2]), limits, xd0=xd0)
-    assert xd0 is None or any(p.brake.duration > 0 for p in traj._trajectory.profiles[0])
+    assert any(p.brake.duration > 0 for p in traj._trajectory.profiles[0])
     x, xd, xdd = np.zeros(3), np.zeros(3), np.zeros(3)
     for t in np.linspace(0.0, traj.duration, 997):
         traj.sample(t, x, xd, xdd)

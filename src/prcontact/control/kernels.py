@@ -339,6 +339,76 @@ def sample_segments(segments, t, x, xd, xdd):
         xdd[axis] = a0 + h * j
 
 
+# the seven phases of a rest-to-rest profile: the jerk's sign in each
+_PHASE_JERK = (1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 1.0)
+
+
+@kernel("f8", "f8[:]", "f8[:]", "f8[:]", "f8[:]", "f8[:]", "f8[:, :, ::1]")
+def rest_to_rest(x0, x_goal, v_max, a_max, j_max, segments):
+    """The time-optimal jerk-limited straight line from ``x0`` at rest to ``x_goal`` at
+    rest, as a table for :func:`sample_segments`.
+
+    The path ``x0 + (x_goal - x0) s`` runs ``s`` from 0 to 1 on the classic seven-phase
+    profile (jerk ``+J, 0, -J, 0, -J, 0, +J``), whose limits are the tightest of the axes'
+    (each axis' limit over its distance), so that no axis exceeds its own. Where one axis
+    is the tightest on all three limits this is Ruckig's phase-synchronised trajectory;
+    it costs a microsecond instead of Ruckig's call and its table in Python.
+
+    Parameters
+    ----------
+    x0, x_goal : numpy.ndarray
+        Start and goal poses, (3,).
+    v_max, a_max, j_max : numpy.ndarray
+        The axes' limits, (3,), positive.
+    segments : numpy.ndarray
+        Out: (3, SEGMENTS, 5), as :func:`prcontact.control.trajectory.jerk_segments`.
+
+    Returns
+    -------
+    float
+        The duration (s); 0 where ``x0`` is the goal (the table holds it).
+    """
+    V = A = J = math.inf
+    for i in range(3):
+        d = abs(x_goal[i] - x0[i])
+        if d > 0.0:
+            V, A, J = min(V, v_max[i] / d), min(A, a_max[i] / d), min(J, j_max[i] / d)
+    t = 0.0
+    first_held = 0
+    if math.isfinite(V):
+        tj = A / J if V * J >= A * A else math.sqrt(V / J)
+        ta = V / (J * tj) - tj
+        travel = V * (2.0 * tj + ta)  # accelerating to V and braking from it
+        tv = (1.0 - travel) / V
+        if travel > 1.0:  # V is not reached: A, if 2 A^3 / J^2 <= 1, else neither
+            tv = 0.0
+            tj = A / J
+            ta = (-3.0 * tj + math.sqrt(tj * tj + 4.0 / A)) / 2.0
+            if ta < 0.0:
+                tj, ta = (1.0 / (2.0 * J)) ** (1.0 / 3.0), 0.0
+        durations = (tj, ta, tj, tv, tj, ta, tj)
+        p = v = a = 0.0
+        for k in range(7):
+            h = durations[k]
+            j = _PHASE_JERK[k] * J if h > 0.0 else 0.0
+            for i in range(3):
+                d = x_goal[i] - x0[i]
+                segments[i, k, 0] = t
+                segments[i, k, 1], segments[i, k, 2] = x0[i] + d * p, d * v
+                segments[i, k, 3], segments[i, k, 4] = d * a, d * j
+            p += h * (v + h * (a / 2.0 + h * j / 6.0))
+            v += h * (a + h * j / 2.0)
+            a += h * j
+            t += h
+        first_held = 7
+    for k in range(first_held, segments.shape[1]):  # the end state, held
+        for i in range(3):
+            segments[i, k, 0] = t
+            segments[i, k, 1] = x_goal[i]
+            segments[i, k, 2] = segments[i, k, 3] = segments[i, k, 4] = 0.0
+    return t
+
+
 @kernel("void", "f8[:, :, :]", "f8[:]", "f8[:, :]")
 def sample_segments_at(segments, t, out):
     """:func:`sample_segments` at each time of ``t`` into the rows of ``out`` (n, 9):

@@ -7,6 +7,10 @@ Such a trajectory is piecewise constant jerk per axis: an optional braking part 
 beyond the limits) and seven phases. :func:`jerk_segments` lays them out as one table,
 which the stack's compiled tick samples (:func:`prcontact.control.kernels.sample_segments`)
 without calling back into Ruckig.
+
+A motion from rest (a reaction that starts at rest, the first motion of a run) is a
+straight line whatever the synchronisation; it is planned by the compiled
+:func:`prcontact.control.kernels.rest_to_rest` instead, within the tick that starts it.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from prcontact.control.config import MotionLimits
-from prcontact.control.kernels import SEGMENTS, sample_segments, sample_segments_at
+from prcontact.control.kernels import SEGMENTS, rest_to_rest, sample_segments, sample_segments_at
 from prcontact.errors import ConfigError
 from prcontact.robot.buffers import check_output
 
@@ -51,12 +55,17 @@ class PointToPoint:
         xdd0: np.ndarray | None = None,
     ) -> None:
         self.x_goal = np.array(x_goal, dtype=float)
-        if np.array_equal(x0, self.x_goal) and not np.any(xd0) and not np.any(xdd0):
-            # a hold at rest (the stack's first tick): Ruckig's table would be the pose at
-            # every row, at about 50 us of the tick's time
-            self.duration = 0.0
-            self.segments = np.zeros((3, SEGMENTS, 5))
-            self.segments[:, :, 1] = self.x_goal[:, None]
+        if not np.any(xd0) and not np.any(xdd0):
+            # from rest: a straight line, compiled (a hold at rest included)
+            self.segments = np.empty((3, SEGMENTS, 5))
+            self.duration = rest_to_rest(
+                np.array(x0, dtype=float),
+                self.x_goal,
+                np.array(limits.velocity, dtype=float),
+                np.array(limits.acceleration, dtype=float),
+                np.array(limits.jerk, dtype=float),
+                self.segments,
+            )
             return
         inp = InputParameter(3)
         inp.current_position = list(map(float, x0))
