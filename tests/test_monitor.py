@@ -397,11 +397,11 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
             assert d["action"][first] == expected, (log.name, decision)
             assert d["chain"][first] + 1 == offline["chain"].iloc[0]
             waited = offline["waited"].iloc[0]
-            if fell_back:  # the first tick past the deadline
+            if fell_back:  # at the deadline's own tick, undecided
                 expected = Action.ZERO_G  # counted as the fallback
                 assert waited == decision.deadline
                 assert d["reason"][first] == MonitorReason.DEADLINE
-                assert decision.deadline < d["waited"][first] <= decision.deadline + 1.5e-3
+                assert d["waited"][first] == pytest.approx(decision.deadline, abs=1e-6)
             else:
                 assert d["waited"][first] == waited
             outcomes.add(int(expected))
@@ -431,7 +431,9 @@ def outcome_model(tmp_path_factory):
 def test_the_outcome_policy_decides_live_as_offline(sets, models, outcome_model):
     """The monitor streaming the outcome policy decides at the detection tick what the
     policy object decides offline on the monitor's own table of that tick (its
-    probabilities, time since detection, F_ext_hat and pose), zero-g included, and runs it."""
+    probabilities, time since detection, F_ext_hat and pose), and runs it; where zero-g is
+    the least costly the policy waits, and with a deadline of 0 the monitor falls back to
+    zero-g at that same tick."""
     from prcontact.monitor.policy import OutcomePolicy
 
     chosen = set()
@@ -442,17 +444,21 @@ def test_the_outcome_policy_decides_live_as_offline(sets, models, outcome_model)
         ("platform_collision", 0.0),
         ("platform_collision", 1e4),
     ):
-        decision = DecisionConfig(kind="outcome", price=price, fallback="zero_g")
+        decision = DecisionConfig(kind="outcome", price=price, fallback="zero_g", deadline=0.0)
         config = MonitorConfig(decision=decision, outcome_model=str(outcome_model))
         log = simulate(sets, models, scenario, config)
         d = log.decisions
         first = np.flatnonzero(d["action"].to_numpy() != Action.NONE)[0]
-        assert d["reason"].iloc[first] == MonitorReason.DECIDED
         assert d["waited"].iloc[first] == 0.0  # at the detection tick
         row = d.iloc[[first]].assign(event_id=0, t_since_detection=d["waited"].iloc[first])
         row = row.rename(columns={f"p_chain_{j + 1}": f"p_chain_{j}" for j in range(3)})
         policy = OutcomePolicy(load_model(outcome_model), price, evidence=True)
         action, chain = policy.decide(row)
+        if action[0] == Action.NONE:  # zero-g the least costly: the fallback at the deadline
+            assert d["reason"].iloc[first] == MonitorReason.DEADLINE
+            action[0] = Action.ZERO_G
+        else:
+            assert d["reason"].iloc[first] == MonitorReason.DECIDED
         assert (action[0], chain[0]) == (d["action"].iloc[first], d["chain"].iloc[first])
         mode = {
             Action.RETRACTION: Mode.RETRACTION,

@@ -199,15 +199,17 @@ def test_the_outcome_policy_is_tuned_like_the_thresholds():
         index=predictions.index,
         columns=list(OUTCOME_TARGETS),
     )
-    table = monitor_outcome_prices(predictions, {"harm": harm}, "p", known, releases, eps=0.0)
-    assert list(table["price"]) == list(OUTCOME_PRICES)
-    at = table.set_index("price")
+    table = monitor_outcome_prices(
+        predictions, {"harm": harm}, "p", known, releases, (0.0, 0.04), ("zero_g",), eps=0.0
+    )
+    assert list(table["price"]) == list(np.repeat(OUTCOME_PRICES, 2))  # at both deadlines
+    at = table.set_index(["price", "deadline"])
     # price 0 minds only the release: the retraction frees the clamping sooner, and harms
-    assert at.loc[0.0, "harmed"] == 0.5 and not at.loc[0.0, "admissible"]
+    assert at.loc[(0.0, 0.0), "harmed"] == 0.5 and not at.loc[(0.0, 0.0), "admissible"]
     chosen = table[table["recommended"]].iloc[0]
     assert chosen["price"] == max(OUTCOME_PRICES)  # ties: the larger price
     assert chosen["released_130ms"] == 1.0 and chosen["harmed"] == 0.0
-    assert chosen["t_free_max"] == pytest.approx(0.06) and chosen["deadline"] == 0.0
+    assert chosen["t_free_max"] == pytest.approx(0.06)  # decided at detection, either deadline
 
 
 def test_a_model_for_other_targets_is_refused(fitted, tmp_path):

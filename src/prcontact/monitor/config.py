@@ -120,9 +120,9 @@ class DecisionConfig:
 
     kind: str = "threshold"
     t_low: float = 0.5
-    t_high: float = 0.8
+    t_high: float = 0.7
     evidence: bool = True
-    deadline: float = 0.04
+    deadline: float = 0.06
     fallback: str = "retraction"
     harm: HarmTable | None = None
     price: float | None = None

@@ -470,6 +470,11 @@ class ContactMonitor:
         if out.contact:
             d.p_clamping = float(self._found[0])  # classified in the compiled tick
             self._choose()
+        if (
+            self._latched is None
+            and d.waited >= self.config.decision.deadline - DEADLINE_TOLERANCE
+        ):
+            self._fall_back()  # undecided at the deadline's own tick (as scored offline)
         if self._latched is not None:
             return self._latched_decision()
         d.action, d.reason, d.chain = Action.NONE, MonitorReason.CLASSIFYING, -1

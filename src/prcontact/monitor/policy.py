@@ -626,9 +626,11 @@ class OutcomePolicy:
     constant per class. The cost of a reaction is the number of the release deadlines
     (130 ms and 300 ms after detection) it is expected to miss, plus ``price`` times its
     probability of danger (:func:`outcome_costs`); zero-g is by definition never
-    dangerous (harm is measured against it), so a high price chooses it. The policy reacts
-    at its first classified tick: waiting only delays the release, which the model
-    prices in through the time since detection.
+    dangerous (harm is measured against it). Where zero-g is the least costly no reaction
+    is worth its risk yet: the policy waits, for more evidence or, at the monitor's
+    deadline, for the fallback (zero-g or the retraction, ``[decision]``); with a
+    deadline of 0 it decides at its first classified tick, zero-g included. The model
+    prices the wait in through the time since detection.
 
     Parameters
     ----------
@@ -703,8 +705,8 @@ class OutcomePolicy:
         Returns
         -------
         tuple of (Action, int)
-            ``RETRACTION``, ``STRUCTURE_OPENING`` (with its 0-based chain), ``ZERO_G``, or
-            ``NONE`` where an input is not finite.
+            ``RETRACTION`` or ``STRUCTURE_OPENING`` (with its 0-based chain); ``NONE``
+            where zero-g is the least costly (wait) or an input is not finite.
         """
         p = self._so_far.add(p_clamping) if self.evidence else float(p_clamping)
         self.score_, self.cost_ = p, math.nan
@@ -855,18 +857,21 @@ def choice_actions(best: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         As :meth:`OutcomePolicy.decide`.
     """
     zero_g = len(OUTCOME_REACTIONS) - 1
+    # zero-g least costly: no reaction is worth its risk yet; wait (the monitor falls back
+    # at its deadline)
     action = np.select(
-        [best == 0, (best > 0) & (best < zero_g), best == zero_g],
-        [int(Action.RETRACTION), int(Action.STRUCTURE_OPENING), int(Action.ZERO_G)],
+        [best == 0, (best > 0) & (best < zero_g)],
+        [int(Action.RETRACTION), int(Action.STRUCTURE_OPENING)],
         default=int(Action.NONE),
     )
     return action, np.where((best > 0) & (best < zero_g), best - 1, -1)
 
 
 def _action_of(best: int) -> tuple[Action, int]:
-    """One index into :data:`OUTCOME_REACTIONS` as an action and its chain."""
+    """One index into :data:`OUTCOME_REACTIONS` as an action and its chain (zero-g: none
+    yet, as :func:`choice_actions`)."""
     if best == 0:
         return Action.RETRACTION, -1
     if best == len(OUTCOME_REACTIONS) - 1:
-        return Action.ZERO_G, -1
+        return Action.NONE, -1
     return Action.STRUCTURE_OPENING, best - 1

@@ -355,7 +355,7 @@ def compare(
     )
     tables["outcome_held_out"] = held_out.reset_index(names="row")
     tables["monitor_outcome"] = monitor_outcome_prices(
-        predictions, dangers, column, held_out, releases
+        predictions, dangers, column, held_out, releases, deadlines
     )
     final = fit_outcome_model(*training_rows(predictions, targets), seed)
     save_outcome_model(

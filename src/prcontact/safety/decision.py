@@ -164,8 +164,9 @@ class CrossFittedOutcomePolicy:
         Returns
         -------
         tuple of numpy.ndarray
-            The :class:`~prcontact.control.reactions.Action` value (``ZERO_G`` for the
-            outcome policy's zero-g) and the chain (0-based, -1 unless an opening).
+            The :class:`~prcontact.control.reactions.Action` value (``NONE`` where the
+            outcome policy's zero-g is the least costly: it waits) and the chain (0-based,
+            -1 unless an opening).
         """
         p = self.predicted.loc[X.index, list(OUTCOME_TARGETS)].to_numpy(dtype=float)
         return choice_actions(outcome_choices(p, [self.price])[:, 0])

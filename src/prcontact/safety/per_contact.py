@@ -379,20 +379,23 @@ def monitor_outcome_prices(
     probability: str,
     predicted: pd.DataFrame,
     releases: pd.DataFrame,
+    deadlines: tuple[float, ...] = (DEADLINE,),
+    fallbacks: tuple[str, ...] = FALLBACKS,
     eps: float = TARGET_EPS,
 ) -> pd.DataFrame:
-    """The price of the monitor's outcome policy, chosen as :func:`monitor_thresholds`
-    chooses thresholds (the same rule of admission and the same ranking).
+    """The price, deadline and fallback of the monitor's outcome policy, chosen as
+    :func:`monitor_thresholds` chooses thresholds (the same rule of admission and the
+    same ranking).
 
-    The policy reacts at each contact's first classified sample (deadline 0) with the
-    reaction of least expected cost under the outcome model's probabilities
-    (:class:`~prcontact.safety.decision.CrossFittedOutcomePolicy`); its zero-g is scored
-    as the fallback (``zero_g``): not judged by the paper's definitions, never harmful,
-    released as zero-g's branch.
+    The policy reacts at a contact's first classified sample whose least expected cost
+    under the outcome model's probabilities is a reaction's, not zero-g's
+    (:class:`~prcontact.safety.decision.CrossFittedOutcomePolicy`); until then it waits,
+    and at the deadline the monitor falls back. Deadline 0 is the policy deciding at its
+    first sample, zero-g included.
 
     Parameters
     ----------
-    predictions, dangers, probability, releases, eps
+    predictions, dangers, probability, releases, deadlines, fallbacks, eps
         As for :func:`monitor_thresholds`.
     predicted : pandas.DataFrame
         The outcome model's probabilities of every sample, indexed like ``predictions``,
@@ -409,7 +412,7 @@ def monitor_outcome_prices(
         ({"price": price}, CrossFittedOutcomePolicy(predicted, price)) for price in OUTCOME_PRICES
     ]
     table = _monitor_grid(
-        predictions, dangers, probability, candidates, releases, (0.0,), ("zero_g",), eps
+        predictions, dangers, probability, candidates, releases, deadlines, fallbacks, eps
     )
     return _recommend(table, ["price"], [False])
 
