@@ -264,7 +264,15 @@ def check_monitor_settings(result, out):
 
     assert load_model(out / "outcome_model.json").kind == "outcome"
     prices = pd.read_parquet(out / "monitor_outcome.parquet")
-    assert list(prices["price"]) == list(OUTCOME_PRICES)
+    # every price at every deadline and fallback the thresholds are tuned over
+    monitor = pd.read_parquet(out / "monitor.parquet")
+    assert set(prices["price"]) == set(OUTCOME_PRICES)
+    assert set(prices["deadline"]) == set(monitor["deadline"])
+    assert set(prices["fallback"]) == set(monitor["fallback"])
+    assert (
+        len(prices)
+        == len(OUTCOME_PRICES) * prices[["deadline", "fallback"]].drop_duplicates().shape[0]
+    )
     held_out = pd.read_parquet(out / "outcome_held_out.parquet")
     assert len(held_out) == len(pd.read_parquet(out.parent / "evaluation" / "predictions.parquet"))
     assert held_out.drop(columns="row").notna().all().all()

@@ -516,13 +516,17 @@ def _outcome_policy_outcomes(
     held_out: pd.DataFrame,
     recommended: dict,
 ) -> pd.DataFrame:
-    """The person's outcome per contact under the recommended outcome policy, its model
-    held out per unit."""
+    """The person's outcome per contact under the recommended outcome policy (its price,
+    deadline and fallback), its model held out per unit."""
     policy = CrossFittedOutcomePolicy(held_out, recommended["price"])
-    decided = SequentialPolicy(policy, 0.0).predict_action(predictions)
-    label = f"the outcome policy (price {recommended['price']:.3g}, model held out)"
+    deadline, fallback = recommended["deadline"], recommended["fallback"]
+    decided = SequentialPolicy(policy, deadline).predict_action(predictions)
+    label = (
+        f"the outcome policy (price {recommended['price']:.3g}, {fallback.replace('_', '-')} "
+        f"at {1000 * deadline:.0f} ms, model held out)"
+    )
     return (
-        contact_outcomes(decided, predictions, harm, releases, "zero_g")
+        contact_outcomes(decided, predictions, harm, releases, fallback)
         .reset_index()
         .assign(policy=label)
     )
