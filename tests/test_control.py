@@ -368,23 +368,40 @@ def test_platform_rotation_opening_opens_the_chain(model_params, chain):
     assert opened > math.radians(1.0)
 
 
-def test_hard_limit_latches_zero_g_until_reset(model_params):
+def test_the_hard_limit_stops_the_task_in_zero_g_but_not_a_reaction(model_params):
     plant = Plant(model_params, BenchConfig().ideal())
     stack = RobotStack(model_params, BenchConfig().stack)
     plant.reset(np.zeros(3))
+    stack.move_to(np.array([0.1, 0.0, 0.0]))
+    seen = {}
 
     def on_tick(k, plant, stack):
-        if k == 100:
-            plant.set_external_wrench([75.0, 0.0, 0.0])
-        if stack.output.hard_limit:  # a push that the person stops once the robot gives way
+        out = stack.output
+        if k == 300:  # moving along +x at 0.3 m/s: pushed back hard
+            plant.set_external_wrench([-75.0, 0.0, 0.0])
+        if out.hard_limit and "k" not in seen:  # the person stops once the robot gives way
+            seen["k"] = k
             plant.set_external_wrench([0.0, 0.0, 0.0])
-        if k == 400:
-            stack.command(Action.RETRACTION)
+        if k == 500:  # the task may not resume
             stack.move_to(np.array([0.1, 0.0, 0.0]))
+        if k == 520:
+            seen["before"] = (out.mode, out.reason)
+            seen["path"] = stack.path_velocity.copy()  # the motion the hard limit stopped
+            stack.command(Action.RETRACTION)  # a reaction is run
+        if k == 600:  # pushed past the hard limit again, in the reaction: it goes on
+            plant.set_external_wrench([0.0, 75.0, 0.0])
+        if 600 < k <= 640:
+            seen["over"] = seen.get("over", False) or out.hard_limit
+        if k == 640:
+            plant.set_external_wrench([0.0, 0.0, 0.0])
 
-    closed_loop(plant, stack, 600, on_tick)
+    _, _, x = closed_loop(plant, stack, 1400, on_tick)
+    assert seen["before"] == (Mode.ZERO_G, Reason.HARD_LIMIT)
+    assert seen["path"][0] > 0.05  # it was moving along +x
+    assert seen["over"]  # the reaction's estimate passed the hard limit
     out = stack.output
-    assert out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT
+    assert out.mode == Mode.RETRACTION and out.reason == Reason.COMMANDED
+    assert out.x_d[0] < x[521, 0] - 0.09  # back along the stopped path, d_retr
     stack.reset()
     out = stack.step(plant.measure())
     assert out.mode == Mode.MOVE

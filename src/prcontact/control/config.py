@@ -223,7 +223,9 @@ class DetectionConfig:
         false alarm in ``benchmarks/false_alarms.py``'s hour of free motion; the authors'
         is ``[10 N, 10 N, 1 N m]`` (with their momentum observer).
     hard_limit : tuple of float
-        Above any of these the stack switches straight to zero-g (N, N, N m).
+        Above any of these the stack stops the task's motion in zero-g (N, N, N m); a
+        reaction commanded then still runs, and a running reaction goes on
+        (:meth:`~prcontact.control.stack.RobotStack.after_tick`).
     inertial_relative : float
         ``rho``: how much the threshold rises with the inertial force the reference
         demands, ``n = ||M_x xdd_d / eps||`` through a first-order low-pass. The

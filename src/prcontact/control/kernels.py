@@ -489,6 +489,7 @@ STACK_TICK_TYPES = (
     *("f8[::1]", "f8[::1]", "b1", "i8", "b1", "i8[:]"),  # the stack
 )
 _ZERO_G = int(Mode.ZERO_G)
+_MOVE = int(Mode.MOVE)
 _REACTING = (int(Mode.RETRACTION), int(Mode.STRUCTURE_OPENING))
 
 
@@ -498,7 +499,8 @@ def stack_tick(
 ):
     """The stack's tick up to the control law, then the control law unless the tick
     changes the mode (the first tick, a pending command, a hard limit reached): then
-    Python changes it and calls :func:`stack_control`.
+    Python changes it and calls :func:`stack_control`. The hard limit changes the mode
+    of the task's motion only: a running reaction goes on.
 
     ``imu`` is the IMU's sample (NaN without one: only the ``imu`` observer reads it),
     ``s`` the state buffer (:data:`STATE_FIELDS`), ``c`` the settings
@@ -576,7 +578,7 @@ def stack_tick(
     hard = exceeds(F, c[_HARD:_ZERO_G_D])
     flags[FLAG_CONTACT] = exceeds(F, threshold)
     flags[FLAG_HARD] = hard
-    if first or pending or (hard and mode != _ZERO_G):
+    if first or pending or (hard and mode == _MOVE):
         return False
     stack_control(t, model, s, c, mode)
     return True

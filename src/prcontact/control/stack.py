@@ -268,8 +268,14 @@ class RobotStack:
             # (the same trajectory, one plan fewer in the first tick)
             if self._pending is None or self._pending[0] != "move":
                 self._start_motion(rt.x, rt.x.copy(), self.config.motion, m.t, from_rest=True)
-        if out.hard_limit and out.mode != Mode.ZERO_G:
+        if out.hard_limit and out.mode == Mode.MOVE:
+            # the task stops; a reaction moving away from the person goes on (at 1.5 m/s
+            # an impact passes the hard limit, and zero-g waits to be pushed away:
+            # benchmarks/reactions.py, docs/bench.md)
+            pending = self._pending
             self._enter_zero_g(Reason.HARD_LIMIT)
+            if pending is not None and pending[0] == "react":
+                self._pending = pending  # a reaction commanded for this tick starts here
         if self._pending is not None:
             if self._trajectory is not None:  # the desired state now, to plan a move from
                 self._trajectory.sample(m.t - self._t0[0], out.x_d, self._xd_d, self._xdd_d)
@@ -308,9 +314,9 @@ class RobotStack:
             extra, given = extra
         out = self.output
         rt = self.model
-        if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
-            return  # the hard limit is latched: only reset() leaves it
         if kind == "move":
+            if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
+                return  # the hard limit stopped the task: only reset() resumes one
             x0 = out.x_d.copy() if self._trajectory is not None else rt.x.copy()
             xd0 = self._xd_d.copy() if self._trajectory is not None else None
             self._follow(PointToPoint(x0, what, extra, xd0=xd0, xdd0=self._xdd_d.copy()), t)
@@ -318,16 +324,20 @@ class RobotStack:
             out.reaction_fraction = math.nan
             return
         reactions = self.config.reactions
-        out.reason = Reason.COMMANDED
-        if what == Action.ZERO_G:
-            self._enter_zero_g(Reason.COMMANDED)
-            return
-        target = self.reaction_goal(what, extra) if given is None else given
+        stopped = out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT
+        target = None
+        if what != Action.ZERO_G:
+            target = self.reaction_goal(what, extra) if given is None else given
         if target is None or target.fraction <= 0.0:
-            self._enter_zero_g(
-                Reason.NO_FORCE_DIRECTION if target is None else Reason.OUT_OF_REACH
-            )
+            if stopped:  # still stopped at the hard limit: no task may resume
+                reason = Reason.HARD_LIMIT
+            elif what == Action.ZERO_G:
+                reason = Reason.COMMANDED
+            else:
+                reason = Reason.NO_FORCE_DIRECTION if target is None else Reason.OUT_OF_REACH
+            self._enter_zero_g(reason)
             return
+        out.reason = Reason.COMMANDED
         reaction = reaction_for(what, extra)
         limits = reactions.retraction if what == Action.RETRACTION else reactions.opening
         at_rest = reactions.start == "at_rest"
@@ -346,9 +356,12 @@ class RobotStack:
     @property
     def path_velocity(self) -> np.ndarray | None:
         """The commanded platform velocity that a path retraction retraces: the motion's
-        being followed, None in a reaction or zero-g (a reaction's own path is not
-        retraced)."""
-        if self.output.mode == Mode.MOVE and self._trajectory is not None:
+        being followed, or the one the hard limit stopped (zero-g leaves it as it was);
+        None in a reaction or another zero-g (a reaction's own path is not retraced)."""
+        out = self.output
+        if out.mode == Mode.MOVE and self._trajectory is not None:
+            return self._xd_d
+        if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
             return self._xd_d
         return None
 

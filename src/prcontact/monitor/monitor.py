@@ -67,7 +67,8 @@ class MonitorReason(IntEnum):
     CLASSIFYING = 1  # a contact is detected; waiting for enough evidence
     DECIDED = 2  # the reaction was chosen by the classifiers
     DEADLINE = 3  # no confident class within the deadline: the fallback
-    HARD_LIMIT = 4  # F_ext_hat above the stack's hard limit: zero-g
+    HARD_LIMIT = 4  # F_ext_hat above the stack's hard limit stopped the task in zero-g;
+    # the monitor still decides the reaction
     NO_FORCE_DIRECTION = 5  # no force direction, or no part of the motion within reach: zero-g
     NON_FINITE = 10
     OUT_OF_RANGE = 11
@@ -451,10 +452,8 @@ class ContactMonitor:
         self._k += 1
         d.p_clamping = math.nan
         d.waited = t - self._clock[1]
-        if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
-            self._latch(Action.ZERO_G, MonitorReason.HARD_LIMIT, -1)
         if self._latched is not None:
-            d.p_chain[:] = np.nan  # the tick may have classified before the hard limit
+            d.p_chain[:] = np.nan  # decided before this tick: it did not classify
             return self._latched_decision()
         if math.isnan(d.waited):  # no detection yet
             d.action, d.reason, d.chain, d.evidence = (
@@ -477,7 +476,9 @@ class ContactMonitor:
             self._fall_back()  # undecided at the deadline's own tick (as scored offline)
         if self._latched is not None:
             return self._latched_decision()
-        d.action, d.reason, d.chain = Action.NONE, MonitorReason.CLASSIFYING, -1
+        stopped = out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT
+        d.action, d.chain = Action.NONE, -1
+        d.reason = MonitorReason.HARD_LIMIT if stopped else MonitorReason.CLASSIFYING
         return d
 
     def _input_fault(self, found: int, t: float, qa, qp, tau) -> Decision:
@@ -567,7 +568,7 @@ class ContactMonitor:
     # --- latches -------------------------------------------------------------------------
 
     def _latch(self, action: Action, reason: MonitorReason, chain: int) -> None:
-        if self._latched is None or reason == MonitorReason.HARD_LIMIT:
+        if self._latched is None:
             self._latched, self._latched_reason, self._latched_chain = action, reason, chain
 
     def _latched_decision(self) -> Decision:
