@@ -456,6 +456,7 @@ def compare(
     import pandas as pd
 
     from prcontact.pipeline.compare import compare as run_compare
+    from prcontact.safety.budgets import TARGET_EPS
 
     if n_jobs == 0 or n_jobs < -1:
         raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
@@ -474,9 +475,11 @@ def compare(
         if not result[name]:
             continue
         frame = pd.DataFrame(result[name])
-        frame = frame[frame["configuration"].isin(["all", "worst"]) & (frame["eps"] == 0.005)]
+        frame = frame[
+            frame["configuration"].isin(["all", "worst"]) & np.isclose(frame["eps"], TARGET_EPS)
+        ]
         for definition, group in frame.groupby("definition"):
-            typer.echo(f"--- {definition} danger: {title}, R_danger <= 0.5 % ---")
+            typer.echo(f"--- {definition} danger: {title}, R_danger <= {TARGET_EPS:.1%} ---")
             typer.echo(
                 group[["method", "configuration", "R_opt", "R_danger", "held"]].to_string(
                     index=False

@@ -82,11 +82,11 @@ from prcontact.monitor.networks import TICK_STATE
 from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
 from prcontact.pipeline.progress import steps
+from prcontact.safety.budgets import DEFINITIONS, TARGET_EPS
 from prcontact.safety.certify import add_conformal_p_values, certified_points
 from prcontact.safety.decision import CrossFittedOutcomePolicy, SequentialPolicy
 from prcontact.safety.expected_harm import harm_table
 from prcontact.safety.fronts import (
-    TARGET_EPS,
     comparison,
     exact_threshold_front,
     expected_harm_family,
@@ -134,7 +134,6 @@ CONFORMAL_SOURCES = {
     "conformal": "p_clamping",
     "time_course_ensemble_conformal": "p_clamping_time_course_ensemble",
 }
-DEFINITIONS = ("geometric", "simulated", "harm")
 # what the families' analysis writes (compare(families=True)), beside the fronts figure
 FAMILY_RESULTS = (
     "points",

@@ -62,7 +62,7 @@ from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.monitor.networks import load_model
 from prcontact.pipeline.progress import steps
 from prcontact.robot.parameters import RobotParameters
-from prcontact.safety.fronts import TARGET_EPS
+from prcontact.safety.budgets import TARGET_EPS
 from prcontact.safety.labels import danger_tables
 from prcontact.safety.learning_curve import configurations_needed, learning_curve
 from prcontact.safety.outcome import release_table

@@ -30,7 +30,6 @@ from prcontact.report.evaluation_figures import (
 from prcontact.report.event_browser import browser_data, browser_html
 from prcontact.report.outcome_section import _people
 from prcontact.report.paper_sections import (
-    DEFINITIONS,
     _accuracy,
     _agreement,
     _comparison,
@@ -42,6 +41,7 @@ from prcontact.report.paper_sections import (
 from prcontact.report.policy_sections import _policies
 from prcontact.report.real_robot_section import real_robot_blocks
 from prcontact.robot.parameters import RobotParameters
+from prcontact.safety.budgets import REPORTED_DEFINITIONS
 
 
 def write_report(
@@ -87,7 +87,7 @@ def write_report(
     ev = load_evaluation(evaluation_dir)
     figure_dir = out / "figures"
     figures: dict[str, list[Path]] = {}
-    available = [d for d in DEFINITIONS if d in set(ev.sweep["definition"])]
+    available = [d for d in REPORTED_DEFINITIONS if d in set(ev.sweep["definition"])]
     for i, definition in enumerate(available):
         figures.update(
             save_evaluation_figures(

@@ -9,7 +9,7 @@ import numpy as np
 
 from prcontact.data.results import ResultFolder
 from prcontact.report.blocks import _Block, pct
-from prcontact.report.paper_sections import DEFINITIONS
+from prcontact.safety.budgets import REPORTED_DEFINITIONS, TARGET_EPS
 
 # (thresholds, expected harm) on the same probabilities
 PAIRS = (
@@ -21,7 +21,6 @@ PAIRS = (
         "time_course_ensemble_temporal_expected_harm",
     ),
 )
-TARGET = 0.005
 
 
 def _value(table, method, configuration, column, definition):
@@ -29,7 +28,7 @@ def _value(table, method, configuration, column, definition):
         (table["definition"] == definition)
         & (table["method"] == method)
         & (table["configuration"] == configuration)
-        & np.isclose(table["eps"], TARGET)
+        & np.isclose(table["eps"], TARGET_EPS)
     ]
     return row[column].iloc[0] if len(row) else float("nan")
 
@@ -129,7 +128,7 @@ def _family_table(results: ResultFolder) -> list[_Block]:
     points = {k: results.table(k) for k in ("tuned", "certified") if results.has(k)}
     sequential = results.table("sequential") if results.has("sequential") else None
     rows = []
-    for definition in DEFINITIONS:
+    for definition in REPORTED_DEFINITIONS:
         for pair in PAIRS:
             for method in pair:
                 here = (table["method"] == method) & (table["definition"] == definition)

@@ -17,16 +17,7 @@ from prcontact.report.evaluation_figures import (
     PAPER_RATIOS,
     Evaluation,
 )
-
-# the stack's opening variant, then the other one where the campaign branched it
-DEFINITIONS = (
-    "geometric",
-    "simulated",
-    "harm",
-    "geometric_platform_rotation",
-    "simulated_platform_rotation",
-    "harm_platform_rotation",
-)
+from prcontact.safety.budgets import REPORTED_DEFINITIONS
 
 REPORT_P_TH = (0.50, 0.75, 0.99)
 
@@ -289,7 +280,7 @@ def _comparison(ev: Evaluation, figures: dict[str, list[Path]]) -> list[_Block]:
             "counterfactual reaction whether the contact force rose.",
         ),
     ]
-    for definition in DEFINITIONS:
+    for definition in REPORTED_DEFINITIONS:
         if definition not in set(ev.sweep["definition"]):
             continue
         blocks += [_Block("h3", f"Danger by the {definition} definition")]
@@ -310,7 +301,7 @@ def _comparison(ev: Evaluation, figures: dict[str, list[Path]]) -> list[_Block]:
 
 def _wrong_chain(ev: Evaluation) -> list[_Block]:
     rows = []
-    for definition in DEFINITIONS:
+    for definition in REPORTED_DEFINITIONS:
         if definition not in set(ev.sweep["definition"]):
             continue
         for metric, label in WC_LABELS.items():
@@ -338,7 +329,7 @@ def _wrong_chain(ev: Evaluation) -> list[_Block]:
 
 def _rates(ev: Evaluation, figures: dict[str, list[Path]]) -> list[_Block]:
     rows = []
-    for definition in DEFINITIONS:
+    for definition in REPORTED_DEFINITIONS:
         if definition not in set(ev.sweep["definition"]):
             continue
         for metric, label in RATE_LABELS.items():

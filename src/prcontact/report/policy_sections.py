@@ -13,7 +13,7 @@ from prcontact.data.results import ResultFolder
 from prcontact.io import write_with
 from prcontact.report.blocks import _Block, pct
 from prcontact.report.harm_section import expected_harm_blocks
-from prcontact.report.paper_sections import DEFINITIONS
+from prcontact.safety.budgets import REPORTED_DEFINITIONS, TARGET_EPS
 from prcontact.safety.per_contact import RANKING
 
 
@@ -52,7 +52,7 @@ def _family_blocks(compare_dir: Path, figure_dir: Path) -> list[_Block]:
         "worst R_kept, <= 0.5 %",
         "on the robot",
     )
-    for definition in DEFINITIONS:
+    for definition in REPORTED_DEFINITIONS:
         sel = table[table["definition"] == definition]
         if sel.empty:
             continue
@@ -68,7 +68,7 @@ def _family_blocks(compare_dir: Path, figure_dir: Path) -> list[_Block]:
                         for c in ("all", "worst")
                         for e in budgets
                     ),
-                    pct(kept.get(("worst", 0.005), float("nan"))),
+                    pct(kept.get(("worst", TARGET_EPS), float("nan"))),
                     _on_robot(group),
                 )
             )
@@ -116,7 +116,7 @@ def _ladder_blocks(compare_dir: Path) -> list[_Block]:
         f"{pct(v)} of the worst configuration's samples (the correct reactions' own harm), "
         "so no policy that reacts can stay within a smaller budget there."
         for d, v in floors.items()
-        if v > 0.005
+        if v > TARGET_EPS
     )
     best = ladder.groupby("definition")["hindsight_R_kept"].max()
     verdict = "; ".join(
@@ -189,7 +189,7 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
         if not results.has(name):
             continue
         t = results.table(name)
-        t = t[np.isclose(t["eps"], 0.005)]
+        t = t[np.isclose(t["eps"], TARGET_EPS)]
         if name == "certified":  # every configuration, for the families of the ladder
             t = t[t["method"].isin(CERTIFIED_SHOWN)]
         else:
@@ -220,7 +220,7 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
         blocks += [_Block("p", intro), _Block("table", header=header, rows=rows)]
     if results.has("sequential"):
         t = results.table("sequential")
-        t = t[(t["configuration"] == "all") & np.isclose(t["eps"], 0.005)]
+        t = t[(t["configuration"] == "all") & np.isclose(t["eps"], TARGET_EPS)]
         if "point" in t:
             t = t[t["point"] == "tuned"]
         deadline = t["deadline"].iloc[0] if len(t) else float("nan")

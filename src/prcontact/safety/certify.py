@@ -41,6 +41,7 @@ from prcontact.monitor.policy import (
     ThresholdPolicy,
     least_cost_reactions,
 )
+from prcontact.safety.budgets import BUDGETS
 from prcontact.safety.expected_harm import (
     decode_harm_table,
     encode_harm_table,
@@ -49,7 +50,6 @@ from prcontact.safety.expected_harm import (
     reaction_outcome_matrix,
 )
 from prcontact.safety.fronts import (
-    BUDGETS,
     is_expected_harm_family,
     reaction_outcomes,
 )

@@ -57,6 +57,7 @@ from prcontact.monitor.policy import (
     least_cost_reactions,
     running_evidence,
 )
+from prcontact.safety.budgets import BUDGETS
 from prcontact.safety.expected_harm import (
     PRICES,
     harm_table,
@@ -66,10 +67,6 @@ from prcontact.safety.expected_harm import (
 from prcontact.safety.labels import judge, true_choice
 from prcontact.safety.sweep import decisions
 
-# budgets on R_danger that the comparison reports (0.5 %: the project's target)
-BUDGETS = (0.01, 0.005, 0.001)
-# the budget of the project's target, on R_danger
-TARGET_EPS = 0.005
 DISAGREEMENT_QUANTILES = (0.5, 0.75, 0.9, 0.95, 0.99)
 # react only on samples at most this unfamiliar (share of training samples more typical)
 UNFAMILIARITY_LEVELS = (0.5, 0.75, 0.9, 0.95, 0.99, 1.0)

@@ -11,6 +11,7 @@ import pandas as pd
 from prcontact.data.outcome import REAL_ROBOT_RELEASE
 from prcontact.monitor.config import DEADLINE_TOLERANCE, FALLBACKS
 from prcontact.monitor.policy import P_CHAIN, ExpectedHarmPolicy, Policy, ThresholdPolicy
+from prcontact.safety.budgets import TARGET_EPS
 from prcontact.safety.decision import (
     ACTIONS,
     FALLBACK,
@@ -24,7 +25,6 @@ from prcontact.safety.decision import (
     predict_action,
     reactions_of,
 )
-from prcontact.safety.fronts import TARGET_EPS
 from prcontact.safety.labels import REACTION_COLUMNS, judge, true_choice
 from prcontact.safety.outcome import (
     FALLBACK_REACTIONS,
