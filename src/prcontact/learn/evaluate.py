@@ -39,7 +39,7 @@ from prcontact.learn.features import (
     check_time_course_history,
 )
 from prcontact.learn.search import SearchPlan, SearchResult
-from prcontact.monitor.networks import F_EXT_HAT, TICK_STATE
+from prcontact.monitor.networks import F_EXT_HAT, P_CHAIN, TICK_STATE
 from prcontact.robot.parameters import RobotParameters
 
 GRIDS = {"small": small_grid, "paper": paper_grid}
@@ -957,7 +957,7 @@ def prediction_frame(
             "t_since_detection": samples["t_since_detection"].to_numpy(),
             "contact_type": samples["contact_type"].astype(str).to_numpy(),
             "chain": samples["chain"].to_numpy(),
-            **{f"p_chain_{j}": p_chain[:, j] for j in range(3)},
+            **{name: p_chain[:, j] for j, name in enumerate(P_CHAIN)},
             **{c: samples[c].to_numpy(dtype=float) for c in TICK_STATE[1:]},
         }
     )

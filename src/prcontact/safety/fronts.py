@@ -317,7 +317,7 @@ def class_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> np.ndarra
         [optimal, dangerous, less dangerous].
     """
     table = danger.loc[predictions["sample"].to_numpy()]
-    chain = predictions[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
+    chain = predictions[list(P_CHAIN)].to_numpy().argmax(axis=1)
     by_class = [
         judge(predictions, table, np.full(len(table), RETRACTION)),
         judge(predictions, table, np.array(OPENINGS)[chain]),

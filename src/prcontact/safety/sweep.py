@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
+from prcontact.monitor.networks import P_CHAIN
 from prcontact.safety.labels import judge
 
 P_TH = np.round(np.arange(0.50, 0.995, 0.01), 2)
@@ -69,7 +70,7 @@ def decisions(predictions: pd.DataFrame, probability: str = "p_clamping") -> pd.
     """
     p = predictions[probability].to_numpy()
     pred_clamp = p > 0.5
-    chain_pred = predictions[["p_chain_0", "p_chain_1", "p_chain_2"]].to_numpy().argmax(axis=1)
+    chain_pred = predictions[list(P_CHAIN)].to_numpy().argmax(axis=1)
     true_clamp = (predictions["contact_type"] == "clamping").to_numpy()
     chain = predictions["chain"].to_numpy()
     # categorical columns: this runs for every operating point a policy is tuned over
