@@ -274,8 +274,7 @@ class RobotStack:
             # benchmarks/reactions.py, docs/bench.md)
             pending = self._pending
             self._enter_zero_g(Reason.HARD_LIMIT)
-            if pending is not None and pending[0] == "react":
-                self._pending = pending  # a reaction commanded for this tick starts here
+            self._pending = pending  # applied below: a move is refused, a reaction runs
         if self._pending is not None:
             if self._trajectory is not None:  # the desired state now, to plan a move from
                 self._trajectory.sample(m.t - self._t0[0], out.x_d, self._xd_d, self._xdd_d)
@@ -314,8 +313,9 @@ class RobotStack:
             extra, given = extra
         out = self.output
         rt = self.model
+        stopped = self.stopped_at_hard_limit
         if kind == "move":
-            if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
+            if stopped:
                 return  # the hard limit stopped the task: only reset() resumes one
             x0 = out.x_d.copy() if self._trajectory is not None else rt.x.copy()
             xd0 = self._xd_d.copy() if self._trajectory is not None else None
@@ -324,7 +324,6 @@ class RobotStack:
             out.reaction_fraction = math.nan
             return
         reactions = self.config.reactions
-        stopped = out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT
         target = None
         if what != Action.ZERO_G:
             target = self.reaction_goal(what, extra) if given is None else given
@@ -347,6 +346,12 @@ class RobotStack:
         out.reaction_fraction = float(target.fraction)
 
     @property
+    def stopped_at_hard_limit(self) -> bool:
+        """The hard limit stopped the task in zero-g, and no reaction has run since."""
+        out = self.output
+        return out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT
+
+    @property
     def onset_pose(self) -> np.ndarray:
         """Where the contact began, as far as the stack can tell: the pose of the last
         tick whose ``F_ext_hat`` was below ``retraction_onset_level`` of the detection
@@ -361,7 +366,7 @@ class RobotStack:
         out = self.output
         if out.mode == Mode.MOVE and self._trajectory is not None:
             return self._xd_d
-        if out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT:
+        if self.stopped_at_hard_limit:
             return self._xd_d
         return None
 

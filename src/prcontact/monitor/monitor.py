@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from prcontact.control.config import StackConfig
-from prcontact.control.interface import Measurement, Reason
-from prcontact.control.reactions import Action, Mode
+from prcontact.control.interface import Measurement
+from prcontact.control.reactions import Action
 from prcontact.control.stack import NO_IMU, RobotStack
 from prcontact.monitor.config import DEADLINE_TOLERANCE, MonitorConfig
 from prcontact.monitor.kernels import (
@@ -476,8 +476,8 @@ class ContactMonitor:
             self._fall_back()  # undecided at the deadline's own tick (as scored offline)
         if self._latched is not None:
             return self._latched_decision()
-        stopped = out.mode == Mode.ZERO_G and out.reason == Reason.HARD_LIMIT
         d.action, d.chain = Action.NONE, -1
+        stopped = self.stack.stopped_at_hard_limit
         d.reason = MonitorReason.HARD_LIMIT if stopped else MonitorReason.CLASSIFYING
         return d
 
@@ -538,7 +538,7 @@ class ContactMonitor:
         d.contact_type = int(d.evidence > 0.5)
         if action == Action.NONE:
             return
-        if action == Action.ZERO_G:  # the policy's own choice (the outcome policy's)
+        if action == Action.ZERO_G:  # a policy's own choice (the protocol allows it)
             self.stack.command(Action.ZERO_G)
             self._latch(Action.ZERO_G, MonitorReason.DECIDED, -1)
             return
