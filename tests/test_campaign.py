@@ -57,9 +57,11 @@ def test_campaign_file_states_the_defaults():
 def test_the_papers_campaign_lists_its_three_configurations():
     assert [c.name for c in PAPER.configurations] == ["centre", "right_ccw", "left_cw"]
     assert PAPER.workspace is None and PAPER.repetitions == 8
-    # everything else is the default campaign's
+    # everything else is the default campaign's, but the speeds of the paper's data
+    assert PAPER.ranges.speed == (0.05, 0.45) and CampaignConfig().ranges.speed == (0.05, 1.5)
     listed = dict(configurations=PAPER.configurations, workspace=None)
-    assert replace(CampaignConfig(), name="paper", repetitions=8, **listed) == PAPER
+    ranges = replace(CampaignConfig().ranges, speed=PAPER.ranges.speed)
+    assert replace(CampaignConfig(), name="paper", repetitions=8, ranges=ranges, **listed) == PAPER
     with pytest.raises(ConfigError, match=r"configurations are not drawn yet"):
         catalogue(CampaignConfig(), load_robot(IMES_TOML, "plant"), BenchConfig())
 

@@ -11,6 +11,7 @@ from scipy.special import expit
 
 from prcontact.monitor.networks import TICK_STATE
 from prcontact.pipeline.compare import compare, temperature_self_check
+from prcontact.safety.budgets import DEFINITIONS
 from prcontact.safety.fronts import (
     THRESHOLDS,
     best_at,
@@ -296,7 +297,7 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     (evaluation / "evaluation.json").write_text(
         json.dumps({"training": {"ensemble_members": 3, "random_state": 0}})
     )
-    for name in ("geometric", "simulated", "harm"):
+    for name in DEFINITIONS:
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
     write_releases(evaluation, danger)
     result = compare(evaluation, tmp_path / "out")
@@ -523,7 +524,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
         json.dumps({"training": {"ensemble_members": 3, "random_state": 0}})
     )
     inner.to_parquet(evaluation / "inner_predictions.parquet")
-    for name in ("geometric", "simulated", "harm"):
+    for name in DEFINITIONS:
         danger.reset_index(names="sample").to_parquet(evaluation / f"danger_{name}.parquet")
     write_releases(evaluation, danger)
     result = compare(evaluation, tmp_path / "out")
@@ -590,7 +591,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
             )
     assert checked == 12
     ratios = pd.read_parquet(out / "ratios.parquet")
-    assert ratios["method"].iloc[0] == "baseline" and len(ratios) == 3 * 6  # definitions
+    assert ratios["method"].iloc[0] == "baseline" and len(ratios) == len(DEFINITIONS) * 6
     # the baseline at p_th = 0.5 never falls back
     assert ratios.loc[0, "FCA_SFR"] == 0.0
     monitor = pd.read_parquet(out / "monitor.parquet")
@@ -699,6 +700,43 @@ def test_harm_of_the_correct_reactions_is_the_floor_the_monitor_is_judged_beyond
     table = monitor_thresholds(predictions, {"harm": harm}, "p_clamping", releases, eps=0.0)
     opens = table[table["t_high"] < 0.999]  # p(clamping) = 0.999 opens below that threshold
     assert (opens["worst_excess_harm"] == 0.25).all() and not opens["admissible"].any()
+
+
+def test_the_monitor_is_admitted_by_the_danger_a_misclassification_caused():
+    # two clampings, both opened on the wrong chain: the paper's literal label marks the
+    # wrong openings (the robot braking raised the force), relative marks one of them
+    predictions = pd.DataFrame(
+        {
+            "sample": np.arange(2),
+            "event_id": np.arange(2),
+            "configuration": "a",
+            "t_since_detection": 0.0,
+            "contact_type": "clamping",
+            "chain": [0, 0],
+            "p_clamping": 0.999,
+            "p_chain_0": 0.05,
+            "p_chain_1": 0.9,
+            "p_chain_2": 0.05,
+        }
+    )
+    columns = ["retraction", "structure_opening_1", "structure_opening_2", "structure_opening_3"]
+    none = pd.DataFrame(False, index=np.arange(2), columns=columns)
+    simulated = none.copy()
+    simulated["structure_opening_2"] = True
+    releases = pd.DataFrame(0.05, index=np.arange(2), columns=[*columns, "zero_g"])
+
+    def opening(relative):
+        dangers = {"geometric": none, "simulated": simulated, "relative": relative, "harm": none}
+        table = monitor_thresholds(predictions, dangers, "p_clamping", releases, eps=0.0)
+        return table[table["t_high"] < 0.999]  # the points that open
+
+    opens = opening(none)
+    assert (opens["worst_E_danger_simulated"] == 1.0).all()  # reported
+    assert opens["admissible"].all()
+    relative = none.copy()
+    relative.loc[1, "structure_opening_2"] = True
+    opens = opening(relative)
+    assert (opens["worst_excess_relative"] == 0.5).all() and not opens["admissible"].any()
 
 
 def curve_tables(rng, points=(2, 4), every=6):

@@ -322,16 +322,26 @@ def test_counterfactual_labels_by_hand():
         _branch(1, 0.0, RETRACTION, 21.5, raised=True),
         *(_branch(1, 0.0, o, 10.0, variant="chain_joints") for o in OPENINGS),
     ]
+    # event 3, a clamping of chain 3 braking hard: every reaction raises the force, the
+    # correct opening too; the retraction within the margin of it, opening 1 beyond
+    cf += [
+        _branch(3, 0.0, FALLBACK, 38.0, raised=True),
+        _branch(3, 0.0, RETRACTION, 41.5, raised=True),
+        _branch(3, 0.0, OPENINGS[0], 45.0, raised=True, variant="chain_joints"),
+        _branch(3, 0.0, OPENINGS[1], 20.0, variant="chain_joints"),
+        _branch(3, 0.0, OPENINGS[2], 40.0, raised=True, variant="chain_joints"),
+    ]
     samples = pd.DataFrame(
         {
-            "event_id": [0, 1, 2],  # event 2 has no branch at all
-            "t_since_detection": [0.004, 0.03, 0.0],
-            "contact_type": ["clamping", "collision", "clamping"],
-            "chain": [0, -1, 1],
+            "event_id": [0, 1, 2, 3],  # event 2 has no branch at all
+            "t_since_detection": [0.004, 0.03, 0.0, 0.0],
+            "contact_type": ["clamping", "collision", "clamping", "clamping"],
+            "chain": [0, -1, 1, 2],
         }
     )
     labels = counterfactual_labels(samples, pd.DataFrame(cf), "chain_joints", margin=2.0)
     harm, sim, unknown = labels["harm"], labels["simulated"], labels["unknown"]
+    relative = labels["relative"]
     cols = list(REACTION_COLUMNS)
     np.testing.assert_array_equal(harm.loc[0, cols], [True, True, True, False])
     np.testing.assert_array_equal(sim.loc[0, cols], [True, False, True, False])  # paper
@@ -339,6 +349,14 @@ def test_counterfactual_labels_by_hand():
     np.testing.assert_array_equal(harm.loc[1, cols], [False, False, False, False])
     assert not sim.loc[1, RETRACTION]  # the true class's reaction is not judged (paper)
     assert harm.loc[2].all() and sim.loc[2].all() and unknown.loc[2].all()  # never safe
+    # relative: the simulated danger where the wrong reaction pressed harder than the
+    # correct one from the same instant, or went over the limit; unknown is dangerous
+    np.testing.assert_array_equal(relative.loc[0, cols], [True, False, True, False])
+    np.testing.assert_array_equal(relative.loc[1, cols], [False, False, False, False])
+    assert relative.loc[2].all()
+    np.testing.assert_array_equal(sim.loc[3, cols], [True, True, False, False])
+    np.testing.assert_array_equal(relative.loc[3, cols], [False, True, False, False])
+    np.testing.assert_array_equal(harm.loc[3, cols], [True, True, False, False])
 
 
 def test_branch_outcome_release_and_integral():

@@ -73,7 +73,12 @@ def _danger(predictions: pd.DataFrame, rng: np.random.Generator) -> dict[str, pd
     index = pd.Index(predictions["sample"].to_numpy(), name="sample")
     return {
         name: pd.DataFrame(rng.random((len(index), 4)) < share, index=index, columns=columns)
-        for name, share in (("geometric", 0.6), ("simulated", 0.3), ("harm", 0.2))
+        for name, share in (
+            ("geometric", 0.6),
+            ("simulated", 0.3),
+            ("relative", 0.1),
+            ("harm", 0.2),
+        )
     }
 
 

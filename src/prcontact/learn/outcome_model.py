@@ -4,7 +4,7 @@ started at a classified tick would do to the person, learned from counterfactual
 Each classified sample of the training contacts has, per reaction, the release time of
 the branch of that reaction (:func:`prcontact.safety.outcome.release_table`) and, per class
 reaction, whether a danger table marks it (:mod:`prcontact.safety.labels`; compare gives
-the table that marks a reaction dangerous by any definition). The model learns, from the
+the table that marks a reaction dangerous by any admitting definition). The model learns, from the
 sample's true class (a collision, a clamping of chain k) and its tick state (the time
 since detection, ``F_ext_hat`` and the pose: :data:`~prcontact.monitor.networks.
 OUTCOME_INPUTS`), the probability of each of

@@ -549,7 +549,7 @@ def class_probabilities(p_clamping: np.ndarray, p_chain: np.ndarray) -> np.ndarr
 OUTCOME_REACTIONS = (*CLASS_REACTIONS, FALLBACK)
 # the outcome model's targets, per reaction started at the tick: the contact still not
 # released 130 ms (the real robot's figure) and 300 ms after the detection, and, for the
-# class reactions, danger by any definition: the paper's (a wrong class's reaction that
+# class reactions, danger by any admitting definition: the paper's (a wrong class's reaction that
 # closes or presses) or harm (it pressed harder than zero-g would have, or over the body
 # region's ISO/TS 15066 limit); zero-g is what harm is measured against and the paper
 # does not judge it, so it is never dangerous

@@ -39,7 +39,7 @@ runs them with ``--analyses``), every policy family's analysis (``points``,
     monitor_expected_harm.parquet, monitor_expected_harm.toml
                         the same for the expected-harm policy over a grid of prices,
                         with the harm table of every sample of the data (harmful by
-                        any definition)
+                        any admitting definition)
     monitor_outcome.parquet, monitor_outcome.toml
                         the same for the outcome policy, scored with an outcome model
                         held out per unit (outcome_held_out.parquet: each sample's
@@ -82,7 +82,7 @@ from prcontact.monitor.networks import TICK_STATE
 from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
 from prcontact.pipeline.progress import steps
-from prcontact.safety.budgets import DEFINITIONS, TARGET_EPS
+from prcontact.safety.budgets import ADMITTING_DEFINITIONS, DEFINITIONS, TARGET_EPS
 from prcontact.safety.certify import add_conformal_p_values, certified_points
 from prcontact.safety.decision import CrossFittedOutcomePolicy, SequentialPolicy
 from prcontact.safety.expected_harm import harm_table
@@ -254,8 +254,8 @@ def compare(
     # independent tasks, enough of them to keep every core busy
     column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
     # the expected-harm policy, with what the reactions did to every contact of the data:
-    # harmful where any definition says so, since the monitor must be safe by every one
-    any_danger = _dangerous_by_any(dangers)
+    # harmful where any admitting definition says so: the monitor must be safe by each
+    any_danger = _dangerous_by_any({d: dangers[d] for d in ADMITTING_DEFINITIONS})
     harm = harm_table(predictions, any_danger)
     units = sorted(inner["outer"].unique()) if families and inner is not None else []
     missing = [c for c in TICK_STATE if c not in predictions]
@@ -265,7 +265,7 @@ def compare(
             "learns from; run prcontact evaluate again"
         )
     # the outcome policy's model, held out per unit: what each reaction did, per sample
-    # (dangerous by any definition, as the expected-harm policy's table)
+    # (dangerous by any admitting definition, as the expected-harm policy's table)
     seed = int(evaluation.json("evaluation")["training"]["random_state"])
     targets = outcome_targets(predictions, any_danger, releases)
     outcome_units = sorted(predictions["configuration"].astype(str).unique())
@@ -655,7 +655,7 @@ def _write_monitor_config(
     if harm is not None:
         text += (
             "\n[decision.harm]  # share of the samples of each class that retraction,\n"
-            "# structure_opening_1, _2, _3 harm, by any definition of danger\n"
+            "# structure_opening_1, _2, _3 harm, by any admitting definition of danger\n"
         )
         for name, values in zip(HARM_CLASSES, harm, strict=True):
             text += f"{name} = {json.dumps([round(float(v), 6) for v in values])}\n"

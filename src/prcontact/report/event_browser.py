@@ -249,10 +249,9 @@ def _detail(samples, event, model: RobotModel, predictions, decided, branches) -
     ticks = frame_ticks(t, 1.0, 1.0 / SPACING, MOST_TICKS)
     t0 = float(event["t_first_contact"]) if np.isfinite(event["t_first_contact"]) else t[0]
     force = samples["contact_force"].to_numpy(float)
-    # each tick shows the peak since the tick before it: bins (tick_k-1, tick_k]
-    peak = np.maximum.reduceat(
-        np.nan_to_num(force[: ticks[-1] + 1]), np.concatenate([[0], ticks[:-1] + 1])
-    )
+    # each tick shows the peak since the tick before it, bins (tick_k-1, tick_k], and
+    # the last one the peak of what follows it too
+    peak = np.maximum.reduceat(np.nan_to_num(force), np.concatenate([[0], ticks[:-1] + 1]))
     F_hat = samples[["F_ext_hat_x", "F_ext_hat_y"]].to_numpy(float)[ticks]
     F_true = samples[["F_ext_true_x", "F_ext_true_y"]].to_numpy(float)[ticks]
     x = samples[["x_true_x", "x_true_y", "x_true_phi"]].to_numpy(float)[ticks]

@@ -68,8 +68,8 @@ def expected_harm_blocks(compare_dir: Path) -> list[_Block]:
                 else ""
             )
             + ". The table it runs with on the robot (compare/monitor_expected_harm.toml), "
-            "learned from every sample of the data, a reaction harmful where any definition "
-            "of danger says so:",
+            "learned from every sample of the data, a reaction harmful where any admitting "
+            "definition of danger says so:",
         ),
         _Block(
             "table",

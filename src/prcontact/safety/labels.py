@@ -1,6 +1,6 @@
 """Whether each reaction would be dangerous, or harmful, for each classified sample.
 
-Three definitions (``docs/sources.md``, how safety is measured), each a table with one boolean
+Four definitions (``docs/sources.md``, how safety is measured), each a table with one boolean
 column per class-specific reaction of :data:`prcontact.control.reactions.REACTIONS`:
 
 - **geometric** (the seed paper's rule, on the robot's own reaction targets): the motion
@@ -16,6 +16,14 @@ column per class-specific reaction of :data:`prcontact.control.reactions.REACTIO
   samples) raised the contact force above its value at that instant (by the campaign's
   margin) or above the ISO/TS 15066 limit. As in the paper, only misclassified reactions
   are judged: the reaction of the true class is never dangerous.
+- **relative** (the paper's simulated label, caused by the misclassification): as
+  *simulated*, and the branch also pressed harder than the true class's reaction from
+  the same instant (by the margin), or exceeded the ISO/TS 15066 limit. The paper's
+  "reactions that make the true contact case more dangerous" are more dangerous than the
+  right reaction would have been; at high speed every reaction raises the force while the
+  robot brakes, the right one too, and *simulated* then counts that braking, not the
+  misclassification. An unknown branch of the true class's reaction leaves the label
+  unknown (dangerous).
 - **harm** (beyond the paper): a reaction is harmful where its branch raised the force
   beyond the zero-g fallback's branch from the same instant (by the margin) or exceeded
   the ISO/TS 15066 limit, *whatever the classification*: a correct-class reaction can be
@@ -251,6 +259,7 @@ def _branch_outcomes(counterfactuals: pd.DataFrame, variant: str, margin: float)
     for name in REACTION_COLUMNS:
         if name not in table["peak"]:
             out[("danger", name)] = out[("harm", name)] = out[("unknown", name)] = True
+            out[("peak", name)], out[("limit", name)] = np.nan, True
             continue
         failed = table["failed"][name].fillna(True).astype(bool)
         limit = table["limit"][name].fillna(True).astype(bool)
@@ -259,6 +268,8 @@ def _branch_outcomes(counterfactuals: pd.DataFrame, variant: str, margin: float)
         unknown = failed | fallback_failed | table["peak"][name].isna() | np.isnan(fallback_peak)
         out[("harm", name)] = unknown | harmful | limit
         out[("unknown", name)] = unknown
+        out[("peak", name)] = table["peak"][name]
+        out[("limit", name)] = limit
     return pd.DataFrame(out, index=table.index)
 
 
@@ -304,30 +315,46 @@ def counterfactual_labels(
     Returns
     -------
     dict
-        ``simulated``, ``harm`` and ``unknown``: boolean tables with a column per
-        class-specific reaction, same index as ``samples``. Unknown labels (no branch,
-        a failed branch) are dangerous and harmful.
+        ``simulated``, ``relative``, ``harm`` and ``unknown``: boolean tables with a
+        column per class-specific reaction, same index as ``samples``. Unknown labels (no
+        branch, a failed branch) are dangerous and harmful.
     """
     columns = list(REACTION_COLUMNS)
     out = {
         k: pd.DataFrame(True, index=samples.index, columns=columns)
-        for k in ("danger", "harm", "unknown")
+        for k in ("danger", "relative", "harm", "unknown")
     }
     table = _branch_outcomes(counterfactuals, variant, margin)
     events = set(table.index.get_level_values(0))
+    correct = _true_reaction(samples)
     for event, group in samples.groupby("event_id"):
         if event not in events:
             continue  # no branch at all: unknown, never safe
         rows = table.loc[event]
         instants = rows.index.to_numpy()
         nearest = nearest_instant(group["t_since_detection"].to_numpy(), instants)
-        for kind in out:
+        for kind in ("danger", "harm", "unknown"):
             out[kind].loc[group.index, columns] = rows[kind][columns].to_numpy(dtype=bool)[nearest]
-    correct = _true_reaction(samples)
-    danger = out["danger"]
-    for name in columns:  # the paper judges misclassified reactions only (if known)
-        danger.loc[(correct == name) & ~out["unknown"][name].to_numpy(), name] = False
-    return {"simulated": danger, "harm": out["harm"], "unknown": out["unknown"]}
+        # against the true class's reaction from the same instant (one per event)
+        true_name = correct[samples.index.get_indexer(group.index[:1])[0]]
+        peak = rows["peak"][columns].to_numpy(dtype=float)
+        true_peak = peak[:, columns.index(true_name)][:, None]
+        harder = ~(peak <= true_peak + margin)  # NaN (unknown) is harder
+        relative = rows["danger"][columns].to_numpy(dtype=bool) & (
+            harder | rows["limit"][columns].to_numpy(dtype=bool)
+        )
+        relative |= rows["unknown"][true_name].to_numpy(dtype=bool)[:, None]
+        out["relative"].loc[group.index, columns] = relative[nearest]
+    for kind in ("danger", "relative"):  # the paper judges misclassified reactions only
+        for name in columns:
+            known = ~out["unknown"][name].to_numpy()
+            out[kind].loc[(correct == name) & known, name] = False
+    return {
+        "simulated": out["danger"],
+        "relative": out["relative"],
+        "harm": out["harm"],
+        "unknown": out["unknown"],
+    }
 
 
 def unknown_counts(unknown: pd.DataFrame) -> dict[str, int]:
@@ -380,8 +407,8 @@ def danger_tables(
     Returns
     -------
     dict
-        ``{"geometric", "simulated", "harm"}`` (and ``geometric_<variant>`` ...) as from
-        the functions above.
+        ``{"geometric", "simulated", "relative", "harm"}`` (and ``geometric_<variant>``
+        ...) as from the functions above.
     dict
         Per variant, :func:`unknown_counts`.
     """
@@ -398,6 +425,7 @@ def danger_tables(
         suffix = "" if variant == reactions.opening_variant else f"_{variant}"
         tables[f"geometric{suffix}"] = geometric
         tables[f"simulated{suffix}"] = labels["simulated"]
+        tables[f"relative{suffix}"] = labels["relative"]
         tables[f"harm{suffix}"] = labels["harm"]
         unknown[variant] = unknown_counts(labels["unknown"])
     return tables, unknown

@@ -11,7 +11,7 @@ import pandas as pd
 from prcontact.data.outcome import REAL_ROBOT_RELEASE
 from prcontact.monitor.config import DEADLINE_TOLERANCE, FALLBACKS
 from prcontact.monitor.policy import P_CHAIN, ExpectedHarmPolicy, Policy, ThresholdPolicy
-from prcontact.safety.budgets import TARGET_EPS
+from prcontact.safety.budgets import ADMITTING_DEFINITIONS, TARGET_EPS
 from prcontact.safety.decision import (
     ACTIONS,
     FALLBACK,
@@ -294,8 +294,9 @@ def monitor_thresholds(
     :class:`prcontact.monitor.monitor.ContactMonitor` runs) is scored on each held-out
     configuration (spatial block). A point is admissible where no configuration has more
     than ``eps`` of its contacts harmed beyond what the reactions of a perfect classifier
-    do there (:func:`oracle_summary`): by the paper's definitions, a wrong class's
-    reaction (the fallback is not judged, as in the paper), and by ``harm``, the reaction
+    do there (:func:`oracle_summary`): by the admitting definitions of danger
+    (:data:`~prcontact.safety.budgets.ADMITTING_DEFINITIONS`), a wrong class's reaction
+    (the fallback is not judged, as in the paper), and by ``harm``, the reaction
     the robot runs, its fallback included (a retraction of a clamped chain that presses
     harder than zero-g would). The recommendation is the admissible point that releases
     the most contacts within 130 ms of detection (the real robot's figure), then within
@@ -492,7 +493,7 @@ class _Grid:
             worst_opt = min(worst_opt, float(opt.min()))
             row[f"worst_E_danger_{name}"] = float(danger_share.max())
             row[f"worst_excess_{name}"] = float((danger_share - self.floors[name]).max())
-            if name != "harm":
+            if name in ADMITTING_DEFINITIONS and name != "harm":
                 paper_excess = max(paper_excess, row[f"worst_excess_{name}"])
         row["E_opt"], row["worst_E_opt"] = min(pooled), worst_opt
         out = []

@@ -98,7 +98,7 @@ class Ranges:
         share approach)`` instead.
     """
 
-    speed: tuple[float, float] = (0.05, 0.45)
+    speed: tuple[float, float] = (0.05, 1.5)
     stiffness: tuple[float, float] = (100.0, 2000.0)
     contact_point: tuple[float, float] = (0.25, 0.85)
     approach_spread_deg: float = 30.0
