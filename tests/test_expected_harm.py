@@ -10,7 +10,13 @@ from scipy.special import expit
 
 from prcontact.control.reactions import CLASS_REACTIONS, Action
 from prcontact.errors import ConfigError
-from prcontact.monitor.config import DecisionConfig, HarmTable, load_monitor_config
+from prcontact.monitor.config import (
+    CheckConfig,
+    DecisionConfig,
+    HarmTable,
+    MonitorConfig,
+    load_monitor_config,
+)
 from prcontact.monitor.policy import HARM_CLASSES, ExpectedHarmPolicy
 from prcontact.safety.certify import LTT_PRICES, certify_price
 from prcontact.safety.decision import SequentialPolicy, outcome_rates, predict_action
@@ -177,6 +183,33 @@ def test_a_monitor_file_names_the_expected_harm_policy(tmp_path):
     path.write_text(f'[decision]\nkind = "expected_harm"\n\n[decision.harm]\n{rows}\n')
     with pytest.raises(ConfigError, match=r"decision\.price"):
         load_monitor_config(path)
+
+
+@pytest.mark.parametrize(
+    "decision",
+    [
+        DecisionConfig(),
+        DecisionConfig(t_low=0.2, t_high=0.95, evidence=False, deadline=0.0, fallback="zero_g"),
+        DecisionConfig(
+            kind="expected_harm",
+            price=3162.2776601683795,
+            harm=HarmTable(*(tuple(float(h) for h in row) for row in HARM)),
+        ),
+        DecisionConfig(kind="outcome", price=10.0, deadline=0.02),
+    ],
+    ids=["defaults", "threshold", "expected_harm", "outcome"],
+)
+def test_a_monitor_file_written_reads_back_equal(decision, tmp_path):
+    config = MonitorConfig(
+        decision=decision,
+        checks=CheckConfig(passive_range_deg=(3.0, 177.0), coupling_tolerance=0.002),
+        contact_models=("a.json", "b.json"),
+        outcome_model="../compare/outcome_model.json" if decision.kind == "outcome" else "",
+    )
+    path = tmp_path / "monitor.toml"
+    path.write_text(config.to_toml("chosen by a test\nsecond line"))
+    assert path.read_text().startswith("# chosen by a test\n# second line\n")
+    assert load_monitor_config(path) == config
 
 
 def test_tuning_learns_the_harm_table_and_price_on_the_training_configurations():

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+
+import tomli_w
 
 from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.errors import ConfigError
@@ -294,6 +296,29 @@ class MonitorConfig:
         """
         outcome = (self.outcome_model,) if self.decision.kind == "outcome" else ()
         return (*self.contact_models, self.chain_model, *outcome)
+
+    def to_toml(self, header: str = "") -> str:
+        """The configuration as a monitor file that :func:`load_monitor_config` reads back
+        equal: every setting written, none left to a default.
+
+        Parameters
+        ----------
+        header : str
+            Text for the file's opening comment (one ``#`` line per line of it).
+
+        Returns
+        -------
+        str
+            The TOML document.
+        """
+
+        def present(value):  # TOML has no null: an unset option is left out
+            if isinstance(value, dict):
+                return {k: present(v) for k, v in value.items() if v is not None}
+            return list(value) if isinstance(value, tuple) else value
+
+        comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
+        return comment + tomli_w.dumps(present(asdict(self)))
 
 
 def require_model_files(models: str | Path, config: MonitorConfig) -> None:

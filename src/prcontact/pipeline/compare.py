@@ -78,6 +78,7 @@ from prcontact.learn.outcome_model import (
     save_outcome_model,
     training_rows,
 )
+from prcontact.monitor.config import DecisionConfig, HarmTable, MonitorConfig
 from prcontact.monitor.networks import TICK_STATE
 from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
@@ -622,43 +623,53 @@ def _write_monitor_config(
     )
     what = "The outcome policy" if outcome else "Thresholds"
     what = what if harm is None else "The expected-harm policy"
-    text = (
-        f"# {what} for the contact monitor, chosen by prcontact compare on the held-out\n"
-        f"# predictions of {column}, one decision per contact, for the person's outcome\n"
-        f"# under a harm budget: {row['released_130ms']:.1%} of the contacts released within\n"
-        f"# 130 ms of detection, {row['released_300ms']:.1%} within 300 ms; harmed "
-        f"{row['harmed']:.1%} (beyond a\n# perfect classifier: "
+    header = (
+        f"{what} for the contact monitor, chosen by prcontact compare on the held-out\n"
+        f"predictions of {column}, one decision per contact, for the person's outcome\n"
+        f"under a harm budget: {row['released_130ms']:.1%} of the contacts released within\n"
+        f"130 ms of detection, {row['released_300ms']:.1%} within 300 ms; harmed "
+        f"{row['harmed']:.1%} (beyond a\nperfect classifier: "
         f"{row['worst_excess_harmed']:.1%} in the worst configuration); "
         f"{row['E_opt']:.1%} optimal;\n"
-        f"# dangerous in the worst configuration: {danger}.\n"
-        "# Use with --config; chain_model and [checks] keep their defaults.\n"
-        f"contact_models = {json.dumps(models)}\n"
+        f"dangerous in the worst configuration: {danger}.\n"
+        "Use with --config."
     )
     if outcome:
-        text += (
-            "# the outcome model, from a models directory beside this one (results/models)\n"
-            f'outcome_model = "../{path.parent.name}/{OUTCOME_MODEL}"\n'
+        header += "\nThe outcome model is read from a models directory beside this one."
+    if harm is not None:
+        header += (
+            "\n[decision.harm]: the share of the samples of each class that retraction,\n"
+            "structure_opening_1, _2, _3 harm, by any admitting definition of danger."
         )
-    text += "\n[decision]\n"
     if outcome:
         parameters = ("price",)
-        text += f'kind = "outcome"\nprice = {row["price"]}\n'
+        decision = {"kind": "outcome", "price": float(row["price"])}
     elif harm is None:
         parameters = ("t_low", "t_high")
-        text += f'kind = "threshold"\nt_low = {row["t_low"]}\nt_high = {row["t_high"]}\n'
+        decision = {
+            "kind": "threshold",
+            "t_low": float(row["t_low"]),
+            "t_high": float(row["t_high"]),
+        }
     else:
         parameters = ("price",)
-        text += f'kind = "expected_harm"\nprice = {row["price"]}\n'
-    text += (
-        f'evidence = true\ndeadline = {float(row["deadline"])}\nfallback = "{row["fallback"]}"\n'
+        rows = [tuple(round(float(v), 6) for v in values) for values in harm]
+        decision = {
+            "kind": "expected_harm",
+            "price": float(row["price"]),
+            "harm": HarmTable(*rows),
+        }
+    config = MonitorConfig(
+        decision=DecisionConfig(
+            **decision,
+            evidence=True,
+            deadline=float(row["deadline"]),
+            fallback=str(row["fallback"]),
+        ),
+        contact_models=tuple(models),
+        outcome_model=f"../{path.parent.name}/{OUTCOME_MODEL}" if outcome else "",
     )
-    if harm is not None:
-        text += (
-            "\n[decision.harm]  # share of the samples of each class that retraction,\n"
-            "# structure_opening_1, _2, _3 harm, by any admitting definition of danger\n"
-        )
-        for name, values in zip(HARM_CLASSES, harm, strict=True):
-            text += f"{name} = {json.dumps([round(float(v), 6) for v in values])}\n"
+    text = config.to_toml(header)
     write_text(path, text)
     figures = ("deadline", "E_opt", "worst_E_opt", "released_130ms", "released_300ms", "harmed")
     return {
