@@ -62,7 +62,7 @@ def test_threshold_policy_actions_and_its_errors():
         "structure_opening",
         "fallback",  # NaN falls back
     ]
-    assert actions["chain"].tolist() == [0, 0, 2, 0]
+    assert actions["chain"].tolist() == [-1, -1, 1, -1]  # 0-based, -1 for none
     np.testing.assert_allclose(actions["waited"], X["t_since_detection"])
     gated = predict_action(ThresholdPolicy(0.1, 0.9, gates=(("ensemble_std", 0.2),)), X)
     assert gated["action"].iloc[2] == "fallback"
@@ -83,7 +83,7 @@ def test_sequential_policy_takes_the_first_reaction_or_falls_back_at_the_deadlin
         index=[10, 11, 12, 13, 14, 15, 16],
     )
     decided = SequentialPolicy(ThresholdPolicy(0.1, 0.9), deadline=0.1).predict_action(X)
-    assert decided.loc[0, "action"] == "structure_opening" and decided.loc[0, "chain"] == 1
+    assert decided.loc[0, "action"] == "structure_opening" and decided.loc[0, "chain"] == 0
     assert decided.loc[0, "waited"] == 0.02 and decided.loc[0, "sample"] == 11
     # event 1 becomes certain only after the deadline: the fallback at the deadline, judged
     # at its last tick in time
@@ -344,7 +344,7 @@ def test_contact_decisions_are_the_rows_behind_the_per_contact_rates():
     opened = table["action"] == "structure_opening"
     assert (
         table.loc[opened, "reaction"]
-        == "structure_opening_" + table.loc[opened, "chain"].astype(str)
+        == "structure_opening_" + (table.loc[opened, "chain"] + 1).astype(str)  # 0-based
     ).all()
     assert (table.loc[table["action"] == "fallback", "reaction"] == "").all()
     assert (table["waited"] <= DEADLINE + 1e-9).all()

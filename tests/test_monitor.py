@@ -395,7 +395,7 @@ def test_offline_policies_decide_as_the_monitor_streaming_the_same_log(
                 "fallback": Action.RETRACTION,  # the default fallback
             }[offline["action"].iloc[0]]
             assert d["action"][first] == expected, (log.name, decision)
-            assert d["chain"][first] + 1 == offline["chain"].iloc[0]
+            assert d["chain"][first] == offline["chain"].iloc[0]
             waited = offline["waited"].iloc[0]
             if fell_back:  # at the deadline's own tick, undecided
                 expected = Action.ZERO_G  # counted as the fallback

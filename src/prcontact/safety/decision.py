@@ -6,7 +6,7 @@ The threshold and expected-harm policies are the robot side's own objects
 :class:`ConformalPolicy` is offline only. :func:`predict_action` gives, for
 each row of a table (one classified sample: the probabilities of
 :func:`prcontact.learn.evaluate.leave_one_unit_out`, or of the monitor), the
-action ``retraction``, ``structure_opening`` (with its ``chain``, 1-3) or ``fallback``
+action ``retraction``, ``structure_opening`` (with its ``chain``, 0-2; -1 for none) or ``fallback``
 (zero-g: the policy is not sure at that sample), and ``waited``, the time since detection
 at which the decision is taken. :class:`SequentialPolicy` turns a per-sample policy into
 one decision per contact, as the monitor does: the first reaction before a deadline, or
@@ -64,7 +64,7 @@ def predict_action(policy: Policy | ConformalPolicy, X: pd.DataFrame) -> pd.Data
     -------
     pandas.DataFrame
         ``action`` (:data:`LABELS`: a sample where the policy is not sure falls back),
-        ``chain`` (1-3 for a structure opening, else 0) and ``waited`` (s), indexed like
+        ``chain`` (0-2 for a structure opening, else -1) and ``waited`` (s), indexed like
         ``X``.
     """
     code, chain = policy.decide(X)
@@ -77,7 +77,7 @@ def predict_action(policy: Policy | ConformalPolicy, X: pd.DataFrame) -> pd.Data
     return pd.DataFrame(
         {
             "action": action,
-            "chain": np.where(action == OPEN, chain + 1, 0),
+            "chain": np.where(action == OPEN, chain, -1),
             "waited": X["t_since_detection"].to_numpy(dtype=float),
         },
         index=X.index,
@@ -236,7 +236,7 @@ def first_reactions(per_sample: pd.DataFrame, X: pd.DataFrame, deadline: float) 
     late = late.drop(index=last.index)
     # as the monitor: the fallback comes at the deadline, also for a contact whose
     # classified samples ended sooner (its last sample stands for its truth)
-    out = pd.concat([last, late]).assign(action=FALLBACK, chain=0, waited=deadline)
+    out = pd.concat([last, late]).assign(action=FALLBACK, chain=-1, waited=deadline)
     out.loc[first.index] = first[out.columns]
     return out[["action", "chain", "waited", "sample"]].sort_index()
 
@@ -274,7 +274,7 @@ def reactions_of(actions: pd.DataFrame) -> np.ndarray:
     Parameters
     ----------
     actions : pandas.DataFrame
-        ``action`` and ``chain`` (1-3 for an opening), from a policy's ``predict_action``.
+        ``action`` and ``chain`` (0-2 for an opening), from a policy's ``predict_action``.
 
     Returns
     -------
@@ -285,7 +285,7 @@ def reactions_of(actions: pd.DataFrame) -> np.ndarray:
     chain = actions["chain"].to_numpy()
     return np.select(
         [(action == RETRACT).to_numpy(), (action == OPEN).to_numpy()],
-        [RETRACTION, np.array(OPENINGS)[np.clip(chain - 1, 0, 2)]],
+        [RETRACTION, np.array(OPENINGS)[np.clip(chain, 0, 2)]],
         default="",
     )
 

@@ -113,7 +113,8 @@ def contact_decisions(
     Returns
     -------
     pandas.DataFrame
-        ``event_id``, ``action``, ``chain``, ``reaction`` (the danger tables' column, empty
+        ``event_id``, ``action``, ``chain`` (0-2, -1 for none), ``reaction`` (the danger
+        tables' column, empty
         for the fallback), ``ran`` (the reaction the robot runs, the fallback's included),
         ``waited`` (s), ``sample`` (where it was decided), ``t_free`` (detection ->
         release, s; NaN if not released within the branch) and per definition
@@ -181,7 +182,7 @@ def oracle_decisions(predictions: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(
         {
             "action": pd.Categorical(np.where(clamping, OPEN, RETRACT), dtype=ACTIONS),
-            "chain": np.where(clamping, rows["chain"].to_numpy() + 1, 0),
+            "chain": np.where(clamping, rows["chain"].to_numpy(), -1),
             "waited": rows["t_since_detection"].to_numpy(dtype=float),
             "sample": rows.index,
         },
@@ -269,7 +270,7 @@ def oracle_summary(
         actions = pd.DataFrame(
             {
                 "action": np.where(clamping, OPEN, RETRACT),
-                "chain": np.where(clamping, predictions["chain"].to_numpy() + 1, 0),
+                "chain": np.where(clamping, predictions["chain"].to_numpy(), -1),
                 "sample": predictions.index,
             }
         )
