@@ -1,8 +1,10 @@
-"""The top-level namespace: what a user calls, found where it is defined, loaded lazily."""
+"""The public namespaces: the top level and each package's ``__all__``, each name found
+where it is defined and loaded lazily."""
 
 from __future__ import annotations
 
 import importlib
+import pkgutil
 import subprocess
 import sys
 
@@ -11,18 +13,64 @@ import pytest
 import prcontact
 
 OFFLINE = ("pandas", "sklearn", "mujoco", "matplotlib")
+PACKAGES = [
+    "prcontact",
+    *(i.name for i in pkgutil.walk_packages(prcontact.__path__, "prcontact.") if i.ispkg),
+]
+ROBOT_SIDE = ("prcontact.robot", "prcontact.control", "prcontact.monitor")
 
 
-@pytest.mark.parametrize("name", [n for n in prcontact.__all__ if n != "__version__"])
-def test_every_public_name_is_its_module_object(name):
-    module = importlib.import_module(prcontact._PUBLIC[name])
-    assert getattr(prcontact, name) is getattr(module, name)
-    assert name in dir(prcontact)
+def _modules(package: str) -> set[str]:
+    return {i.name for i in pkgutil.iter_modules(importlib.import_module(package).__path__)}
+
+
+def test_every_package_states_its_public_names():
+    assert {"prcontact.control", "prcontact.sim", "prcontact.pipeline"} <= set(PACKAGES)
+    for package in PACKAGES:
+        assert importlib.import_module(package).__all__, package
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_public_name_resolves_and_is_no_module(package):
+    module = importlib.import_module(package)
+    names = [n for n in module.__all__ if n != "__version__"]
+    assert len(names) == len(set(names))
+    for name in names:
+        getattr(module, name)
+        assert name in dir(module)
+    # a package's public name that is also one of its modules would be the module or the
+    # function depending on what was imported first
+    assert not set(names) & _modules(package)
+
+
+@pytest.mark.parametrize(
+    "package", [p for p in PACKAGES if hasattr(importlib.import_module(p), "_PUBLIC")]
+)
+def test_a_lazy_name_is_its_defining_modules_object(package):
+    namespace = importlib.import_module(package)
+    for name, where in namespace._PUBLIC.items():
+        assert getattr(namespace, name) is getattr(importlib.import_module(where), name)
+
+
+def test_the_top_level_is_a_choice_of_the_packages_names():
+    for name, where in prcontact._PUBLIC.items():
+        package = ".".join(where.split(".")[:2])
+        if package == where or name in _modules(package):
+            continue  # prcontact.errors; compare, reproduce, replay (named like their module)
+        assert name in importlib.import_module(package).__all__, (name, package)
 
 
 def test_an_unknown_name_says_so():
-    with pytest.raises(AttributeError, match="has no attribute 'load_robots'"):
+    with pytest.raises(AttributeError, match="'prcontact' has no attribute 'load_robots'"):
         prcontact.load_robots  # noqa: B018
+    with pytest.raises(AttributeError, match=r"'prcontact\.sim' has no attribute 'load_bnech'"):
+        prcontact.sim.load_bnech  # noqa: B018
+
+
+def test_a_module_is_still_imported_from_its_package():
+    from prcontact.pipeline import compare
+
+    assert compare.compare is prcontact.compare
 
 
 def _loaded(code: str) -> list[str]:
@@ -41,3 +89,11 @@ def test_the_namespace_keeps_the_robot_side_light():
     assert _loaded("import prcontact") == []
     assert _loaded("import prcontact; prcontact.ContactMonitor; prcontact.Measurement") == []
     assert "pandas" in _loaded("import prcontact; prcontact.load_dataset")
+
+
+def test_the_robot_sides_packages_and_all_their_names_load_no_offline_library():
+    imports = "; ".join(f"import {p}" for p in ROBOT_SIDE)
+    assert _loaded(imports) == []
+    every_name = "; ".join(f"[getattr({p}, n) for n in {p}.__all__]" for p in ROBOT_SIDE)
+    assert _loaded(f"{imports}; {every_name}") == []
+    assert "mujoco" in _loaded("import prcontact.sim; prcontact.sim.Plant")

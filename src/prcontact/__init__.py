@@ -30,10 +30,14 @@ report
     Figures and reports.
 pipeline
     The jobs that turn configurations into result folders (what the CLI runs).
+
+Each subpackage's ``__all__`` lists its own public names, loaded on first use in the same
+way; the rest of a subpackage is reached through its modules.
 """
 
-from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
+
+from prcontact.lazy import lazy_namespace
 
 try:
     __version__ = version("prcontact")
@@ -43,24 +47,29 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 # name -> the module that defines it
 _PUBLIC = {
     # the robot and its stack
-    "RobotModel": "prcontact.robot",
-    "RobotParameters": "prcontact.robot",
-    "load_robot": "prcontact.robot",
-    "load_robot_sets": "prcontact.robot",
+    "RobotModel": "prcontact.robot.model",
+    "RobotParameters": "prcontact.robot.parameters",
+    "load_robot": "prcontact.robot.config",
+    "load_robot_sets": "prcontact.robot.config",
+    "RobotStack": "prcontact.control.stack",
     "load_stack": "prcontact.control.config",
     "Measurement": "prcontact.control.interface",
-    # the contact monitor, and replaying a log through it
+    # the contact monitor, and replaying a log or a ROS 2 bag through it
     "ContactMonitor": "prcontact.monitor.monitor",
+    "Decision": "prcontact.monitor.monitor",
     "MonitorConfig": "prcontact.monitor.config",
     "load_monitor_config": "prcontact.monitor.config",
+    "JointMapping": "prcontact.monitor.replay",
     "measurements": "prcontact.monitor.replay",
     "replay": "prcontact.monitor.replay",
-    # the bench: scenarios and campaigns
+    # the bench: scenarios in closed loop, campaigns and their dataset
     "load_bench": "prcontact.sim.config",
     "Scenario": "prcontact.sim.scenario",
     "load_scenario": "prcontact.sim.scenario",
     "ClosedLoop": "prcontact.sim.bench",
     "run_scenario": "prcontact.sim.bench",
+    "load_campaign": "prcontact.sim.campaign",
+    "load_monitor": "prcontact.sim.runner",
     "run_campaign": "prcontact.sim.runner",
     "load_dataset": "prcontact.data.store",
     # training, evaluating, tuning the monitor, the whole job
@@ -72,15 +81,4 @@ _PUBLIC = {
     "PrcontactError": "prcontact.errors",
 }
 __all__ = ["__version__", *_PUBLIC]
-
-
-def __getattr__(name: str):
-    if name in _PUBLIC:
-        value = getattr(import_module(_PUBLIC[name]), name)
-        globals()[name] = value  # once: later lookups do not come here
-        return value
-    raise AttributeError(f"module 'prcontact' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_namespace(__name__, _PUBLIC)

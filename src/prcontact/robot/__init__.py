@@ -23,7 +23,7 @@ from prcontact.robot.parameters import (
     symmetric_robot,
 )
 from prcontact.robot.perturbation import ParameterErrors, perturb
-from prcontact.robot.realtime import RealtimeModel
+from prcontact.robot.realtime import ModelStatus, RealtimeModel
 
 __all__ = [
     "BodyParameters",
@@ -31,6 +31,7 @@ __all__ = [
     "JointAngles",
     "JointFriction",
     "LegParameters",
+    "ModelStatus",
     "ParameterErrors",
     "RealtimeModel",
     "RobotModel",
