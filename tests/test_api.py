@@ -1,16 +1,19 @@
 """The public namespaces: the top level and each package's ``__all__``, each name found
-where it is defined and loaded lazily."""
+where it is defined and loaded lazily; the docs name what exists."""
 
 from __future__ import annotations
 
 import importlib
 import pkgutil
+import re
 import subprocess
 import sys
 
 import pytest
 
 import prcontact
+
+from conftest import ROOT
 
 OFFLINE = ("pandas", "sklearn", "mujoco", "matplotlib")
 PACKAGES = [
@@ -97,3 +100,32 @@ def test_the_robot_sides_packages_and_all_their_names_load_no_offline_library():
     every_name = "; ".join(f"[getattr({p}, n) for n in {p}.__all__]" for p in ROBOT_SIDE)
     assert _loaded(f"{imports}; {every_name}") == []
     assert "mujoco" in _loaded("import prcontact.sim; prcontact.sim.Plant")
+
+
+DOCS = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "docs").glob("tutorials/*")]
+
+
+def _resolves(dotted: str) -> bool:
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for attr in parts[i:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def test_the_docs_name_what_exists():
+    named = {
+        (path.relative_to(ROOT).as_posix(), dotted)
+        for path in DOCS
+        for dotted in re.findall(r"\bprcontact(?:\.[A-Za-z_]\w*)+", path.read_text())
+    }
+    assert len(named) > 20
+    assert [n for n in sorted(named) if not _resolves(n[1])] == []

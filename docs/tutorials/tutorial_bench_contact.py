@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import prcontact
-from prcontact.sim.bench import policy_for, summarize
+from prcontact.sim import policy_for, summarize
 
 configs = resources.files("prcontact") / "configs"
 scenario, reaction = prcontact.load_scenario(configs / "scenarios" / "clamping_chain1.toml")

@@ -17,10 +17,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from prcontact.data.store import load_dataset
-from prcontact.sim.campaign import catalogue
-from prcontact.sim.episode import run_event
-from prcontact.sim.runner import load_inputs, run_campaign
+import prcontact
+from prcontact.sim import catalogue, load_inputs, run_event
 
 configs = resources.files("prcontact") / "configs"
 work = Path(tempfile.mkdtemp())
@@ -43,8 +41,8 @@ step = 0.05
 horizon = 0.05
 duration = 0.3
 """)
-run_campaign(campaign_file, work / "data", progress=False)
-data = load_dataset(work / "data")
+prcontact.run_campaign(campaign_file, work / "data", progress=False)
+data = prcontact.load_dataset(work / "data")
 print(data.events[["event_id", "case", "body_part", "detection_delay", "peak_contact_force"]])
 
 # %%

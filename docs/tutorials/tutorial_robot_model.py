@@ -15,12 +15,12 @@ from importlib import resources
 import matplotlib.pyplot as plt
 import numpy as np
 
-from prcontact.report.robot_figure import draw_robot
-from prcontact.robot import RobotModel, load_robot_sets
+import prcontact
+from prcontact.report import draw_robot
 
 robot_file = resources.files("prcontact") / "configs" / "imes_3rrr.toml"
-sets = load_robot_sets(robot_file)
-model = RobotModel(sets["model"])
+sets = prcontact.load_robot_sets(robot_file)
+model = prcontact.RobotModel(sets["model"])
 
 # %%
 # The platform pose is ``x = [x, y, phi]`` in m and rad. Inverse kinematics gives every
