@@ -90,7 +90,7 @@ class ConformalPolicy:
     retracts, ``{clamping}`` opens the structure, both or none fall back.
 
     A class enters the set where its conformal p-value (columns ``conformal_p_collision``
-    and ``conformal_p_clamping``, from :func:`prcontact.safety.conformal.conformal_p_values`)
+    and ``conformal_p_clamping``, from :func:`prcontact.safety.certify.conformal_p_values`)
     is at least its level ``epsilon``: each class is then missed in at most that share
     of its own samples, if the contact is exchangeable with the calibration data.
 
