@@ -117,14 +117,16 @@ class DecisionConfig:
     configurations they were not trained on, as those predictions did); the report gives
     its figures.
     A retraction retraces the commanded motion, which also opens a clamping, so a
-    contact that is not clearly a clamping is retracted from (``t_low = 0.5``).
+    contact that is not clearly a clamping is retracted from (``t_low = 0.5``), and at
+    once (``deadline = 0``): waiting presses the person, and at up to 1.5 m/s the robot
+    is still closing while it waits.
     """
 
     kind: str = "threshold"
     t_low: float = 0.5
-    t_high: float = 0.7
+    t_high: float = 0.95
     evidence: bool = True
-    deadline: float = 0.06
+    deadline: float = 0.0
     fallback: str = "retraction"
     harm: HarmTable | None = None
     price: float | None = None
