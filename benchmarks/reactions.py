@@ -28,8 +28,8 @@ from prcontact.control.config import MotionLimits
 from prcontact.control.reactions import Action, reaction_for
 from prcontact.safety.relief import relief_table
 from prcontact.sim.bench import ClosedLoop
+from prcontact.sim.branches import run_branch
 from prcontact.sim.campaign import catalogue
-from prcontact.sim.episode import run_branch
 from prcontact.sim.plant import PlantError
 from prcontact.sim.runner import load_inputs
 

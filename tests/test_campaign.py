@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from prcontact.cli import main
-from prcontact.data.schema import TABLES, DatasetError
+from prcontact.data.schema import TABLES, DatasetError, check_columns
 from prcontact.data.store import load_dataset
 from prcontact.errors import ConfigError
 from prcontact.robot import RobotModel, load_robot
@@ -180,6 +180,14 @@ def test_a_run_gives_a_detected_event_with_labels_and_counterfactuals(sets):
     assert first.loc["retraction", "release_time"] < 0.15
     assert np.isnan(first.loc["none", "release_time"])
     assert first.loc["none", "peak_force"] >= first.loc["retraction", "peak_force"]
+    # the rows have the schema's columns, no more, no fewer, of its types
+    check_columns(s, "samples", "the samples")
+    check_columns(pd.DataFrame([e]), "events", "the event row")
+    check_columns(cf, "counterfactuals", "the counterfactuals")
+    with pytest.raises(DatasetError, match=r"columns \['extra'\] are not in the events schema"):
+        check_columns(pd.DataFrame([{**e, "extra": 1.0}]), "events", "a row")
+    with pytest.raises(DatasetError, match=r"missing columns \['fraction'\]"):
+        check_columns(cf.drop(columns="fraction"), "counterfactuals", "a row")
 
 
 # `prcontact simulate` in a process that SIGKILLs itself while writing its second run: all
@@ -214,7 +222,6 @@ sys.exit(main(sys.argv[1:]))
 def test_a_run_the_watchdogs_stopped_is_a_valid_event_row(sets):
     """A failed run (a singular pose, say) keeps the campaign going: its event row has no
     samples but every required field, the body part's ISO/TS 15066 limit included."""
-    from prcontact.data.schema import validate
     from prcontact.sim.episode import failed_event
 
     bench = BenchConfig()
@@ -222,7 +229,7 @@ def test_a_run_the_watchdogs_stopped_is_a_valid_event_row(sets):
         result = failed_event(
             run, f"scenario {run.scenario.name}: the plant pose is singular", bench
         )
-        validate(pd.DataFrame([result.event]), "events", "a failed run")
+        check_columns(pd.DataFrame([result.event]), "events", "a failed run")
         part = bench.body_parts.get(run.scenario.contact.body_part)
         collision = run.scenario.contact.kind == "collision"
         assert result.event["iso_limit"] == (

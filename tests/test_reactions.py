@@ -34,9 +34,9 @@ from prcontact.safety.labels import (
 )
 from prcontact.safety.sweep import decisions
 from prcontact.sim.bench import ClosedLoop
+from prcontact.sim.branches import BranchOutcome, branch_reactions, run_branch
 from prcontact.sim.campaign import Counterfactuals
 from prcontact.sim.config import load_bench
-from prcontact.sim.episode import BranchOutcome, _branches, run_branch
 from prcontact.sim.scenario import ACTION_NAMES, Scenario, load_scenario
 
 X = np.array([0.05, -0.03, 0.2])
@@ -385,9 +385,9 @@ def test_the_reaction_table_is_the_only_list():
     assert {RETRACTION, *OPENINGS, FALLBACK} == set(names)
     # every reaction is branched in a campaign (openings in every variant)
     cf = Counterfactuals()
-    branched = {r.name for r, _ in _branches(cf)}
+    branched = {r.name for r, _ in branch_reactions(cf)}
     assert branched == set(names)
-    assert {v for r, v in _branches(cf) if r.action == Action.STRUCTURE_OPENING} == set(
+    assert {v for r, v in branch_reactions(cf) if r.action == Action.STRUCTURE_OPENING} == set(
         cf.opening_variants
     )
     # every action can be named in a scenario file and maps back to its entry

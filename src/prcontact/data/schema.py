@@ -335,6 +335,31 @@ def validate(frame: pd.DataFrame, table: str, source: str) -> None:
         raise DatasetError(f"{source}: {'; '.join(problems)}")
 
 
+def check_columns(frame: pd.DataFrame, table: str, source: str) -> None:
+    """Check that a table built from a run has the schema's columns and no others, each
+    of its kind (:func:`validate`): the builders of the rows and the schema agree.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The table, as built (before :func:`conform`).
+    table : str
+        Its schema's name.
+    source : str
+        What built it, for the message.
+
+    Raises
+    ------
+    DatasetError
+        Naming the columns that are not in the schema, or as :func:`validate`.
+    """
+    names = {c.name for c in TABLES[table]}
+    extra = [name for name in frame.columns if name not in names]
+    if extra:
+        raise DatasetError(f"{source}: columns {extra} are not in the {table} schema")
+    validate(frame, table, source)
+
+
 def schema_table() -> str:
     """The schema as Markdown tables (those of docs/campaigns.md).
 
