@@ -420,6 +420,31 @@ def test_model_failure_falls_back_to_zero_g_without_raising(model_params):
     np.testing.assert_array_equal(out.tau_a, 0.0)
 
 
+def test_a_forked_stack_ticks_on_buffers_of_its_own(model_params):
+    plant = Plant(model_params, BenchConfig())
+    stack = RobotStack(model_params, BenchConfig().stack)
+    plant.reset(np.zeros(3))
+    stack.move_to(np.array([0.05, 0.0, 0.0]))
+    for _ in range(50):  # under way
+        plant.apply(stack.step(plant.measure()).tau_a)
+    fork = stack.fork()
+    data, original = fork.data, stack.data
+    model_arrays = (data.legs, data.platform, data.model_settings, data.model, data.info)
+    assert all(a is b for a, b in zip(fork.model.kernel_arrays, model_arrays, strict=True))
+    # the fork's estimates are views of its own tick buffers...
+    assert np.shares_memory(fork.output.x_hat, data.model)
+    assert np.shares_memory(fork.output.tau_a, data.state)
+    arrays = (*model_arrays, data.state, data.settings, data.flags)
+    originals = (*stack.model.kernel_arrays, original.state, original.settings, original.flags)
+    # ...none of the original's, which its ticks leave as they were
+    assert not any(np.shares_memory(a, b) for a, b in zip(arrays, originals, strict=True))
+    before = [a.copy() for a in originals]
+    fork.step(plant.measure())
+    for a, b in zip(originals, before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(fork.output.x_hat, stack.output.x_hat)
+
+
 def _imports(path: Path) -> set[str]:
     tree = ast.parse(path.read_text())
     names = set()

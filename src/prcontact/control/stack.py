@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -47,6 +48,47 @@ from prcontact.robot.parameters import BPX, BPY, RobotParameters
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
 
 
+@dataclass(slots=True, eq=False)
+class StackData:
+    """What the stack's compiled tick reads and writes, in the order of
+    :func:`~prcontact.control.kernels.stack_tick`'s arguments (the mode aside, which is
+    the stack's output): the robot's parameters and the stack's configuration stay as
+    they are, these change with every tick, as Pinocchio's ``Data`` beside its ``Model``.
+    The arrays are never replaced, so a compiled caller (the monitor's tick, the bench's
+    loop) may take them as they are; they are overwritten by each tick.
+
+    Attributes
+    ----------
+    legs, platform, model_settings, model, info : numpy.ndarray
+        The realtime model's :attr:`~prcontact.robot.realtime.RealtimeModel.kernel_arrays`:
+        its packed legs and platform, its settings, its buffer of the model terms and its
+        status info.
+    state : numpy.ndarray
+        The stack's state (:data:`~prcontact.control.kernels.STATE_FIELDS`): filters,
+        observer, trajectory table, torque command.
+    settings : numpy.ndarray
+        The stack's configuration, packed (:data:`~prcontact.control.kernels.SETTINGS_FIELDS`).
+    flags : numpy.ndarray
+        The tick's model status, contact and hard limit (``FLAG_*``), int64.
+    first : bool
+        The next tick is the first: it starts the filters and the observer afresh.
+    pending : tuple or None
+        The command the next tick applies (:meth:`RobotStack.move_to`,
+        :meth:`RobotStack.command`), None without one.
+    """
+
+    legs: np.ndarray
+    platform: np.ndarray
+    model_settings: np.ndarray
+    model: np.ndarray
+    info: np.ndarray
+    state: np.ndarray
+    settings: np.ndarray
+    flags: np.ndarray
+    first: bool = True
+    pending: tuple | None = None
+
+
 class RobotStack:
     """Filter, forward kinematics, observer, detection, trajectories, reactions, control.
 
@@ -56,6 +98,12 @@ class RobotStack:
         The model the robot-side software uses (the ``model`` set, not the plant's).
     config : StackConfig
         Controller, observer, detection and reaction settings.
+
+    Attributes
+    ----------
+    data : StackData
+        The buffers and the state of the tick, for a caller that runs the compiled tick
+        itself (:class:`~prcontact.monitor.monitor.ContactMonitor`).
     """
 
     def __init__(self, params: RobotParameters, config: StackConfig) -> None:
@@ -67,7 +115,11 @@ class RobotStack:
         self.config = config
         self._state = np.zeros(STATE_SIZE)
         bind(self, self._state, STATE_FIELDS)
-        self._flags = np.zeros(3, dtype=np.int64)
+        # after the model: a deep copy (fork) then copies the model's buffer, with its views,
+        # before it meets these references to it
+        self.data = StackData(
+            *self.model.kernel_arrays, self._state, self._settings, np.zeros(3, dtype=np.int64)
+        )
         self.reset()
 
     @property
@@ -104,10 +156,10 @@ class RobotStack:
 
     def reset(self) -> None:
         """Forget all state: the next step starts the filters and the observer afresh."""
-        self._first = True
+        self.data.first = True
         self._state[:] = 0.0
         self._trajectory: PointToPoint | None = None
-        self._pending: tuple | None = None
+        self.data.pending = None
         self.output = StackOutput(
             tau_a=self._tau_a,
             F_ext_hat=self._F_ext_hat,
@@ -147,7 +199,7 @@ class RobotStack:
         limits : MotionLimits, optional
             Default: the stack's ``motion`` limits.
         """
-        self._pending = ("move", np.array(x_goal, dtype=float), limits or self.config.motion)
+        self.data.pending = ("move", np.array(x_goal, dtype=float), limits or self.config.motion)
 
     def command(self, action: Action, chain: int = -1, goal: np.ndarray | None = None) -> None:
         """Command a reaction at the next step.
@@ -168,7 +220,7 @@ class RobotStack:
         if action == Action.STRUCTURE_OPENING and chain not in (0, 1, 2):
             raise ValueError(f"a structure opening needs chain 0, 1 or 2, got {chain}")
         if action != Action.NONE:
-            self._pending = ("react", Action(action), (chain, goal))
+            self.data.pending = ("react", Action(action), (chain, goal))
 
     # --- the tick --------------------------------------------------------------------------
 
@@ -177,7 +229,7 @@ class RobotStack:
         """The first tick is done and no command is pending: until a tick changes the mode,
         each tick is :func:`~prcontact.control.kernels.stack_tick` alone, which a compiled
         loop may call (the bench's, with :meth:`tick_arguments`)."""
-        return not self._first and self._pending is None
+        return not self.data.first and self.data.pending is None
 
     def tick_arguments(self) -> tuple:
         """The arguments of :func:`~prcontact.control.kernels.stack_tick` after the
@@ -191,10 +243,10 @@ class RobotStack:
             ``(L, Pf, model settings, model buffer, info, state, settings, mode, flags,
             tau_a)``.
         """
-        rt = self.model
+        d = self.data
         return (
-            *(rt._L, rt._Pf, rt.settings, rt.buffer, rt._info, self._state, self._settings),
-            *(int(self.output.mode), self._flags, self.output.tau_a),
+            *(d.legs, d.platform, d.model_settings, d.model, d.info, d.state, d.settings),
+            *(int(self.output.mode), d.flags, self.output.tau_a),
         )
 
     def step(self, m: Measurement) -> StackOutput:
@@ -210,24 +262,24 @@ class RobotStack:
         StackOutput
             The command and estimates (buffers overwritten by the next step).
         """
-        rt = self.model
+        d = self.data
         controlled = stack_tick(
             float(m.t),
             as_vector(m.qa, "qa"),
             as_vector(m.qp, "qp"),
             as_vector(m.tau_a, "tau_a"),
             NO_IMU if m.imu is None else as_vector(m.imu, "imu"),
-            rt._L,
-            rt._Pf,
-            rt.settings,
-            rt.buffer,
-            rt._info,
-            self._state,
-            self._settings,
-            self._first,
+            d.legs,
+            d.platform,
+            d.model_settings,
+            d.model,
+            d.info,
+            d.state,
+            d.settings,
+            d.first,
             int(self.output.mode),  # numba takes an IntEnum member slowly (about 8 us)
-            self._pending is not None,
-            self._flags,
+            d.pending is not None,
+            d.flags,
         )
         return self.after_tick(m, controlled)
 
@@ -250,7 +302,8 @@ class RobotStack:
         """
         out = self.output
         rt = self.model
-        flags = self._flags
+        d = self.data
+        flags = d.flags
         out.contact, out.hard_limit = bool(flags[FLAG_CONTACT]), bool(flags[FLAG_HARD])
         if controlled:
             if out.model_status:  # a failed tick before
@@ -262,24 +315,24 @@ class RobotStack:
             self._enter_zero_g(Reason.MODEL_FAILURE)
             out.tau_a[:] = 0.0
             return out
-        if self._first:
-            self._first = False
+        if d.first:
+            d.first = False
             # hold the pose, unless a move is pending: it plans from rest at the pose itself
             # (the same trajectory, one plan fewer in the first tick)
-            if self._pending is None or self._pending[0] != "move":
+            if d.pending is None or d.pending[0] != "move":
                 self._start_motion(rt.x, rt.x.copy(), self.config.motion, m.t, from_rest=True)
         if out.hard_limit and out.mode == Mode.MOVE:
             # the task stops; a reaction moving away from the person goes on (at 1.5 m/s
             # an impact passes the hard limit, and zero-g waits to be pushed away:
             # benchmarks/reactions.py, docs/bench.md)
-            pending = self._pending
+            pending = d.pending
             self._enter_zero_g(Reason.HARD_LIMIT)
-            self._pending = pending  # applied below: a move is refused, a reaction runs
-        if self._pending is not None:
+            d.pending = pending  # applied below: a move is refused, a reaction runs
+        if d.pending is not None:
             if self._trajectory is not None:  # the desired state now, to plan a move from
                 self._trajectory.sample(m.t - self._t0[0], out.x_d, self._xd_d, self._xdd_d)
             self._apply_pending(m.t)
-        stack_control(m.t, rt.buffer, self._state, self._settings, int(out.mode))
+        stack_control(m.t, d.model, d.state, d.settings, int(out.mode))
         return out
 
     # --- mode changes ----------------------------------------------------------------------
@@ -290,7 +343,7 @@ class RobotStack:
         self.output.reaction_fraction = math.nan
         self.output.reason = reason
         self._trajectory = None
-        self._pending = None
+        self.data.pending = None
 
     def _start_motion(self, x0, x_goal, limits, t, from_rest=False, mode=Mode.MOVE, chain=-1):
         xd0 = None if from_rest else self.model.xd
@@ -306,8 +359,8 @@ class RobotStack:
         self._t0[0] = t
 
     def _apply_pending(self, t: float) -> None:
-        kind, what, extra = self._pending
-        self._pending = None
+        kind, what, extra = self.data.pending
+        self.data.pending = None
         given = None
         if kind == "react":
             extra, given = extra

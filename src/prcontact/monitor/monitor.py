@@ -400,24 +400,25 @@ class ContactMonitor:
             m = Measurement(t, qa, qp, tau, None if given is None else imu)
         elif given is not None and imu is not given:
             m = Measurement(t, qa, qp, tau, imu)
-        stack, rt = self.stack, self.stack.model
+        stack = self.stack
+        data = stack.data
         found = monitor_tick(
             t,
             qa,
             qp,
             tau,
             imu,
-            rt._L,
-            rt._Pf,
-            rt.settings,
-            rt.buffer,
-            rt._info,
-            stack._state,
-            stack._settings,
-            stack._first,
+            data.legs,
+            data.platform,
+            data.model_settings,
+            data.model,
+            data.info,
+            data.state,
+            data.settings,
+            data.first,
             int(stack.output.mode),  # numba takes an IntEnum member slowly
-            stack._pending is not None,
-            stack._flags,
+            data.pending is not None,
+            data.flags,
             self._buffer,
             self._ring,
             self._k,
@@ -436,9 +437,9 @@ class ContactMonitor:
                 t,
                 qa,
                 qp,
-                rt.buffer,
-                stack._state,
-                stack._flags,
+                data.model,
+                data.state,
+                data.flags,
                 self._buffer,
                 self._ring,
                 self._k,

@@ -760,6 +760,13 @@ class RealtimeModel:
         return copy_with_views(self, memo, {"buffer": BUFFER_FIELDS})
 
     @property
+    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """The model's arrays in the order a compiled tick takes them: the packed legs and
+        platform, :attr:`settings`, :attr:`buffer` (the model terms) and the int64 info of
+        :attr:`failed_leg` and :attr:`iterations`. Never replaced: a caller may keep them."""
+        return (self._L, self._Pf, self.settings, self.buffer, self._info)
+
+    @property
     def q(self) -> np.ndarray:
         """Joint angles of the model at ``x``, (3, 3): rows per leg ``[qa, qp, qc]``."""
         return self._ws[:, _QA : _QC + 1].copy()
