@@ -14,9 +14,9 @@ import pytest
 from prcontact.cli import main
 from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset
-from prcontact.learn.evaluate import classified_samples
 from prcontact.learn.features import add_time_course
 from prcontact.learn.model_file import model_inputs
+from prcontact.learn.units import classified_samples
 from prcontact.monitor.kernels import PackedEnsemble
 from prcontact.monitor.networks import load_model
 from prcontact.robot import load_robot

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 import pytest
 from sklearn.base import clone
-from sklearn.model_selection import GridSearchCV, LeaveOneGroupOut
+from sklearn.dummy import DummyClassifier
+from sklearn.model_selection import GridSearchCV, LeaveOneGroupOut, cross_val_score
 
 from prcontact.data.schema import DatasetError
 from prcontact.learn.ablation import (
@@ -18,17 +20,15 @@ from prcontact.learn.ablation import (
     ablation_summary,
     feature_ablation,
 )
+from prcontact.learn.blocks import SpatialBlocks, coupling_radius
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier, paper_grid
-from prcontact.learn.evaluate import (
-    TrainingConfig,
-    leave_one_unit_out,
-    run_searches,
-    search_plan,
-    spatial_blocks,
-)
+from prcontact.learn.config import TrainingConfig
+from prcontact.learn.evaluate import leave_one_unit_out
 from prcontact.learn.features import InputFeatures, line_of_action_distances, pose_features
 from prcontact.learn.model_file import model_inputs, save_model
-from prcontact.learn.search import SearchResult, fit_unique
+from prcontact.learn.search import Fit, SearchResult, fit_unique
+from prcontact.learn.training import run_searches, search_plan
+from prcontact.learn.units import UNIT, held_out_units
 from prcontact.monitor.networks import CHAIN_INPUTS, CONTACT_INPUTS, ModelFileError, load_model
 from prcontact.robot import RobotModel, load_robot
 from prcontact.safety.sweep import P_TH, sweep
@@ -379,9 +379,14 @@ def test_planned_searches_choose_and_score_as_grid_search_cv(robot):
     pipe = contact_type_classifier(max_iter=40)
     clamped = samples[y == 1]
     plans = [
-        search_plan(pipe, samples, y, groups, config),
+        search_plan(pipe, samples, y, groups, robot, config),
         search_plan(
-            chain_classifier(robot, max_iter=40), clamped, clamped["chain"], groups[y == 1], config
+            chain_classifier(robot, max_iter=40),
+            clamped,
+            clamped["chain"],
+            groups[y == 1],
+            robot,
+            config,
         ),
     ]
     results = run_searches(plans, config)
@@ -414,14 +419,14 @@ def test_identical_fits_are_made_once():
     rows = np.arange(0, 300, 2)
     net = contact_type_classifier(max_iter=20)
     fits = [
-        (clone(net), X, y),
-        (clone(net), X.copy(), y.copy()),  # the same content in other objects
-        (clone(net).set_params(mlp__random_state=1), X, y),
-        (clone(net), X, y[rows], rows),
-        (clone(net), X.iloc[rows], y[rows]),  # the same samples, taken before
-        (clone(net), X, 1 - y),
+        Fit(clone(net), X, y),
+        Fit(clone(net), X.copy(), y.copy()),  # the same content in other objects
+        Fit(clone(net).set_params(mlp__random_state=1), X, y),
+        Fit(clone(net), X, y[rows], rows),
+        Fit(clone(net), X.iloc[rows], y[rows]),  # the same samples, taken before
+        Fit(clone(net), X, 1 - y),
         # the same values under other column names: another table
-        (
+        Fit(
             clone(net),
             X.rename(columns={"F_ext_hat_x": "F_ext_hat_y", "F_ext_hat_y": "F_ext_hat_x"}),
             y,
@@ -443,7 +448,7 @@ def test_a_failed_candidate_ranks_with_the_worst_as_in_grid_search_cv():
 
 
 @pytest.mark.slow
-def test_grid_search_runs_on_a_dask_cluster():
+def test_grid_search_runs_on_a_dask_cluster(robot):
     distributed = pytest.importorskip("distributed")
 
     X = synthetic_samples(n=400)
@@ -451,18 +456,19 @@ def test_grid_search_runs_on_a_dask_cluster():
     groups = X["configuration"].to_numpy()
     pipe = contact_type_classifier(max_iter=60)
     (local,) = run_searches(
-        [search_plan(pipe, X, y, groups, TrainingConfig(n_jobs=1))], TrainingConfig(n_jobs=1)
+        [search_plan(pipe, X, y, groups, robot, TrainingConfig(n_jobs=1))],
+        TrainingConfig(n_jobs=1),
     )
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
         config = TrainingConfig(scheduler=cluster.scheduler_address)
-        (remote,) = run_searches([search_plan(pipe, X, y, groups, config)], config)
+        (remote,) = run_searches([search_plan(pipe, X, y, groups, robot, config)], config)
     assert remote.best_params == local.best_params
     np.testing.assert_allclose(remote.mean_scores, local.mean_scores)
 
 
-def test_spatial_blocks_group_nearby_configurations():
+def test_spatial_blocks_group_nearby_configurations(robot):
     # six configurations: three around (-0.1, 0), three around (+0.1, 0.05, 10 deg)
     centres = {
         "a": (-0.1, 0.0, 0.0),
@@ -476,11 +482,48 @@ def test_spatial_blocks_group_nearby_configurations():
     configuration = np.repeat(list(centres), 50)
     poses = np.array([centres[c] for c in configuration]) + rng.normal(0.0, 0.002, (300, 3))
     samples = pd.DataFrame(poses, columns=["x_hat_x", "x_hat_y", "x_hat_phi"])
-    blocks = spatial_blocks(samples, configuration, 2)
+    splitter = SpatialBlocks(2, robot)
+    blocks = splitter.blocks(samples, configuration)
     by_configuration = pd.Series(blocks).groupby(configuration).unique()
     assert all(len(b) == 1 for b in by_configuration)  # a configuration stays whole
     left, right = {by_configuration[c][0] for c in "abc"}, {by_configuration[c][0] for c in "def"}
     assert len(left) == len(right) == 1 and left != right
+    # as a scikit-learn splitter: one fold per block, its configurations held out whole
+    folds = list(splitter.split(samples, groups=configuration))
+    assert len(folds) == splitter.get_n_splits() == 2
+    held_out = [set(configuration[test]) for _, test in folds]
+    assert sorted(map(sorted, held_out)) == [list("abc"), list("def")]
+    for train, test in folds:
+        assert not set(configuration[train]) & set(configuration[test])
+        assert len(train) + len(test) == len(samples)
+    scores = cross_val_score(
+        DummyClassifier(), samples, configuration, groups=configuration, cv=splitter
+    )
+    assert len(scores) == 2
+    with pytest.raises(ValueError, match="3 spatial blocks of 2 configurations"):
+        SpatialBlocks(3, robot).blocks(samples.iloc[:100], configuration[:100])
+
+
+def test_spatial_blocks_scale_the_rotation_by_the_robots_coupling_radius(robot):
+    """Two pairs of configurations, apart in position by 0.02 m and in rotation by 0.1
+    rad: blocks pair them by position where a rotation counts with a small coupling
+    radius, by rotation where with a large one."""
+    centres = {"a": (0.0, 0.0), "b": (0.02, 0.0), "c": (0.0, 0.1), "d": (0.02, 0.1)}
+    configuration = np.repeat(list(centres), 10)
+    poses = np.array([centres[c] for c in configuration])
+    samples = pd.DataFrame({"x_hat_x": poses[:, 0], "x_hat_y": 0.0, "x_hat_phi": poses[:, 1]})
+    assert coupling_radius(robot) == pytest.approx(0.107, abs=1e-6)  # configs/imes_3rrr.toml
+
+    def pairs(radius):
+        legs = tuple(
+            replace(leg, coupling=radius / 0.107 * np.asarray(leg.coupling)) for leg in robot.legs
+        )
+        blocks = SpatialBlocks(2, robot.with_changes(legs=legs)).blocks(samples, configuration)
+        by_configuration = pd.Series(blocks).groupby(configuration).first()
+        return sorted(sorted(g.index) for _, g in by_configuration.groupby(by_configuration))
+
+    assert pairs(0.107) == [["a", "c"], ["b", "d"]]  # 0.0107 m of rotation < 0.02 m
+    assert pairs(1.0) == [["a", "b"], ["c", "d"]]  # 0.1 m of rotation > 0.02 m
 
 
 def test_grid_search_folds_by_block_when_asked(robot):
@@ -488,15 +531,17 @@ def test_grid_search_folds_by_block_when_asked(robot):
     y = (samples["contact_type"] == "clamping").to_numpy().astype(int)
     configurations = samples["configuration"].to_numpy()
     plan = search_plan(
-        contact_type_classifier(), samples, y, configurations, TrainingConfig(cv_blocks=3)
+        contact_type_classifier(), samples, y, configurations, robot, TrainingConfig(cv_blocks=3)
     )
     assert len(plan.splits) == 3 and all(n.startswith("block_") for n in plan.fold_names)
     plan = search_plan(
-        contact_type_classifier(), samples, y, configurations, TrainingConfig(cv_blocks=0)
+        contact_type_classifier(), samples, y, configurations, robot, TrainingConfig(cv_blocks=0)
     )
     assert plan.fold_names == list("abcdef")  # one fold per configuration, as the paper
     one = samples.assign(configuration="a")
-    plan = search_plan(contact_type_classifier(), one, y, one["configuration"], TrainingConfig())
+    plan = search_plan(
+        contact_type_classifier(), one, y, one["configuration"], robot, TrainingConfig()
+    )
     assert plan.fold_names == ["events_0", "events_1"]  # one configuration: whole events
     for train, test in plan.splits:
         assert not set(one["event_id"].iloc[train]) & set(one["event_id"].iloc[test])
@@ -514,6 +559,11 @@ def test_held_out_blocks_keep_each_samples_configuration(robot):
     history = events.assign(t=events["t"] - 0.1, contact_detected=False, contact_points=0)
     with_history = pd.concat([history, samples]).reset_index(drop=True)
     config = TrainingConfig(decimate=1, n_jobs=1, ensemble_members=0, cv_blocks=2)
+    units = held_out_units(with_history, robot, config)
+    assert units.by_blocks and units.names == ("block_0", "block_1")
+    own = units.samples["configuration"]  # a sample's unit beside it, not in its place
+    pd.testing.assert_series_equal(own, with_history.loc[own.index, "configuration"])
+    assert units.samples.groupby(UNIT)["configuration"].nunique().tolist() == [3, 3]
     p = leave_one_unit_out(with_history, robot, config).predictions
     assert set(p["configuration"]) == {"block_0", "block_1"}
     members = p.groupby("configuration")["pose_configuration"].unique().map(set)

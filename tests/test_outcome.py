@@ -101,7 +101,7 @@ def test_bad_settings_of_the_outcome_scoring_are_config_errors():
     import pandas as pd
 
     from prcontact.errors import ConfigError
-    from prcontact.learn.evaluate import TrainingConfig
+    from prcontact.learn.config import TrainingConfig
     from prcontact.safety.outcome import executed_reactions
 
     with pytest.raises(ConfigError, match=r"fallback 'hover' is unknown; choose one of"):

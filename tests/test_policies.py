@@ -486,7 +486,7 @@ def test_ensemble_families_and_the_disagreement_gate():
 
 
 def test_unfamiliar_inputs_score_high_and_the_gate_only_adds_fallbacks():
-    from prcontact.learn.evaluate import unfamiliarity
+    from prcontact.learn.uncertainty import unfamiliarity
 
     rng = np.random.default_rng(8)
     train = pd.DataFrame(

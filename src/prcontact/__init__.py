@@ -64,7 +64,7 @@ _PUBLIC = {
     "run_campaign": "prcontact.sim.runner",
     "load_dataset": "prcontact.data.store",
     # training, evaluating, tuning the monitor, the whole job
-    "TrainingConfig": "prcontact.learn.evaluate",
+    "TrainingConfig": "prcontact.learn.config",
     "train": "prcontact.pipeline.evaluation",
     "evaluate": "prcontact.pipeline.evaluation",
     "compare": "prcontact.pipeline.compare",

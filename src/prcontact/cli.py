@@ -310,7 +310,7 @@ DrawsOption = Annotated[
 
 
 def _training(grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int, draws: int = 1):
-    from prcontact.learn.evaluate import GRIDS, TrainingConfig
+    from prcontact.learn.config import GRIDS, TrainingConfig
 
     if grid not in GRIDS:
         raise ConfigError(f"unknown grid '{grid}'; choose one of: {', '.join(GRIDS)}")

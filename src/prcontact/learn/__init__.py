@@ -1,1 +1,3 @@
-"""Learning: features, the paper's classifiers, grouped grid search, model files."""
+"""Learning: features, the paper's classifiers, grouped grid search over spatial blocks,
+the ensembles and uncertainty, the held-out evaluation and its learning curve, model
+files, the outcome model."""

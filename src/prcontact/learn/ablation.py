@@ -5,7 +5,7 @@ The robot knows its pose and joint angles, so a network may use them
 features to a network's inputs without them (or swaps one group for another); every
 variant is fitted with the same fixed architecture on the training units and scored on
 the held-out unit, as the evaluation holds units out
-(:func:`prcontact.learn.evaluate.held_out_units`): a feature group that describes one
+(:func:`prcontact.learn.units.held_out_units`): a feature group that describes one
 pose rather than the contact shows as a loss there. The chain network is also scored on
 the collisions: it never learns them, but a collision called clamping opens the chain it
 picks, and whether that opening harms is part of its safety. The default inputs
@@ -25,8 +25,10 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
 from prcontact.learn.classifiers import mlp
-from prcontact.learn.evaluate import TrainingConfig, _backend, held_out_units, training_samples
+from prcontact.learn.config import TrainingConfig
 from prcontact.learn.features import InputFeatures
+from prcontact.learn.training import parallel_backend
+from prcontact.learn.units import held_out_units, training_samples
 from prcontact.monitor.networks import (
     CHAIN_INPUTS,
     CONTACT_INPUTS,
@@ -174,16 +176,16 @@ def feature_ablation(
         ``config.random_state``) and true label (contact type: 1 clamping; chain: 0-2):
         ``samples`` and ``correct``.
     """
-    data, units = held_out_units(samples, config)
+    units = held_out_units(samples, robot, config)
     tasks = []
-    for held_out in units:
-        train = training_samples(data, held_out, config.decimate)
-        test = data[(data["configuration"] == held_out).to_numpy()]
+    for held_out in units.names:
+        train = training_samples(units.samples, held_out, config.decimate)
+        test = units.of(held_out)
         for network, variants in VARIANTS.items():
             for variant, features in variants.items():
                 for seed in range(config.random_state, config.random_state + SEEDS):
                     tasks.append((network, variant, features, seed, train, test, held_out))
-    with _backend(config.scheduler):
+    with parallel_backend(config.scheduler):
         rows = joblib.Parallel(n_jobs=config.n_jobs)(
             joblib.delayed(_score)(n, v, f, robot, seed, tr, te, h, danger)
             for n, v, f, seed, tr, te, h in tasks

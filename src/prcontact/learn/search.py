@@ -188,7 +188,32 @@ class SearchResult:
         )
 
 
-def fit_unique(fits: list[tuple], n_jobs: int) -> list:
+@dataclass(frozen=True, eq=False)
+class Fit:
+    """One estimator to fit on its samples and labels.
+
+    Fits compare (and hash) by identity, so a fit is the key of its own fitted estimator.
+
+    Parameters
+    ----------
+    estimator : sklearn.pipeline.Pipeline
+        The unfitted estimator (fitted in place, in the worker).
+    X : pandas.DataFrame
+        Samples.
+    y : numpy.ndarray
+        Labels, one per sample fitted on.
+    rows : numpy.ndarray, optional
+        Fit on ``X.iloc[rows]`` (the worker takes the rows, so that fits on one table
+        send it once); all of ``X`` if None.
+    """
+
+    estimator: Pipeline
+    X: pd.DataFrame
+    y: np.ndarray
+    rows: np.ndarray | None = None
+
+
+def fit_unique(fits: list[Fit], n_jobs: int) -> list:
     """Fit estimators on their data in one joblib pool, each distinct fit once.
 
     A fit is a deterministic function of the estimator's parameters (its seed among
@@ -198,9 +223,8 @@ def fit_unique(fits: list[tuple], n_jobs: int) -> list:
 
     Parameters
     ----------
-    fits : list of tuple
-        ``(estimator, X, y)``, or ``(estimator, X, y, rows)`` to fit on ``X.iloc[rows]``
-        (the worker takes the rows, so that fits on one table send it once).
+    fits : list of Fit
+        The fits.
     n_jobs : int
         Parallel fits, -1 for all cores (the active joblib backend: Dask under
         ``joblib.parallel_backend("dask")``).
@@ -213,20 +237,24 @@ def fit_unique(fits: list[tuple], n_jobs: int) -> list:
     row_hashes: dict[int, tuple] = {}  # per table, once: its columns and each row's hash
     keys, unique = [], {}
     for fit in fits:
-        estimator, X, y, rows = (*fit, None)[:4]
+        X, rows = fit.X, fit.rows
         if id(X) not in row_hashes:
             columns = (tuple(X.columns), tuple(X.dtypes.astype(str)))
             row_hashes[id(X)] = columns, pd.util.hash_pandas_object(X, index=True).to_numpy()
         columns, hashes = row_hashes[id(X)]
-        key = joblib.hash((estimator, columns, hashes if rows is None else hashes[rows], y))
+        key = joblib.hash(
+            (fit.estimator, columns, hashes if rows is None else hashes[rows], fit.y)
+        )
         keys.append(key)
-        unique.setdefault(key, (estimator, X, y, rows))
-    done = joblib.Parallel(n_jobs=n_jobs)(joblib.delayed(_fit)(*fit) for fit in unique.values())
+        unique.setdefault(key, fit)
+    done = joblib.Parallel(n_jobs=n_jobs)(
+        joblib.delayed(_fit)(fit.estimator, fit.X, fit.y, fit.rows) for fit in unique.values()
+    )
     fitted = dict(zip(unique, done, strict=True))
     return [fitted[key] for key in keys]
 
 
-def _fit(estimator, X, y, rows=None):
+def _fit(estimator, X, y, rows):
     return estimator.fit(X if rows is None else X.iloc[rows], y)
 
 
@@ -247,7 +275,7 @@ def run_searches(plans: list[SearchPlan], n_jobs: int) -> list[SearchResult]:
         In the order of ``plans``.
     """
     fits = [
-        (plan.candidate(c), plan.X, plan.y[train], train)
+        Fit(plan.candidate(c), plan.X, plan.y[train], train)
         for plan in plans
         for c in range(len(plan.candidates))
         for train, _ in plan.splits

@@ -46,19 +46,14 @@ from prcontact.data.results import ResultFolder
 from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset, package_versions
 from prcontact.learn.ablation import ablation_summary, feature_ablation
-from prcontact.learn.evaluate import (
-    TrainingConfig,
-    classified_samples,
-    ensemble_fits,
-    fit_all,
-    leave_one_unit_out,
-    network_fit,
-    network_searches,
-    prediction_frame,
-    run_searches,
-)
+from prcontact.learn.config import TrainingConfig
+from prcontact.learn.evaluate import leave_one_unit_out
 from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.learn.predictions import prediction_frame
+from prcontact.learn.training import fit_all, network_fit, network_searches, run_searches
+from prcontact.learn.uncertainty import ensemble_fits
+from prcontact.learn.units import classified_samples
 from prcontact.monitor.networks import load_model
 from prcontact.pipeline.progress import steps
 from prcontact.robot.parameters import RobotParameters
@@ -194,7 +189,7 @@ def train(
         ``contact_type_time_course.json`` (with the time course), the members of its deep
         ensemble ``contact_type_time_course_member_1.json`` .. (``ensemble_members`` of
         them) and ``chain.json``; per further training draw ``k``
-        (:meth:`~prcontact.learn.evaluate.TrainingConfig.draw`), the monitor's networks
+        (:meth:`~prcontact.learn.config.TrainingConfig.draw`), the monitor's networks
         again in ``draw_<k>/`` (the members and ``chain.json``).
     progress : bool
         Show a progress bar over the grid searches and the ensemble.
@@ -210,7 +205,7 @@ def train(
     check_time_course_history(data.samples, classified.index)
     train_set = classified.iloc[:: config.decimate]
     with steps("training", 2, progress) as step:
-        plans = network_searches(train_set, robot, config)
+        plans = network_searches(train_set, robot, config, "configuration")
         searches = dict(zip(plans, run_searches(list(plans.values()), config), strict=True))
         step("the grid searches")
         # the chosen networks refitted on every sample, with the time-course network's

@@ -75,7 +75,7 @@ def real_robot(
         "iros2023": termination_figures(load_dataset(out / "iros2023"), true_class_reaction),
     }
     if models is not None:
-        from prcontact.learn.evaluate import TrainingConfig
+        from prcontact.learn.config import TrainingConfig
         from prcontact.pipeline.evaluation import evaluate
 
         summary = evaluate(

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from prcontact.errors import ConfigError
 from prcontact.io import write_json
-from prcontact.learn.evaluate import TrainingConfig
+from prcontact.learn.config import TrainingConfig
 from prcontact.pipeline.home import home_pose
 from prcontact.pipeline.scenarios import monitor_runs, simulate_and_write
 from prcontact.robot import load_robot_sets
