@@ -1,14 +1,17 @@
-"""Learning: features, the paper's classifiers, grouped grid search, model files."""
+"""Learning: features, the paper's classifiers, grouped grid search over spatial blocks,
+the ensembles and uncertainty, the held-out evaluation and its learning curve, model
+files, the outcome model."""
 
 from prcontact.lazy import lazy_namespace
 
 # name -> the module that defines it (imported on first use: they need scikit-learn)
 _PUBLIC = {
     # training and the held-out evaluation
-    "TrainingConfig": "prcontact.learn.evaluate",
+    "TrainingConfig": "prcontact.learn.config",
+    "SpatialBlocks": "prcontact.learn.blocks",
     "Evaluation": "prcontact.learn.evaluate",
     "leave_one_unit_out": "prcontact.learn.evaluate",
-    "classified_samples": "prcontact.learn.evaluate",
+    "classified_samples": "prcontact.learn.units",
     # the classifiers and their inputs
     "contact_type_classifier": "prcontact.learn.classifiers",
     "chain_classifier": "prcontact.learn.classifiers",
