@@ -93,7 +93,18 @@ class SharedInputs:
         self.features: dict[str, np.ndarray] = {}
 
     def predict_proba(self, model: Pipeline) -> np.ndarray:
-        """``model.predict_proba(samples)``, its first step's output shared."""
+        """``model.predict_proba(samples)``, its first step's output shared.
+
+        Parameters
+        ----------
+        model : sklearn.pipeline.Pipeline
+            A fitted network whose first step computes its input features.
+
+        Returns
+        -------
+        numpy.ndarray
+            The class probabilities of every sample.
+        """
         step = model.steps[0][1]
         key = joblib.hash((type(step), step.get_params()))  # the features it computes
         if key not in self.features:
@@ -101,7 +112,18 @@ class SharedInputs:
         return model[1:].predict_proba(self.features[key])
 
     def chain_probabilities(self, model: Pipeline) -> np.ndarray:
-        """:func:`chain_probabilities` of a fitted chain classifier, its inputs shared."""
+        """:func:`chain_probabilities` of a fitted chain classifier, its inputs shared.
+
+        Parameters
+        ----------
+        model : sklearn.pipeline.Pipeline
+            The fitted chain network.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(N, 3)``: the probability of each chain.
+        """
         return _by_chain(model, self.predict_proba(model))
 
 
@@ -142,7 +164,18 @@ class PredictionFits:
         self.fitted: dict[Fit, Pipeline] = {}
 
     def add(self, fit: Fit) -> Fit:
-        """A fit to make with the others; the key of its result in :meth:`model`."""
+        """A fit to make with the others.
+
+        Parameters
+        ----------
+        fit : Fit
+            The estimator and its training data.
+
+        Returns
+        -------
+        Fit
+            ``fit`` itself: the key of its result in :meth:`model`.
+        """
         self.fits.append(fit)
         return fit
 
@@ -152,9 +185,23 @@ class PredictionFits:
         train: pd.DataFrame,
         given: frozenset[str] | set[str] = frozenset(),
     ) -> TableNetworks:
-        """The networks of one table (keyed as :data:`~prcontact.learn.training.SEARCHED`),
-        fitted on ``train`` (the chain network on its clampings) except those named in
-        ``given``, used as given (fitted); the ensembles always on ``train``."""
+        """The networks of one table, fitted on ``train`` (the chain network on its
+        clampings) except those named in ``given``; the ensembles always on ``train``.
+
+        Parameters
+        ----------
+        networks : dict of str to sklearn.pipeline.Pipeline
+            Keyed as :data:`~prcontact.learn.training.SEARCHED`.
+        train : pandas.DataFrame
+            The table's training samples.
+        given : set of str
+            Networks used as given (already fitted).
+
+        Returns
+        -------
+        TableNetworks
+            The fits (or given networks) and the ensembles' fits.
+        """
         fits, ensembles = {}, {}
         for network, model in networks.items():
             fits[network] = (
@@ -170,12 +217,35 @@ class PredictionFits:
         self.fitted = dict(zip(self.fits, fit_all(self.fits, self.config), strict=True))
 
     def model(self, fit: Fit) -> Pipeline:
-        """The fitted estimator of ``fit`` (after :meth:`fit`)."""
+        """The fitted estimator of a fit (after :meth:`fit`).
+
+        Parameters
+        ----------
+        fit : Fit
+            As :meth:`add` returned it.
+
+        Returns
+        -------
+        sklearn.pipeline.Pipeline
+            The fitted estimator.
+        """
         return self.fitted[fit]
 
     def network(self, table: TableNetworks, network: str) -> Pipeline:
-        """A table's fitted ``network`` (a name of
-        :data:`~prcontact.learn.training.SEARCHED`)."""
+        """A table's fitted network.
+
+        Parameters
+        ----------
+        table : TableNetworks
+            From :meth:`add_table`.
+        network : str
+            A name of :data:`~prcontact.learn.training.SEARCHED`.
+
+        Returns
+        -------
+        sklearn.pipeline.Pipeline
+            The fitted network.
+        """
         model = table.networks[network]
         return self.model(model) if isinstance(model, Fit) else model
 
