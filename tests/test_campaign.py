@@ -16,7 +16,7 @@ import pytest
 
 from prcontact.cli import main
 from prcontact.data.schema import TABLES, DatasetError
-from prcontact.data.store import load_dataset
+from prcontact.data.store import CampaignStore, load_dataset
 from prcontact.errors import ConfigError
 from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.campaign import (
@@ -392,9 +392,34 @@ def test_loader_names_what_is_wrong(dataset_dir, tmp_path):
         r"F_ext_hat_y \(1 rows\)",
     ):
         load_dataset(d, verify_hashes=False)
+    (d / "samples.parquet").write_text("event_id,qa_1\n0,0.1\n")
+    with pytest.raises(DatasetError, match=r"samples\.parquet: not valid Parquet .*simulate"):
+        load_dataset(d, verify_hashes=False)
+    (d / "manifest.json").write_text("[]")
+    with pytest.raises(DatasetError, match=r"not a prcontact\.dataset manifest of version"):
+        load_dataset(d)
     (d / "manifest.json").unlink()
     with pytest.raises(DatasetError, match=r"no manifest\.json"):
         load_dataset(d)
+
+
+def test_an_out_directory_that_is_a_file_or_damaged_is_refused(tmp_path):
+    file = tmp_path / "file"
+    file.write_text("not a directory")
+    with pytest.raises(DatasetError, match="is a file, not a directory; use another --out"):
+        CampaignStore(file).prepare({})
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    (damaged / "campaign.json").write_text('{"campaign": ')
+    with pytest.raises(DatasetError, match=r"campaign\.json: not valid JSON .*use another --out"):
+        CampaignStore(damaged).prepare({})
+
+
+def test_a_campaign_names_its_missing_robot_file(tmp_path):
+    campaign = tmp_path / "campaign.toml"
+    campaign.write_text('robot = "lost.toml"\n')
+    with pytest.raises(ConfigError, match=r"campaign\.toml: its robot file .*lost\.toml does"):
+        load_inputs(campaign)
 
 
 def test_dataset_summary_and_simulate_commands(dataset_dir, tmp_path, capsys):

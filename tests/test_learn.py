@@ -210,7 +210,7 @@ def test_model_files_round_trip_and_refuse_tampering(tmp_path, robot):
     with pytest.raises(ModelFileError, match="not a prcontact model file"):
         load_model(foreign)
     (tmp_path / "pickle.json").write_bytes(b"\x80\x04\x95")
-    with pytest.raises(ModelFileError, match="not JSON"):
+    with pytest.raises(ModelFileError, match="not valid JSON"):
         load_model(tmp_path / "pickle.json")
 
 

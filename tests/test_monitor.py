@@ -700,7 +700,7 @@ def test_solver_failures_fall_back(sets, models, stream, setting, value, expecte
 def test_missing_incompatible_or_broken_models_fall_back(sets, models, stream, tmp_path):
     missing = monitor_for(sets, tmp_path)  # no files there
     d = missing.step(stream[0])
-    assert d.reason == MonitorReason.MODEL_UNAVAILABLE and "no such model file" in d.detail
+    assert d.reason == MonitorReason.MODEL_UNAVAILABLE and ".json: no such file" in d.detail
     swapped = ContactMonitor(
         sets["model"],
         BenchConfig().stack,

@@ -16,10 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from prcontact.errors import ConfigError
+from prcontact.io import read_checked
+
+_TOML_FIX = "give the path of a valid TOML file"
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file, with a clear error for a missing, unreadable or invalid file.
+    """Parse a TOML file, with a clear error for a missing, empty, unreadable or invalid file.
 
     Parameters
     ----------
@@ -36,16 +39,9 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     ConfigError
         Naming the file and what is wrong with it.
     """
-    path = Path(path)
-    try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file; pass the path of a TOML file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory; pass the path of a TOML file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    return read_checked(
+        path, lambda p: tomllib.loads(p.read_bytes().decode()), "TOML", ConfigError, _TOML_FIX
+    )
 
 
 class Table:

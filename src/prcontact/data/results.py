@@ -15,14 +15,13 @@ Tables are written atomically (a crash leaves the old file or none, never a part
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from prcontact.data.schema import DatasetError
-from prcontact.io import write_json, write_with
+from prcontact.io import read_json, read_parquet, write_json, write_with
 
 JOBS = {"evaluation": "evaluate", "compare": "compare"}
 
@@ -44,8 +43,8 @@ class ResultFolder:
         self.root = Path(root)
         self.kind = kind
 
-    def _missing(self, path: Path) -> DatasetError:
-        return DatasetError(f"{path}: missing; run prcontact {JOBS[self.kind]} --out {self.root}")
+    def _fix(self) -> str:
+        return f"run prcontact {JOBS[self.kind]} --out {self.root}"
 
     def has(self, name: str) -> bool:
         """Whether the table ``name`` is there.
@@ -62,13 +61,15 @@ class ResultFolder:
         """
         return (self.root / f"{name}.parquet").is_file()
 
-    def table(self, name: str) -> pd.DataFrame:
+    def table(self, name: str, columns: list[str] | None = None) -> pd.DataFrame:
         """Read a table.
 
         Parameters
         ----------
         name : str
             The table, without ``.parquet``.
+        columns : list of str, optional
+            Read only these.
 
         Returns
         -------
@@ -78,12 +79,9 @@ class ResultFolder:
         Raises
         ------
         DatasetError
-            If it is missing, naming the job that writes it.
+            If it is missing or damaged, naming the job that writes it.
         """
-        path = self.root / f"{name}.parquet"
-        if not path.is_file():
-            raise self._missing(path)
-        return pd.read_parquet(path)
+        return read_parquet(self.root / f"{name}.parquet", DatasetError, self._fix(), columns)
 
     def json(self, name: str) -> Any:
         """Read a JSON file.
@@ -101,12 +99,9 @@ class ResultFolder:
         Raises
         ------
         DatasetError
-            If it is missing, naming the job that writes it.
+            If it is missing or damaged, naming the job that writes it.
         """
-        path = self.root / f"{name}.json"
-        if not path.is_file():
-            raise self._missing(path)
-        return json.loads(path.read_text())
+        return read_json(self.root / f"{name}.json", DatasetError, self._fix())
 
     def write_table(self, name: str, frame: pd.DataFrame) -> Path:
         """Write a table atomically (without its index).

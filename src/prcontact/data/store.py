@@ -31,13 +31,14 @@ from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from prcontact.data.schema import TABLES, DatasetError, conform, validate
-from prcontact.io import write_json, write_with
+from prcontact.io import read_json, read_parquet, read_parquet_table, write_json, write_with
 
 FORMAT = "prcontact.dataset"
 VERSION = 3  # 3: the decision and the person's outcome per event
+# what to do about a directory that is not this campaign's
+_ANOTHER_OUT = "use another --out directory or delete this one"
 PACKAGES = ("prcontact", "numpy", "scipy", "numba", "mujoco", "ruckig", "pandas", "pyarrow")
 
 
@@ -103,18 +104,20 @@ class CampaignStore:
         Raises
         ------
         DatasetError
-            If the directory holds a different campaign.
+            If the directory is a file, or holds a different campaign.
         """
+        if self.root.exists() and not self.root.is_dir():
+            raise DatasetError(f"{self.root}: is a file, not a directory; {_ANOTHER_OUT}")
         self.runs.mkdir(parents=True, exist_ok=True)
         for stale in self.runs.glob(".tmp-*"):
             shutil.rmtree(stale, ignore_errors=True)
         path = self.root / "campaign.json"
         if path.exists():
-            existing = json.loads(path.read_text())
+            existing = read_json(path, DatasetError, _ANOTHER_OUT)
             if existing != json.loads(json.dumps(definition)):
                 raise DatasetError(
-                    f"{self.root} holds another campaign (its campaign.json differs); use "
-                    "another --out directory or delete this one"
+                    f"{self.root} holds another campaign (its campaign.json differs); "
+                    f"{_ANOTHER_OUT}"
                 )
         else:
             write_json(path, definition)
@@ -148,7 +151,9 @@ class CampaignStore:
             recorded).
         """
         path = self.root / "code.json"
-        return list(json.loads(path.read_text())["fingerprints"]) if path.exists() else []
+        if not path.exists():
+            return []
+        return list(read_json(path, DatasetError, _ANOTHER_OUT)["fingerprints"])
 
     def run_dir(self, scenario: str) -> Path:
         """Directory of a finished run.
@@ -240,7 +245,7 @@ class CampaignStore:
                 f"{missing[:5]}; run the campaign again to finish them"
             )
         dirs = [self.run_dir(s) for s in scenarios]
-        events = [json.loads((d / "event.json").read_text()) for d in dirs]
+        events = [read_json(d / "event.json", DatasetError, _run_again(d)) for d in dirs]
         tables = {
             "samples": _concat([d / "samples.parquet" for d in dirs], "samples"),
             "events": conform(pd.DataFrame(events), "events"),
@@ -269,10 +274,15 @@ class CampaignStore:
         return manifest
 
 
+def _run_again(run: Path) -> str:
+    return f"delete {run} and run the campaign again (it simulates that run again)"
+
+
 def _concat(files: list[Path], table: str) -> pd.DataFrame:
     # joined as Arrow tables, whose string categories (dictionaries) differ between runs
     # and are unified once: 3x faster than joining the runs' frames in pandas
-    joined = pa.concat_tables([pq.read_table(f) for f in files], promote_options="permissive")
+    tables = [read_parquet_table(f, DatasetError, _run_again(f.parent)) for f in files]
+    joined = pa.concat_tables(tables, promote_options="permissive")
     return conform(joined.unify_dictionaries().to_pandas(), table)
 
 
@@ -332,26 +342,25 @@ def load_dataset(root: str | Path, verify_hashes: bool = True) -> Dataset:
             f"{root}: no manifest.json; is this a campaign directory whose "
             "run finished? (prcontact simulate --out DIR)"
         )
-    try:
-        manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: not valid JSON ({e})") from None
-    if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
-        raise DatasetError(f"{path}: not a {FORMAT} manifest of version {VERSION}")
+    again = f"simulate the campaign again: prcontact simulate --out {root}"
+    manifest = read_json(path, DatasetError, again)
+    made = (manifest.get("format"), manifest.get("version")) if isinstance(manifest, dict) else ()
+    if made != (FORMAT, VERSION):
+        raise DatasetError(f"{path}: not a {FORMAT} manifest of version {VERSION}; {again}")
     tables = {}
     for name in TABLES:
         entry = manifest.get("tables", {}).get(name)
         if entry is None:
-            raise DatasetError(f"{path}: lists no '{name}' table")
+            raise DatasetError(f"{path}: lists no '{name}' table; {again}")
         file = root / entry["file"]
         if not file.is_file():
-            raise DatasetError(f"{file}: missing (the manifest lists it)")
+            raise DatasetError(f"{file}: missing (the manifest lists it); {again}")
         if verify_hashes and sha256(file) != entry["sha256"]:
             raise DatasetError(
                 f"{file}: its SHA-256 does not match the manifest; the file "
                 "was changed or the manifest belongs to other data"
             )
-        frame = pd.read_parquet(file)
+        frame = read_parquet(file, DatasetError, again)
         if len(frame) != entry["rows"]:
             raise DatasetError(f"{file}: {len(frame)} rows, the manifest says {entry['rows']}")
         validate(frame, name, str(file))

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from prcontact.errors import PrcontactError
+from prcontact.io import read_json
 
 FORMAT = "prcontact.model"
 VERSION = 1
@@ -73,6 +74,10 @@ OUTCOME_INPUTS = (*CLASS_INPUTS, *TICK_STATE)
 
 class ModelFileError(PrcontactError, ValueError):
     """A model file is not a valid prcontact model (foreign, damaged or edited)."""
+
+
+# what to do about a missing or bad model file
+_MAKE_IT = "write it with prcontact train (the outcome model: prcontact compare)"
 
 
 def digest(payload: dict) -> str:
@@ -162,21 +167,14 @@ def load_model(path: str | Path) -> ExportedModel:
     Raises
     ------
     ModelFileError
-        If the file is not JSON, not a prcontact model of this version, does not match
+        If the file is missing, not JSON, not a prcontact model of this version, does not match
         the schema, or its content does not match its SHA-256 (edited or damaged).
     """
     path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ModelFileError(
-            f"{path}: no such model file; train one with prcontact train"
-        ) from None
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise ModelFileError(f"{path}: not a prcontact model file (not JSON)") from None
+    document = read_json(path, ModelFileError, _MAKE_IT)
     payload = document.get("payload") if isinstance(document, dict) else None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ModelFileError(f"{path}: not a prcontact model file")
+        raise ModelFileError(f"{path}: not a prcontact model file; {_MAKE_IT}")
     if payload.get("version") != VERSION:
         raise ModelFileError(
             f"{path}: model file version {payload.get('version')}, this prcontact reads "
@@ -185,7 +183,7 @@ def load_model(path: str | Path) -> ExportedModel:
     if document.get("sha256") != digest(payload):
         raise ModelFileError(
             f"{path}: the content does not match its SHA-256: the file was "
-            "edited or damaged; refusing to load it"
+            f"edited or damaged, refusing to load it; {_MAKE_IT}"
         )
     try:
         weights = tuple(np.array(layer["weights"], dtype=float) for layer in payload["layers"])
@@ -203,9 +201,13 @@ def load_model(path: str | Path) -> ExportedModel:
         )
         hidden = payload["hidden_activation"]
     except (KeyError, TypeError, ValueError) as e:
-        raise ModelFileError(f"{path}: does not match the model schema ({e!r})") from None
+        raise ModelFileError(
+            f"{path}: does not match the model schema ({e!r}); {_MAKE_IT}"
+        ) from None
     if not _consistent(model, hidden):
-        raise ModelFileError(f"{path}: does not match the model schema (shapes or units)")
+        raise ModelFileError(
+            f"{path}: does not match the model schema (shapes or units); {_MAKE_IT}"
+        )
     return model
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from prcontact.control.interface import IMU_AXES, Measurement, seconds
 from prcontact.control.reactions import Action
 from prcontact.errors import PrcontactError
-from prcontact.io import write_with
+from prcontact.io import read_parquet_table, write_with
 from prcontact.monitor.monitor import ContactMonitor, Decision, MonitorReason
 
 AXES = ("x", "y", "phi")
@@ -38,6 +38,10 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first bytes of every MCAP file (its specifi
 
 class ReplayError(PrcontactError, ValueError):
     """A log or bag cannot be replayed (missing columns, topics or joints)."""
+
+
+# what a log to replay is
+_LOG_FIX = "give a 1 kHz log of prcontact simulate-one (.parquet) or a ROS 2 bag (.mcap)"
 
 
 @dataclass(frozen=True)
@@ -181,10 +185,15 @@ def read_decisions(path: str | Path) -> dict[str, np.ndarray]:
     -------
     dict of str to numpy.ndarray
         Its columns.
-    """
-    import pyarrow.parquet as pq
 
-    table = pq.read_table(path)
+    Raises
+    ------
+    ReplayError
+        If the file is missing or not a Parquet file.
+    """
+    table = read_parquet_table(
+        path, ReplayError, "delete it or give the decisions written with its log"
+    )
     return {name: table.column(name).to_numpy() for name in table.column_names}
 
 
@@ -209,22 +218,18 @@ def parquet_measurements(path: str | Path) -> Iterator[Measurement]:
         If the file is not a Parquet file or lacks a column (here, before the first
         measurement is asked for).
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
     columns = ["t", *(f"{v}_{i}" for v in ("qa", "qp", "tau_meas") for i in (1, 2, 3))]
     imu = [f"imu_{axis}" for axis in IMU_AXES]
-    try:
-        present = set(pq.read_schema(path).names)
-    except (pa.ArrowException, OSError) as e:
-        raise ReplayError(f"{path}: not a Parquet file ({e})") from e
+    table = read_parquet_table(path, ReplayError, _LOG_FIX)
+    present = set(table.column_names)
     missing = [c for c in columns if c not in present]
     if missing:
-        raise ReplayError(f"{path}: not a measurement log, it lacks the columns {missing}")
+        raise ReplayError(
+            f"{path}: not a measurement log, it lacks the columns {missing}; {_LOG_FIX}"
+        )
     with_imu = all(c in present for c in imu)  # logs of robots without one, or from before
     if with_imu:
         columns += imu
-    table = pq.read_table(path, columns=columns)
     values = np.column_stack([table.column(c).to_numpy().astype(float) for c in columns])
     return (
         Measurement(
@@ -260,17 +265,16 @@ def mcap_measurements(
     Raises
     ------
     ReplayError
-        If the topic has no message, or a message lacks a joint or its effort.
+        If the bag is damaged, the topic has no message, or a message lacks a joint or
+        its effort.
     """
-    from mcap_ros2.reader import read_ros2_messages
-
     mapping = mapping or JointMapping()
     wanted = (*mapping.active, *mapping.passive)
     count = 0
     index = None
     ns0 = None
     imu = None
-    for message in read_ros2_messages(str(path), topics=[mapping.topic, mapping.imu_topic]):
+    for message in _bag_messages(path, [mapping.topic, mapping.imu_topic]):
         msg = message.ros_msg
         if message.channel.topic == mapping.imu_topic:
             a, w = msg.linear_acceleration, msg.angular_velocity
@@ -311,6 +315,23 @@ def mcap_measurements(
         raise ReplayError(f"{path}: no message on {mapping.topic}")
 
 
+def _bag_messages(path: str | Path, topics: list[str]) -> Iterator:
+    """The messages of a ROS 2 bag on ``topics``; a damaged bag is a :class:`ReplayError`."""
+    from mcap_ros2.reader import read_ros2_messages
+
+    messages = read_ros2_messages(str(path), topics=topics)
+    while True:
+        try:
+            message = next(messages)
+        except StopIteration:
+            return
+        # the reader meets a damaged bag with errors of many kinds (McapError, OSError,
+        # struct.error, a decoder's); only the reader's own are caught here
+        except Exception as e:
+            raise ReplayError(f"{path}: a damaged MCAP file ({e}); {_LOG_FIX}") from None
+        yield message
+
+
 def measurements(path: str | Path, mapping: JointMapping | None = None):
     """The measurement stream of a log, by its suffix (``.parquet`` or ``.mcap``).
 
@@ -333,15 +354,20 @@ def measurements(path: str | Path, mapping: JointMapping | None = None):
     """
     path = Path(path)
     if not path.is_file():
-        raise ReplayError(f"{path}: no such file")
+        problem = "is a directory" if path.is_dir() else "no such file"
+        raise ReplayError(f"{path}: {problem}; {_LOG_FIX}")
     if path.suffix == ".parquet":
         return parquet_measurements(path)
     if path.suffix == ".mcap":
         with path.open("rb") as f:
             if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-                raise ReplayError(f"{path}: not an MCAP file (it does not start as one)")
+                raise ReplayError(
+                    f"{path}: not an MCAP file (it does not start as one); {_LOG_FIX}"
+                )
         return mcap_measurements(path, mapping)
-    raise ReplayError(f"{path}: replay reads .parquet logs and .mcap bags, not {path.suffix!r}")
+    raise ReplayError(
+        f"{path}: replay reads .parquet logs and .mcap bags, not {path.suffix!r}; {_LOG_FIX}"
+    )
 
 
 def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> DecisionLog:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pandas as pd
-
+from prcontact.data.schema import DatasetError
 from prcontact.errors import ConfigError
+from prcontact.io import read_json, read_parquet
 from prcontact.pipeline.progress import steps
 from prcontact.report.animation import BodyPart, animate
 from prcontact.robot.model import RobotModel
@@ -46,18 +46,17 @@ def animate_log(
 
     Raises
     ------
-    ConfigError
-        If a file is missing.
+    DatasetError
+        If a file is missing or not a Parquet file.
     """
-    if not log.is_file():
-        raise ConfigError(f"{log}: no such log; give a run's .parquet (results/scenarios/...)")
+    frame = read_parquet(log, DatasetError, "give a run's .parquet (results/scenarios/...)")
     default = log.with_name(f"{log.stem}_decisions.parquet")
     if decisions is None and default.is_file():
         decisions = default
-    if decisions is not None and not decisions.is_file():
-        raise ConfigError(f"{decisions}: no such decisions file")
-    frame = pd.read_parquet(log)
-    chosen = None if decisions is None else pd.read_parquet(decisions)
+    chosen = None
+    if decisions is not None:
+        fix = f"give the decisions written with {log} (simulate-one --monitor writes them)"
+        chosen = read_parquet(decisions, DatasetError, fix)
     title = log.stem + ("" if chosen is None else ", the contact monitor deciding")
     path = out or log.with_suffix(".mp4")
     with steps("animation", None, progress) as step:
@@ -147,15 +146,19 @@ def animate_event_branches(
     ConfigError
         If the dataset was made by another campaign, or the event has no such decision
         instant (not detected, or fewer instants).
+    DatasetError
+        If ``dataset`` has no readable ``campaign.json``.
     """
-    import json
-
     from prcontact.report.animation import animate_branches
     from prcontact.sim.campaign import catalogue
     from prcontact.sim.episode import run_event
     from prcontact.sim.runner import load_inputs
 
-    recorded = json.loads((Path(dataset) / "campaign.json").read_text())
+    recorded = read_json(
+        Path(dataset) / "campaign.json",
+        DatasetError,
+        "give --data a campaign directory (prcontact simulate --out DIR)",
+    )
     inputs = next(
         (
             found

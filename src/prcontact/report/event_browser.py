@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import to_hex
 
+from prcontact.data.results import ResultFolder
 from prcontact.data.store import Dataset, load_dataset
 from prcontact.monitor.config import load_monitor_config
 from prcontact.monitor.policy import running_evidence
@@ -99,7 +100,7 @@ def browser_data(
     decisions, policy = _decisions(compare_dir)
     if policy is not None and evaluation_dir is not None:
         # the structure opening the stack runs: the danger tables without a suffix judge it
-        summary = json.loads((Path(evaluation_dir) / "evaluation.json").read_text())
+        summary = ResultFolder(evaluation_dir, "evaluation").json("evaluation")
         policy["opening_variant"] = summary["reactions"]["opening_variant"]
     predictions = _predictions(evaluation_dir, decisions)
     table = _table(data, predictions, decisions)
@@ -171,7 +172,7 @@ def _decisions(compare_dir) -> tuple[pd.DataFrame | None, dict | None]:
     needed = ("decisions.parquet", "monitor.toml")
     if compare_dir is None or not all((Path(compare_dir) / f).is_file() for f in needed):
         return None, None
-    decisions = pd.read_parquet(Path(compare_dir) / "decisions.parquet").set_index("event_id")
+    decisions = ResultFolder(compare_dir, "compare").table("decisions").set_index("event_id")
     config = load_monitor_config(Path(compare_dir) / "monitor.toml").decision
     policy = {
         "probability": str(decisions["probability"].iloc[0]),
@@ -187,7 +188,7 @@ def _predictions(evaluation_dir, decisions) -> pd.DataFrame | None:
         return None
     column = str(decisions["probability"].iloc[0])
     columns = ["event_id", "sample", "configuration", "t_since_detection", column]
-    p = pd.read_parquet(Path(evaluation_dir) / "predictions.parquet", columns=columns)
+    p = ResultFolder(evaluation_dir, "evaluation").table("predictions", columns)
     evidence = running_evidence(p[column], p["event_id"], p["t_since_detection"])
     return p.assign(p=p[column].to_numpy(), evidence=evidence)
 

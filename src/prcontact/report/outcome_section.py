@@ -4,7 +4,6 @@ scored offline on the held-out blocks, the seed paper and the real robot."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -17,7 +16,9 @@ import pandas as pd
 
 from prcontact.data.outcome import REAL_ROBOT_RELEASE, RELEASE_WITHIN
 from prcontact.data.results import ResultFolder
+from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset
+from prcontact.io import read_json
 from prcontact.report.blocks import _Block, pct
 from prcontact.report.evaluation_figures import save_figure
 from prcontact.safety.outcome import OUTCOME_POLICY, outcome_table, release_summary
@@ -263,7 +264,7 @@ def _shipped(compare_dir: Path) -> list[_Block]:
     path = compare_dir / "shipped.json"
     if not path.is_file():
         return []
-    check = json.loads(path.read_text())
+    check = read_json(path, DatasetError, "run prcontact reproduce again (it writes the file)")
     if not check["differences"]:
         text = (
             f"The shipped monitor file ({check['shipped']}) is this run's recommendation "

@@ -4,10 +4,11 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
+from prcontact.data.schema import DatasetError
+from prcontact.io import read_json
 from prcontact.report.blocks import _Block, pct
 
 TOLERANCE = 0.2
@@ -159,7 +160,9 @@ def real_robot_blocks(real_robot_dir: Path | None) -> list[_Block]:
     path = None if real_robot_dir is None else Path(real_robot_dir) / "real_robot.json"
     if path is None or not path.is_file():
         return []
-    rows = comparison_rows(json.loads(path.read_text()))
+    rows = comparison_rows(
+        read_json(path, DatasetError, "run prcontact reproduce again (it writes the file)")
+    )
     return [
         _Block("h2", "The real robot against the bench"),
         _Block(

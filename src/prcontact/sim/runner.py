@@ -82,6 +82,12 @@ def load_inputs(
     config = load_campaign(path)
     robot_path = path.parent / config.robot
     bench_path = path.parent / config.bench
+    for key, named in (("robot", robot_path), ("bench", bench_path)):
+        if not named.is_file():
+            raise ConfigError(
+                f"{path}: its {key} file {named} does not exist; set '{key}' to a file "
+                f"relative to {path.parent}"
+            )
     sets = load_robot_sets(robot_path)
     for name in ("model", "plant"):
         if name not in sets:
