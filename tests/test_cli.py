@@ -17,8 +17,10 @@ from prcontact.data.store import load_dataset
 from prcontact.learn.evaluate import classified_samples
 from prcontact.learn.features import add_time_course
 from prcontact.learn.model_file import model_inputs
+from prcontact.monitor.config import MonitorConfig
 from prcontact.monitor.kernels import PackedEnsemble
 from prcontact.monitor.networks import load_model
+from prcontact.monitor.replay import MCAP_MAGIC
 from prcontact.robot import load_robot
 
 from conftest import IMES_TOML, ROOT
@@ -54,22 +56,113 @@ def test_every_command_has_help(command, capsys):
         # the log is checked before the models: the first error is the one the user made
         (["monitor", "replay", "missing.parquet", "--models", "none"], "no such file"),
         (["monitor", "replay", "{toml}"], "replay reads .parquet logs and .mcap bags"),
-        (["monitor", "replay", "{broken}.parquet", "--models", "none"], "not a Parquet file"),
+        (["monitor", "replay", "{broken}.parquet", "--models", "none"], "not valid Parquet"),
         (["monitor", "replay", "{broken}.mcap", "--models", "none"], "not an MCAP file"),
+        (["monitor", "replay", "{damaged}", "--models", "none"], "a damaged MCAP file"),
+        (["simulate-one", "--chain", "4"], "Invalid value for '--chain'"),
     ],
 )
 def test_bad_input_gives_one_line_and_exit_code_2(args, message, capsys, tmp_path):
     broken = tmp_path / "broken"
     for suffix in (".parquet", ".mcap"):
         broken.with_suffix(suffix).write_text("t,qa_1\n0.0,1.0\n")
+    damaged = tmp_path / "damaged.mcap"  # starts as an MCAP file, then garbage
+    damaged.write_bytes(MCAP_MAGIC + bytes(range(256)))
     toml = str(ROOT / "configs" / "monitor.toml")
-    args = [a.format(broken=broken, toml=toml) for a in args]
+    args = [a.format(broken=broken, damaged=damaged, toml=toml) for a in args]
     assert main(args) == 2
     err = capsys.readouterr().err
     assert err.startswith("prcontact: error: ")
     assert message in err
     assert err.count("\n") == 1
     assert "Traceback" not in err
+
+
+# every command's option (or argument) that names an input, and what it names: a TOML,
+# Parquet or JSON file, or a directory of a kind (a campaign's dataset, the model files, an
+# evaluation, scenario files); "{log}" is a valid 1 kHz log, "{models}" any directory
+INPUTS = [
+    (["robot", "pose", "--config"], "toml"),
+    (["robot", "params", "--config"], "toml"),
+    (["simulate-one"], "toml"),
+    (["simulate-one", "--robot"], "toml"),
+    (["simulate-one", "--bench"], "toml"),
+    (["simulate-one", "--monitor"], "models"),
+    (["simulate-one", "--monitor", "{models}", "--monitor-config"], "toml"),
+    (["animate"], "parquet"),
+    (["animate", "{log}", "--decisions"], "parquet"),
+    (["animate", "--robot"], "toml"),
+    (["animate", "--event", "0", "--data"], "dataset"),
+    (["animate", "--branches", "--event", "0", "--data"], "campaign"),
+    (["simulate", "--config"], "toml"),
+    (["simulate", "--monitor"], "models"),
+    (["simulate", "--monitor", "{models}", "--monitor-config"], "toml"),
+    (["train", "--data"], "dataset"),
+    (["train", "--robot"], "toml"),
+    (["evaluate", "--data"], "dataset"),
+    (["evaluate", "--robot"], "toml"),
+    (["evaluate", "--bench"], "toml"),
+    (["report", "--evaluation"], "evaluation"),
+    (["report", "--robot"], "toml"),
+    (["compare", "--evaluation"], "evaluation"),
+    (["monitor", "replay"], "parquet"),
+    (["monitor", "replay", "{log}", "--stack"], "toml"),
+    (["monitor", "replay", "{log}", "--stack", "{no_imu}", "--config"], "toml"),
+    (["monitor", "replay", "{log}", "--stack", "{no_imu}", "--models"], "models"),
+    (["dataset", "summary"], "dataset"),
+    (["reproduce", "--config"], "toml"),
+    (["reproduce", "--bench"], "toml"),
+    (["reproduce", "--scenarios"], "scenarios"),
+    (["reproduce", "--campaign"], "toml"),
+    (["reproduce", "--test-campaign"], "toml"),
+    (["reproduce", "--monitor-config"], "toml"),
+]
+NOT_UTF8 = bytes(range(256)) * 4  # neither TOML, JSON nor Parquet
+
+# what a directory of each kind holds where it is corrupt
+CORRUPT_IN = {
+    "dataset": ["manifest.json"],
+    "campaign": ["campaign.json"],
+    "models": list(MonitorConfig().model_files()),
+    "evaluation": ["predictions.parquet", "evaluation.json"],
+    "scenarios": ["scenario.toml"],
+}
+
+
+def _bad_input(kind: str, case: str, tmp_path: Path) -> Path:
+    path = tmp_path / ("input" if kind in CORRUPT_IN else f"input.{kind}")
+    if case == "empty":
+        path.mkdir() if kind in CORRUPT_IN else path.write_bytes(b"")
+    elif case == "corrupt" and kind in CORRUPT_IN:
+        path.mkdir()
+        for name in CORRUPT_IN[kind]:
+            (path / name).write_bytes(NOT_UTF8)
+    elif case == "corrupt":
+        path.write_bytes(NOT_UTF8)
+    return path
+
+
+@pytest.mark.parametrize("case", ["missing", "empty", "corrupt"])
+@pytest.mark.parametrize(
+    ("command", "kind"), INPUTS, ids=[" ".join(c) + f" {k}" for c, k in INPUTS]
+)
+def test_a_bad_input_file_is_named_before_any_work(
+    command, kind, case, tmp_path, capsys, monkeypatch
+):
+    log = tmp_path / "log.parquet"
+    columns = ["t", *(f"{v}_{i}" for v in ("qa", "qp", "tau_meas") for i in (1, 2, 3))]
+    pd.DataFrame({c: [0.0, 0.001] for c in columns}).to_parquet(log)
+    fill = {"log": log, "models": tmp_path, "no_imu": ROOT / "configs" / "stack_without_imu.toml"}
+    bad = _bad_input(kind, case, tmp_path)
+    work = tmp_path / "work"  # where the commands write their results by default
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert main([*(a.format(**fill) for a in command), str(bad)]) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith("prcontact: error: ") and err.count("\n") == 1
+    assert str(bad) in err
+    assert "Traceback" not in out + err
+    assert not list(work.iterdir())  # it failed on the input, before any work
 
 
 def test_bad_config_file_names_the_key(tmp_path, capsys):

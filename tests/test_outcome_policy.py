@@ -243,3 +243,8 @@ def test_the_monitor_file_of_an_outcome_policy_is_checked(tmp_path):
         (tmp_path / name).write_text("{}")
     with pytest.raises(ConfigError, match=r"outcome\.json: no model file"):
         require_model_files(tmp_path, config)
+    # a job refuses a damaged file too (the monitor itself would fall back at every tick)
+    (tmp_path / "outcome.json").write_text("{}")
+    first = config.model_files()[0]
+    with pytest.raises(ModelFileError, match=rf"{first}: not a prcontact model file"):
+        require_model_files(tmp_path, config)

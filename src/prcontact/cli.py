@@ -138,7 +138,9 @@ def simulate_one(
             help="Override the file's reaction: none, retraction, structure_opening, zero_g."
         ),
     ] = None,
-    chain: Annotated[int, typer.Option(help="Chain (1-3) of a structure opening.")] = 1,
+    chain: Annotated[
+        int, typer.Option(min=1, max=3, help="Chain (1-3) of a structure opening.")
+    ] = 1,
     delay_ms: Annotated[float, typer.Option(help="Reaction delay after detection (ms).")] = 0.0,
     monitor: Annotated[
         Path | None,

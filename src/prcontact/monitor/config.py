@@ -8,7 +8,7 @@ from pathlib import Path
 
 from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.errors import ConfigError
-from prcontact.monitor.networks import ExportedModel
+from prcontact.monitor.networks import ExportedModel, load_model
 from prcontact.monitor.policy import (
     HARM_CLASSES,
     ExpectedHarmPolicy,
@@ -297,8 +297,8 @@ class MonitorConfig:
 
 
 def require_model_files(models: str | Path, config: MonitorConfig) -> None:
-    """A missing model file is an error for a job (the monitor itself would only fall
-    back at every tick).
+    """A missing or damaged model file is an error for a job (the monitor itself would
+    only fall back at every tick).
 
     Parameters
     ----------
@@ -310,7 +310,9 @@ def require_model_files(models: str | Path, config: MonitorConfig) -> None:
     Raises
     ------
     ConfigError
-        Naming the missing file and how to make it.
+        Naming the first missing file and how to make it.
+    ModelFileError
+        Naming the first file that is not a valid model.
     """
     models = Path(models)
     for name in config.model_files():
@@ -318,6 +320,8 @@ def require_model_files(models: str | Path, config: MonitorConfig) -> None:
             raise ConfigError(
                 f"{models / name}: no model file; train one with prcontact train --out {models}"
             )
+    for name in config.model_files():
+        load_model(models / name)
 
 
 def decision_differences(config: MonitorConfig, other: MonitorConfig) -> list[str]:

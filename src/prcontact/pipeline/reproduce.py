@@ -70,6 +70,8 @@ def reproduce(
         training = replace(
             training, learning_curve=(), feature_ablation=False, inner_predictions=False
         )
+    from prcontact.monitor.config import load_monitor_config
+    from prcontact.sim.campaign import load_campaign
     from prcontact.sim.config import load_bench
     from prcontact.sim.scenario import load_scenario
 
@@ -81,19 +83,26 @@ def reproduce(
         now = time.perf_counter()
         seconds[name], last = now - last, now
 
+    # every file given is checked before the first step: a bad one fails at once, not
+    # after the steps before the one that reads it
     sets = load_robot_sets(config)
+    bench_config = load_bench(bench)
+    if not scenarios.is_dir():
+        raise ConfigError(f"{scenarios}: no such directory; give a directory of scenario files")
+    paths = sorted(scenarios.glob("*.toml"))
+    if not paths:
+        raise ConfigError(f"{scenarios}: holds no scenario files (*.toml)")
+    examples = [load_scenario(path) for path in paths]
+    load_campaign(campaign)
+    load_campaign(test_campaign)
+    load_monitor_config(monitor_config)
     home_pose(sets, config, out, echo)
 
     if not {"model", "plant"} <= set(sets):
         echo("no model and plant sets: the bench scenarios are skipped")
         return
-    bench_config = load_bench(bench)
-    paths = sorted(scenarios.glob("*.toml"))
-    if not paths:
-        raise ConfigError(f"{scenarios}: holds no scenario files (*.toml)")
     target = out / "scenarios"
-    for path in paths:
-        scenario, reaction = load_scenario(path)
+    for scenario, reaction in examples:
         summary = simulate_and_write(scenario, reaction, sets, bench_config, target)
         echo(
             f"{scenario.name}: peak contact force {summary['peak_contact_force_N']:.1f} N "

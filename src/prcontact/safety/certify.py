@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
+from prcontact.data.schema import DatasetError
 from prcontact.monitor.policy import (
     P_CHAIN,
     ExpectedHarmPolicy,
@@ -87,11 +88,19 @@ def conformal_p_values(
     -------
     numpy.ndarray
         (N, 2): the p-values of collision (0) and clamping (1).
+
+    Raises
+    ------
+    DatasetError
+        If the calibration samples are of one contact type only.
     """
     p_cal = calibration[probability].to_numpy(dtype=float)
     y_cal = (calibration["contact_type"] == "clamping").to_numpy().astype(int)
     if len(np.unique(y_cal)) < 2:
-        raise ValueError("conformal calibration needs samples of both contact types")
+        raise DatasetError(
+            "conformal calibration needs detected samples of both contact types (collision "
+            "and clamping) in the training configurations; run a campaign with both"
+        )
     alphas_cal = np.where(y_cal == 1, 1.0 - p_cal, p_cal)  # hinge: 1 - p(true class)
     p = samples[probability].to_numpy(dtype=float)
     out = np.empty((len(p), 2))
