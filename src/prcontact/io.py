@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Any, TypeVar
 from prcontact.errors import PrcontactError
 
 if TYPE_CHECKING:
-    import pandas as pd
     import pyarrow as pa
 
 T = TypeVar("T")
@@ -186,39 +185,10 @@ def read_json(path: str | Path, error: type[PrcontactError], fix: str) -> Any:
     return read_checked(path, lambda p: json.loads(p.read_bytes()), "JSON", error, fix)
 
 
-def _parquet_errors() -> tuple[type[Exception], ...]:
+def parquet_errors() -> tuple[type[Exception], ...]:
     import pyarrow as pa
 
     return (ValueError, pa.ArrowException)
-
-
-def read_parquet(
-    path: str | Path, error: type[PrcontactError], fix: str, columns: list[str] | None = None
-) -> pd.DataFrame:
-    """Read a Parquet file into pandas, as :func:`read_checked` checks it.
-
-    Parameters
-    ----------
-    path : str or Path
-        The file.
-    error : type
-        The error to raise.
-    fix : str
-        What to do about a bad file.
-    columns : list of str, optional
-        Read only these.
-
-    Returns
-    -------
-    pandas.DataFrame
-        The table (``pandas.read_parquet``).
-    """
-    import pandas as pd
-
-    def parse(p: Path) -> pd.DataFrame:
-        return pd.read_parquet(p, columns=columns)
-
-    return read_checked(path, parse, "Parquet", error, fix, _parquet_errors())
 
 
 def read_parquet_table(
@@ -248,4 +218,4 @@ def read_parquet_table(
     def parse(p: Path) -> pa.Table:
         return pq.read_table(p, columns=columns)
 
-    return read_checked(path, parse, "Parquet", error, fix, _parquet_errors())
+    return read_checked(path, parse, "Parquet", error, fix, parquet_errors())

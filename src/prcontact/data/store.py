@@ -32,8 +32,9 @@ from pathlib import Path
 import pandas as pd
 import pyarrow as pa
 
+from prcontact.data.parquet import read_parquet
 from prcontact.data.schema import TABLES, DatasetError, conform, validate
-from prcontact.io import read_json, read_parquet, read_parquet_table, write_json, write_with
+from prcontact.io import read_json, read_parquet_table, write_json, write_with
 
 FORMAT = "prcontact.dataset"
 VERSION = 3  # 3: the decision and the person's outcome per event

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from prcontact.data.parquet import read_parquet
 from prcontact.data.schema import DatasetError
 from prcontact.errors import ConfigError
-from prcontact.io import read_json, read_parquet
+from prcontact.io import read_json
 from prcontact.pipeline.progress import steps
 from prcontact.report.animation import BodyPart, animate
 from prcontact.robot.model import RobotModel
