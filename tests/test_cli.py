@@ -213,7 +213,7 @@ def test_main_job_tunes_the_monitor_without_the_family_analyses(quick_results, t
     shutil.copytree(quick_results / "compare", out)
     assert (out / "comparison.parquet").exists() and (out / "fronts.png").exists()
     result = compare(quick_results / "evaluation", out, 1, progress=False, families=False)
-    assert result["ladder"] == [] and result["best"] == {} and result["figures"] == []
+    assert result.ladder is None and result.best == {} and result.figures == ()
     left = [name for name in FAMILY_RESULTS if list(out.glob(f"{name}.*"))]
     assert left == [] and not list(out.glob("fronts.*"))
     for name in ("monitor", "monitor_expected_harm", "monitor_outcome"):

@@ -10,7 +10,7 @@ import pytest
 from scipy.special import expit
 
 from prcontact.monitor.networks import TICK_STATE
-from prcontact.pipeline.compare import compare, temperature_self_check
+from prcontact.pipeline.compare import compare
 from prcontact.safety.budgets import DEFINITIONS
 from prcontact.safety.fronts import (
     THRESHOLDS,
@@ -19,6 +19,7 @@ from prcontact.safety.fronts import (
     front,
     policy_points,
     reaction_outcomes,
+    temperature_self_check,
 )
 from prcontact.safety.per_contact import DEADLINE, monitor_thresholds, oracle_summary
 
@@ -252,7 +253,7 @@ def write_releases(evaluation, danger):
 
 def check_monitor_settings(result, out):
     """The monitor's settings: classified at detection only, so the deadline is 0."""
-    chosen = result["monitor"]
+    chosen = result.recommended
     assert chosen["deadline"] == 0.0 and chosen["fallback"] in ("retraction", "zero_g")
     text = (out / "monitor.toml").read_text()
     assert "deadline = 0.0" in text and f'fallback = "{chosen["fallback"]}"' in text
@@ -277,12 +278,12 @@ def check_monitor_settings(result, out):
     held_out = pd.read_parquet(out / "outcome_held_out.parquet")
     assert len(held_out) == len(pd.read_parquet(out.parent / "evaluation" / "predictions.parquet"))
     assert held_out.drop(columns="row").notna().all().all()
-    if result["monitor_outcome"] is None:
+    if result.recommended_outcome is None:
         assert not prices["admissible"].any()
         return
     config = load_monitor_config(out / "monitor_outcome.toml")
     assert config.decision.kind == "outcome" and config.decision.price == pytest.approx(
-        result["monitor_outcome"]["price"]
+        result.recommended_outcome["price"]
     )
     assert (out.parent / "models" / config.outcome_model).resolve() == (
         out / "outcome_model.json"
@@ -332,7 +333,7 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     assert (tmp_path / "out" / "fronts.svg").exists()
     check = json.loads((tmp_path / "out" / "self_check.json").read_text())
     assert check["geometric"]["a"]["max_gap"] < 1e-12
-    assert result["comparison"]
+    pd.testing.assert_frame_equal(result.comparison, table)
     with pytest.raises(Exception, match="run prcontact evaluate"):
         compare(tmp_path / "nothing", tmp_path / "out2")
 
@@ -628,7 +629,7 @@ def test_compare_tunes_certifies_and_ranks_with_inner_predictions(tmp_path):
     assert len(ladder) and (ladder["oracle_R_danger"] == 0.0).all()
     conformal = pd.read_parquet(out / "points.parquet")
     assert "conformal" in set(conformal["method"])
-    assert result["best"]["geometric"] in set(table_methods(out))
+    assert result.best["geometric"] in set(table_methods(out))
 
 
 def table_methods(out):

@@ -453,28 +453,24 @@ def compare(
     n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
 ) -> None:
     """Trade-off fronts of every decision policy, tuned and certified operating points."""
-    import pandas as pd
-
     from prcontact.pipeline.compare import compare as run_compare
     from prcontact.safety.budgets import TARGET_EPS
 
     if n_jobs == 0 or n_jobs < -1:
         raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
     result = run_compare(evaluation, out, n_jobs)
-    table = pd.DataFrame(result["comparison"])
-    for definition, group in table.groupby("definition"):
+    for definition, group in result.comparison.groupby("definition"):
         typer.echo(f"--- {definition} danger: R_opt (%) at R_danger <= eps, in hindsight ---")
         view = group[group["configuration"].isin(["all", "worst"])].pivot_table(
             index="method", columns=["configuration", "eps"], values="R_opt"
         )
         typer.echo((100 * view).round(1).to_string())
-    for name, title in (
-        ("tuned", "tuned on the training configurations"),
-        ("certified", "certified (Learn-then-Test)"),
+    for frame, title in (
+        (result.tuned, "tuned on the training configurations"),
+        (result.certified, "certified (Learn-then-Test)"),
     ):
-        if not result[name]:
+        if frame is None or frame.empty:
             continue
-        frame = pd.DataFrame(result[name])
         frame = frame[
             frame["configuration"].isin(["all", "worst"]) & np.isclose(frame["eps"], TARGET_EPS)
         ]
@@ -485,16 +481,16 @@ def compare(
                     index=False
                 )
             )
-    if result["ladder"]:
+    if result.ladder is not None and not result.ladder.empty:
         typer.echo("--- what each ingredient buys: worst configuration, R_danger <= 0.5 % ---")
         typer.echo(
-            pd.DataFrame(result["ladder"])[
+            result.ladder[
                 ["definition", "adds", "hindsight_R_opt", "hindsight_R_kept", "tuned_R_danger"]
             ].to_string(index=False)
         )
-    gaps = {d: max(c["max_gap"] for c in v.values()) for d, v in result["self_check"].items()}
+    gaps = {d: max(c["max_gap"] for c in v.values()) for d, v in result.self_check.items()}
     typer.echo(f"temperature scaling self-check, largest front gap: {gaps}")
-    chosen = result["monitor"]
+    chosen = result.recommended
     if chosen:
         typer.echo(
             f"monitor: t_low {chosen['t_low']}, t_high {chosen['t_high']}, deadline "

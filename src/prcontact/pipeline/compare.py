@@ -55,14 +55,9 @@ runs them with ``--analyses``), every policy family's analysis (``points``,
 
 from __future__ import annotations
 
-import json
+from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from joblib import Parallel, delayed
@@ -70,7 +65,7 @@ from joblib import Parallel, delayed
 from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.data.results import ResultFolder
 from prcontact.errors import PrcontactError
-from prcontact.io import write_text, write_with
+from prcontact.io import write_text
 from prcontact.learn.outcome_model import (
     fit_outcome_model,
     held_out_outcomes,
@@ -83,27 +78,14 @@ from prcontact.monitor.networks import TICK_STATE
 from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy
 from prcontact.pipeline.evaluation import monitor_models
 from prcontact.pipeline.progress import steps
-from prcontact.safety.budgets import ADMITTING_DEFINITIONS, DEFINITIONS, TARGET_EPS
-from prcontact.safety.certify import add_conformal_p_values, certified_points
+from prcontact.report.fronts_figure import save_front_figure
+from prcontact.safety.budgets import ADMITTING_DEFINITIONS, DEFINITIONS
+from prcontact.safety.certify import add_conformal_p_values
 from prcontact.safety.decision import CrossFittedOutcomePolicy, SequentialPolicy
 from prcontact.safety.expected_harm import harm_table
-from prcontact.safety.fronts import (
-    comparison,
-    exact_threshold_front,
-    expected_harm_family,
-    front,
-    is_expected_harm_family,
-    is_threshold_family,
-    policy_points,
-    reaction_outcomes,
-    threshold_policy,
-)
-from prcontact.safety.operating_points import (
-    operating_policy,
-    paper_ratios,
-    summarise_operating_points,
-    tuned_operating_points,
-)
+from prcontact.safety.families import FAMILIES, Family, family
+from prcontact.safety.fronts import comparison, policy_points, temperature_self_check
+from prcontact.safety.ladder import best_family, held_out_points, summarise_held_out
 from prcontact.safety.outcome import release_summary
 from prcontact.safety.per_contact import (
     DEADLINE,
@@ -113,28 +95,12 @@ from prcontact.safety.per_contact import (
     monitor_prices,
     monitor_thresholds,
     oracle_decisions,
-    oracle_summary,
-    sequential_summary,
 )
 
 # the outcome model compare writes into its directory
 OUTCOME_MODEL = "outcome_model.json"
-# one ingredient at a time, from the paper to everything (method, what it adds)
-LADDER = (
-    ("baseline", "the paper: one p_th on F_ext_hat"),
-    ("class_wise", "+ class-wise thresholds"),
-    ("ensemble_class_wise", "+ deep ensemble"),
-    ("time_course_ensemble_class_wise", "+ time-course features"),
-    ("time_course_ensemble_temporal_class_wise", "+ evidence since detection"),
-    ("time_course_ensemble_temporal_expected_harm", "+ least expected harm, not thresholds"),
-)
 # what the 1 kHz monitor classifies with by default: the time-course ensemble's mean
 MONITOR_PROBABILITY = "p_clamping_time_course_ensemble"
-# conformal p-values: column prefix -> probability column they calibrate
-CONFORMAL_SOURCES = {
-    "conformal": "p_clamping",
-    "time_course_ensemble_conformal": "p_clamping_time_course_ensemble",
-}
 # what the families' analysis writes (compare(families=True)), beside the fronts figure
 FAMILY_RESULTS = (
     "points",
@@ -146,62 +112,59 @@ FAMILY_RESULTS = (
     "ladder",
     "self_check",
 )
-# the families drawn in the figure (all are in the tables)
-STYLES = {
-    "baseline": ("k", "-", "paper: single p_th"),
-    "temperature": ("tab:gray", ":", "temperature scaled, single p_th"),
-    "class_wise": ("tab:red", "-", "class-wise thresholds"),
-    "temporal_class_wise": ("tab:pink", "-", "class-wise on the evidence since detection"),
-    "ensemble_class_wise": ("tab:olive", "-", "deep ensemble, class-wise"),
-    "ensemble_disagreement": ("tab:purple", "--", "deep ensemble, p_th + disagreement"),
-    "familiarity_gate": ("tab:brown", "--", "p_th + unfamiliar-input gate"),
-    "conformal": ("tab:cyan", "--", "class-conditional conformal sets"),
-    "time_course_class_wise": ("tab:blue", "-", "time course, class-wise"),
-    "time_course_ensemble_class_wise": ("tab:green", "-", "time course + ensemble, class-wise"),
-    "time_course_ensemble_temporal_class_wise": (
-        "tab:orange",
-        "-",
-        "time course + ensemble, class-wise on the evidence",
-    ),
-    "time_course_ensemble_conformal": ("tab:green", "--", "time course + ensemble, conformal"),
-    "time_course_ensemble_temporal_expected_harm": (
-        "tab:red",
-        "-.",
-        "time course + ensemble, least expected harm on the evidence",
-    ),
-}
 
 
-def temperature_self_check(predictions: pd.DataFrame, danger: pd.DataFrame) -> dict:
-    """Largest gap between each configuration's single-threshold fronts before and after
-    temperature scaling (zero up to rounding: a monotone rescaling cannot move them).
+@dataclass(frozen=True)
+class CompareResult:
+    """What :func:`compare` wrote: each table (``<field>.parquet``; None where it wrote
+    none) and its recommendations.
 
-    Parameters
+    Attributes
     ----------
-    predictions : pandas.DataFrame
-        Held-out predictions with ``p_clamping`` and ``p_clamping_temperature``.
-    danger : pandas.DataFrame
-        A danger table.
-
-    Returns
-    -------
-    dict
-        Per configuration: the largest ``|R_opt|`` gap between the two fronts at the same
-        ``R_danger`` and the number of front points.
+    monitor, monitor_expected_harm, monitor_outcome : pandas.DataFrame
+        The monitor's settings over their grids (thresholds, prices of the expected-harm
+        policy, prices of the outcome policy), one decision per contact.
+    outcome_held_out : pandas.DataFrame
+        Each sample's outcome probabilities, the outcome model held out per unit.
+    decisions, policy_outcomes, draws : pandas.DataFrame or None
+        The recommended monitor's decisions per contact, the person's outcome under it
+        and the policies it is compared with, its outcome on each training draw (None
+        without a recommendation; ``draws`` also without draw predictions).
+    points, comparison, tuned, certified, sequential, ratios, ladder : pandas.DataFrame or None
+        The families' analysis (None without ``families``; ``tuned`` to ``ladder`` also
+        without inner predictions).
+    self_check : dict
+        Per definition of danger, :func:`~prcontact.safety.fronts.temperature_self_check`.
+    best : dict of str to str
+        Per definition of danger, the best family the monitor runs
+        (:func:`~prcontact.safety.ladder.best_family`).
+    recommended, recommended_expected_harm, recommended_outcome : dict or None
+        The recommended thresholds, expected-harm price and outcome price with their
+        deadline, fallback and outcome (None where no grid point is admissible).
+    figures : tuple of Path
+        The fronts figure's files.
     """
-    out = {}
-    predictions = predictions.reset_index(drop=True)
-    outcomes = reaction_outcomes(predictions, danger)
-    for config, group in predictions.groupby("configuration"):
-        o = outcomes.loc[group.index]
-        fronts = [
-            exact_threshold_front(np.maximum(group[c], 1.0 - group[c]).to_numpy(), o)
-            for c in ("p_clamping", "p_clamping_temperature")
-        ]
-        a, b = fronts
-        gap = np.abs(np.interp(b[:, 0], a[:, 0], a[:, 1]) - b[:, 1]).max()
-        out[str(config)] = {"max_gap": float(gap), "points": [len(a), len(b)]}
-    return out
+
+    monitor: pd.DataFrame
+    monitor_expected_harm: pd.DataFrame
+    monitor_outcome: pd.DataFrame
+    outcome_held_out: pd.DataFrame
+    self_check: dict
+    best: dict[str, str]
+    recommended: dict | None
+    recommended_expected_harm: dict | None
+    recommended_outcome: dict | None
+    figures: tuple[Path, ...]
+    decisions: pd.DataFrame | None = None
+    policy_outcomes: pd.DataFrame | None = None
+    draws: pd.DataFrame | None = None
+    points: pd.DataFrame | None = None
+    comparison: pd.DataFrame | None = None
+    tuned: pd.DataFrame | None = None
+    certified: pd.DataFrame | None = None
+    sequential: pd.DataFrame | None = None
+    ratios: pd.DataFrame | None = None
+    ladder: pd.DataFrame | None = None
 
 
 def compare(
@@ -210,7 +173,7 @@ def compare(
     n_jobs: int = -1,
     progress: bool = True,
     families: bool = True,
-) -> dict:
+) -> CompareResult:
     """Operating points, fronts and budgets of every policy family; writes the files above.
 
     Parameters
@@ -229,22 +192,24 @@ def compare(
 
     Returns
     -------
-    dict
-        ``comparison``, ``tuned``, ``certified``, ``ladder`` (records; empty without
-        ``families``), ``self_check``, ``best`` (the best tuned method at the target
-        budget), the monitor's recommendations and the figure files.
+    CompareResult
+        The tables written and the monitor's recommendations.
     """
     evaluation, out = ResultFolder(evaluation_dir, "evaluation"), Path(out)
     results = ResultFolder(out, "compare")
     predictions = evaluation.table("predictions")
     inner = evaluation.table("inner_predictions") if evaluation.has("inner_predictions") else None
     if families and inner is not None:
-        sources = {k: v for k, v in CONFORMAL_SOURCES.items() if v in inner and v in predictions}
+        sources = {
+            f.name: f.probability
+            for f in FAMILIES
+            if f.rule == "conformal" and f.probability in inner and f.probability in predictions
+        }
         predictions = add_conformal_p_values(predictions, inner, sources)
     members = evaluation.json("evaluation")["training"]["ensemble_members"]
     frames = {name: [] for name in ("points", "comparison", "tuned", "certified")}
     frames.update(sequential=[], ratios=[], ladder=[])
-    checks = {}
+    checks, best = {}, {}
     dangers = {d: evaluation.table(f"danger_{d}").set_index("sample") for d in DEFINITIONS}
     releases = evaluation.table("release").set_index("sample")
     # the monitor's deadline is chosen among the decision instants that have branches
@@ -270,54 +235,67 @@ def compare(
     seed = int(evaluation.json("evaluation")["training"]["random_state"])
     targets = outcome_targets(predictions, any_danger, releases)
     outcome_units = sorted(predictions["configuration"].astype(str).unique())
-    tasks = [
-        delayed(monitor_thresholds)(predictions, dangers, column, releases, deadlines),
-        delayed(monitor_prices)(predictions, dangers, column, harm, releases, deadlines),
-    ]
+    tasks = {
+        "monitor": delayed(monitor_thresholds)(predictions, dangers, column, releases, deadlines),
+        "monitor_expected_harm": delayed(monitor_prices)(
+            predictions, dangers, column, harm, releases, deadlines
+        ),
+    }
     if families:
-        tasks += [delayed(_fronts)(predictions, danger) for danger in dangers.values()]
-    tasks += [
-        delayed(_held_out_points)(
+        tasks |= {
+            ("fronts", definition): delayed(_fronts)(predictions, danger)
+            for definition, danger in dangers.items()
+        }
+    tasks |= {
+        ("held_out", definition, unit): delayed(held_out_points)(
             inner[inner["outer"] == unit],
             predictions[predictions["configuration"] == unit],
             danger,
             releases.loc[predictions.loc[predictions["configuration"] == unit, "sample"]],
         )
-        for danger in dangers.values()
+        for definition, danger in dangers.items()
         for unit in units
-    ]
-    tasks += [
-        delayed(held_out_outcomes)(predictions, targets, column, unit, seed)
+    }
+    tasks |= {
+        ("outcome", unit): delayed(held_out_outcomes)(predictions, targets, column, unit, seed)
         for unit in outcome_units
-    ]
+    }
     parallel = Parallel(
         n_jobs=min(n_jobs, len(tasks)) if n_jobs > 0 else n_jobs, return_as="generator"
     )
     with steps("comparison", len(tasks), progress) as step:
-        done = []
-        for result in parallel(tasks):
-            done.append(result)
+        done = {}
+        # the generator yields in the order of the tasks
+        for key, result in zip(tasks, parallel(tasks.values()), strict=True):
+            done[key] = result
             step(f"{len(done)} of {len(tasks)} tasks")
-    monitor, monitor_harm, *done = done
-    held_out = _held_out_table(predictions, outcome_units, done[len(done) - len(outcome_units) :])
-    done = done[: len(done) - len(outcome_units)]
-    for k, (definition, danger) in enumerate(dangers.items() if families else ()):
-        found, check = done[k]
+    held_out = _held_out_table(
+        predictions, outcome_units, [done["outcome", unit] for unit in outcome_units]
+    )
+    on_monitor = [f.name for f in FAMILIES if _monitor_models(f, members) is not None]
+    for definition, danger in dangers.items() if families else ():
+        found, check = done["fronts", definition]
         if check is not None:
             checks[definition] = check
-        parts = done[len(dangers) + k * len(units) : len(dangers) + (k + 1) * len(units)]
+        best[definition] = best_family(found["comparison"], on_monitor)
+        parts = [done["held_out", definition, unit] for unit in units]
         if parts:
-            found.update(_summarised(parts, found["comparison"], predictions, danger, members))
+            found.update(
+                summarise_held_out(
+                    parts, found["comparison"], predictions, danger, best[definition]
+                )
+            )
         for name, frame in found.items():
             frame.insert(0, "definition", definition)
             frames[name].append(frame)
     tables = {k: pd.concat(v, ignore_index=True) for k, v in frames.items() if v}
     if "comparison" in tables:
         tables["comparison"]["monitor_models"] = tables["comparison"]["method"].map(
-            lambda method: ", ".join(_monitor_models(method, members) or [])
+            lambda method: ", ".join(_monitor_models(family(method), members) or [])
         )
     models = monitor_models(column, members)
-    tables["monitor"], tables["monitor_expected_harm"] = monitor, monitor_harm
+    tables["monitor"] = done["monitor"]
+    tables["monitor_expected_harm"] = done["monitor_expected_harm"]
     recommended = _write_monitor_config(tables["monitor"], column, models, out / "monitor.toml")
     if recommended is None:  # no decisions of an earlier run's recommendation either
         (out / "decisions.parquet").unlink(missing_ok=True)
@@ -394,25 +372,15 @@ def compare(
         },
     )
     figures = save_front_figure(tables["points"], out / "fronts") if families else []
-
-    def records(name):
-        return json.loads(tables[name].to_json(orient="records")) if name in tables else []
-
-    return {
-        "comparison": records("comparison"),
-        "tuned": records("tuned"),
-        "certified": records("certified"),
-        "ladder": records("ladder"),
-        "best": {
-            d: _best(g, members)
-            for d, g in (tables["comparison"].groupby("definition") if families else ())
-        },
-        "self_check": checks,
-        "monitor": recommended,
-        "monitor_expected_harm": recommended_harm,
-        "monitor_outcome": recommended_outcome,
-        "figures": [str(f) for f in figures],
-    }
+    return CompareResult(
+        **tables,
+        self_check=checks,
+        best=best,
+        recommended=recommended,
+        recommended_expected_harm=recommended_harm,
+        recommended_outcome=recommended_outcome,
+        figures=tuple(figures),
+    )
 
 
 def _fronts(
@@ -532,55 +500,6 @@ def _outcome_policy_outcomes(
     )
 
 
-def _held_out_points(
-    inner: pd.DataFrame, held_out: pd.DataFrame, danger: pd.DataFrame, releases: pd.DataFrame
-) -> dict[str, pd.DataFrame]:
-    """The tuned and certified points of one held-out unit (its own rows, without the
-    summary), and both as one decision per contact."""
-    tuned = tuned_operating_points(inner, held_out, danger)
-    tuned = tuned[~tuned["configuration"].isin(["all", "worst"])]
-    methods = {}
-    for m in tuned["method"].unique():
-        if m.endswith("class_wise"):
-            methods[m] = (threshold_policy(m).probability, threshold_policy(m).evidence)
-        elif is_expected_harm_family(m):
-            family = expected_harm_family(m, np.zeros((4, 4)))
-            methods[m] = (family.probability, family.evidence)
-    certified = certified_points(inner, held_out, danger, methods)
-    certified = certified[~certified["configuration"].isin(["all", "worst"])]
-    sequential = pd.concat(
-        [
-            _sequential_rows(points, held_out, danger, releases).assign(point=point)
-            for point, points in (("tuned", tuned), ("certified", certified))
-        ],
-        ignore_index=True,
-    )
-    return {"tuned": tuned, "certified": certified, "sequential": sequential}
-
-
-def _summarised(
-    parts: list[dict], table: pd.DataFrame, predictions, danger, members: int
-) -> dict[str, pd.DataFrame]:
-    """The held-out units' points together, with their summaries, the paper's ratios and
-    the ladder."""
-    tuned = summarise_operating_points(pd.concat([p["tuned"] for p in parts], ignore_index=True))
-    certified = summarise_operating_points(
-        pd.concat([p["certified"] for p in parts], ignore_index=True)
-    )
-    sequential = _pooled_sequential(pd.concat([p["sequential"] for p in parts], ignore_index=True))
-    floor = max(
-        oracle_summary(g, danger, per_contact=False)["R_danger"]
-        for _, g in predictions.groupby("configuration")
-    )
-    return {
-        "tuned": tuned,
-        "certified": certified,
-        "sequential": sequential,
-        "ratios": _ratios(predictions, danger, tuned, _best(table, members)),
-        "ladder": _ladder(table, tuned).assign(oracle_R_danger=floor),
-    }
-
-
 def _dangerous_by_any(dangers: dict[str, pd.DataFrame]) -> pd.DataFrame:
     """A danger table that marks a reaction where any definition does."""
     tables = list(dangers.values())
@@ -590,14 +509,10 @@ def _dangerous_by_any(dangers: dict[str, pd.DataFrame]) -> pd.DataFrame:
     return out
 
 
-def _monitor_models(method: str, members: int) -> list[str] | None:
+def _monitor_models(of: Family, members: int) -> list[str] | None:
     """The model files with which the monitor runs a family (None: scored offline only:
     a gate, a conformal set, temperature scaling, the paper network's ensemble)."""
-    if is_threshold_family(method):
-        return monitor_models(threshold_policy(method).probability, members)
-    if is_expected_harm_family(method):
-        return monitor_models(expected_harm_family(method, np.zeros((4, 4))).probability, members)
-    return None
+    return monitor_models(of.probability, members) if of.has_policy else None
 
 
 def _write_monitor_config(
@@ -676,197 +591,3 @@ def _write_monitor_config(
         **{k: float(row[k]) for k in (*parameters, *figures)},
         "fallback": str(row["fallback"]),
     }
-
-
-def _best(table: pd.DataFrame, members: int, eps: float = TARGET_EPS) -> str:
-    """The family the monitor runs with the most optimal reactions in the worst
-    configuration at the budget, on its front (ties: the pooled share)."""
-    on_robot = table["method"].map(lambda m: _monitor_models(m, members) is not None)
-    at = table[np.isclose(table["eps"], eps) & on_robot]
-    wide = at.pivot_table(index="method", columns="configuration", values="R_opt")
-    return str(wide.sort_values(["worst", "all"], ascending=False).index[0])
-
-
-def _per_configuration(points: pd.DataFrame):
-    """(method, eps, configuration, policy) of each tuned or certified held-out point."""
-    rows = points[~points["configuration"].isin(["all", "worst"])]
-    for _, row in rows.iterrows():
-        policy = operating_policy(row["method"], row)
-        yield row["method"], row["eps"], row["configuration"], policy
-
-
-def _sequential_rows(
-    points: pd.DataFrame, predictions: pd.DataFrame, danger: pd.DataFrame, releases: pd.DataFrame
-) -> pd.DataFrame:
-    """Tuned or certified points of held-out units as sequential decisions (first
-    reaction within DEADLINE, the retraction at the deadline), with the person's outcome,
-    one row per point and unit."""
-    rows = []
-    for method, eps, config, policy in _per_configuration(points):
-        held_out = predictions[predictions["configuration"] == config]
-        summary = sequential_summary(policy, held_out, danger, DEADLINE, releases)
-        rows.append({"method": method, "eps": eps, "configuration": config, **summary})
-    return pd.DataFrame(rows)
-
-
-def _pooled_sequential(table: pd.DataFrame) -> pd.DataFrame:
-    """:func:`_sequential_rows` of every unit and, per point, the pooled row (``all``)."""
-    rates = ["E_opt", "E_danger", "E_ldanger", "E_fb"]
-    rates += ["released_130ms", "released_300ms", "never_released"]
-    pooled = []
-    for (point, method, eps), group in table.groupby(["point", "method", "eps"], sort=False):
-        w = group["events"].to_numpy(dtype=float)
-        pooled.append(
-            {
-                "method": method,
-                "eps": eps,
-                "configuration": "all",
-                "events": int(w.sum()),
-                **{c: float(np.average(group[c], weights=w)) for c in rates},
-                # the latencies and release times of the configurations, at worst
-                "latency_p50": float(group["latency_p50"].max()),
-                "latency_p95": float(group["latency_p95"].max()),
-                "latency_max": float(group["latency_max"].max()),
-                **{c: float(group[c].max()) for c in ("t_free_p50", "t_free_p90", "t_free_max")},
-                "point": point,
-            }
-        )
-    return pd.concat([table, pd.DataFrame(pooled)], ignore_index=True).assign(deadline=DEADLINE)
-
-
-def _ratios(
-    predictions: pd.DataFrame, danger: pd.DataFrame, tuned: pd.DataFrame, best: str
-) -> pd.DataFrame:
-    """The paper's ratios, pooled over the held-out configurations: the baseline at the
-    paper's p_th values, and the best tuned method at each budget."""
-    rows = []
-    for p_th in (0.5, 0.75, 0.99):
-        ratios = paper_ratios(ThresholdPolicy(1.0 - p_th, p_th), predictions, danger)
-        rows.append({"method": "baseline", "operating_point": f"p_th = {p_th}", **ratios})
-    for eps in sorted(tuned["eps"].unique(), reverse=True):
-        per_config = [
-            (policy, predictions[predictions["configuration"] == config])
-            for method, e, config, policy in _per_configuration(tuned)
-            if method == best and e == eps
-        ]
-        rows.append(
-            {
-                "method": best,
-                "operating_point": f"tuned for R_danger <= {eps:.1%}",
-                **_pooled_ratios(per_config, danger),
-            }
-        )
-    return pd.DataFrame(rows)
-
-
-def _pooled_ratios(per_config, danger) -> dict:
-    """Ratios of several (policy, samples) pairs, weighted by each group's size."""
-    found = [paper_ratios(policy, samples, danger) for policy, samples in per_config]
-    out = {}
-    for key in found[0] if found else []:
-        if key.endswith("_n"):
-            out[key] = int(sum(r[key] for r in found))
-            continue
-        group = key.rsplit("_", 1)[0]
-        weights = [r[f"{group}_n"] for r in found]
-        values = [r[key] if w else 0.0 for r, w in zip(found, weights, strict=True)]
-        out[key] = float(np.average(values, weights=weights)) if sum(weights) else np.nan
-    return out
-
-
-def _ladder(table: pd.DataFrame, tuned: pd.DataFrame) -> pd.DataFrame:
-    """R_opt and R_kept at the target budget in the worst configuration, one ingredient
-    at a time: in hindsight (the front) and tuned on the training configurations."""
-    rows = []
-    for step, (method, adds) in enumerate(LADDER):
-        hindsight = table[
-            (table["method"] == method)
-            & (table["configuration"] == "worst")
-            & np.isclose(table["eps"], TARGET_EPS)
-        ]
-        chosen = tuned[
-            (tuned["method"] == method)
-            & (tuned["configuration"] == "worst")
-            & np.isclose(tuned["eps"], TARGET_EPS)
-        ]
-        if hindsight.empty or chosen.empty:
-            continue
-        rows.append(
-            {
-                "step": step,
-                "method": method,
-                "adds": adds,
-                "eps": TARGET_EPS,
-                "hindsight_R_opt": float(hindsight["R_opt"].iloc[0]),
-                "hindsight_R_kept": float(hindsight["R_kept"].iloc[0]),
-                "tuned_R_opt": float(chosen["R_opt"].iloc[0]),
-                "tuned_R_kept": float(chosen["R_kept"].iloc[0]),
-                "tuned_R_danger": float(chosen["R_danger"].iloc[0]),
-                "tuned_held": bool(chosen["held"].iloc[0]),
-            }
-        )
-    return pd.DataFrame(rows)
-
-
-def save_front_figure(points: pd.DataFrame, stem: Path) -> list[Path]:
-    """``R_opt`` against ``R_danger`` of every family: definitions by column, pooled and
-    worst configuration by row; written as PNG and SVG.
-
-    Parameters
-    ----------
-    points : pandas.DataFrame
-        From :func:`compare` (with a ``definition`` column).
-    stem : Path
-        Output path without suffix.
-
-    Returns
-    -------
-    list of Path
-        The written files.
-    """
-    fig, axes = plt.subplots(
-        2, len(DEFINITIONS), figsize=(6 * len(DEFINITIONS), 10.5), sharey=True
-    )
-    for col, definition in enumerate(DEFINITIONS):
-        for row, config in enumerate(("all", "worst")):
-            ax = axes[row, col]
-            sel = points[
-                (points["definition"] == definition) & (points["configuration"] == config)
-            ]
-            for method, (colour, style, label) in STYLES.items():
-                f = front(sel[sel["method"] == method])
-                if f.empty:
-                    continue
-                ax.step(
-                    100 * f["R_danger"],
-                    100 * f["R_opt"],
-                    where="post",
-                    color=colour,
-                    ls=style,
-                    label=label,
-                    lw=1.8 if method.startswith("time_course") else 1.2,
-                )
-            for eps in (0.1, 0.5, 1.0):
-                ax.axvline(eps, color="0.6", ls=":", lw=0.8)
-            ax.set_xscale("symlog", linthresh=0.1)
-            ax.set_xlim(0, 100 * max(sel["R_danger"].max(), 0.01) * 1.05)
-            ax.set_title(
-                f"{definition} danger, {'pooled' if config == 'all' else 'worst configuration'}"
-            )
-            ax.set_xlabel("R_danger: dangerous reactions among all samples (%)")
-            ax.grid(alpha=0.3)
-    for row in range(2):
-        axes[row, 0].set_ylabel("R_opt: optimal reactions among all samples (%)")
-    fig.suptitle("Trade-off fronts on the held-out configurations (dotted: 0.1 %, 0.5 % and 1 %)")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    files = []
-    try:
-        for suffix in (".png", ".svg"):
-            files.append(
-                write_with(stem.with_suffix(suffix), lambda tmp: fig.savefig(tmp, dpi=100))
-            )
-    finally:
-        plt.close(fig)
-    return files

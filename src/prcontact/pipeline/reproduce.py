@@ -152,7 +152,8 @@ def reproduce(
     from prcontact.pipeline.compare import compare as run_compare
 
     compared = run_compare(out / "evaluation", out / "compare", training.n_jobs, families=analyses)
-    for row in compared["ladder"]:
+    ladder = compared.ladder
+    for row in [] if ladder is None else ladder.to_dict("records"):
         echo(
             f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "
             f"R_opt {row['hindsight_R_opt']:.1%} in hindsight; tuned: R_opt "

@@ -10,16 +10,11 @@ import numpy as np
 from prcontact.data.results import ResultFolder
 from prcontact.report.blocks import _Block, pct
 from prcontact.safety.budgets import REPORTED_DEFINITIONS, TARGET_EPS
+from prcontact.safety.families import FAMILIES, counterpart
 
-# (thresholds, expected harm) on the same probabilities
-PAIRS = (
-    ("class_wise", "expected_harm"),
-    ("temporal_class_wise", "temporal_expected_harm"),
-    ("time_course_ensemble_class_wise", "time_course_ensemble_expected_harm"),
-    (
-        "time_course_ensemble_temporal_class_wise",
-        "time_course_ensemble_temporal_expected_harm",
-    ),
+# (class-wise thresholds, expected harm) on the same probabilities
+PAIRS = tuple(
+    (counterpart(f, "class_wise").name, f.name) for f in FAMILIES if f.rule == "expected_harm"
 )
 
 

@@ -14,6 +14,7 @@ from prcontact.io import write_with
 from prcontact.report.blocks import _Block, pct
 from prcontact.report.harm_section import expected_harm_blocks
 from prcontact.safety.budgets import REPORTED_DEFINITIONS, TARGET_EPS
+from prcontact.safety.families import family
 from prcontact.safety.per_contact import RANKING
 
 
@@ -159,11 +160,14 @@ def _ladder_blocks(compare_dir: Path) -> list[_Block]:
 
 
 # the certified families shown per configuration in the report (all are in the tables)
-CERTIFIED_SHOWN = (
-    "class_wise",
-    "time_course_ensemble_class_wise",
-    "time_course_ensemble_temporal_class_wise",
-    "time_course_ensemble_temporal_expected_harm",
+CERTIFIED_SHOWN = tuple(
+    family(name)
+    for name in (
+        "class_wise",
+        "time_course_ensemble_class_wise",
+        "time_course_ensemble_temporal_class_wise",
+        "time_course_ensemble_temporal_expected_harm",
+    )
 )
 
 
@@ -191,7 +195,7 @@ def _operating_point_blocks(compare_dir: Path) -> list[_Block]:
         t = results.table(name)
         t = t[np.isclose(t["eps"], TARGET_EPS)]
         if name == "certified":  # every configuration, for the families of the ladder
-            t = t[t["method"].isin(CERTIFIED_SHOWN)]
+            t = t[t["method"].isin([f.name for f in CERTIFIED_SHOWN])]
         else:
             t = t[t["configuration"].isin(summary_rows)]
         rows = tuple(

@@ -23,6 +23,10 @@ _PUBLIC = {
     "outcome_table": "prcontact.safety.outcome",
     "release_table": "prcontact.safety.outcome",
     "release_summary": "prcontact.safety.outcome",
+    # the decision-policy families
+    "Family": "prcontact.safety.families",
+    "FAMILIES": "prcontact.safety.families",
+    "family": "prcontact.safety.families",
     # decision policies over tables, and their trade-off fronts
     "ConformalPolicy": "prcontact.safety.decision",
     "CrossFittedOutcomePolicy": "prcontact.safety.decision",
@@ -34,7 +38,6 @@ _PUBLIC = {
     "front": "prcontact.safety.fronts",
     "comparison": "prcontact.safety.fronts",
     "best_at": "prcontact.safety.fronts",
-    "threshold_policy": "prcontact.safety.fronts",
     "harm_table": "prcontact.safety.expected_harm",
     # the paper's sweep over p_th
     "decisions": "prcontact.safety.sweep",

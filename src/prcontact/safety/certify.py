@@ -38,7 +38,6 @@ from mapie.risk_control import BinaryClassificationController, BinaryRisk
 from prcontact.monitor.policy import (
     P_CHAIN,
     ExpectedHarmPolicy,
-    ThresholdPolicy,
     least_cost_reactions,
 )
 from prcontact.safety.budgets import BUDGETS
@@ -49,10 +48,8 @@ from prcontact.safety.expected_harm import (
     outcome_codes,
     reaction_outcome_matrix,
 )
-from prcontact.safety.fronts import (
-    is_expected_harm_family,
-    reaction_outcomes,
-)
+from prcontact.safety.families import family
+from prcontact.safety.fronts import reaction_outcomes
 from prcontact.safety.operating_points import (
     operating_policy,
     optimal_available,
@@ -210,7 +207,7 @@ def certify(
 def certify_price(
     calibration: pd.DataFrame,
     danger: pd.DataFrame,
-    family: ExpectedHarmPolicy,
+    policy: ExpectedHarmPolicy,
     eps: float,
     delta: float,
 ) -> float | None:
@@ -229,7 +226,7 @@ def certify_price(
         ``p_chain_*``; ``event_id`` and ``t_since_detection`` for the evidence).
     danger : pandas.DataFrame
         A danger table.
-    family : ExpectedHarmPolicy
+    policy : ExpectedHarmPolicy
         The policy with its harm table (its price is not used).
     eps, delta : float
         As for :func:`certify`.
@@ -242,7 +239,7 @@ def certify_price(
     calibration = calibration.reset_index(drop=True)
     p_chain = calibration[list(P_CHAIN)].to_numpy(dtype=float)
     chosen = least_cost_reactions(
-        family.score(calibration), p_chain, family.harm, np.array(LTT_PRICES)
+        policy.score(calibration), p_chain, policy.harm, np.array(LTT_PRICES)
     )
     codes = outcome_codes(reaction_outcome_matrix(calibration, danger), chosen)
     column = {price: k for k, price in enumerate(LTT_PRICES)}
@@ -277,7 +274,7 @@ def certified_points(
     inner_predictions: pd.DataFrame,
     predictions: pd.DataFrame,
     danger: pd.DataFrame,
-    methods: dict[str, tuple[str, bool]],
+    methods: tuple[str, ...],
     eps: tuple[float, ...] = BUDGETS,
     delta: float = 0.1,
 ) -> pd.DataFrame:
@@ -291,11 +288,10 @@ def certified_points(
         Held-out predictions.
     danger : pandas.DataFrame
         A danger table.
-    methods : dict
-        Method name -> (probability column, evidence since detection): class-wise
-        threshold families, or expected-harm families (their harm table learned from
-        the training configurations' even-numbered events, the price certified on the
-        others).
+    methods : tuple of str
+        Class-wise threshold families, or expected-harm families (their harm table
+        learned from the training configurations' even-numbered events, the price
+        certified on the others).
     eps : tuple of float
         Danger budgets.
     delta : float
@@ -320,20 +316,21 @@ def certified_points(
         # other half
         learns = inner["event_id"].to_numpy() % 2 == 0
         harm = encode_harm_table(harm_table(inner[learns], danger))
-        for method, (probability, evidence) in methods.items():
-            if is_expected_harm_family(method):
-                family = ExpectedHarmPolicy(decode_harm_table(harm), np.inf, probability, evidence)
+        for method in methods:
+            expected_harm = family(method).rule == "expected_harm"
+            if expected_harm:
+                neutral = family(method).policy(decode_harm_table(harm))
                 rows_used = ~learns
             else:
-                family = ThresholdPolicy(0.5, 0.5, probability, evidence)
+                neutral = family(method).policy()
                 rows_used = np.ones(len(inner), bool)
             # the evidence runs over every sample; the certificate over every tenth
-            scored = inner.assign(_score=family.score(inner))[rows_used]
+            scored = inner.assign(_score=neutral.score(inner))[rows_used]
             calibration = scored.iloc[::CALIBRATION_STRIDE]
-            available = optimal_available(family, held_out, danger)
+            available = optimal_available(neutral, held_out, danger)
             for e in eps:
-                if is_expected_harm_family(method):
-                    on_score = replace(family, probability="_score", evidence=False)
+                if expected_harm:
+                    on_score = replace(neutral, probability="_score", evidence=False)
                     price = certify_price(calibration, danger, on_score, e, delta)
                     certified = price is not None
                     point = {"t_low": np.nan, "t_high": np.nan, "harm_table": harm}

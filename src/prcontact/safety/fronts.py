@@ -4,40 +4,21 @@ A policy decides, per classified sample, to react (retraction for a predicted
 collision, structure opening of the most probable chain for a predicted clamping) or to
 fall back to zero-g. What a reaction does to a sample is fixed by the classifiers'
 predictions and the danger labels (:mod:`prcontact.safety.labels`): *optimal* (right
-class and chain), *dangerous* or *less dangerous*. A policy family only chooses which
-samples react; each parameter value gives a point (``R_danger``, ``R_opt``), and the
-non-dominated points are its front. Temperature scaling alone (``docs/sources.md``, how
-safety is measured) leaves a binary front unchanged (a self-check below), and what
-can move it:
+class and chain), *dangerous* or *less dangerous*. A policy family
+(:mod:`prcontact.safety.families`) only chooses which samples react; each parameter
+value gives a point (``R_danger``, ``R_opt``), and the non-dominated points are its
+front. Temperature scaling alone (``docs/sources.md``, how safety is measured) leaves a
+binary front unchanged (:func:`temperature_self_check`). The parameters:
 
-- ``baseline``: the paper's single threshold, react if ``max(p, 1 - p) > p_th``;
-- ``temperature``: the same on temperature-scaled probabilities (same front);
-- ``class_wise``: a low and a high threshold on ``p(clamping)``: a collision below
-  ``t_low``, a clamping above ``t_high``, the fallback between;
-- ``temporal`` and ``temporal_class_wise``: the same two families on the evidence of
-  the event so far (:func:`~prcontact.monitor.policy.running_evidence`) instead of the
-  current sample alone;
-- ``ensemble``, ``ensemble_class_wise``: on the mean probability of a deep ensemble;
-  ``ensemble_disagreement``: a single threshold on it, and the fallback also where the
-  members' standard deviation exceeds ``gate_level``; ``ensemble_temporal_class_wise``:
-  class-wise thresholds on the ensemble's evidence since detection;
-- ``familiarity_gate``: a single threshold, and the fallback for inputs unlike the
-  training data: ``unfamiliarity`` (the share of training samples with a higher
-  density under a Gaussian mixture of the standardised features) above ``gate_level``;
-- ``time_course``, ``time_course_ensemble`` and their ``_class_wise`` and
-  ``_temporal_class_wise`` variants: the same on the network that also sees the rates
-  of ``F_ext_hat`` and of the clamping angles and the pose features
-  (``CONTACT_INPUTS["time_course"]`` of :mod:`prcontact.monitor.networks`);
-- ``expected_harm`` and ``temporal_expected_harm``, and the same on the time-course
-  ensemble (``time_course_ensemble_``):
-  :class:`~prcontact.monitor.policy.ExpectedHarmPolicy`, the reaction of least expected
-  cost under the class and chain probabilities (the tick's, or the evidence since
-  detection), with the harm table learned from the same samples
-  (:func:`~prcontact.safety.expected_harm.harm_table`), over a grid of prices;
-- ``conformal``, ``time_course_ensemble_conformal`` (where the p-values of
-  :mod:`prcontact.safety.certify` are present): class-conditional conformal sets over a
-  grid of miscoverage levels, ``t_low`` holding the collision's and ``t_high`` the
-  clamping's.
+- single thresholds: ``p_th`` over :data:`THRESHOLDS` (``t_low = 1 - p_th``);
+- class-wise thresholds: every pair of ``t_low`` and ``t_high`` of that grid;
+- gates: the ensemble's disagreement at :data:`DISAGREEMENT_QUANTILES` of its standard
+  deviation, the unfamiliarity at :data:`UNFAMILIARITY_LEVELS`;
+- conformal sets: every pair of :data:`CONFORMAL_LEVELS`, ``t_low`` holding the
+  collision's and ``t_high`` the clamping's;
+- expected harm: the prices of :data:`~prcontact.safety.expected_harm.PRICES`, with the
+  harm table learned from the same samples
+  (:func:`~prcontact.safety.expected_harm.harm_table`).
 
 :mod:`prcontact.safety.decision` holds the same policies as objects, for one operating
 point at a time; :mod:`prcontact.safety.operating_points` tunes them on training
@@ -46,17 +27,13 @@ configurations, :mod:`prcontact.safety.per_contact` scores one decision per cont
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
-from prcontact.monitor.policy import (
-    P_CHAIN,
-    ExpectedHarmPolicy,
-    ThresholdPolicy,
-    least_cost_reactions,
-    running_evidence,
-)
+from prcontact.monitor.policy import P_CHAIN, least_cost_reactions, running_evidence
 from prcontact.safety.budgets import BUDGETS
 from prcontact.safety.expected_harm import (
     PRICES,
@@ -64,6 +41,7 @@ from prcontact.safety.expected_harm import (
     outcome_codes,
     reaction_outcome_matrix,
 )
+from prcontact.safety.families import FAMILIES, GATE_COLUMNS, Family
 from prcontact.safety.labels import judge, true_choice
 from prcontact.safety.sweep import decisions
 
@@ -76,8 +54,6 @@ CONFORMAL_LEVELS = (0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 
 # an answer
 THRESHOLDS = np.unique(np.concatenate([np.linspace(0.5, 0.99, 50), [0.995, 0.999, 0.9999, 1.0]]))
 OUTCOMES = ("optimal", "dangerous", "less_dangerous")
-# the probability sources beside the paper's network: column p_clamping_<source>
-SOURCES = ("ensemble", "time_course", "time_course_ensemble")
 
 
 def reaction_outcomes(
@@ -129,11 +105,10 @@ def _side_rates(p: np.ndarray, outcome: np.ndarray, thresholds: np.ndarray, uppe
 def policy_points(
     predictions: pd.DataFrame,
     danger: pd.DataFrame,
-    probability: str = "p_clamping",
     thresholds: np.ndarray = THRESHOLDS,
-    expected_harm: bool = True,
+    families: Iterable[Family] = FAMILIES,
 ) -> pd.DataFrame:
-    """Every operating point of every policy family (module docstring), per configuration
+    """Every operating point of the policy families (module docstring), per configuration
     and pooled.
 
     Parameters
@@ -142,12 +117,11 @@ def policy_points(
         Held-out predictions.
     danger : pandas.DataFrame
         A danger table.
-    probability : str
-        Column with ``p(clamping)`` for ``baseline`` and ``class_wise``.
     thresholds : numpy.ndarray
         Threshold values in [0.5, 1).
-    expected_harm : bool
-        Also the expected-harm families (a caller that tunes only thresholds skips them).
+    families : iterable of Family
+        The families to score, those of them whose columns the predictions have
+        (:meth:`~prcontact.safety.families.Family.available`); by default every one.
 
     Returns
     -------
@@ -161,73 +135,48 @@ def policy_points(
         optimal share).
     """
     preds = predictions.reset_index(drop=True)
-    # (method, probability column, family); the paper's source is ``probability``
-    specs = [
-        ("baseline", probability, "single"),
-        ("class_wise", probability, "two"),
-        ("temporal", f"{probability}_temporal", "single"),
-        ("temporal_class_wise", f"{probability}_temporal", "two"),
-    ]
-    evidence = {f"{probability}_temporal": probability}
-    if "p_clamping_temperature" in preds:
-        specs.insert(1, ("temperature", "p_clamping_temperature", "single"))
-    for source in SOURCES:
-        column = f"p_clamping_{source}"
-        if column not in preds:
-            continue
-        specs += [
-            (source, column, "single"),
-            (f"{source}_class_wise", column, "two"),
-            (f"{source}_temporal_class_wise", f"{column}_temporal", "two"),
-        ]
-        evidence[f"{column}_temporal"] = column
+    chosen = [f for f in families if f.available(preds)]
+    evidence = {f.column: f.probability for f in chosen if f.evidence}
     preds = preds.assign(
         **{
             k: running_evidence(preds[v], preds["event_id"], preds["t_since_detection"])
             for k, v in evidence.items()
         }
     )
-    gates = {}  # method -> (values, levels): react only where values <= level
-    if "p_clamping_ensemble" in preds:
-        specs.append(("ensemble_disagreement", "p_clamping_ensemble", "gated"))
-        std = preds["ensemble_std"].to_numpy()
-        levels = np.quantile(std, DISAGREEMENT_QUANTILES)
-        gates["ensemble_disagreement"] = (std, np.unique(np.append(levels, np.inf)))
-    if "unfamiliarity" in preds:
-        specs.append(("familiarity_gate", probability, "gated"))
-        gates["familiarity_gate"] = (
-            preds["unfamiliarity"].to_numpy(),
-            np.array(UNFAMILIARITY_LEVELS),
-        )
-    conformal = sorted(
-        c.removesuffix("_p_clamping") for c in preds if c.endswith("conformal_p_clamping")
-    )
-    harm_codes, true_optimal = (
-        _expected_harm_codes(preds, danger, probability) if expected_harm else ({}, None)
+    thresholded = [f for f in chosen if f.rule in ("threshold", "class_wise")]
+    gates = {f.name: _gate(f, preds) for f in thresholded if f.gate is not None}
+    harm_codes, true_optimal = _expected_harm_codes(
+        preds, danger, [f for f in chosen if f.rule == "expected_harm"]
     )
     configurations = preds["configuration"].astype(str).to_numpy()
     groups = {c: configurations == c for c in sorted(set(configurations))}
     groups["all"] = np.ones(len(preds), bool)
     outcomes = {
         column: reaction_outcomes(preds, danger, column)[list(OUTCOMES)].to_numpy()
-        for column in {spec[1] for spec in specs}
+        for column in {f.column for f in thresholded}
     }
     frames = []
     for config, mask in groups.items():
         n = max(int(mask.sum()), 1)
-        for method, column, family in specs:
-            o = outcomes[column][mask].astype(float)
-            available = o[:, 0].sum() / n  # the samples this column classifies right
-            p = preds.loc[mask, column].to_numpy()
-            high = _side_rates(p, o, thresholds, True)  # clamping decisions, by t_high
-            low = _side_rates(p, o, thresholds, False)  # collision decisions, by 1 - t_low
-            if family == "single":
+        for f in chosen:
+            if f.rule == "conformal":
+                frames.append(_conformal_points(f.name, config, preds[mask], danger, n))
+                continue
+            if f.rule == "expected_harm":
+                here = harm_codes[f.name][mask]
+                counts = np.stack([(here == k).sum(axis=0) for k in range(3)], axis=1)
+                # it may take any reaction: at most the samples whose true one is safe
+                available = true_optimal[mask].sum() / n
+                nan = np.full(len(PRICES), np.nan)
                 frames.append(
-                    _points(method, config, 1.0 - thresholds, thresholds, high + low, n, available)
+                    _points(f.name, config, nan, nan, counts, n, available, price=PRICES)
                 )
                 continue
-            if family == "gated":  # a single threshold, and the fallback past the gate
-                values, levels = gates[method]
+            o = outcomes[f.column][mask].astype(float)
+            available = o[:, 0].sum() / n  # the samples this column classifies right
+            p = preds.loc[mask, f.column].to_numpy()
+            if f.gate is not None:  # a single threshold, and the fallback past the gate
+                values, levels = gates[f.name]
                 here = values[mask]
                 for level in levels:
                     keep = here <= level
@@ -236,7 +185,7 @@ def policy_points(
                     )
                     frames.append(
                         _points(
-                            method,
+                            f.name,
                             config,
                             1.0 - thresholds,
                             thresholds,
@@ -247,19 +196,17 @@ def policy_points(
                         )
                     )
                 continue
+            high = _side_rates(p, o, thresholds, True)  # clamping decisions, by t_high
+            low = _side_rates(p, o, thresholds, False)  # collision decisions, by 1 - t_low
+            if f.rule == "threshold":
+                frames.append(
+                    _points(f.name, config, 1.0 - thresholds, thresholds, high + low, n, available)
+                )
+                continue
             counts = (low[:, None, :] + high[None, :, :]).reshape(-1, 3)
             t_low = np.repeat(1.0 - thresholds, len(thresholds))
             t_high = np.tile(thresholds, len(thresholds))
-            frames.append(_points(method, config, t_low, t_high, counts, n, available))
-        for prefix in conformal:
-            frames.append(_conformal_points(prefix, config, preds[mask], danger, n))
-        for method, codes in harm_codes.items():
-            here = codes[mask]
-            counts = np.stack([(here == k).sum(axis=0) for k in range(3)], axis=1)
-            # it may take any reaction: at most the samples whose true one is safe
-            available = true_optimal[mask].sum() / n
-            nan = np.full(len(PRICES), np.nan)
-            frames.append(_points(method, config, nan, nan, counts, n, available, price=PRICES))
+            frames.append(_points(f.name, config, t_low, t_high, counts, n, available))
     table = pd.concat(frames, ignore_index=True)
     per_config = table[table["configuration"] != "all"]
     worst = per_config.groupby(
@@ -275,28 +222,29 @@ def policy_points(
     return pd.concat([table, worst[table.columns]], ignore_index=True)
 
 
-def _expected_harm_codes(preds, danger, probability) -> tuple[dict, np.ndarray]:
+def _gate(f: Family, preds: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """A gated family's values and levels: it reacts only where values <= level."""
+    values = preds[GATE_COLUMNS[f.gate]].to_numpy()
+    if f.gate == "disagreement":
+        levels = np.quantile(values, DISAGREEMENT_QUANTILES)
+        return values, np.unique(np.append(levels, np.inf))
+    return values, np.array(UNFAMILIARITY_LEVELS)
+
+
+def _expected_harm_codes(preds, danger, families: list[Family]) -> tuple[dict, np.ndarray | None]:
     """Per expected-harm family, the outcome codes at every price of the grid, with the
     harm table of these samples (in hindsight, as the fronts are); and whether each
-    sample's true reaction is optimal. On the paper's network and on the monitor's (the
-    time-course ensemble): the two ends of the ladder."""
-    sources = [("", probability)]
-    if "p_clamping_time_course_ensemble" in preds:
-        sources.append(("time_course_ensemble_", "p_clamping_time_course_ensemble"))
+    sample's true reaction is optimal."""
+    if not families:
+        return {}, None
     harm = harm_table(preds, danger)
     outcomes = reaction_outcome_matrix(preds, danger)
     p_chain = preds[list(P_CHAIN)].to_numpy(dtype=float)
     found = {}
-    for prefix, column in sources:
-        # the evidence since detection of every source is a column of preds by now
-        for name, score in (
-            ("expected_harm", column),
-            ("temporal_expected_harm", f"{column}_temporal"),
-        ):
-            chosen = least_cost_reactions(
-                preds[score].to_numpy(dtype=float), p_chain, harm, PRICES
-            )
-            found[f"{prefix}{name}"] = outcome_codes(outcomes, chosen)
+    for f in families:
+        # the evidence since detection of every family's source is a column of preds
+        chosen = least_cost_reactions(preds[f.column].to_numpy(dtype=float), p_chain, harm, PRICES)
+        found[f.name] = outcome_codes(outcomes, chosen)
     return found, outcomes[np.arange(len(preds)), true_choice(preds), 0]
 
 
@@ -419,6 +367,38 @@ def exact_threshold_front(confidence: np.ndarray, outcomes: pd.DataFrame) -> np.
     return front(points)[["R_danger", "R_opt"]].to_numpy()
 
 
+def temperature_self_check(predictions: pd.DataFrame, danger: pd.DataFrame) -> dict:
+    """Largest gap between each configuration's single-threshold fronts before and after
+    temperature scaling (zero up to rounding: a monotone rescaling cannot move them).
+
+    Parameters
+    ----------
+    predictions : pandas.DataFrame
+        Held-out predictions with ``p_clamping`` and ``p_clamping_temperature``.
+    danger : pandas.DataFrame
+        A danger table.
+
+    Returns
+    -------
+    dict
+        Per configuration: the largest ``|R_opt|`` gap between the two fronts at the same
+        ``R_danger`` and the number of front points.
+    """
+    out = {}
+    predictions = predictions.reset_index(drop=True)
+    outcomes = reaction_outcomes(predictions, danger)
+    for config, group in predictions.groupby("configuration"):
+        o = outcomes.loc[group.index]
+        fronts = [
+            exact_threshold_front(np.maximum(group[c], 1.0 - group[c]).to_numpy(), o)
+            for c in ("p_clamping", "p_clamping_temperature")
+        ]
+        a, b = fronts
+        gap = np.abs(np.interp(b[:, 0], a[:, 0], a[:, 1]) - b[:, 1]).max()
+        out[str(config)] = {"max_gap": float(gap), "points": [len(a), len(b)]}
+    return out
+
+
 def best_at(points: pd.DataFrame, eps: float) -> pd.Series | None:
     """The point with the most optimal reactions among those with ``R_danger <= eps``.
 
@@ -475,106 +455,3 @@ def comparison(points: pd.DataFrame, eps: tuple[float, ...] = BUDGETS) -> pd.Dat
                 }
             )
     return pd.DataFrame(rows)
-
-
-def threshold_policy(method: str, probability: str = "p_clamping") -> ThresholdPolicy:
-    """The :class:`ThresholdPolicy` of a threshold family's name, at neutral thresholds.
-
-    Parameters
-    ----------
-    method : str
-        ``baseline``, ``class_wise``, ``temporal``, ``temporal_class_wise``, or one of
-        the sources ``ensemble``, ``time_course``, ``time_course_ensemble`` alone or with
-        ``_class_wise`` or ``_temporal_class_wise``.
-    probability : str
-        The paper source's column.
-
-    Returns
-    -------
-    ThresholdPolicy
-        With ``t_low = t_high = 0.5``; ``dataclasses.replace`` sets the thresholds.
-    """
-    evidence = "temporal" in method
-    source = method.removesuffix("_class_wise").removesuffix("_temporal")
-    if source in ("baseline", "class_wise", "temporal"):
-        column = probability
-    elif source in SOURCES:
-        column = f"p_clamping_{source}"
-    else:
-        raise ValueError(f"{method!r} is not a threshold family")
-    return ThresholdPolicy(0.5, 0.5, column, evidence)
-
-
-def expected_harm_family(
-    method: str, harm: np.ndarray, probability: str = "p_clamping"
-) -> ExpectedHarmPolicy:
-    """The :class:`ExpectedHarmPolicy` of an expected-harm family's name, never reacting.
-
-    Parameters
-    ----------
-    method : str
-        ``expected_harm``, ``temporal_expected_harm``, or either after a source's name
-        (``ensemble_``, ``time_course_``, ``time_course_ensemble_``).
-    harm : numpy.ndarray
-        Its harm table.
-    probability : str
-        The paper source's column.
-
-    Returns
-    -------
-    ExpectedHarmPolicy
-        With ``price = inf``; ``dataclasses.replace`` sets the price.
-    """
-    stem = method.removesuffix("expected_harm")
-    if stem == method:
-        raise ValueError(f"{method!r} is not an expected-harm family")
-    stem = stem.removesuffix("_")
-    evidence = stem.endswith("temporal")
-    source = stem.removesuffix("temporal").removesuffix("_")
-    if source == "":
-        column = probability
-    elif source in SOURCES:
-        column = f"p_clamping_{source}"
-    else:
-        raise ValueError(f"{method!r} is not an expected-harm family")
-    return ExpectedHarmPolicy(harm, np.inf, column, evidence)
-
-
-def is_expected_harm_family(method: str) -> bool:
-    """Whether ``method`` names a family of :func:`expected_harm_family`.
-
-    Parameters
-    ----------
-    method : str
-        A method name.
-
-    Returns
-    -------
-    bool
-        True for the expected-harm families.
-    """
-    try:
-        expected_harm_family(method, np.zeros((4, 4)))
-    except ValueError:
-        return False
-    return True
-
-
-def is_threshold_family(method: str) -> bool:
-    """Whether ``method`` names a family of :func:`threshold_policy`.
-
-    Parameters
-    ----------
-    method : str
-        A method name.
-
-    Returns
-    -------
-    bool
-        True for the threshold families.
-    """
-    try:
-        threshold_policy(method)
-    except ValueError:
-        return False
-    return True

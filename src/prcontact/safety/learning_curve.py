@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.safety.decision import SequentialPolicy, decision_outcomes
-from prcontact.safety.fronts import threshold_policy
+from prcontact.safety.families import family
 from prcontact.safety.operating_points import tuned_operating_points
 
 # the deployable family of the curve: the time-course network, class-wise on the evidence
@@ -37,18 +37,17 @@ def _per_event(predictions, inner, dangers, eps, deadline):
     """Each held-out contact's outcomes under the tuned policy, and its samples' counts
     of right and wrong classifications."""
     policy_of = {}
-    column = threshold_policy(METHOD).probability
+    column = family(METHOD).probability
     tuned = tuned_operating_points(
         inner.drop(columns=list(_CURVE_COLUMNS)),
         predictions,
         dangers["simulated"],
         (eps,),
         (METHOD,),
-        column,
     )
     for _, row in tuned[~tuned["configuration"].isin(["all", "worst"])].iterrows():
         policy_of[row["configuration"]] = replace(
-            threshold_policy(METHOD), t_low=row["t_low"], t_high=row["t_high"]
+            family(METHOD).policy(), t_low=row["t_low"], t_high=row["t_high"]
         )
     frames = []
     for unit, held_out in predictions.groupby("configuration", sort=True):

@@ -20,16 +20,8 @@ from prcontact.safety.expected_harm import (
     encode_harm_table,
     harm_table,
 )
-from prcontact.safety.fronts import (
-    BUDGETS,
-    best_at,
-    expected_harm_family,
-    is_expected_harm_family,
-    is_threshold_family,
-    policy_points,
-    reaction_outcomes,
-    threshold_policy,
-)
+from prcontact.safety.families import FAMILIES, family
+from prcontact.safety.fronts import BUDGETS, best_at, policy_points, reaction_outcomes
 from prcontact.safety.per_contact import oracle_summary
 from prcontact.safety.sweep import decisions
 
@@ -40,7 +32,8 @@ def operating_policy(method: str, point: Mapping) -> Policy:
     Parameters
     ----------
     method : str
-        A threshold or expected-harm family.
+        A family with a policy object
+        (:attr:`~prcontact.safety.families.Family.has_policy`).
     point : mapping
         ``t_low`` and ``t_high``; for an expected-harm family ``price`` and
         ``harm_table`` (:func:`~prcontact.safety.expected_harm.encode_harm_table`).
@@ -50,10 +43,11 @@ def operating_policy(method: str, point: Mapping) -> Policy:
     Policy
         Ready for ``predict_action`` or the monitor.
     """
-    if is_expected_harm_family(method):
-        family = expected_harm_family(method, decode_harm_table(point["harm_table"]))
-        return replace(family, price=float(point["price"]))
-    return replace(threshold_policy(method), t_low=point["t_low"], t_high=point["t_high"])
+    of = family(method)
+    if of.rule == "expected_harm":
+        policy = of.policy(decode_harm_table(point["harm_table"]))
+        return replace(policy, price=float(point["price"]))
+    return replace(of.policy(), t_low=point["t_low"], t_high=point["t_high"])
 
 
 def optimal_available(policy: Policy, X: pd.DataFrame, danger) -> float:
@@ -172,7 +166,6 @@ def tuned_operating_points(
     danger: pd.DataFrame,
     eps: tuple[float, ...] = BUDGETS,
     methods: tuple[str, ...] | None = None,
-    probability: str = "p_clamping",
 ) -> pd.DataFrame:
     """Operating points chosen on the training configurations, scored on the held-out one.
 
@@ -196,10 +189,8 @@ def tuned_operating_points(
     eps : tuple of float
         Danger budgets.
     methods : tuple of str, optional
-        Threshold and expected-harm families to tune; by default every one the inner
+        Families with a policy object to tune; by default every one the inner
         predictions have.
-    probability : str
-        The paper network's column (:func:`~prcontact.safety.fronts.policy_points`).
 
     Returns
     -------
@@ -208,6 +199,10 @@ def tuned_operating_points(
         ``t_low``, ``t_high``, ``price``, ``harm_table``, ``R_opt``, ``R_danger``,
         ``R_ldanger``, ``R_fb``, ``R_kept``, ``samples``, ``held``.
     """
+    if methods is None:
+        families = tuple(f for f in FAMILIES if f.has_policy)
+    else:
+        families = tuple(family(m) for m in methods)
     rows = []
     for outer, inner in inner_predictions.groupby("outer"):
         if "pose_configuration" in inner:
@@ -215,20 +210,12 @@ def tuned_operating_points(
             # block of them: a few confident errors at one pose are what breaks it at
             # poses never recorded
             inner = inner.assign(configuration=inner["pose_configuration"])
-        harm_families = methods is None or any(is_expected_harm_family(m) for m in methods)
-        chosen_on = policy_points(
-            inner.drop(columns="outer"), danger, probability, expected_harm=harm_families
-        )
+        chosen_on = policy_points(inner.drop(columns="outer"), danger, families=families)
         chosen_on = chosen_on[chosen_on["configuration"] == "worst"]
         held_out = predictions[predictions["configuration"] == outer]
-        found = [
-            m
-            for m in chosen_on["method"].unique()
-            if is_threshold_family(m) or is_expected_harm_family(m)
-        ]
         # what the training samples say each reaction does to each class
         harm = encode_harm_table(harm_table(inner, danger))
-        for method in methods or found:
+        for method in methods or chosen_on["method"].unique():
             available = None  # the family's, whatever its parameters: once
             for e in eps:
                 best = best_at(chosen_on[chosen_on["method"] == method], e)
@@ -236,7 +223,7 @@ def tuned_operating_points(
                 point = {"t_low": 0.0, "t_high": 1.0, "price": np.inf, "harm_table": harm}
                 if best is not None:
                     point.update(t_low=best["t_low"], t_high=best["t_high"], price=best["price"])
-                if is_expected_harm_family(method):
+                if family(method).rule == "expected_harm":
                     point.update(t_low=np.nan, t_high=np.nan)
                 else:
                     point.update(price=np.nan, harm_table="")
