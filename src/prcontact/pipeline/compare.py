@@ -20,7 +20,7 @@ runs them with ``--analyses``), every policy family's analysis (``points``,
                         certified on the training configurations: did the bound hold?
     sequential.parquet  the tuned and the certified points (``point``) as one decision
                         per contact within the deadline: outcomes per contact and the
-                        decision latency
+                        decision latency (prcontact.safety.ladder, as the next two)
     ratios.parquet      the paper's ratios (DFCR, LDFCR, SFR per group) of the baseline
                         at p_th = 0.5 / 0.75 / 0.99 and of the best tuned method
     ladder.parquet      what each ingredient buys: R_opt at R_danger <= 0.5 % in the
@@ -51,6 +51,10 @@ runs them with ``--analyses``), every policy family's analysis (``points``,
     expected_harm.json  the harm table of the monitor's expected-harm policy and its
                         recommended price
     fronts.png, .svg    R_opt against R_danger of the families, pooled and worst
+                        (prcontact.report.fronts_figure)
+
+The analysis is in :mod:`prcontact.safety` and the figure in :mod:`prcontact.report`;
+this module runs the tasks in parallel and writes what they return.
 """
 
 from __future__ import annotations

@@ -143,12 +143,13 @@ class Family:
         return ThresholdPolicy(0.5, 0.5, self.probability, self.evidence)
 
 
-def _on_source(source: Source, prefix: str) -> tuple[Family, ...]:
-    """A source's single, class-wise and class-wise-on-the-evidence families."""
+def _on_source(source: Source) -> tuple[Family, ...]:
+    """A source's single, class-wise and class-wise-on-the-evidence families, named by
+    it."""
     return (
-        Family(f"{prefix}", source, "threshold"),
-        Family(f"{prefix}_class_wise", source, "class_wise"),
-        Family(f"{prefix}_temporal_class_wise", source, "class_wise", evidence=True),
+        Family(source, source, "threshold"),
+        Family(f"{source}_class_wise", source, "class_wise"),
+        Family(f"{source}_temporal_class_wise", source, "class_wise", evidence=True),
     )
 
 
@@ -159,9 +160,9 @@ FAMILIES: tuple[Family, ...] = (
     Family("class_wise", "paper", "class_wise"),
     Family("temporal", "paper", "threshold", evidence=True),
     Family("temporal_class_wise", "paper", "class_wise", evidence=True),
-    *_on_source("ensemble", "ensemble"),
-    *_on_source("time_course", "time_course"),
-    *_on_source("time_course_ensemble", "time_course_ensemble"),
+    *_on_source("ensemble"),
+    *_on_source("time_course"),
+    *_on_source("time_course_ensemble"),
     Family("ensemble_disagreement", "ensemble", "threshold", gate="disagreement"),
     Family("familiarity_gate", "paper", "threshold", gate="unfamiliarity"),
     Family("conformal", "paper", "conformal"),
