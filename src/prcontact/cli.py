@@ -41,6 +41,8 @@ dataset_app = typer.Typer(add_completion=False, help="Inspect a contact dataset.
 app.add_typer(dataset_app, name="dataset")
 monitor_app = typer.Typer(add_completion=False, help="The 1 kHz contact monitor.")
 app.add_typer(monitor_app, name="monitor")
+bench_app = typer.Typer(add_completion=False, help="The simulated bench as a robot.")
+app.add_typer(bench_app, name="bench")
 
 
 def _show_help_without_subcommand(ctx: typer.Context) -> None:
@@ -53,6 +55,7 @@ app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 robot_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 dataset_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 monitor_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
+bench_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 
 ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parameter file (TOML).")]
 MonitorConfigOption = Annotated[Path, typer.Option(help="Monitor configuration (with --monitor).")]
@@ -508,6 +511,176 @@ def compare(
     typer.echo(f"written to {out}")
 
 
+def _joint_mapping(topic: str, active: str, passive: str, imu_topic: str):
+    from prcontact.monitor.replay import JointMapping
+
+    names = {}
+    for option, value in (("--active-joints", active), ("--passive-joints", passive)):
+        names[option] = tuple(n.strip() for n in value.split(","))
+        if len(names[option]) != 3 or not all(names[option]):
+            raise ConfigError(f"{option} needs three joint names, got {value!r}")
+    return JointMapping(topic, names["--active-joints"], names["--passive-joints"], imu_topic)
+
+
+TopicOption = Annotated[str, typer.Option("--topic", help="The robot's JointState topic.")]
+ActiveJointsOption = Annotated[
+    str, typer.Option(help="Names of the three active joints, comma-separated.")
+]
+PassiveJointsOption = Annotated[
+    str, typer.Option(help="Names of the three passive joints, comma-separated.")
+]
+ImuTopicOption = Annotated[str, typer.Option(help="The platform IMU's sensor_msgs/msg/Imu topic.")]
+DomainOption = Annotated[int, typer.Option(help="DDS domain (ROS_DOMAIN_ID).")]
+DdsConfigOption = Annotated[
+    Path | None,
+    typer.Option(help="Cyclone DDS configuration file (default: this machine's loopback only)."),
+]
+
+
+@monitor_app.command("live")
+def monitor_live(
+    models: Annotated[Path, typer.Option(help="Models directory (prcontact train --out).")] = (
+        Path("results/models")
+    ),
+    config: Annotated[Path, typer.Option(help="Monitor configuration.")] = DEFAULT_MONITOR,
+    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
+        DEFAULT_ROBOT
+    ),
+    stack: Annotated[Path, typer.Option(help="The stack's settings.")] = DEFAULT_STACK,
+    scenario: Annotated[
+        Path | None,
+        typer.Option(
+            help="Run a bench scenario's motion (its goal, speed, stiffness; the stack of "
+            "--bench), as prcontact bench serve simulates it."
+        ),
+    ] = None,
+    bench: Annotated[Path, typer.Option(help="Bench configuration (with --scenario).")] = (
+        DEFAULT_BENCH
+    ),
+    domain: DomainOption = 0,
+    dds_config: DdsConfigOption = None,
+    topic: TopicOption = "/joint_states",
+    active_joints: ActiveJointsOption = "qa_1,qa_2,qa_3",
+    passive_joints: PassiveJointsOption = "qp_1,qp_2,qp_3",
+    imu_topic: ImuTopicOption = "/imu",
+    max_gap_ms: Annotated[
+        float,
+        typer.Option(
+            help="The watchdog: longest time between two measurements (ms); 0: not checked "
+            "(a bench in lockstep)."
+        ),
+    ] = 3.0,
+    record: Annotated[
+        Path | None,
+        typer.Option(help="Record the session as a ROS 2 bag (.mcap), its decisions beside it."),
+    ] = None,
+    ticks: Annotated[int | None, typer.Option(help="Stop after this many measurements.")] = None,
+    idle: Annotated[
+        float | None, typer.Option(help="Stop after this long without a measurement (s).")
+    ] = None,
+) -> None:
+    """Run the contact monitor live on a robot's ROS 2 topics over DDS.
+
+    It answers each sensor_msgs/msg/JointState with the motor torque command
+    (/joint_commands) and its decision (/contact_monitor/decision); a measurement that is
+    late, out of order or malformed latches the zero-g fallback with its reason.
+    """
+    from prcontact.control.config import load_stack
+    from prcontact.monitor.config import load_monitor_config, require_model_files
+    from prcontact.monitor.live import LiveMonitor
+    from prcontact.monitor.monitor import ContactMonitor
+    from prcontact.monitor.ros2 import Node
+
+    mapping = _joint_mapping(topic, active_joints, passive_joints, imu_topic)
+    monitor_config = load_monitor_config(config)
+    require_model_files(models, monitor_config)
+    params = load_robot(robot, "model")
+    robot_stack = None
+    if scenario is not None:
+        from prcontact.sim.bench import scenario_stack
+        from prcontact.sim.config import load_bench
+        from prcontact.sim.scenario import load_scenario
+
+        robot_stack = scenario_stack(load_scenario(scenario)[0], params, load_bench(bench))
+    stack_config = robot_stack.config if robot_stack is not None else load_stack(stack)
+    monitor = ContactMonitor.from_files(params, stack_config, models, monitor_config, robot_stack)
+    node = Node(domain, dds_config)
+    gap = max_gap_ms / 1e3 if max_gap_ms > 0 else None
+    live = LiveMonitor(monitor, node, mapping, gap, record)
+    typer.echo(f"monitor live on DDS domain {domain}: {topic} -> /joint_commands", err=True)
+    try:
+        log = live.run(ticks, idle)
+    except KeyboardInterrupt:
+        log = live.log
+    finally:
+        live.close()
+    columns = log.columns()
+    decided = np.flatnonzero(columns["action"] != 0)
+    typer.echo(f"{log.n} measurements answered")
+    if len(decided):
+        k = decided[0]
+        detail = columns["detail"][k]
+        typer.echo(
+            f"first decision: {columns['action_name'][k]} ({columns['reason_name'][k]}) at "
+            f"{columns['t'][k]:.3f} s" + (f": {detail}" if detail else "")
+        )
+    if record is not None:
+        typer.echo(f"recorded {record} and {record.stem}_decisions.parquet")
+
+
+@bench_app.command("serve")
+def bench_serve(
+    scenario: Annotated[
+        Path, typer.Argument(help="Scenario file (TOML), see configs/scenarios/.")
+    ] = DEFAULT_SCENARIO,
+    robot: Annotated[Path, typer.Option(help="Robot file with model and plant sets.")] = (
+        DEFAULT_ROBOT
+    ),
+    bench: Annotated[Path, typer.Option(help="Bench and stack configuration.")] = DEFAULT_BENCH,
+    paced: Annotated[
+        bool,
+        typer.Option(
+            "--paced/--lockstep",
+            help="Wall-clock 1 kHz (a late command is not waited for), or each tick waits "
+            "for its command (deterministic).",
+        ),
+    ] = False,
+    domain: DomainOption = 0,
+    dds_config: DdsConfigOption = None,
+    ticks: Annotated[int | None, typer.Option(help="Ticks to run (default: the scenario's).")] = (
+        None
+    ),
+    wait: Annotated[
+        float, typer.Option(help="Seconds to wait for the monitor, and lockstep for a command.")
+    ] = 30.0,
+) -> None:
+    """Run the MuJoCo bench as a robot on DDS: sensor_msgs/msg/JointState and Imu out at
+    each tick, torque commands (/joint_commands) in."""
+    from prcontact.monitor.ros2 import Node
+    from prcontact.sim.bench import ClosedLoop
+    from prcontact.sim.config import load_bench
+    from prcontact.sim.scenario import load_scenario
+    from prcontact.sim.serve import BenchServer
+
+    sets = _bench_sets(robot)
+    loop = ClosedLoop(load_scenario(scenario)[0], sets["model"], sets["plant"], load_bench(bench))
+    server = BenchServer(loop, Node(domain, dds_config), paced=paced, wait=wait)
+    mode = "paced" if paced else "lockstep"
+    typer.echo(f"bench serve ({mode}) on DDS domain {domain}: waiting for a monitor", err=True)
+    server.wait_for_monitor(wait)
+    result = server.run(ticks)
+    latency = result.latency[np.isfinite(result.latency)] * 1e6
+    typer.echo(f"{result.ticks} ticks ({mode}), {result.missed} missed periods")
+    if len(latency):
+        p50, p99 = np.percentile(latency, [50, 99])
+        typer.echo(
+            f"measurement to command: p50 {p50:.0f} us, p99 {p99:.0f} us, max "
+            f"{latency.max():.0f} us"
+        )
+    if result.fallback:
+        typer.echo(f"fallback: {result.fallback}")
+
+
 @monitor_app.command("replay")
 def monitor_replay(
     log: Annotated[Path, typer.Argument(help="A 1 kHz log (.parquet) or a ROS 2 bag (.mcap).")],
@@ -542,26 +715,19 @@ def monitor_replay(
     from prcontact.monitor.config import load_monitor_config, require_model_files
     from prcontact.monitor.monitor import ContactMonitor
     from prcontact.monitor.replay import (
-        JointMapping,
+        WatchdogFault,
         measurements,
         read_decisions,
         replay,
         same_decisions,
     )
 
-    names = {}
-    for option, value in (
-        ("--active-joints", active_joints),
-        ("--passive-joints", passive_joints),
-    ):
-        names[option] = tuple(n.strip() for n in value.split(","))
-        if len(names[option]) != 3 or not all(names[option]):
-            raise ConfigError(f"{option} needs three joint names, got {value!r}")
-    mapping = JointMapping(topic, names["--active-joints"], names["--passive-joints"], imu_topic)
+    mapping = _joint_mapping(topic, active_joints, passive_joints, imu_topic)
     stream = measurements(log, mapping)  # the log first: the error a user meets first
     first = next(iter(stream), None)
     stack_config = load_stack(stack)
-    if first is not None and first.imu is None and stack_config.observer.kind == "imu":
+    measured = first is not None and not isinstance(first, WatchdogFault)
+    if measured and first.imu is None and stack_config.observer.kind == "imu":
         raise ConfigError(
             f"{log}: the log has no IMU samples (imu_a_x, imu_a_y, imu_omega), and the "
             f"stack of {stack} estimates the wrench with the IMU ([observer] kind = "

@@ -369,6 +369,25 @@ class ContactMonitor:
         except Exception as e:  # fail safe: whatever went wrong, zero-g with a reason
             return self._enter_fault(MonitorReason.INTERNAL_ERROR, f"{type(e).__name__}: {e}")
 
+    def fail(self, reason: MonitorReason, detail: str) -> Decision:
+        """Latch a fault found outside the tick (a live watchdog: a measurement that came
+        late, out of order or malformed): the zero-g decision with its reason, as a bad
+        tick gives.
+
+        Parameters
+        ----------
+        reason : MonitorReason
+            One of :data:`FAULTS`.
+        detail : str
+            What went wrong.
+
+        Returns
+        -------
+        Decision
+            The monitor's buffer.
+        """
+        return self._enter_fault(reason, detail)
+
     # --- the tick ------------------------------------------------------------------------
 
     def _step(self, m: Measurement) -> Decision:

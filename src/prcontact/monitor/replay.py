@@ -35,6 +35,27 @@ AXES = ("x", "y", "phi")
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first bytes of every MCAP file (its specification)
 
+WATCHDOG_TOPIC = "/contact_monitor/watchdog"
+"""The ``diagnostic_msgs/msg/DiagnosticStatus`` topic of a live session's watchdog: a
+measurement it refused (late, out of order, malformed), with the reason it latched."""
+
+
+@dataclass(frozen=True)
+class WatchdogFault:
+    """A live watchdog's verdict in a recorded session: in the stream where the refused
+    measurement was, the monitor latches it (:meth:`ContactMonitor.fail`).
+
+    Parameters
+    ----------
+    reason : MonitorReason
+        The fault.
+    detail : str
+        What the watchdog saw.
+    """
+
+    reason: MonitorReason
+    detail: str
+
 
 class ReplayError(PrcontactError, ValueError):
     """A log or bag cannot be replayed (missing columns, topics or joints)."""
@@ -254,8 +275,9 @@ def mcap_measurements(
 
     Yields
     ------
-    Measurement
-        One per message, in log-time order.
+    Measurement or WatchdogFault
+        One per message, in log-time order (a :class:`WatchdogFault` where a live
+        session's watchdog refused a measurement).
 
     Raises
     ------
@@ -270,8 +292,13 @@ def mcap_measurements(
     index = None
     ns0 = None
     imu = None
-    for message in read_ros2_messages(str(path), topics=[mapping.topic, mapping.imu_topic]):
+    topics = [mapping.topic, mapping.imu_topic, WATCHDOG_TOPIC]
+    for message in read_ros2_messages(str(path), topics=topics):
         msg = message.ros_msg
+        if message.channel.topic == WATCHDOG_TOPIC:
+            values = {kv.key: kv.value for kv in msg.values}
+            yield WatchdogFault(MonitorReason[values["reason"]], msg.message)
+            continue
         if message.channel.topic == mapping.imu_topic:
             a, w = msg.linear_acceleration, msg.angular_velocity
             imu = np.array([a.x, a.y, w.z], dtype=float)
@@ -351,7 +378,7 @@ def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> DecisionLo
     ----------
     monitor : ContactMonitor
         A monitor (it is reset first).
-    stream : iterable of Measurement
+    stream : iterable of Measurement or WatchdogFault
         The ticks.
 
     Returns
@@ -362,7 +389,10 @@ def replay(monitor: ContactMonitor, stream: Iterable[Measurement]) -> DecisionLo
     monitor.reset()
     log = DecisionLog()
     for m in stream:
-        log.record(monitor.step(m))
+        if isinstance(m, WatchdogFault):
+            log.record(monitor.fail(m.reason, m.detail))
+        else:
+            log.record(monitor.step(m))
     return log
 
 

@@ -365,6 +365,35 @@ class FirstDecision:
     evidence: float
 
 
+def scenario_stack(
+    scenario: Scenario, model_params: RobotParameters, bench: BenchConfig
+) -> RobotStack:
+    """The robot-side stack of a scenario: the bench's, with the scenario's stiffness,
+    moving to its goal (what the closed loop runs, and a live monitor beside the bench).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Motion and stiffness.
+    model_params : RobotParameters
+        What the stack uses (the ``model`` set).
+    bench : BenchConfig
+        The stack's configuration.
+
+    Returns
+    -------
+    RobotStack
+        The stack, its motion planned.
+    """
+    stiffness = tuple(scenario.stiffness)
+    stack_config = replace(
+        bench.stack, impedance=replace(bench.stack.impedance, stiffness=stiffness)
+    )
+    stack = RobotStack(model_params, stack_config)
+    stack.move_to(np.array(scenario.goal), scenario.motion_limits(stack_config.motion))
+    return stack
+
+
 class ClosedLoop:
     """Plant and stack of one scenario, stepped one tick at a time; forkable.
 
@@ -421,14 +450,9 @@ class ClosedLoop:
             collision = scenario.contact.kind == "collision"
             self.iso_limit = spec.transient_limit if collision else spec.quasi_static_limit
         self.plant = Plant(plant_params, bench, humans, name=scenario.name, seed=scenario.seed)
-        stiffness = tuple(scenario.stiffness)
-        stack_config = replace(
-            bench.stack, impedance=replace(bench.stack.impedance, stiffness=stiffness)
-        )
-        self.stack = RobotStack(model_params, stack_config)
+        self.stack = scenario_stack(scenario, model_params, bench)
         self.plant.reset(np.array(scenario.start))
-        self.stack.move_to(np.array(scenario.goal), scenario.motion_limits(stack_config.motion))
-        self.n = round(scenario.duration / stack_config.dt)
+        self.n = round(scenario.duration / self.stack.config.dt)
         self.k = 0
         self.measurement: Measurement | None = None
         self.output: StackOutput | None = None
