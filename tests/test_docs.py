@@ -40,7 +40,7 @@ def public_callables() -> list[str]:
 NAMES = public_callables()
 CLI_COMMANDS = {
     command.callback
-    for typer_app in (cli.app, cli.robot_app, cli.dataset_app, cli.monitor_app)
+    for typer_app in (cli.app, cli.robot_app, cli.dataset_app, cli.monitor_app, cli.bench_app)
     for command in typer_app.registered_commands
 }
 

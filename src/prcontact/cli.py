@@ -655,7 +655,8 @@ def bench_serve(
     ] = 30.0,
 ) -> None:
     """Run the MuJoCo bench as a robot on DDS: sensor_msgs/msg/JointState and Imu out at
-    each tick, torque commands (/joint_commands) in."""
+    each tick, torque commands (/joint_commands) in.
+    """
     from prcontact.monitor.ros2 import Node
     from prcontact.sim.bench import ClosedLoop
     from prcontact.sim.config import load_bench

@@ -21,6 +21,7 @@ decisions.
 
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,13 +82,30 @@ class Watchdog:
         self._rows: list[int] = []
 
     def deadline(self) -> int | None:
-        """When the next message is due at the latest (monotonic ns), None if unarmed."""
+        """When the next message is due at the latest.
+
+        Returns
+        -------
+        int or None
+            Monotonic ns; None before the first message or without a gap to check.
+        """
         if self.max_gap_ns is None or self.last_arrival is None:
             return None
         return self.last_arrival + self.max_gap_ns
 
     def silence(self, now: int) -> Refusal:
-        """The verdict when no message came by the deadline."""
+        """The verdict when no message came by the deadline.
+
+        Parameters
+        ----------
+        now : int
+            Monotonic ns.
+
+        Returns
+        -------
+        Refusal
+            The fault.
+        """
         return Refusal(
             MonitorReason.TIMING,
             f"no measurement for {(now - self.last_arrival) / 1e6:.3f} ms (at most "
@@ -183,7 +201,15 @@ class SessionRecorder:
             self._channels[cls] = self._writer.register_channel(topic, "cdr", schema)
 
     def write(self, msg, stamp: int) -> None:
-        """Append a message (stamp: its header's, ns; logged now)."""
+        """Append a message, logged now.
+
+        Parameters
+        ----------
+        msg : JointState or Imu or DiagnosticStatus
+            The message.
+        stamp : int
+            Its stamp (ns), the record's publish time.
+        """
         self._logged = max(time.time_ns(), self._logged + 1)
         self._writer.add_message(self._channels[type(msg)], self._logged, msg.serialize(), stamp)
 
@@ -262,6 +288,17 @@ class LiveMonitor:
         """
         idle_ns = None if idle is None else round(idle * 1e9)
         self._started = time.monotonic_ns()
+        collecting = gc.isenabled()
+        gc.freeze()  # no collector pause in a period (refcounting frees each tick's samples)
+        gc.disable()
+        try:
+            self._serve(ticks, idle_ns)
+        finally:
+            if collecting:
+                gc.enable()
+        return self.log
+
+    def _serve(self, ticks: int | None, idle_ns: int | None) -> None:
         while ticks is None or self.ticks < ticks:
             now = time.monotonic_ns()
             due = self.watchdog.deadline()
@@ -276,7 +313,6 @@ class LiveMonitor:
                 self.watchdog.max_gap_ns = None  # latched: nothing more to watch for
             elif (end := self._idle_end(idle_ns)) is not None and now >= end:
                 break
-        return self.log
 
     def _idle_end(self, idle_ns: int | None) -> int | None:
         last = self.watchdog.last_arrival

@@ -148,6 +148,18 @@ def _plain_cdr(cls):
     binding_serialize, binding_deserialize = cls.serialize, cls.deserialize.__func__
 
     def serialize(self, buffer=None, endianness=None, use_version_2=None) -> bytes:
+        """The sample in plain CDR with its encapsulation header.
+
+        Parameters
+        ----------
+        buffer, endianness, use_version_2
+            As the binding's ``serialize``; any of them set: its own encoder.
+
+        Returns
+        -------
+        bytes
+            The sample.
+        """
         if buffer is not None or endianness is not None or use_version_2:
             return binding_serialize(self, buffer, endianness, use_version_2)
         buf = bytearray(_CDR_LE)
@@ -155,6 +167,8 @@ def _plain_cdr(cls):
         return bytes(buf)
 
     def deserialize(klass, data: bytes, has_header: bool = True, use_version_2=None):
+        """A sample from plain CDR with its encapsulation header (the binding's own
+        decoder for any other encoding)."""
         if not has_header or use_version_2 or bytes(data[:2]) != _CDR_LE[:2]:
             return binding_deserialize(klass, data, has_header, use_version_2)
         return _read(bytes(data), 4, ("struct", klass))[0]
@@ -164,12 +178,12 @@ def _plain_cdr(cls):
     return cls
 
 
-def ros_name(cls) -> str:
+def ros_name(message_type) -> str:
     """A type's ROS 2 name from its IDL name (``sensor_msgs/msg/JointState``).
 
     Parameters
     ----------
-    cls : type
+    message_type : type
         One of this module's message types.
 
     Returns
@@ -177,17 +191,17 @@ def ros_name(cls) -> str:
     str
         The name.
     """
-    package, msg, _, name = cls.__idl_typename__.split("::")
+    package, msg, _, name = message_type.__idl_typename__.split("::")
     return f"{package}/{msg}/{name.rstrip('_')}"
 
 
-def message_definition(cls) -> str:
+def message_definition(message_type) -> str:
     """The ``ros2msg`` definition of a type, the types it uses appended, as ROS 2 bags
     (MCAP) store a channel's schema.
 
     Parameters
     ----------
-    cls : type
+    message_type : type
         One of this module's message types.
 
     Returns
@@ -213,7 +227,7 @@ def message_definition(cls) -> str:
     def lines(c) -> str:
         return "".join(f"{field_type(kind)} {name}\n" for name, kind in c._cdr_layout)
 
-    text, seen, pending = lines(cls), {cls}, [cls]
+    text, seen, pending = lines(message_type), {message_type}, [message_type]
     while pending:
         for _, kind in pending.pop(0)._cdr_layout:
             for used in uses(kind):
@@ -242,7 +256,13 @@ class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
         return cls(ns // 1_000_000_000, ns % 1_000_000_000)
 
     def ns(self) -> int:
-        """The stamp in integer nanoseconds."""
+        """The stamp in integer nanoseconds.
+
+        Returns
+        -------
+        int
+            Nanoseconds.
+        """
         return self.sec * 1_000_000_000 + self.nanosec
 
 
@@ -403,9 +423,35 @@ class Node:
         return self._topics[name]
 
     def writer(self, name: str, cls) -> DataWriter:
-        """A writer of a ROS 2 topic."""
+        """A writer of a ROS 2 topic.
+
+        Parameters
+        ----------
+        name : str
+            The ROS 2 topic.
+        cls : type
+            Its message type.
+
+        Returns
+        -------
+        DataWriter
+            The writer.
+        """
         return DataWriter(self.participant, self._topic(name, cls), qos=QOS)
 
     def reader(self, name: str, cls) -> DataReader:
-        """A reader of a ROS 2 topic."""
+        """A reader of a ROS 2 topic.
+
+        Parameters
+        ----------
+        name : str
+            The ROS 2 topic.
+        cls : type
+            Its message type.
+
+        Returns
+        -------
+        DataReader
+            The reader.
+        """
         return DataReader(self.participant, self._topic(name, cls), qos=QOS)

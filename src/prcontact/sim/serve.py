@@ -130,7 +130,12 @@ class BenchServer:
         time.sleep(0.2)  # both sides' matches: the monitor's reader sees this writer too
 
     def run(self, ticks: int | None = None) -> ServeResult:
-        """Serve the scenario's ticks (default all).
+        """Serve the scenario's ticks.
+
+        Parameters
+        ----------
+        ticks : int, optional
+            How many (default: the scenario's).
 
         Returns
         -------

@@ -1,0 +1,88 @@
+"""The monitor live over DDS beside the bench as a robot, paced at wall-clock 1 kHz.
+
+Run: ``.venv/bin/python benchmarks/live.py [MODELS_DIR] [--ticks N]`` after
+``make reproduce`` (default ``results/models``, 10^5 ticks). The bench serves a motion
+without contact (``prcontact.sim.serve``, paced) in this process; ``prcontact monitor
+live`` answers in a second one; both on the loopback configuration
+(``configs/dds_loopback.xml``: 127.0.0.1, multicast off), so nothing leaves this machine.
+Prints the measurement-to-command latency (the joint state published to its command
+taken, on the bench's clock) p50, p99 and max, the periods without their command per
+10^5 ticks, the drives' fallback, and what the monitor's watchdog decided.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from prcontact.monitor.ros2 import Node
+from prcontact.robot.config import load_robot_sets
+from prcontact.sim.bench import ClosedLoop
+from prcontact.sim.config import load_bench
+from prcontact.sim.scenario import load_scenario
+from prcontact.sim.serve import BenchServer
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("models", nargs="?", default="results/models")
+    parser.add_argument("--ticks", type=int, default=100_000)
+    parser.add_argument("--domain", type=int, default=90 + os.getpid() % 100)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        # back and forth over 5 cm, long enough for the ticks, no contact
+        scenario = Path(tmp) / "live.toml"
+        scenario.write_text(
+            'name = "live"\nstart_xy = [0.0, 0.0]\nstart_phi_deg = 0.0\n'
+            "goal_xy = [0.05, 0.0]\ngoal_phi_deg = 0.0\nspeed = 0.1\n"
+            f"duration = {args.ticks / 1000 + 1.0}\nseed = 1\n"
+        )
+        sets = load_robot_sets(CONFIGS / "imes_3rrr.toml")
+        spec, _ = load_scenario(scenario)
+        loop = ClosedLoop(spec, sets["model"], sets["plant"], load_bench(CONFIGS / "bench.toml"))
+        server = BenchServer(loop, Node(args.domain), paced=True)
+        monitor = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "prcontact",
+                "monitor",
+                "live",
+                "--models",
+                args.models,
+                "--scenario",
+                str(scenario),
+                "--domain",
+                str(args.domain),
+                "--idle",
+                "2",
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        server.wait_for_monitor(60.0)
+        result = server.run(args.ticks)
+        out, _ = monitor.communicate(timeout=120)
+    latency = result.latency[np.isfinite(result.latency)] * 1e6
+    p50, p99 = np.percentile(latency, [50, 99])
+    print(f"paced 1 kHz over DDS (loopback), {result.ticks} ticks, {os.cpu_count()} cores")
+    print(
+        f"measurement to command: p50 {p50:.0f} us, p99 {p99:.0f} us, max {latency.max():.0f} us"
+        f" (aim p99 <= 500 us); over 500 us: {np.mean(latency > 500) * 100:.2f} %"
+    )
+    print(f"missed periods: {result.missed * 1e5 / result.ticks:.1f} per 10^5 ticks")
+    print(f"drives: {result.fallback or 'no fallback'}")
+    print("monitor: " + " | ".join(out.strip().splitlines()))
+
+
+if __name__ == "__main__":
+    main()
