@@ -186,6 +186,13 @@ def read_json(path: str | Path, error: type[PrcontactError], fix: str) -> Any:
 
 
 def parquet_errors() -> tuple[type[Exception], ...]:
+    """The errors with which pyarrow meets a file that is not a Parquet table.
+
+    Returns
+    -------
+    tuple of type
+        For an ``except`` clause (pyarrow is imported only when a file is read).
+    """
     import pyarrow as pa
 
     return (ValueError, pa.ArrowException)

@@ -111,7 +111,18 @@ class Family:
         return self.gate is None and self.rule != "conformal" and self.source != "temperature"
 
     def available(self, predictions: pd.DataFrame) -> bool:
-        """Whether ``predictions`` have the columns it needs."""
+        """Whether a table holds the columns it needs.
+
+        Parameters
+        ----------
+        predictions : pandas.DataFrame
+            Held-out predictions.
+
+        Returns
+        -------
+        bool
+            True where every column of :attr:`columns` is there.
+        """
         return all(c in predictions for c in self.columns)
 
     def policy(self, harm: np.ndarray | None = None) -> ThresholdPolicy | ExpectedHarmPolicy:
