@@ -6,10 +6,8 @@ Every subcommand has ``--help``. A bad argument or a bad input file ends with a 
 
 from __future__ import annotations
 
-import itertools
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Annotated
 
@@ -261,33 +259,25 @@ def simulate(
 ) -> None:
     """Run a campaign of scenarios into a contact dataset (resumable, loss-free); with
     --monitor, a closed-loop test of the contact monitor."""
-    from prcontact.data.store import load_dataset
-    from prcontact.safety.outcome import outcome_table
-    from prcontact.sim.realism import realism
-    from prcontact.sim.runner import load_monitor, run_campaign
+    from prcontact.pipeline.campaign import simulate_campaign
 
     if n_jobs == 0 or n_jobs < -1:
         raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
-    spec = None if monitor is None else load_monitor(monitor, monitor_config)
-    manifest = run_campaign(
-        config, out, n_jobs=n_jobs, scheduler=scheduler, quick=quick, monitor=spec
-    )
-    timing = manifest["timing"]
-    tables = manifest["tables"]
-    data = load_dataset(out)
-    detected = int(data.events["n_detected_samples"].sum())
+    result = simulate_campaign(config, out, monitor, monitor_config, n_jobs, scheduler, quick)
+    timing = result.manifest["timing"]
+    tables = result.manifest["tables"]
     typer.echo(
         f"{timing['runs_now']} runs simulated now, {timing['runs_before']} before, in "
         f"{timing['seconds']:.1f} s; {tables['events']['rows']} events, "
-        f"{tables['samples']['rows']} samples ({detected} detected in contact), "
+        f"{tables['samples']['rows']} samples ({result.detected} detected in contact), "
         f"{tables['counterfactuals']['rows']} counterfactual outcomes in {out}"
     )
-    for warning in manifest.get("warnings", []):
+    for warning in result.manifest.get("warnings", []):
         typer.echo(f"warning: {warning}")
-    if spec is not None:
-        typer.echo(outcome_table(data.events).to_string(index=False))
+    if result.outcome is not None:
+        typer.echo(result.outcome.to_string(index=False))
     else:
-        typer.echo(json.dumps(realism(data.events, data.samples), indent=1))
+        typer.echo(json.dumps(result.realism, indent=1))
 
 
 GridOption = Annotated[
@@ -383,6 +373,7 @@ def evaluate(
     """Hold out one configuration (or spatial block) at a time, or score trained models on
     --data; label dangerous reactions; sweep p_th."""
     from prcontact.pipeline.evaluation import evaluate as run_evaluation
+    from prcontact.pipeline.summaries import accuracy_lines
     from prcontact.sim.config import load_bench
 
     reactions = load_bench(bench).stack.reactions
@@ -401,13 +392,8 @@ def evaluate(
             f"note: the models in {models} were trained on this dataset: these figures are "
             "not held out"
         )
-    label = "held out" if models is None else "scored"
-    for name, acc in summary["accuracy"].items():
-        typer.echo(
-            f"{label} {name:12s} clamping {acc['clamping']:.1%} collision "
-            f"{acc['collision']:.1%} (balanced {acc['balanced']:.1%}), "
-            f"{acc['samples']} samples"
-        )
+    for line in accuracy_lines(summary["accuracy"], "held out" if models is None else "scored"):
+        typer.echo(line)
     from prcontact.data.detection import detection_line
 
     for row in summary["detection"]:
@@ -459,6 +445,7 @@ def compare(
 ) -> None:
     """Trade-off fronts of every decision policy, tuned and certified operating points."""
     from prcontact.pipeline.compare import compare as run_compare
+    from prcontact.pipeline.summaries import ladder_lines
     from prcontact.safety.budgets import TARGET_EPS
 
     if n_jobs == 0 or n_jobs < -1:
@@ -486,13 +473,8 @@ def compare(
                     index=False
                 )
             )
-    if result.ladder is not None and not result.ladder.empty:
-        typer.echo("--- what each ingredient buys: worst configuration, R_danger <= 0.5 % ---")
-        typer.echo(
-            result.ladder[
-                ["definition", "adds", "hindsight_R_opt", "hindsight_R_kept", "tuned_R_danger"]
-            ].to_string(index=False)
-        )
+    for line in ladder_lines(result.ladder):
+        typer.echo(line)
     gaps = {d: max(c["max_gap"] for c in v.values()) for d, v in result.self_check.items()}
     typer.echo(f"temperature scaling self-check, largest front gap: {gaps}")
     chosen = result.recommended
@@ -710,48 +692,17 @@ def monitor_replay(
     If the log comes from prcontact simulate-one --monitor, the decisions it recorded
     (<name>_decisions.parquet beside it) are compared with the replayed ones.
     """
-    from prcontact.control.config import load_stack
-    from prcontact.monitor.config import load_monitor_config, require_model_files
-    from prcontact.monitor.monitor import ContactMonitor
-    from prcontact.monitor.replay import (
-        WatchdogFault,
-        measurements,
-        read_decisions,
-        replay,
-        same_decisions,
-    )
+    from prcontact.pipeline.replay import replay_log
 
     mapping = _joint_mapping(topic, active_joints, passive_joints, imu_topic)
-    stream = measurements(log, mapping)  # the log first: the error a user meets first
-    first = next(iter(stream), None)
-    stack_config = load_stack(stack)
-    measured = first is not None and not isinstance(first, WatchdogFault)
-    if measured and first.imu is None and stack_config.observer.kind == "imu":
-        raise ConfigError(
-            f"{log}: the log has no IMU samples (imu_a_x, imu_a_y, imu_omega), and the "
-            f"stack of {stack} estimates the wrench with the IMU ([observer] kind = "
-            f"'imu'); replay it with --stack {CONFIGS / 'stack_without_imu.toml'} (the "
-            "momentum observer, for a robot without an IMU)"
-        )
-    stream = itertools.chain([] if first is None else [first], stream)
-    monitor_config = load_monitor_config(config)
-    require_model_files(models, monitor_config)
-    monitor = ContactMonitor.from_files(
-        load_robot(robot, "model"), stack_config, models, monitor_config
-    )
-    t0 = time.perf_counter()
-    decisions = replay(monitor, stream)
-    seconds = time.perf_counter() - t0
-    stem = log.stem
-    decisions.write_parquet(out / f"{stem}_replay.parquet")
-    columns = decisions.columns()
+    result = replay_log(log, models, config, robot, stack, out, mapping)
     typer.echo(
-        f"{decisions.n} ticks in {seconds:.2f} s ({1e6 * seconds / max(decisions.n, 1):.1f}"
-        " us per tick)"
+        f"{result.ticks} ticks in {result.seconds:.2f} s "
+        f"({1e6 * result.seconds / max(result.ticks, 1):.1f} us per tick)"
     )
-    decided = np.flatnonzero(columns["action"] != 0)
-    if len(decided):
-        k = decided[0]
+    k = result.first_decision
+    if k is not None:
+        columns = result.decisions
         chain = columns["chain"][k]
         detail = columns["detail"][k]
         typer.echo(
@@ -761,17 +712,17 @@ def monitor_replay(
         )
     else:
         typer.echo("no decision: no contact detected")
-    recorded = log.with_name(f"{stem}_decisions.parquet")
-    if recorded.is_file():
-        same = same_decisions(read_decisions(recorded), columns)
-        typer.echo(f"same decisions as recorded in {recorded.name}: {'yes' if same else 'NO'}")
-    wrote = f"{stem}_replay.parquet"
-    try:  # the figure needs the [report] extra; a robot PC may not have it
-        from prcontact.report.monitor_figure import save_decision_figure
-    except ImportError as e:
-        typer.echo(f"no figure ({e.name} is not installed: pip install 'prcontact[report]')")
+    if result.recorded is not None:
+        typer.echo(
+            f"same decisions as recorded in {result.recorded.name}: "
+            f"{'yes' if result.same else 'NO'}"
+        )
+    wrote = result.written.name
+    if result.figure is None:
+        typer.echo(
+            f"no figure ({result.missing} is not installed: pip install 'prcontact[report]')"
+        )
     else:
-        save_decision_figure(columns, out / f"{stem}_replay.png", monitor_config.decision, stem)
         wrote += " and .png"
     typer.echo(f"wrote {wrote} in {out}")
 

@@ -15,6 +15,8 @@ _PUBLIC = {
     "home_pose": "prcontact.pipeline.home",
     "simulate_and_write": "prcontact.pipeline.scenarios",
     "monitor_runs": "prcontact.pipeline.scenarios",
+    "simulate_campaign": "prcontact.pipeline.campaign",
+    "replay_log": "prcontact.pipeline.replay",
     "train": "prcontact.pipeline.evaluation",
     "evaluate": "prcontact.pipeline.evaluation",
     "apply_models": "prcontact.pipeline.evaluation",

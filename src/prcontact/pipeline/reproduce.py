@@ -13,6 +13,7 @@ from prcontact.io import write_json
 from prcontact.learn.config import TrainingConfig
 from prcontact.pipeline.home import home_pose
 from prcontact.pipeline.scenarios import monitor_runs, simulate_and_write
+from prcontact.pipeline.summaries import accuracy_lines, ladder_lines
 from prcontact.robot import load_robot_sets
 
 
@@ -153,22 +154,14 @@ def reproduce(
         reactions,
         detection=True,
     )
-    for name, acc in summary["accuracy"].items():
-        echo(
-            f"held out {name:12s} clamping {acc['clamping']:.1%} collision {acc['collision']:.1%}"
-        )
+    for line in accuracy_lines(summary["accuracy"]):
+        echo(line)
     stage("evaluation")
     from prcontact.pipeline.compare import compare as run_compare
 
     compared = run_compare(out / "evaluation", out / "compare", training.n_jobs, families=analyses)
-    ladder = compared.ladder
-    for row in [] if ladder is None else ladder.to_dict("records"):
-        echo(
-            f"{row['definition']:9s} {row['adds']:34s} worst configuration, R_danger <= 0.5 %: "
-            f"R_opt {row['hindsight_R_opt']:.1%} in hindsight; tuned: R_opt "
-            f"{row['tuned_R_opt']:.1%}, R_danger {row['tuned_R_danger']:.2%} (a perfect "
-            f"classifier: {row['oracle_R_danger']:.2%})"
-        )
+    for line in ladder_lines(compared.ladder):
+        echo(line)
     echo(f"trade-off fronts: {out / 'compare' / 'fronts.png'}")
     for line in check_shipped(out / "compare", monitor_config):
         echo(f"warning: {line}")
