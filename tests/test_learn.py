@@ -13,6 +13,7 @@ from sklearn.dummy import DummyClassifier
 from sklearn.model_selection import GridSearchCV, LeaveOneGroupOut, cross_val_score
 
 from prcontact.data.schema import DatasetError
+from prcontact.errors import ConfigError
 from prcontact.learn.ablation import (
     COLLISION,
     SEEDS,
@@ -500,7 +501,7 @@ def test_spatial_blocks_group_nearby_configurations(robot):
         DummyClassifier(), samples, configuration, groups=configuration, cv=splitter
     )
     assert len(scores) == 2
-    with pytest.raises(ValueError, match="3 spatial blocks of 2 configurations"):
+    with pytest.raises(ConfigError, match="3 spatial blocks of 2 configurations"):
         SpatialBlocks(3, robot).blocks(samples.iloc[:100], configuration[:100])
 
 

@@ -15,6 +15,7 @@ import pandas as pd
 from sklearn.cluster import KMeans
 from sklearn.model_selection import LeaveOneGroupOut
 
+from prcontact.errors import ConfigError
 from prcontact.robot.parameters import RobotParameters
 
 
@@ -93,9 +94,9 @@ class SpatialBlocks:
         )
         poses = frame.groupby("configuration", sort=True)[["x", "y", "phi"]].median()
         if self.n_splits > len(poses):
-            raise ValueError(
-                f"{self.n_splits} spatial blocks of {len(poses)} configurations: "
-                "at most one block per configuration"
+            raise ConfigError(
+                f"{self.n_splits} spatial blocks of {len(poses)} configurations: at most one "
+                "block per configuration; lower --cv-blocks or simulate more configurations"
             )
         kmeans = KMeans(n_clusters=self.n_splits, n_init=10, random_state=self.random_state)
         labels = kmeans.fit_predict(poses)
