@@ -320,13 +320,6 @@ def test_compare_writes_fronts_and_budgets(tmp_path):
     assert runs["class_wise"] == runs["temporal"] == "contact_type.json"
     assert runs["expected_harm"] == "contact_type.json"
     assert runs["temperature"] == ""
-    from prcontact.pipeline.evaluation import monitor_models
-
-    assert monitor_models("p_clamping_time_course_ensemble", 2) == [
-        "contact_type_time_course_member_1.json",
-        "contact_type_time_course_member_2.json",
-    ]
-    assert monitor_models("p_clamping_ensemble", 5) is None  # the paper network's: not exported
     # without inner predictions nothing is tuned or certified
     assert not (tmp_path / "out" / "certified.parquet").exists()
     assert (tmp_path / "out" / "fronts.png").read_bytes()[:4] == b"\x89PNG"

@@ -9,6 +9,7 @@ column with its meaning and unit; :func:`schema_table` prints them.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -288,30 +289,29 @@ def conform(frame: pd.DataFrame, table: str) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def validate(frame: pd.DataFrame, table: str, source: str) -> None:
-    """Check columns, types and NaNs of a loaded table.
+def column_problems(frame: pd.DataFrame, columns: Iterable[Column]) -> list[str]:
+    """What is wrong with a table's columns against theirs.
 
     Parameters
     ----------
     frame : pandas.DataFrame
         The table.
-    table : str
-        Its schema's name.
-    source : str
-        The file, for the message.
+    columns : iterable of Column
+        The columns it must have.
 
-    Raises
-    ------
-    DatasetError
-        Naming the missing columns, the columns of a wrong type and the required columns
-        with NaN.
+    Returns
+    -------
+    list of str
+        The missing columns, the columns of a wrong type and the required columns with
+        NaN (empty: none).
     """
+    columns = tuple(columns)
     problems = []
-    missing = [c.name for c in TABLES[table] if c.name not in frame.columns]
+    missing = [c.name for c in columns if c.name not in frame.columns]
     if missing:
         problems.append(f"missing columns {missing}")
     wrong, nan = [], []
-    for col in TABLES[table]:
+    for col in columns:
         if col.name not in frame.columns:
             continue
         values = frame[col.name]
@@ -331,6 +331,28 @@ def validate(frame: pd.DataFrame, table: str, source: str) -> None:
         problems.append(f"wrong types: {', '.join(wrong)}")
     if nan:
         problems.append(f"NaN in required columns: {', '.join(nan)}")
+    return problems
+
+
+def validate(frame: pd.DataFrame, table: str, source: str) -> None:
+    """Check columns, types and NaNs of a loaded table.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The table.
+    table : str
+        Its schema's name.
+    source : str
+        The file, for the message.
+
+    Raises
+    ------
+    DatasetError
+        Naming the missing columns, the columns of a wrong type and the required columns
+        with NaN (:func:`column_problems`).
+    """
+    problems = column_problems(frame, TABLES[table])
     if problems:
         raise DatasetError(f"{source}: {'; '.join(problems)}")
 

@@ -23,6 +23,7 @@ from sklearn.pipeline import Pipeline
 
 from prcontact.learn.config import TrainingConfig
 from prcontact.learn.learning_curve import CurveTask, curve_predictions, learning_curve_tasks
+from prcontact.learn.prediction_schema import MONITOR_SOURCE, SOURCES
 from prcontact.learn.predictions import (
     PredictionFits,
     SharedInputs,
@@ -83,7 +84,7 @@ class Evaluation:
     draw_predictions: pd.DataFrame | None = None
 
 
-DRAW_PROBABILITY = "p_clamping_time_course_ensemble"
+DRAW_PROBABILITY = MONITOR_SOURCE.column
 """The probability column of the monitor's contact-type networks (the time-course
 ensemble) in the predictions of the further training draws."""
 
@@ -313,7 +314,7 @@ def leave_one_unit_out(
         # temperature scaling on the training configurations' samples the fit left out
         # (every decimate-th sample trained; the others calibrate)
         calibration = data[~is_test].drop(index=trains[unit].index)
-        table["p_clamping_temperature"] = temperature_scaled(
+        table[SOURCES["temperature"].column] = temperature_scaled(
             batch.network(networks.held_out, "contact_type"), calibration, test
         )
         table["unfamiliarity"] = unfamiliarity(trains[unit], test, config.random_state)

@@ -10,6 +10,7 @@ import pandas as pd
 from sklearn.pipeline import Pipeline
 
 from prcontact.learn.config import TrainingConfig
+from prcontact.learn.prediction_schema import network_sources
 from prcontact.learn.search import Fit
 from prcontact.learn.training import SEARCHED, fit_all, network_fit
 from prcontact.learn.uncertainty import ensemble_fits
@@ -273,9 +274,9 @@ class PredictionFits:
         Returns
         -------
         pandas.DataFrame
-            :func:`prediction_frame` with ``p_clamping<suffix>`` per contact-type network
-            and, with its ensemble, ``p_clamping<suffix>_ensemble`` (the members' mean)
-            and ``ensemble<suffix>_std``.
+            :func:`prediction_frame` with the column of each contact-type network's
+            source and, with its ensemble, the ensemble's column and spread
+            (:func:`~prcontact.learn.prediction_schema.network_sources`).
         """
         inputs = SharedInputs(samples)
         p_chain = inputs.chain_probabilities(self.network(table, "chain"))
@@ -285,11 +286,12 @@ class PredictionFits:
         for network, suffix in SEARCHED.items():
             if suffix is None:
                 continue
-            frame[f"p_clamping{suffix}"] = inputs.predict_proba(self.network(table, network))[:, 1]
+            single, ensemble = network_sources(network)
+            frame[single.column] = inputs.predict_proba(self.network(table, network))[:, 1]
             if network in table.ensembles:
                 members = np.column_stack(
                     [inputs.predict_proba(self.model(m))[:, 1] for m in table.ensembles[network]]
                 )
-                frame[f"p_clamping{suffix}_ensemble"] = members.mean(axis=1)
-                frame[f"ensemble{suffix}_std"] = members.std(axis=1)
+                frame[ensemble.column] = members.mean(axis=1)
+                frame[ensemble.spread] = members.std(axis=1)
         return frame

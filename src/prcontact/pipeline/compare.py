@@ -77,10 +77,15 @@ from prcontact.learn.outcome_model import (
     save_outcome_model,
     training_rows,
 )
+from prcontact.learn.prediction_schema import (
+    MONITOR_SOURCE,
+    SOURCES,
+    source_of,
+    validate_predictions,
+)
 from prcontact.monitor.config import DecisionConfig, HarmTable, MonitorConfig
 from prcontact.monitor.networks import TICK_STATE
 from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy
-from prcontact.pipeline.evaluation import monitor_models
 from prcontact.pipeline.progress import steps
 from prcontact.report.fronts_figure import save_front_figure
 from prcontact.safety.budgets import ADMITTING_DEFINITIONS, DEFINITIONS
@@ -104,7 +109,7 @@ from prcontact.safety.per_contact import (
 # the outcome model compare writes into its directory
 OUTCOME_MODEL = "outcome_model.json"
 # what the 1 kHz monitor classifies with by default: the time-course ensemble's mean
-MONITOR_PROBABILITY = "p_clamping_time_course_ensemble"
+MONITOR_PROBABILITY = MONITOR_SOURCE.column
 # what the families' analysis writes (compare(families=True)), beside the fronts figure
 FAMILY_RESULTS = (
     "points",
@@ -201,8 +206,8 @@ def compare(
     """
     evaluation, out = ResultFolder(evaluation_dir, "evaluation"), Path(out)
     results = ResultFolder(out, "compare")
-    predictions = evaluation.table("predictions")
-    inner = evaluation.table("inner_predictions") if evaluation.has("inner_predictions") else None
+    predictions = _predictions(evaluation, "predictions")
+    inner = _predictions(evaluation, "inner_predictions")
     if families and inner is not None:
         sources = {
             f.name: f.probability
@@ -222,7 +227,7 @@ def compare(
     # the fronts per definition of danger, the tuned and certified points per definition
     # and held-out unit, the monitor's thresholds and its expected-harm price:
     # independent tasks, enough of them to keep every core busy
-    column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else "p_clamping"
+    column = MONITOR_PROBABILITY if MONITOR_PROBABILITY in predictions else SOURCES["paper"].column
     # the expected-harm policy, with what the reactions did to every contact of the data:
     # harmful where any admitting definition says so: the monitor must be safe by each
     any_danger = _dangerous_by_any({d: dangers[d] for d in ADMITTING_DEFINITIONS})
@@ -297,7 +302,7 @@ def compare(
         tables["comparison"]["monitor_models"] = tables["comparison"]["method"].map(
             lambda method: ", ".join(_monitor_models(family(method), members) or [])
         )
-    models = monitor_models(column, members)
+    models = source_of(column).model_files(members)
     tables["monitor"] = done["monitor"]
     tables["monitor_expected_harm"] = done["monitor_expected_harm"]
     recommended = _write_monitor_config(tables["monitor"], column, models, out / "monitor.toml")
@@ -319,10 +324,11 @@ def compare(
         tables["policy_outcomes"] = _policy_outcomes(
             predictions, dangers["harm"], releases, recommended, column
         )
-        if evaluation.has("draw_predictions"):
+        drawn = _predictions(evaluation, "draw_predictions")
+        if drawn is not None:
             tables["draws"] = _draw_outcomes(
                 predictions,
-                evaluation.table("draw_predictions"),
+                drawn,
                 dangers["harm"],
                 releases,
                 recommended,
@@ -394,7 +400,7 @@ def _fronts(
     self-check."""
     points = policy_points(predictions, danger)
     check = None
-    if "p_clamping_temperature" in predictions:
+    if SOURCES["temperature"].column in predictions:
         check = temperature_self_check(predictions, danger)
     return {"points": points, "comparison": comparison(points)}, check
 
@@ -409,7 +415,7 @@ def _policy_outcomes(
     """The person's outcome per contact of the policies the report's first screen
     compares (``policy`` names each)."""
     chosen = ThresholdPolicy(recommended["t_low"], recommended["t_high"], column, evidence=True)
-    paper = ThresholdPolicy(0.01, 0.99, "p_clamping")
+    paper = ThresholdPolicy(0.01, 0.99, SOURCES["paper"].column)
     named = [
         (
             _recommended_label(recommended),
@@ -516,7 +522,17 @@ def _dangerous_by_any(dangers: dict[str, pd.DataFrame]) -> pd.DataFrame:
 def _monitor_models(of: Family, members: int) -> list[str] | None:
     """The model files with which the monitor runs a family (None: scored offline only:
     a gate, a conformal set, temperature scaling, the paper network's ensemble)."""
-    return monitor_models(of.probability, members) if of.has_policy else None
+    return source_of(of.probability).model_files(members) if of.has_policy else None
+
+
+def _predictions(evaluation: ResultFolder, name: str) -> pd.DataFrame | None:
+    """A prediction table of the evaluation, checked against its schema (None where the
+    evaluation wrote none, as it does for the optional ones)."""
+    if name != "predictions" and not evaluation.has(name):
+        return None
+    frame = evaluation.table(name)
+    validate_predictions(frame, name, str(evaluation.root / f"{name}.parquet"))
+    return frame
 
 
 def _write_monitor_config(

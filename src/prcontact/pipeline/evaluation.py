@@ -50,6 +50,12 @@ from prcontact.learn.config import TrainingConfig
 from prcontact.learn.evaluate import leave_one_unit_out
 from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.learn.prediction_schema import (
+    MONITOR_SOURCE,
+    SOURCES,
+    TIME_COURSE_MEMBER,
+    check_prediction_columns,
+)
 from prcontact.learn.predictions import prediction_frame
 from prcontact.learn.training import fit_all, network_fit, network_searches, run_searches
 from prcontact.learn.uncertainty import ensemble_fits
@@ -73,40 +79,15 @@ def _dataset_fingerprint(manifest: dict) -> dict:
     return {name: entry["sha256"] for name, entry in manifest["tables"].items()}
 
 
-# the file of each network prcontact train writes, by the probability column it gives
-CONTACT_MODEL_FILES = {
-    "p_clamping": "contact_type.json",
-    "p_clamping_time_course": "contact_type_time_course.json",
-}
-_MEMBER = "contact_type_time_course_member_{}.json"
 # the monitor's networks of a further training draw, in the models directory
 DRAW = "draw_{}"
 # the columns of searches.parquet
 SEARCH_COLUMNS = ("held_out", "model", "alpha", "hidden", "mean_score", "chosen")
 
 
-def monitor_models(probability: str, members: int) -> list[str] | None:
-    """The contact-type model files of :func:`train` that give a probability column on the
-    robot (the monitor's ``contact_models``), or None where the monitor has none.
-
-    Parameters
-    ----------
-    probability : str
-        A column of the held-out predictions: ``p_clamping``, ``p_clamping_time_course``
-        or ``p_clamping_time_course_ensemble`` (its members). The ensemble of the paper's
-        network (``p_clamping_ensemble``) is evaluated but not exported.
-    members : int
-        ``ensemble_members`` of the training.
-
-    Returns
-    -------
-    list of str or None
-        File names in the models directory.
-    """
-    if probability == "p_clamping_time_course_ensemble":
-        return [_MEMBER.format(m) for m in range(1, members + 1)]
-    found = CONTACT_MODEL_FILES.get(probability)
-    return None if found is None else [found]
+# the networks whose model file alone gives a probability column (the paper's and the
+# time-course network), in the order of the predictions' columns
+_SINGLE_FILE = tuple(s for s in SOURCES.values() if s.on_monitor and not s.ensemble)
 
 
 def apply_models(
@@ -142,9 +123,9 @@ def apply_models(
         If a model file is missing (naming it and the command that writes it).
     """
     models = Path(models)
-    members = sorted(models.glob(_MEMBER.format("*")))
-    needed = [models / f for f in (*CONTACT_MODEL_FILES.values(), "chain.json")]
-    for path in [*needed, *([] if members else [models / _MEMBER.format(1)])]:
+    members = sorted(models.glob(TIME_COURSE_MEMBER.format("*")))
+    needed = [models / s.model_file for s in _SINGLE_FILE] + [models / "chain.json"]
+    for path in [*needed, *([] if members else [models / TIME_COURSE_MEMBER.format(1)])]:
         if not path.is_file():
             raise DatasetError(f"{path} is missing; prcontact train --out {models} writes it")
     classified = classified_samples(add_time_course(samples))
@@ -160,10 +141,10 @@ def apply_models(
     table = prediction_frame(
         classified, classified["configuration"].astype(str).to_numpy(), p_chain
     )
-    for column, name in CONTACT_MODEL_FILES.items():
-        table[column] = proba(models / name)[:, 1]
-    table["p_clamping_time_course_ensemble"] = member_p.mean(axis=1)
-    table["ensemble_time_course_std"] = member_p.std(axis=1)
+    for source in _SINGLE_FILE:
+        table[source.column] = proba(models / source.model_file)[:, 1]
+    table[MONITOR_SOURCE.column] = member_p.mean(axis=1)
+    table[MONITOR_SOURCE.spread] = member_p.std(axis=1)
     return table, {**load_model(members[0]).metadata, "members": len(members)}
 
 
@@ -241,7 +222,7 @@ def train(
     summary = {}
     for m, member in enumerate(members, start=1):
         meta = dict(metadata, ensemble_member=m, of=len(members))
-        name = _MEMBER.format(m).removesuffix(".json")
+        name = TIME_COURSE_MEMBER.format(m).removesuffix(".json")
         files[name] = str(save_model(out / f"{name}.json", member, "contact_type", meta))
     for name, search in searches.items():
         meta = dict(
@@ -261,7 +242,7 @@ def train(
         target = out / DRAW.format(k)
         files[f"draw_{k}/chain"] = str(save_model(target / "chain.json", chain, "chain", meta))
         for m, member in enumerate(drawn_members, start=1):
-            path = target / _MEMBER.format(m)
+            path = target / TIME_COURSE_MEMBER.format(m)
             member_meta = dict(meta, ensemble_member=m, of=len(drawn_members))
             files[f"draw_{k}/{path.stem}"] = str(
                 save_model(path, member, "contact_type", member_meta)
@@ -391,6 +372,13 @@ def evaluate(
             searches, inner, seconds = pd.DataFrame(columns=list(SEARCH_COLUMNS)), None, {}
             drawn = None
             training = {**metadata["training"], "ensemble_members": metadata["members"]}
+        for name, frame in (
+            ("predictions", predictions),
+            ("inner_predictions", inner),
+            ("draw_predictions", drawn),
+        ):
+            if frame is not None:
+                check_prediction_columns(frame, name, f"the evaluation's {name}")
         t_train = time.perf_counter() - t0
         samples = classified_samples(data.samples)
         counterfactuals = data.manifest["campaign"]["campaign"]["counterfactuals"]

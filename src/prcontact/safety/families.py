@@ -43,10 +43,10 @@ import numpy as np
 import pandas as pd
 
 from prcontact.errors import ConfigError
+from prcontact.learn.prediction_schema import SOURCES
 from prcontact.monitor.policy import ExpectedHarmPolicy, ThresholdPolicy
 
-# where p(clamping) comes from: the paper's network (column p_clamping), or the column
-# p_clamping_<source>
+# where p(clamping) comes from: a name of prcontact.learn.prediction_schema.SOURCES
 Source = Literal["paper", "temperature", "ensemble", "time_course", "time_course_ensemble"]
 # what decides from it: one p_th, a low and a high threshold, the least expected harm, a
 # conformal set
@@ -54,7 +54,7 @@ Rule = Literal["threshold", "class_wise", "expected_harm", "conformal"]
 # what else makes it fall back: the ensemble members' disagreement, an unfamiliar input
 Gate = Literal["disagreement", "unfamiliarity"]
 # the prediction column each gate reads
-GATE_COLUMNS = {"disagreement": "ensemble_std", "unfamiliarity": "unfamiliarity"}
+GATE_COLUMNS = {"disagreement": SOURCES["ensemble"].spread, "unfamiliarity": "unfamiliarity"}
 
 
 class UnknownFamilyError(ConfigError):
@@ -88,7 +88,7 @@ class Family:
     @property
     def probability(self) -> str:
         """The ``p(clamping)`` column of its source (what a conformal family calibrates)."""
-        return "p_clamping" if self.source == "paper" else f"p_clamping_{self.source}"
+        return SOURCES[self.source].column
 
     @property
     def column(self) -> str:

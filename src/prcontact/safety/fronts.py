@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
+from prcontact.learn.prediction_schema import SOURCES
 from prcontact.monitor.policy import P_CHAIN, least_cost_reactions, running_evidence
 from prcontact.safety.budgets import BUDGETS
 from prcontact.safety.expected_harm import (
@@ -160,7 +161,7 @@ def policy_points(
         n = max(int(mask.sum()), 1)
         for f in chosen:
             if f.rule == "conformal":
-                frames.append(_conformal_points(f.name, config, preds[mask], danger, n))
+                frames.append(_conformal_points(f, config, preds[mask], danger, n))
                 continue
             if f.rule == "expected_harm":
                 here = harm_codes[f.name][mask]
@@ -275,12 +276,13 @@ def class_outcomes(predictions: pd.DataFrame, danger: pd.DataFrame) -> np.ndarra
     )
 
 
-def _conformal_points(prefix, config, preds, danger, n) -> pd.DataFrame:
-    """The conformal family over a grid of class-wise levels; ``t_low`` holds the
+def _conformal_points(f: Family, config, preds, danger, n) -> pd.DataFrame:
+    """A conformal family over a grid of class-wise levels; ``t_low`` holds the
     collision level and ``t_high`` the clamping level."""
     outcome = class_outcomes(preds, danger).astype(float)
-    p_coll = preds[f"{prefix}_p_collision"].to_numpy()
-    p_clamp = preds[f"{prefix}_p_clamping"].to_numpy()
+    collision, clamping = f.columns  # its p-values of each class
+    p_coll = preds[collision].to_numpy()
+    p_clamp = preds[clamping].to_numpy()
     rows = []
     for e_coll in CONFORMAL_LEVELS:
         for e_clamp in CONFORMAL_LEVELS:
@@ -293,7 +295,7 @@ def _conformal_points(prefix, config, preds, danger, n) -> pd.DataFrame:
     likelier = (p_clamp > p_coll).astype(int)
     available = outcome[np.arange(len(preds)), likelier, 0].sum() / n
     levels = np.array([r[:2] for r in rows])
-    return _points(prefix, config, levels[:, 0], levels[:, 1], counts, n, available)
+    return _points(f.name, config, levels[:, 0], levels[:, 1], counts, n, available)
 
 
 def _points(
@@ -391,7 +393,7 @@ def temperature_self_check(predictions: pd.DataFrame, danger: pd.DataFrame) -> d
         o = outcomes.loc[group.index]
         fronts = [
             exact_threshold_front(np.maximum(group[c], 1.0 - group[c]).to_numpy(), o)
-            for c in ("p_clamping", "p_clamping_temperature")
+            for c in (SOURCES["paper"].column, SOURCES["temperature"].column)
         ]
         a, b = fronts
         gap = np.abs(np.interp(b[:, 0], a[:, 0], a[:, 1]) - b[:, 1]).max()
