@@ -26,6 +26,8 @@ from prcontact.learn.config import TrainingConfig
 from prcontact.learn.evaluate import leave_one_unit_out
 from prcontact.learn.features import InputFeatures, line_of_action_distances, pose_features
 from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.learn.prediction_schema import TABLES as PREDICTION_TABLES
+from prcontact.learn.prediction_schema import check_prediction_columns
 from prcontact.learn.search import Fit, SearchResult, fit_unique
 from prcontact.learn.training import run_searches, search_plan
 from prcontact.learn.units import UNIT, held_out_units
@@ -612,3 +614,32 @@ def test_the_learning_curve_trains_on_nested_subsets_of_the_training_poses(robot
     )
     for outer in seen.index.get_level_values("outer").unique():
         assert seen[(outer, 2)] < seen[(outer, 3)] < seen[(outer, 4)]  # nested
+
+
+def test_every_column_the_evaluation_writes_is_in_the_prediction_schema(robot):
+    """With blocks, deep ensembles, inner predictions and a further draw, the evaluation
+    writes every column of each prediction table's schema and no other."""
+    configurations = {"a": -0.1, "b": -0.09, "c": 0.0, "d": 0.01, "e": 0.1, "f": 0.11}
+    samples = synthetic_samples(n=900, configurations=tuple(configurations))
+    samples["x_hat_x"] = samples["configuration"].map(configurations)
+    events = samples.groupby("event_id").head(1)
+    history = events.assign(t=events["t"] - 0.1, contact_detected=False, contact_points=0)
+    with_history = pd.concat([history, samples]).reset_index(drop=True)
+    config = TrainingConfig(
+        decimate=2,
+        n_jobs=1,
+        ensemble_members=2,
+        cv_blocks=3,
+        draws=2,
+        learning_curve=(),
+        feature_ablation=False,
+    )
+    result = leave_one_unit_out(with_history, robot, config)
+    written = {
+        "predictions": result.predictions,
+        "inner_predictions": result.inner_predictions,
+        "draw_predictions": result.draw_predictions,
+    }
+    for name, table in written.items():
+        check_prediction_columns(table, name, name)
+        assert list(table.columns) == [c.name for c in PREDICTION_TABLES[name].columns], name
