@@ -170,11 +170,8 @@ def source_of(column: str) -> Source:
     for s in SOURCES.values():
         if s.column == column:
             return s
-    raise KeyError(f"{column!r} is no probability source's; theirs: {_source_columns()}")
-
-
-def _source_columns() -> list[str]:
-    return [s.column for s in SOURCES.values()]
+    theirs = [s.column for s in SOURCES.values()]
+    raise KeyError(f"{column!r} is no probability source's; theirs: {theirs}")
 
 
 _STATE = log_columns()

@@ -68,7 +68,6 @@ from joblib import Parallel, delayed
 
 from prcontact.control.reactions import CLASS_REACTIONS
 from prcontact.data.results import ResultFolder
-from prcontact.errors import PrcontactError
 from prcontact.io import write_text
 from prcontact.learn.outcome_model import (
     fit_outcome_model,
@@ -84,7 +83,6 @@ from prcontact.learn.prediction_schema import (
     validate_predictions,
 )
 from prcontact.monitor.config import DecisionConfig, HarmTable, MonitorConfig
-from prcontact.monitor.networks import TICK_STATE
 from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy
 from prcontact.pipeline.progress import steps
 from prcontact.report.fronts_figure import save_front_figure
@@ -233,12 +231,6 @@ def compare(
     any_danger = _dangerous_by_any({d: dangers[d] for d in ADMITTING_DEFINITIONS})
     harm = harm_table(predictions, any_danger)
     units = sorted(inner["outer"].unique()) if families and inner is not None else []
-    missing = [c for c in TICK_STATE if c not in predictions]
-    if missing:
-        raise PrcontactError(
-            f"{evaluation_dir}: the predictions lack {missing}, which the outcome policy "
-            "learns from; run prcontact evaluate again"
-        )
     # the outcome policy's model, held out per unit: what each reaction did, per sample
     # (dangerous by any admitting definition, as the expected-harm policy's table)
     seed = int(evaluation.json("evaluation")["training"]["random_state"])
@@ -519,7 +511,7 @@ def _dangerous_by_any(dangers: dict[str, pd.DataFrame]) -> pd.DataFrame:
     return out
 
 
-def _monitor_models(of: Family, members: int) -> list[str] | None:
+def _monitor_models(of: Family, members: int) -> tuple[str, ...] | None:
     """The model files with which the monitor runs a family (None: scored offline only:
     a gate, a conformal set, temperature scaling, the paper network's ensemble)."""
     return source_of(of.probability).model_files(members) if of.has_policy else None
@@ -538,7 +530,7 @@ def _predictions(evaluation: ResultFolder, name: str) -> pd.DataFrame | None:
 def _write_monitor_config(
     table: pd.DataFrame,
     column: str,
-    models: list[str],
+    models: tuple[str, ...],
     path: Path,
     harm: np.ndarray | None = None,
     outcome: bool = False,
