@@ -12,6 +12,8 @@ from sklearn.base import clone
 from sklearn.dummy import DummyClassifier
 from sklearn.model_selection import GridSearchCV, LeaveOneGroupOut, cross_val_score
 
+from prcontact.data.predictions import TABLES as PREDICTION_TABLES
+from prcontact.data.predictions import check_prediction_columns
 from prcontact.data.schema import DatasetError
 from prcontact.errors import ConfigError
 from prcontact.learn.ablation import (
@@ -27,8 +29,6 @@ from prcontact.learn.config import TrainingConfig
 from prcontact.learn.evaluate import leave_one_unit_out
 from prcontact.learn.features import InputFeatures, line_of_action_distances, pose_features
 from prcontact.learn.model_file import model_inputs, save_model
-from prcontact.learn.prediction_schema import TABLES as PREDICTION_TABLES
-from prcontact.learn.prediction_schema import check_prediction_columns
 from prcontact.learn.search import Fit, SearchResult, fit_unique
 from prcontact.learn.training import run_searches, search_plan
 from prcontact.learn.units import UNIT, held_out_units

@@ -6,8 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from prcontact.data.schema import DatasetError
-from prcontact.learn.prediction_schema import (
+from prcontact.data.predictions import (
     MONITOR_SOURCE,
     SOURCES,
     TABLES,
@@ -16,6 +15,7 @@ from prcontact.learn.prediction_schema import (
     source_of,
     validate_predictions,
 )
+from prcontact.data.schema import DatasetError
 from prcontact.pipeline.compare import compare
 from prcontact.safety.families import FAMILIES, GATE_COLUMNS
 

@@ -21,9 +21,9 @@ import pandas as pd
 from sklearn.base import clone
 from sklearn.pipeline import Pipeline
 
+from prcontact.data.predictions import MONITOR_SOURCE, SOURCES
 from prcontact.learn.config import TrainingConfig
 from prcontact.learn.learning_curve import CurveTask, curve_predictions, learning_curve_tasks
-from prcontact.learn.prediction_schema import MONITOR_SOURCE, SOURCES
 from prcontact.learn.predictions import (
     PredictionFits,
     SharedInputs,

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 from sklearn.pipeline import Pipeline
 
+from prcontact.data.predictions import network_sources
 from prcontact.learn.config import TrainingConfig
-from prcontact.learn.prediction_schema import network_sources
 from prcontact.learn.search import Fit
 from prcontact.learn.training import SEARCHED, fit_all, network_fit
 from prcontact.learn.uncertainty import ensemble_fits
@@ -276,7 +276,7 @@ class PredictionFits:
         pandas.DataFrame
             :func:`prediction_frame` with the column of each contact-type network's
             source and, with its ensemble, the ensemble's column and spread
-            (:func:`~prcontact.learn.prediction_schema.network_sources`).
+            (:func:`~prcontact.data.predictions.network_sources`).
         """
         inputs = SharedInputs(samples)
         p_chain = inputs.chain_probabilities(self.network(table, "chain"))

@@ -67,6 +67,12 @@ import pandas as pd
 from joblib import Parallel, delayed
 
 from prcontact.control.reactions import CLASS_REACTIONS
+from prcontact.data.predictions import (
+    MONITOR_SOURCE,
+    SOURCES,
+    source_of,
+    validate_predictions,
+)
 from prcontact.data.results import ResultFolder
 from prcontact.io import write_text
 from prcontact.learn.outcome_model import (
@@ -75,12 +81,6 @@ from prcontact.learn.outcome_model import (
     outcome_targets,
     save_outcome_model,
     training_rows,
-)
-from prcontact.learn.prediction_schema import (
-    MONITOR_SOURCE,
-    SOURCES,
-    source_of,
-    validate_predictions,
 )
 from prcontact.monitor.config import DecisionConfig, HarmTable, MonitorConfig
 from prcontact.monitor.policy import HARM_CLASSES, OUTCOME_TARGETS, ThresholdPolicy

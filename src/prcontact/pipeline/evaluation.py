@@ -42,6 +42,12 @@ from sklearn.base import clone
 
 from prcontact.control.config import ReactionConfig
 from prcontact.data.detection import detection_summary, detection_table
+from prcontact.data.predictions import (
+    MONITOR_SOURCE,
+    SOURCES,
+    TIME_COURSE_MEMBER,
+    check_prediction_columns,
+)
 from prcontact.data.results import ResultFolder
 from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset, package_versions
@@ -50,12 +56,6 @@ from prcontact.learn.config import TrainingConfig
 from prcontact.learn.evaluate import leave_one_unit_out
 from prcontact.learn.features import add_time_course, check_time_course_history
 from prcontact.learn.model_file import model_inputs, save_model
-from prcontact.learn.prediction_schema import (
-    MONITOR_SOURCE,
-    SOURCES,
-    TIME_COURSE_MEMBER,
-    check_prediction_columns,
-)
 from prcontact.learn.predictions import prediction_frame
 from prcontact.learn.training import fit_all, network_fit, network_searches, run_searches
 from prcontact.learn.uncertainty import ensemble_fits

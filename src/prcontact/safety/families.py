@@ -42,11 +42,11 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+from prcontact.data.predictions import SOURCES
 from prcontact.errors import ConfigError
-from prcontact.learn.prediction_schema import SOURCES
 from prcontact.monitor.policy import ExpectedHarmPolicy, ThresholdPolicy
 
-# where p(clamping) comes from: a name of prcontact.learn.prediction_schema.SOURCES
+# where p(clamping) comes from: a name of prcontact.data.predictions.SOURCES
 Source = Literal["paper", "temperature", "ensemble", "time_course", "time_course_ensemble"]
 # what decides from it: one p_th, a low and a high threshold, the least expected harm, a
 # conformal set

@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION
-from prcontact.learn.prediction_schema import SOURCES
+from prcontact.data.predictions import SOURCES
 from prcontact.monitor.policy import P_CHAIN, least_cost_reactions, running_evidence
 from prcontact.safety.budgets import BUDGETS
 from prcontact.safety.expected_harm import (
