@@ -46,7 +46,7 @@ from prcontact.monitor.ros2 import (
 from prcontact.sim.bench import run_scenario, scenario_stack
 from prcontact.sim.config import load_bench
 from prcontact.sim.scenario import load_scenario
-from prcontact.sim.serve import BenchServer
+from prcontact.sim.serve import BenchServer, ServeError
 from test_monitor import EAGER, monitor_for
 
 from conftest import ROOT
@@ -234,14 +234,24 @@ def test_paced_a_command_that_misses_its_period_is_not_waited_for(node):
     for _ in range(5):  # the served ticks start at 5 ms
         loop.plant.measure()
         loop.plant.apply(np.zeros(3))
-    # a stale command of an earlier tick is there all along: it must never be applied
-    stale = node.writer("/joint_commands", JointState)
+    commands = node.writer("/joint_commands", JointState)
+    # a stale command of an earlier tick is never applied: the drives are not switched on
+    server = BenchServer(loop, node, paced=True, wait=0.05)
+    commands.write(JointState(Header(Time(0, 0)), ["qa_1", "qa_2", "qa_3"], [], [], [5.0] * 3))
+    with pytest.raises(ServeError, match=r"no command for the first tick within 0\.05 s"):
+        server.run(ticks=20)
+    # the first tick's answer switches them on; a later period without its command is not
+    # waited for: zero torque from then on, with the reason
+    first = loop.plant.measure().t  # tick 0 again: the plant did not step
     server = BenchServer(loop, node, paced=True)
-    stale.write(JointState(Header(Time(0, 0)), ["qa_1", "qa_2", "qa_3"], [], [], [5.0] * 3))
+    commands.write(
+        JointState(Header(Time.from_ns(round(first * 1e9))), ["qa_1"], [], [], [1.0, 2.0, 3.0])
+    )
     result = server.run(ticks=20)
-    assert result.missed == 20 and np.isnan(result.latency).all()
-    assert not result.tau.any()
-    assert result.fallback.startswith("tick 0 (0.005 s): no command within its period of 1 ms")
+    np.testing.assert_array_equal(result.tau[0], [1.0, 2.0, 3.0])
+    assert result.missed == 19 and np.isnan(result.latency[1:]).all()
+    assert not result.tau[1:].any()
+    assert result.fallback.startswith(f"tick 1 ({first + 0.001:.3f} s): no command within its")
 
 
 @pytest.mark.parametrize("scenario", ["clamping_chain1", "platform_collision"])

@@ -10,7 +10,10 @@ answers it (``sensor_msgs/msg/JointState`` on the command topic, the same stamp)
   closed loop in one (:class:`~prcontact.sim.bench.ClosedLoop`);
 - *paced*: ticks at wall-clock 1 kHz; a command that is not there by the end of its
   period is not waited for, as on a real drive: the drive latches zero torque, with the
-  reason, and never applies a command of an earlier tick.
+  reason, and never applies a command of an earlier tick. As drives are switched on
+  once their controller answers, the first tick waits for its command (as in lockstep)
+  and the wall clock starts from its answer: a monitor's first tick, slower than the
+  period, does not latch the drives before the run has begun.
 """
 
 from __future__ import annotations
@@ -150,21 +153,27 @@ class BenchServer:
         loop, plant = self.loop, self.loop.plant
         n = loop.n if ticks is None else ticks
         result = ServeResult(latency=np.full(n, np.nan), tau=np.zeros((n, 3)))
-        start = time.monotonic_ns() + self.period
+        start = None  # paced: the wall clock of tick 0, set by its command's arrival
         for k in range(n):
-            if self.paced:
+            paced = self.paced and start is not None
+            if paced:
                 _sleep_until(start + k * self.period)
             m = plant.measure()
             stamp = round(m.t * 1e9)
             sent = self._publish(m, stamp)
-            end = start + (k + 1) * self.period if self.paced else sent + round(self.wait * 1e9)
+            end = start + (k + 1) * self.period if paced else sent + round(self.wait * 1e9)
             command = self._command_for(stamp, end)
             if command is not None:
                 result.latency[k] = (command[1] - sent) * 1e-9
-            if command is None and not self.paced:
+            if command is None and not paced:
                 raise ServeError(
                     f"no command for tick {k} within {self.wait:g} s: the monitor stopped"
+                    if k
+                    else f"no command for the first tick within {self.wait:g} s: the "
+                    "drives stay off"
                 )
+            if self.paced and start is None:
+                start = command[1]
             if command is None:
                 result.missed += 1
                 if not result.fallback:
