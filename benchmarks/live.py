@@ -37,7 +37,11 @@ def main() -> None:
     parser.add_argument("models", nargs="?", default="results/models")
     parser.add_argument("--ticks", type=int, default=100_000)
     parser.add_argument("--domain", type=int, default=90 + os.getpid() % 100)
+    parser.add_argument(
+        "--pin", action="store_true", help="the bench on the first core, the monitor on the last"
+    )
     args = parser.parse_args()
+    cores = sorted(os.sched_getaffinity(0))
     with tempfile.TemporaryDirectory() as tmp:
         # back and forth over 5 cm, long enough for the ticks, no contact
         scenario = Path(tmp) / "live.toml"
@@ -68,13 +72,18 @@ def main() -> None:
             ],
             stdout=subprocess.PIPE,
             text=True,
+            # pinned from its start, so the DDS threads it makes stay on its core too
+            preexec_fn=(lambda: os.sched_setaffinity(0, {cores[-1]})) if args.pin else None,
         )
+        if args.pin:
+            os.sched_setaffinity(0, {cores[0]})
         server.wait_for_monitor(60.0)
         result = server.run(args.ticks)
         out, _ = monitor.communicate(timeout=120)
     latency = result.latency[np.isfinite(result.latency)] * 1e6
     p50, p99 = np.percentile(latency, [50, 99])
-    print(f"paced 1 kHz over DDS (loopback), {result.ticks} ticks, {os.cpu_count()} cores")
+    pinned = f", bench on core {cores[0]}, monitor on core {cores[-1]}" if args.pin else ""
+    print(f"paced 1 kHz over DDS (loopback), {result.ticks} ticks, {len(cores)} cores{pinned}")
     print(
         f"measurement to command: p50 {p50:.0f} us, p99 {p99:.0f} us, max {latency.max():.0f} us"
         f" (aim p99 <= 500 us); over 500 us: {np.mean(latency > 500) * 100:.2f} %"

@@ -341,7 +341,8 @@ class LiveMonitor:
         if isinstance(checked, Refusal):
             return self._refuse(checked, stamp)
         values, stamp = checked
-        if self._ns0 is None:
+        first = self._ns0 is None
+        if first:
             self._ns0 = stamp  # seconds since the first measurement, as a replay counts
         imu = self._imu_sample
         imu_values = (
@@ -356,6 +357,11 @@ class LiveMonitor:
         )
         d = self.monitor.step(m)
         self._publish(d, msg.header.stamp)
+        if first:
+            # the first answer switches the drives on (prcontact.sim.serve): the gap to
+            # the next measurement counts from it, on both sides, not from the first
+            # measurement, which the monitor's slower first step may have held longer
+            self.watchdog.last_arrival = time.monotonic_ns()
         if self.recorder is not None:
             if imu is not None and imu is not self._imu_recorded:
                 self.recorder.write(imu, imu.header.stamp.ns())
