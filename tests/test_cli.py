@@ -42,6 +42,19 @@ def test_every_command_has_help(command, capsys):
     assert "Usage" in capsys.readouterr().out
 
 
+def test_a_command_without_its_extra_names_the_extra(monkeypatch, capsys):
+    # as on a robot PC with the core install alone: no DDS binding
+    monkeypatch.setitem(sys.modules, "cyclonedds", None)
+    for module in ("prcontact.monitor.live", "prcontact.monitor.ros2"):
+        monkeypatch.delitem(sys.modules, module, raising=False)
+    assert main(["monitor", "live"]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "prcontact: error: this command needs cyclonedds, which is not installed; "
+        "pip install 'prcontact[live]'\n"
+    )
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

@@ -22,6 +22,24 @@ from prcontact.robot import RobotModel, load_robot, load_robot_sets
 # the default configurations ship inside the package (the repository's configs/ is a link
 # to them), so the commands work from any directory
 CONFIGS = Path(__file__).resolve().parent / "configs"
+# the extra that brings each optional package (pyproject.toml): a command that needs one
+# names it instead of a traceback
+EXTRAS = {
+    "mujoco": "sim",
+    "scipy": "sim",
+    "pandas": "sim",
+    "joblib": "sim",
+    "tqdm": "sim",
+    "sklearn": "learn",
+    "mapie": "learn",
+    "matplotlib": "report",
+    "imageio_ffmpeg": "report",
+    "mcap": "ros",
+    "mcap_ros2": "ros",
+    "cyclonedds": "live",
+    "dask": "dask",
+    "distributed": "dask",
+}
 DEFAULT_ROBOT = CONFIGS / "imes_3rrr.toml"
 DEFAULT_BENCH = CONFIGS / "bench.toml"
 DEFAULT_STACK = CONFIGS / "stack.toml"
@@ -839,6 +857,17 @@ def main(argv: list[str] | None = None) -> int:
         return int(getattr(e, "exit_code", 2) or 2)
     except PrcontactError as e:  # bad input: config file, unreachable pose, ...
         print(f"prcontact: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as e:  # an optional package this command needs
+        package = (e.name or "").partition(".")[0]
+        extra = EXTRAS.get(package)
+        if extra is None:
+            raise
+        print(
+            f"prcontact: error: this command needs {package}, which is not installed; "
+            f"pip install 'prcontact[{extra}]'",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print("prcontact: interrupted", file=sys.stderr)
