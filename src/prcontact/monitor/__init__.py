@@ -25,9 +25,9 @@ _PUBLIC = {
     "load_model": "prcontact.monitor.networks",
     # the decision policies
     "Policy": "prcontact.monitor.policy",
-    "ThresholdPolicy": "prcontact.monitor.policy",
-    "ExpectedHarmPolicy": "prcontact.monitor.policy",
-    "OutcomePolicy": "prcontact.monitor.policy",
+    "ThresholdPolicy": "prcontact.monitor.threshold_policy",
+    "ExpectedHarmPolicy": "prcontact.monitor.expected_harm_policy",
+    "OutcomePolicy": "prcontact.monitor.outcome_policy",
     # logs and ROS 2 bags in, decisions out
     "JointMapping": "prcontact.monitor.replay",
     "ReplayError": "prcontact.monitor.replay",

@@ -27,18 +27,19 @@ from typing import Protocol
 import numpy as np
 
 from prcontact.control.reactions import Action
-from prcontact.monitor.expected_harm_policy import ExpectedHarmPolicy, least_cost_reactions
+from prcontact.monitor.expected_harm_policy import ExpectedHarmPolicy as ExpectedHarmPolicy
+from prcontact.monitor.expected_harm_policy import least_cost_reactions
 from prcontact.monitor.networks import P_CHAIN
 from prcontact.monitor.outcome_policy import (
     LATE,
     OUTCOME_TARGETS,
-    OutcomePolicy,
     class_inputs,
     expected_outcomes,
     outcome_choices,
     outcome_costs,
     tick_states,
 )
+from prcontact.monitor.outcome_policy import OutcomePolicy as OutcomePolicy
 from prcontact.monitor.policy_common import (
     HARM_CLASSES,
     OUTCOME_REACTIONS,
@@ -48,8 +49,9 @@ from prcontact.monitor.policy_common import (
     class_probabilities,
     running_evidence,
 )
-from prcontact.monitor.threshold_policy import ThresholdPolicy
+from prcontact.monitor.threshold_policy import ThresholdPolicy as ThresholdPolicy
 
+# the policies are documented where they are defined; the module keeps their names
 __all__ = [
     "HARM_CLASSES",
     "LATE",
@@ -58,10 +60,7 @@ __all__ = [
     "P_CHAIN",
     "TIE",
     "EvidenceSoFar",
-    "ExpectedHarmPolicy",
-    "OutcomePolicy",
     "Policy",
-    "ThresholdPolicy",
     "choice_actions",
     "class_inputs",
     "class_probabilities",
