@@ -44,7 +44,9 @@ def test_every_command_has_help(command, capsys):
 
 def test_a_command_without_its_extra_names_the_extra(monkeypatch, capsys):
     # as on a robot PC with the core install alone: no DDS binding
-    monkeypatch.setitem(sys.modules, "cyclonedds", None)
+    loaded = [m for m in sys.modules if m == "cyclonedds" or m.startswith("cyclonedds.")]
+    for module in {"cyclonedds", *loaded}:  # a module already imported is found directly
+        monkeypatch.setitem(sys.modules, module, None)
     for module in ("prcontact.monitor.live", "prcontact.monitor.ros2"):
         monkeypatch.delitem(sys.modules, module, raising=False)
     assert main(["monitor", "live"]) == 2
