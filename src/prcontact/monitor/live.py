@@ -93,6 +93,16 @@ class Watchdog:
             return None
         return self.last_arrival + self.max_gap_ns
 
+    def restart(self, now: int) -> None:
+        """Count the gap to the next message from ``now`` instead of the last arrival.
+
+        Parameters
+        ----------
+        now : int
+            Monotonic ns.
+        """
+        self.last_arrival = now
+
     def silence(self, now: int) -> Refusal:
         """The verdict when no message came by the deadline.
 
@@ -361,7 +371,7 @@ class LiveMonitor:
             # the first answer switches the drives on (prcontact.sim.serve): the gap to
             # the next measurement counts from it, on both sides, not from the first
             # measurement, which the monitor's slower first step may have held longer
-            self.watchdog.last_arrival = time.monotonic_ns()
+            self.watchdog.restart(time.monotonic_ns())
         if self.recorder is not None:
             if imu is not None and imu is not self._imu_recorded:
                 self.recorder.write(imu, imu.header.stamp.ns())

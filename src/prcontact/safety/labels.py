@@ -336,7 +336,7 @@ def counterfactual_labels(
         for kind in ("danger", "harm", "unknown"):
             out[kind].loc[group.index, columns] = rows[kind][columns].to_numpy(dtype=bool)[nearest]
         # against the true class's reaction from the same instant (one per event)
-        true_name = correct[samples.index.get_indexer(group.index[:1])[0]]
+        true_name = _true_reaction(group.iloc[:1])[0]
         peak = rows["peak"][columns].to_numpy(dtype=float)
         true_peak = peak[:, columns.index(true_name)][:, None]
         harder = ~(peak <= true_peak + margin)  # NaN (unknown) is harder
