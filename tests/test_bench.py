@@ -18,10 +18,11 @@ from prcontact.control.stack import RobotStack
 from prcontact.data.schema import log_columns
 from prcontact.errors import ConfigError
 from prcontact.robot import RobotModel, load_robot
-from prcontact.sim.bench import ClosedLoop, react_on_detection, run_scenario, summarize
+from prcontact.sim.bench import ClosedLoop, react_on_detection, run_scenario
 from prcontact.sim.config import BenchConfig, RandomizationConfig, WatchdogConfig, load_bench
 from prcontact.sim.mjcf import HumanBody
 from prcontact.sim.plant import Plant, PlantError
+from prcontact.sim.recording import summarize
 from prcontact.sim.scenario import (
     ContactSpec,
     Scenario,
@@ -429,7 +430,8 @@ def test_logged_compiled_ticks_record_what_the_steps_record(sets):
     """ClosedLoop.run with a recorder writes every column as step and Recorder.record
     do, bit for bit, stops at the first detection after the touch as the steps see it,
     and goes on through a hard limit's switch to zero-g (a tick that Python finishes)."""
-    from prcontact.sim.bench import ClosedLoop, Recorder
+    from prcontact.sim.bench import ClosedLoop
+    from prcontact.sim.recording import Recorder
 
     model, plant = sets
     bench = BenchConfig()

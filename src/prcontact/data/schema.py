@@ -24,7 +24,7 @@ CHAINS = ("1", "2", "3")
 
 def log_columns() -> dict[str, str]:
     """Names and meanings of the columns of a 1 kHz log
-    (:class:`prcontact.sim.bench.ScenarioLog`; the samples table has them too).
+    (:class:`prcontact.sim.recording.ScenarioLog`; the samples table has them too).
 
     Returns
     -------

@@ -37,12 +37,13 @@ def simulate_and_write(
     Returns
     -------
     dict
-        The run's summary (:func:`prcontact.sim.bench.summarize`), with the monitor's
+        The run's summary (:func:`prcontact.sim.recording.summarize`), with the monitor's
         first decision where one decides.
     """
     from prcontact.report.animation import BodyPart, animate
     from prcontact.report.scenario_figure import save_scenario_figure
-    from prcontact.sim.bench import policy_for, run_scenario, summarize
+    from prcontact.sim.bench import policy_for, run_scenario
+    from prcontact.sim.recording import summarize
 
     policy = None if monitor is not None else policy_for(reaction, bench_config.stack.dt)
     log = run_scenario(

@@ -15,8 +15,8 @@ from matplotlib.patches import Circle
 from prcontact.io import write_with
 from prcontact.report.robot_figure import draw_robot
 from prcontact.robot.model import RobotModel
-from prcontact.sim.bench import ScenarioLog
 from prcontact.sim.mjcf import robot_geoms
+from prcontact.sim.recording import ScenarioLog
 
 AXIS_LABELS = (("x", "F_x (N)"), ("y", "F_y (N)"), ("phi", "M_z (N m)"))
 

@@ -30,11 +30,11 @@ _PUBLIC = {
     "ScenarioError": "prcontact.sim.scenario",
     "load_scenario": "prcontact.sim.scenario",
     "ClosedLoop": "prcontact.sim.bench",
-    "ScenarioLog": "prcontact.sim.bench",
+    "ScenarioLog": "prcontact.sim.recording",
     "run_scenario": "prcontact.sim.bench",
     "react_on_detection": "prcontact.sim.bench",
     "policy_for": "prcontact.sim.bench",
-    "summarize": "prcontact.sim.bench",
+    "summarize": "prcontact.sim.recording",
     # campaigns: their catalogue of runs, each run into one contact event
     "CampaignConfig": "prcontact.sim.campaign",
     "Configuration": "prcontact.sim.campaign",

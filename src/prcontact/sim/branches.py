@@ -13,9 +13,10 @@ import pandas as pd
 from prcontact.control.interface import Reason
 from prcontact.control.reactions import REACTIONS, Action, Reaction
 from prcontact.data.outcome import RELEASE_HOLD, release_tick
-from prcontact.sim.bench import ClosedLoop, Recorder
+from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import CampaignConfig, Counterfactuals
 from prcontact.sim.plant import PlantError
+from prcontact.sim.recording import Recorder
 
 
 @dataclass(frozen=True)

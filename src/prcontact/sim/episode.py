@@ -11,7 +11,7 @@ from prcontact.control.stack import RobotStack
 from prcontact.data.schema import SAMPLES
 from prcontact.monitor.monitor import ContactMonitor
 from prcontact.robot.parameters import RobotParameters
-from prcontact.sim.bench import ClosedLoop, Recorder
+from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.branches import BranchSchedule, branch_logs, run_with_branches
 from prcontact.sim.campaign import CampaignConfig, Run
 from prcontact.sim.config import BenchConfig
@@ -23,6 +23,7 @@ from prcontact.sim.event_rows import (
     recorded_window,
     sample_rows,
 )
+from prcontact.sim.recording import Recorder
 from prcontact.sim.scenario import CONTACT_KINDS
 
 

@@ -51,7 +51,7 @@ def recorded_window(
     Parameters
     ----------
     columns : dict
-        The run's log (:meth:`~prcontact.sim.bench.Recorder.columns`), each tick run.
+        The run's log (:meth:`~prcontact.sim.recording.Recorder.columns`), each tick run.
     detection : int
         The detecting tick, -1 if none.
     recording : Recording

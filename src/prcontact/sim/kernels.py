@@ -395,7 +395,7 @@ def plant_apply(
     return touching
 
 
-# a recorder's matrices (see prcontact.sim.bench.Recorder) and what it logs of the event:
+# a recorder's matrices (see prcontact.sim.recording.Recorder) and what it logs of the event:
 # floats, contact floats, ints; the first row, the contact kind and chain, the ISO limit
 LOG_TYPES = ("f8[:, :]", "f8[:, :]", "i8[:, :]", "i8", "i8", "i8", "f8")
 # the columns of a recorder's int matrix, in order

@@ -412,7 +412,7 @@ class Plant:
         log : tuple, optional
             ``(recorder, first row, contact kind, chain, ISO limit)``: each tick into the
             recorder's row, as :meth:`Recorder.record
-            <prcontact.sim.bench.Recorder.record>` writes it.
+            <prcontact.sim.recording.Recorder.record>` writes it.
         until_detected : bool
             Stop after the first tick that detects a contact once a body part touched
             (:attr:`touched`).
