@@ -45,12 +45,12 @@ from joblib import Parallel, delayed
 
 from prcontact.control.config import ImuObserverConfig, MotionLimits, ObserverConfig
 from prcontact.data.detection import REFERENCE_THRESHOLD, detection_summary, detection_table
+from prcontact.errors import PlantError
 from prcontact.robot.config import load_robot_sets
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import catalogue
 from prcontact.sim.config import BenchConfig, load_bench
 from prcontact.sim.episode import run_event
-from prcontact.sim.plant import PlantError
 from prcontact.sim.runner import load_inputs
 from prcontact.sim.scenario import Scenario
 

@@ -26,11 +26,11 @@ from joblib import Parallel, delayed
 
 from prcontact.control.config import MotionLimits
 from prcontact.control.reactions import Action, reaction_for
+from prcontact.errors import PlantError
 from prcontact.safety.relief import relief_table
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.branches import run_branch
 from prcontact.sim.campaign import catalogue
-from prcontact.sim.plant import PlantError
 from prcontact.sim.runner import load_inputs
 
 CAMPAIGN = Path(__file__).resolve().parents[1] / "configs" / "campaign.toml"

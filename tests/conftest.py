@@ -12,6 +12,7 @@ import pytest
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
+from prcontact.monitor.config import DecisionConfig, MonitorConfig
 from prcontact.robot import (
     BodyParameters,
     JointFriction,
@@ -122,3 +123,84 @@ def quick_results(tmp_path_factory):
         patch.chdir(out)
         assert main(["reproduce", "--quick", "--analyses", "--out", str(out)]) == 0
     return out
+
+
+# --- the contact monitor with small networks (test_monitor, test_live) ------------------
+
+
+@pytest.fixture(scope="session")
+def sets():
+    """The IMES robot's parameter sets (``model``, ``plant``)."""
+    from prcontact.robot.config import load_robot_sets
+
+    return load_robot_sets(IMES_TOML)
+
+
+@pytest.fixture(scope="session")
+def models(tmp_path_factory, sets):
+    """Small contact-type (time course and paper) and chain networks on synthetic data."""
+    import pandas as pd
+
+    from prcontact.learn.classifiers import chain_classifier, contact_type_classifier
+    from prcontact.learn.model_file import save_model
+    from prcontact.monitor.networks import F_EXT_HAT, Q_P
+
+    rng = np.random.default_rng(0)
+    n = 3000
+    clamping = rng.uniform(size=n) < 0.5
+    frame = pd.DataFrame(
+        {
+            "F_ext_hat_x": rng.normal(0, 15, n),
+            "F_ext_hat_y": rng.normal(0, 15, n),
+            "F_ext_hat_phi": np.where(clamping, 1.5, -0.3) + rng.normal(0, 0.5, n),
+            "x_hat_x": rng.uniform(-0.05, 0.05, n),
+            "x_hat_y": rng.uniform(-0.05, 0.05, n),
+            "x_hat_phi": rng.uniform(-0.2, 0.2, n),
+            **{f"d{c}_dt": rng.normal(0, 50, n) for c in F_EXT_HAT},
+            **{f"d{c}_dt": rng.normal(0, 0.1, n) for c in Q_P},
+            "contact_type": np.where(clamping, "clamping", "collision"),
+            "chain": np.where(clamping, rng.integers(0, 3, n), -1),
+        }
+    )
+    # the joint angles of the poses, for the pose features
+    joints = RobotModel(sets["model"]).inverse_kinematics(
+        frame[["x_hat_x", "x_hat_y", "x_hat_phi"]].to_numpy()
+    )
+    for i in range(3):
+        frame[f"qa_{i + 1}"], frame[f"qp_{i + 1}"] = joints.qa[:, i], joints.qp[:, i]
+    y = clamping.astype(int)
+    out = tmp_path_factory.mktemp("models")
+    for name, time_course in (("contact_type_time_course", True), ("contact_type", False)):
+        pipe = contact_type_classifier(
+            (8,), max_iter=80, time_course=time_course, robot=sets["model"]
+        ).fit(frame, y)
+        save_model(out / f"{name}.json", pipe, "contact_type", {"test": True})
+    for m in range(1, 6):  # the ensemble the monitor uses by default
+        pipe = contact_type_classifier(
+            (8,), random_state=m, max_iter=80, time_course=True, robot=sets["model"]
+        )
+        save_model(
+            out / f"contact_type_time_course_member_{m}.json",
+            pipe.fit(frame, y),
+            "contact_type",
+            {"member": m},
+        )
+    clamped = frame[clamping]
+    chain = chain_classifier(sets["model"], (8,), max_iter=80).fit(clamped, clamped["chain"])
+    save_model(out / "chain.json", chain, "chain", {"test": True})
+    return out
+
+
+def monitor_for(sets, models, config=None, stack=None, bench=None):
+    """A contact monitor with the small networks, on ``stack`` or a fresh one."""
+    from prcontact.monitor.monitor import ContactMonitor
+    from prcontact.sim.config import BenchConfig
+
+    bench = bench or BenchConfig()
+    return ContactMonitor.from_files(
+        sets["model"], bench.stack if stack is None else stack.config, models, config, stack
+    )
+
+
+# the test networks are not confident: react on the first detected tick, either way
+EAGER = MonitorConfig(decision=DecisionConfig(t_low=0.5, t_high=0.5))

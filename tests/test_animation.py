@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from prcontact.data.schema import DatasetError
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError
 from prcontact.report.animation import BodyPart, animate, frame_ticks
 from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.bench import run_scenario

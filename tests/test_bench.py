@@ -16,17 +16,16 @@ from prcontact.control.config import StackConfig, load_stack
 from prcontact.control.reactions import Action
 from prcontact.control.stack import RobotStack
 from prcontact.data.schema import log_columns
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, PlantError, ScenarioError
 from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.bench import ClosedLoop, react_on_detection, run_scenario
 from prcontact.sim.config import BenchConfig, RandomizationConfig, WatchdogConfig, load_bench
 from prcontact.sim.mjcf import HumanBody
-from prcontact.sim.plant import Plant, PlantError
+from prcontact.sim.plant import Plant
 from prcontact.sim.recording import summarize
 from prcontact.sim.scenario import (
     ContactSpec,
     Scenario,
-    ScenarioError,
     closing_direction,
     planned_motion,
 )

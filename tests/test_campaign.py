@@ -15,9 +15,9 @@ import pandas as pd
 import pytest
 
 from prcontact.cli import main
-from prcontact.data.schema import TABLES, DatasetError, check_columns
+from prcontact.data.schema import TABLES, check_columns
 from prcontact.data.store import CampaignStore, load_dataset
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError
 from prcontact.robot import RobotModel, load_robot
 from prcontact.sim.campaign import (
     CampaignConfig,

@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 
 from prcontact.cli import main
-from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset
+from prcontact.errors import DatasetError
 from prcontact.learn.features import add_time_course
 from prcontact.learn.model_file import model_inputs
 from prcontact.learn.units import classified_samples

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, UnknownFamilyError
 from prcontact.monitor.policy import ExpectedHarmPolicy, ThresholdPolicy
-from prcontact.safety.families import FAMILIES, UnknownFamilyError, counterpart, family
+from prcontact.safety.families import FAMILIES, counterpart, family
 from prcontact.safety.fronts import policy_points
 from test_policies import synthetic
 

@@ -14,8 +14,7 @@ from sklearn.model_selection import GridSearchCV, LeaveOneGroupOut, cross_val_sc
 
 from prcontact.data.predictions import TABLES as PREDICTION_TABLES
 from prcontact.data.predictions import check_prediction_columns
-from prcontact.data.schema import DatasetError
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError, ModelFileError
 from prcontact.learn.ablation import (
     COLLISION,
     SEEDS,
@@ -23,7 +22,7 @@ from prcontact.learn.ablation import (
     ablation_summary,
     feature_ablation,
 )
-from prcontact.learn.blocks import SpatialBlocks, coupling_radius
+from prcontact.learn.blocks import SpatialBlocks
 from prcontact.learn.classifiers import chain_classifier, contact_type_classifier, paper_grid
 from prcontact.learn.config import TrainingConfig
 from prcontact.learn.evaluate import leave_one_unit_out
@@ -32,7 +31,7 @@ from prcontact.learn.model_file import model_inputs, save_model
 from prcontact.learn.search import Fit, SearchResult, fit_unique
 from prcontact.learn.training import run_searches, search_plan
 from prcontact.learn.units import UNIT, held_out_units
-from prcontact.monitor.networks import CHAIN_INPUTS, CONTACT_INPUTS, ModelFileError, load_model
+from prcontact.monitor.networks import CHAIN_INPUTS, CONTACT_INPUTS, load_model
 from prcontact.robot import RobotModel, load_robot
 from prcontact.safety.sweep import P_TH, sweep
 
@@ -515,7 +514,7 @@ def test_spatial_blocks_scale_the_rotation_by_the_robots_coupling_radius(robot):
     configuration = np.repeat(list(centres), 10)
     poses = np.array([centres[c] for c in configuration])
     samples = pd.DataFrame({"x_hat_x": poses[:, 0], "x_hat_y": 0.0, "x_hat_phi": poses[:, 1]})
-    assert coupling_radius(robot) == pytest.approx(0.107, abs=1e-6)  # configs/imes_3rrr.toml
+    assert robot.coupling_radius == pytest.approx(0.107, abs=1e-6)  # configs/imes_3rrr.toml
 
     def pairs(radius):
         legs = tuple(

@@ -23,9 +23,9 @@ pytest.importorskip("cyclonedds")
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
-import test_monitor
 from prcontact.cli import main
 from prcontact.control.reactions import Action
+from prcontact.errors import ServeError
 from prcontact.monitor.live import LiveMonitor
 from prcontact.monitor.monitor import MonitorReason
 from prcontact.monitor.replay import DECISION_COLUMNS, measurements, replay, same_decisions
@@ -46,13 +46,11 @@ from prcontact.monitor.ros2 import (
 from prcontact.sim.bench import run_scenario, scenario_stack
 from prcontact.sim.config import load_bench
 from prcontact.sim.scenario import load_scenario
-from prcontact.sim.serve import BenchServer, ServeError
-from test_monitor import EAGER, monitor_for
+from prcontact.sim.serve import BenchServer
 
-from conftest import ROOT
+from conftest import EAGER, ROOT, monitor_for
 
 # the robot and the small networks of the monitor's tests
-sets, models = test_monitor.sets, test_monitor.models
 BENCH = ROOT / "configs" / "bench.toml"
 SCENARIOS = ROOT / "configs" / "scenarios"
 _DOMAINS = itertools.count(100 + os.getpid() % 60 * 2)

@@ -24,12 +24,12 @@ from prcontact.control.config import ObserverConfig, load_stack
 from prcontact.control.interface import Measurement
 from prcontact.control.reactions import Action, Mode
 from prcontact.control.stack import RobotStack
-from prcontact.learn.classifiers import chain_classifier, contact_type_classifier
+from prcontact.errors import ReplayError
 from prcontact.learn.features import (
     add_time_course,
     line_of_action_distances,
 )
-from prcontact.learn.model_file import model_inputs, save_model
+from prcontact.learn.model_file import model_inputs
 from prcontact.monitor.config import (
     DecisionConfig,
     HarmTable,
@@ -39,24 +39,22 @@ from prcontact.monitor.config import (
 from prcontact.monitor.kernels import PackedNetwork
 from prcontact.monitor.kernels import line_of_action_distances as distances_kernel
 from prcontact.monitor.monitor import FAULTS, ContactMonitor, MonitorReason
-from prcontact.monitor.networks import F_EXT_HAT, Q_P, load_model
+from prcontact.monitor.networks import load_model
 from prcontact.monitor.replay import (
     DECISION_COLUMNS,
     JointMapping,
-    ReplayError,
     mcap_measurements,
     parquet_measurements,
     replay,
     same_decisions,
 )
-from prcontact.robot.config import load_robot_sets
 from prcontact.robot.model import RobotModel
 from prcontact.safety.decision import SequentialPolicy
 from prcontact.sim.bench import run_scenario
 from prcontact.sim.config import BenchConfig, load_bench
 from prcontact.sim.scenario import load_scenario
 
-from conftest import IMES_TOML, ROOT
+from conftest import EAGER, IMES_TOML, ROOT, monitor_for
 
 # the message definitions of the bags written here: each message's fields, then those of
 # the types it uses (the header's first)
@@ -104,67 +102,6 @@ float64 z
 )
 
 
-@pytest.fixture(scope="module")
-def sets():
-    return load_robot_sets(IMES_TOML)
-
-
-@pytest.fixture(scope="module")
-def models(tmp_path_factory, sets):
-    """Small contact-type (time course and paper) and chain networks on synthetic data."""
-    rng = np.random.default_rng(0)
-    n = 3000
-    clamping = rng.uniform(size=n) < 0.5
-    frame = pd.DataFrame(
-        {
-            "F_ext_hat_x": rng.normal(0, 15, n),
-            "F_ext_hat_y": rng.normal(0, 15, n),
-            "F_ext_hat_phi": np.where(clamping, 1.5, -0.3) + rng.normal(0, 0.5, n),
-            "x_hat_x": rng.uniform(-0.05, 0.05, n),
-            "x_hat_y": rng.uniform(-0.05, 0.05, n),
-            "x_hat_phi": rng.uniform(-0.2, 0.2, n),
-            **{f"d{c}_dt": rng.normal(0, 50, n) for c in F_EXT_HAT},
-            **{f"d{c}_dt": rng.normal(0, 0.1, n) for c in Q_P},
-            "contact_type": np.where(clamping, "clamping", "collision"),
-            "chain": np.where(clamping, rng.integers(0, 3, n), -1),
-        }
-    )
-    # the joint angles of the poses, for the pose features
-    joints = RobotModel(sets["model"]).inverse_kinematics(
-        frame[["x_hat_x", "x_hat_y", "x_hat_phi"]].to_numpy()
-    )
-    for i in range(3):
-        frame[f"qa_{i + 1}"], frame[f"qp_{i + 1}"] = joints.qa[:, i], joints.qp[:, i]
-    y = clamping.astype(int)
-    out = tmp_path_factory.mktemp("models")
-    for name, time_course in (("contact_type_time_course", True), ("contact_type", False)):
-        pipe = contact_type_classifier(
-            (8,), max_iter=80, time_course=time_course, robot=sets["model"]
-        ).fit(frame, y)
-        save_model(out / f"{name}.json", pipe, "contact_type", {"test": True})
-    for m in range(1, 6):  # the ensemble the monitor uses by default
-        pipe = contact_type_classifier(
-            (8,), random_state=m, max_iter=80, time_course=True, robot=sets["model"]
-        )
-        save_model(
-            out / f"contact_type_time_course_member_{m}.json",
-            pipe.fit(frame, y),
-            "contact_type",
-            {"member": m},
-        )
-    clamped = frame[clamping]
-    chain = chain_classifier(sets["model"], (8,), max_iter=80).fit(clamped, clamped["chain"])
-    save_model(out / "chain.json", chain, "chain", {"test": True})
-    return out
-
-
-def monitor_for(sets, models, config=None, stack=None, bench=None):
-    bench = bench or BenchConfig()
-    return ContactMonitor.from_files(
-        sets["model"], bench.stack if stack is None else stack.config, models, config, stack
-    )
-
-
 def simulate(sets, models, scenario="clamping_chain1", config=None):
     spec, _ = load_scenario(ROOT / "configs" / "scenarios" / f"{scenario}.toml")
     bench = load_bench(ROOT / "configs" / "bench.toml")
@@ -176,10 +113,6 @@ def simulate(sets, models, scenario="clamping_chain1", config=None):
         monitor=lambda stack: monitor_for(sets, models, config, stack),
     )
     return log
-
-
-# the test networks are not confident: react on the first detected tick, either way
-EAGER = MonitorConfig(decision=DecisionConfig(t_low=0.5, t_high=0.5))
 
 
 @pytest.fixture(scope="module")
@@ -923,7 +856,7 @@ def test_the_stack_moves_to_the_set_point_the_monitor_reports(clamping_log, sets
         if d.reason == MonitorReason.DECIDED:
             break
     monitor.step(next(ticks))  # the next tick starts the reaction
-    goal = monitor.stack._trajectory.x_goal
+    goal = monitor.stack.trajectory.x_goal
     np.testing.assert_array_equal(goal, d.setpoint)
     np.testing.assert_array_equal(
         goal, decided[["setpoint_x", "setpoint_y", "setpoint_phi"]].to_numpy(dtype=float)

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from prcontact.control.reactions import Action
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, ModelFileError
 from prcontact.learn.outcome_model import (
     fit_outcome_model,
     outcome_targets,
@@ -19,7 +19,6 @@ from prcontact.monitor.config import DecisionConfig, MonitorConfig, require_mode
 from prcontact.monitor.networks import (
     OUTCOME_INPUTS,
     TICK_STATE,
-    ModelFileError,
     digest,
     load_model,
 )

@@ -15,7 +15,9 @@ from prcontact.data.predictions import (
     source_of,
     validate_predictions,
 )
-from prcontact.data.schema import DatasetError
+from prcontact.errors import DatasetError
+from prcontact.learn.config import TrainingConfig
+from prcontact.monitor.config import MonitorConfig
 from prcontact.pipeline.compare import compare
 from prcontact.safety.families import FAMILIES, GATE_COLUMNS
 
@@ -97,6 +99,9 @@ def test_each_source_has_its_column_spread_and_model_files():
         "time_course_ensemble",
     ]
     assert MONITOR_SOURCE.column == "p_clamping_time_course_ensemble"
+    # the monitor (robot side, no pandas) names the default source's files on its own
+    members = TrainingConfig().ensemble_members
+    assert MonitorConfig().contact_models == MONITOR_SOURCE.model_files(members)
     assert network_sources("contact_type_time_course") == (
         SOURCES["time_course"],
         SOURCES["time_course_ensemble"],

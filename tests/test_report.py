@@ -10,8 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from prcontact.data.schema import DatasetError
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError
 from prcontact.monitor.networks import TICK_STATE
 from prcontact.pipeline.evaluation import accuracies
 from prcontact.report import dataset_sections

@@ -75,3 +75,31 @@ class ForwardKinematicsError(KinematicsError):
         super().__init__(message)
         self.iterations = iterations
         self.residual = residual
+
+
+class DatasetError(PrcontactError, ValueError):
+    """A dataset file does not match the schema or its manifest."""
+
+
+class ModelFileError(PrcontactError, ValueError):
+    """A model file is not a valid prcontact model (foreign, damaged or edited)."""
+
+
+class ReplayError(PrcontactError, ValueError):
+    """A log or bag cannot be replayed (missing columns, topics or joints)."""
+
+
+class ScenarioError(PrcontactError, ValueError):
+    """A scenario cannot be set up as asked (unreachable, or the contact cannot be placed)."""
+
+
+class PlantError(PrcontactError):
+    """The simulation left its valid range (loop gap, NaN, joint limit): the run is void."""
+
+
+class ServeError(PrcontactError):
+    """The bench cannot serve: no monitor answers."""
+
+
+class UnknownFamilyError(ConfigError):
+    """A name that is no policy family's."""

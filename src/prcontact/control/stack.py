@@ -44,7 +44,7 @@ from prcontact.control.reactions import (
 from prcontact.control.trajectory import PointToPoint
 from prcontact.robot.buffers import as_vector, bind, copy_with_views
 from prcontact.robot.model import RobotModel
-from prcontact.robot.parameters import BPX, BPY, RobotParameters
+from prcontact.robot.parameters import PackedParameters, RobotParameters
 from prcontact.robot.realtime import ModelStatus, RealtimeModel
 
 
@@ -151,7 +151,7 @@ class RobotStack:
             reactions.retraction_onset_level,
         )
         # packed once, so that the tick that decides a reaction computes only its goal
-        self._goal_settings = goal_settings(reactions, self.batch_model.packed.legs)
+        self._goal_settings = goal_settings(reactions, self.batch_model.packed)
         self._goal = np.empty(3)
 
     def reset(self) -> None:
@@ -399,6 +399,12 @@ class RobotStack:
         out.reaction_fraction = float(target.fraction)
 
     @property
+    def trajectory(self) -> PointToPoint | None:
+        """The motion the stack follows (its goal is ``x_goal``); None before the first
+        move and in zero-g."""
+        return self._trajectory
+
+    @property
     def stopped_at_hard_limit(self) -> bool:
         """The hard limit stopped the task in zero-g, and no reaction has run since."""
         out = self.output
@@ -485,7 +491,7 @@ _NO_PATH = np.full(3, np.nan)  # no commanded motion to retrace
 NO_IMU = np.full(3, np.nan)  # the IMU sample of a measurement without one (never written)
 
 
-def goal_settings(reactions, legs: np.ndarray) -> np.ndarray:
+def goal_settings(reactions, packed: PackedParameters) -> np.ndarray:
     """The settings of :func:`~prcontact.control.kernels.reaction_goal`
     (:data:`~prcontact.control.kernels.GOAL_FIELDS`) from the stack's ``[reactions]``.
 
@@ -493,8 +499,8 @@ def goal_settings(reactions, legs: np.ndarray) -> np.ndarray:
     ----------
     reactions : ReactionConfig
         The reactions' settings.
-    legs : numpy.ndarray
-        The packed legs of the robot's model.
+    packed : PackedParameters
+        The robot's model.
 
     Returns
     -------
@@ -519,6 +525,6 @@ def goal_settings(reactions, legs: np.ndarray) -> np.ndarray:
         "min_leg_measure": reactions.min_leg_measure,
         "reach_checks": reactions.reach_checks,
         "path_min_speed": PATH_MIN_SPEED,
-        "coupling_radius": np.hypot(legs[:, BPX], legs[:, BPY]).mean(),
+        "coupling_radius": packed.coupling_radius,
     }
     return np.array([float(values[name]) for name in GOAL_FIELDS])

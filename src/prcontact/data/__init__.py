@@ -7,7 +7,7 @@ _PUBLIC = {
     "Dataset": "prcontact.data.store",
     "CampaignStore": "prcontact.data.store",
     "load_dataset": "prcontact.data.store",
-    "DatasetError": "prcontact.data.schema",
+    "DatasetError": "prcontact.errors",
     "log_columns": "prcontact.data.schema",
     "schema_table": "prcontact.data.schema",
     "validate": "prcontact.data.schema",

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from prcontact.data.schema import Column, DatasetError, column_problems, log_columns
+from prcontact.data.schema import Column, column_problems, log_columns
+from prcontact.errors import DatasetError
 from prcontact.monitor.networks import F_EXT_HAT, P_CHAIN, X_HAT
 
 
@@ -148,6 +149,13 @@ def network_sources(network: str) -> tuple[Source, Source]:
     (single,) = (s for s in found if not s.ensemble)
     (ensemble,) = (s for s in found if s.ensemble)
     return single, ensemble
+
+
+def conformal_columns(prefix: str) -> tuple[str, str]:
+    """The columns of the class-conditional conformal p-values of collision and clamping
+    that :func:`prcontact.safety.certify.add_conformal_p_values` adds under ``prefix`` (a
+    conformal family's name)."""
+    return f"{prefix}_p_collision", f"{prefix}_p_clamping"
 
 
 def source_of(column: str) -> Source:

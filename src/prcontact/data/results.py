@@ -21,7 +21,7 @@ from typing import Any
 import pandas as pd
 
 from prcontact.data.parquet import read_parquet
-from prcontact.data.schema import DatasetError
+from prcontact.errors import DatasetError
 from prcontact.io import read_json, write_json, write_with
 
 JOBS = {"evaluation": "evaluate", "compare": "compare"}

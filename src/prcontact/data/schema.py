@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.interface import IMU_AXES
-from prcontact.errors import PrcontactError
+from prcontact.errors import DatasetError
 
 AXES = ("x", "y", "phi")
 CHAINS = ("1", "2", "3")
@@ -68,10 +68,6 @@ def log_columns() -> dict[str, str]:
         "quasi-static for clamping)",
     )
     return cols
-
-
-class DatasetError(PrcontactError, ValueError):
-    """A dataset file does not match the schema or its manifest."""
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,8 @@ import pandas as pd
 import pyarrow as pa
 
 from prcontact.data.parquet import read_parquet
-from prcontact.data.schema import TABLES, DatasetError, conform, validate
+from prcontact.data.schema import TABLES, conform, validate
+from prcontact.errors import DatasetError
 from prcontact.io import read_json, read_parquet_table, write_json, write_with
 
 FORMAT = "prcontact.dataset"

@@ -19,24 +19,6 @@ from prcontact.errors import ConfigError
 from prcontact.robot.parameters import RobotParameters
 
 
-def coupling_radius(robot: RobotParameters) -> float:
-    """The mean distance ``|b_i|`` of the coupling points from the platform's point ``P``.
-
-    A platform rotation counts with it as a length (m/rad), as on the reactions' path.
-
-    Parameters
-    ----------
-    robot : RobotParameters
-        The robot's model.
-
-    Returns
-    -------
-    float
-        The coupling radius (m).
-    """
-    return float(np.mean([np.hypot(*leg.coupling) for leg in robot.legs]))
-
-
 class SpatialBlocks:
     """Leave-one-block-out cross-validation over blocks of nearby configurations.
 
@@ -44,10 +26,10 @@ class SpatialBlocks:
     the samples and a configuration never spans two folds. Each configuration's pose is
     the median of the robot's own pose estimate over its samples (``x_hat_x``,
     ``x_hat_y`` and ``x_hat_phi``, the rotation scaled by the robot's
-    :func:`coupling_radius`); k-means groups the poses into ``n_splits`` blocks, so a
-    block's configurations lie near each other and away from the other blocks'. Where the
-    caller needs the blocks by name (the held-out units of the evaluation),
-    :meth:`blocks` gives them.
+    :attr:`~prcontact.robot.parameters.RobotParameters.coupling_radius`); k-means groups
+    the poses into ``n_splits`` blocks, so a block's configurations lie near each other
+    and away from the other blocks'. Where the caller needs the blocks by name (the
+    held-out units of the evaluation), :meth:`blocks` gives them.
 
     Parameters
     ----------
@@ -89,7 +71,7 @@ class SpatialBlocks:
                 "configuration": np.asarray(groups),
                 "x": X["x_hat_x"].to_numpy(),
                 "y": X["x_hat_y"].to_numpy(),
-                "phi": coupling_radius(self.robot) * X["x_hat_phi"].to_numpy(),
+                "phi": self.robot.coupling_radius * X["x_hat_phi"].to_numpy(),
             }
         )
         poses = frame.groupby("configuration", sort=True)[["x", "y", "phi"]].median()

@@ -17,8 +17,7 @@ import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin
 
-from prcontact.data.schema import DatasetError
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError
 from prcontact.monitor.networks import (
     DISTANCES,
     F_CHAIN,

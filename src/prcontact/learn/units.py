@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from prcontact.data.schema import DatasetError
+from prcontact.errors import DatasetError
 from prcontact.learn.blocks import SpatialBlocks
 from prcontact.learn.config import TrainingConfig
 from prcontact.learn.features import add_time_course, check_time_course_history

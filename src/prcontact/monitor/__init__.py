@@ -21,7 +21,7 @@ _PUBLIC = {
     "require_model_files": "prcontact.monitor.config",
     # the networks' model files
     "ExportedModel": "prcontact.monitor.networks",
-    "ModelFileError": "prcontact.monitor.networks",
+    "ModelFileError": "prcontact.errors",
     "load_model": "prcontact.monitor.networks",
     # the decision policies
     "Policy": "prcontact.monitor.policy",
@@ -30,13 +30,17 @@ _PUBLIC = {
     "OutcomePolicy": "prcontact.monitor.outcome_policy",
     # logs and ROS 2 bags in, decisions out
     "JointMapping": "prcontact.monitor.replay",
-    "ReplayError": "prcontact.monitor.replay",
+    "ReplayError": "prcontact.errors",
     "DecisionLog": "prcontact.monitor.replay",
     "measurements": "prcontact.monitor.replay",
     "parquet_measurements": "prcontact.monitor.replay",
     "mcap_measurements": "prcontact.monitor.replay",
     "read_decisions": "prcontact.monitor.replay",
     "same_decisions": "prcontact.monitor.replay",
+    # live on a robot's ROS 2 topics over DDS (the live extra)
+    "LiveMonitor": "prcontact.monitor.live",
+    "Watchdog": "prcontact.monitor.live",
+    "SessionRecorder": "prcontact.monitor.live",
 }
 __all__ = [*_PUBLIC]
 __getattr__, __dir__ = lazy_namespace(__name__, _PUBLIC)

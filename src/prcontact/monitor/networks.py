@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prcontact.errors import PrcontactError
+from prcontact.errors import ModelFileError
 from prcontact.io import read_json
 
 FORMAT = "prcontact.model"
@@ -70,10 +70,6 @@ TICK_STATE = ("t_since_detection", *F_EXT_HAT, *X_HAT)
 # probabilities) and the tick's state
 CLASS_INPUTS = ("is_collision", "is_clamping_1", "is_clamping_2", "is_clamping_3")
 OUTCOME_INPUTS = (*CLASS_INPUTS, *TICK_STATE)
-
-
-class ModelFileError(PrcontactError, ValueError):
-    """A model file is not a valid prcontact model (foreign, damaged or edited)."""
 
 
 # what to do about a missing or bad model file

@@ -26,7 +26,7 @@ import numpy as np
 
 from prcontact.control.interface import IMU_AXES, Measurement, seconds
 from prcontact.control.reactions import Action
-from prcontact.errors import PrcontactError
+from prcontact.errors import ReplayError
 from prcontact.io import read_parquet_table, write_with
 from prcontact.monitor.monitor import ContactMonitor, Decision, MonitorReason
 
@@ -55,10 +55,6 @@ class WatchdogFault:
 
     reason: MonitorReason
     detail: str
-
-
-class ReplayError(PrcontactError, ValueError):
-    """A log or bag cannot be replayed (missing columns, topics or joints)."""
 
 
 # what a log to replay is

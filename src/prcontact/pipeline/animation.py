@@ -6,8 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from prcontact.data.parquet import read_parquet
-from prcontact.data.schema import DatasetError
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError
 from prcontact.io import read_json
 from prcontact.pipeline.progress import steps
 from prcontact.report.animation import BodyPart, animate

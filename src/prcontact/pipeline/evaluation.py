@@ -49,8 +49,8 @@ from prcontact.data.predictions import (
     check_prediction_columns,
 )
 from prcontact.data.results import ResultFolder
-from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset, package_versions
+from prcontact.errors import DatasetError
 from prcontact.learn.ablation import ablation_summary, feature_ablation
 from prcontact.learn.config import TrainingConfig
 from prcontact.learn.evaluate import leave_one_unit_out

@@ -24,8 +24,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Circle
 
-from prcontact.data.schema import DatasetError
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError
 from prcontact.io import write_with
 from prcontact.report.robot_figure import CHAIN_COLOURS
 from prcontact.robot.model import RobotModel

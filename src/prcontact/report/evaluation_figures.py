@@ -31,8 +31,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import PercentFormatter
 
 from prcontact.data.results import ResultFolder
-from prcontact.data.schema import DatasetError
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, DatasetError
 from prcontact.io import write_with
 from prcontact.safety.sweep import decisions
 

@@ -16,8 +16,8 @@ import pandas as pd
 
 from prcontact.data.outcome import REAL_ROBOT_RELEASE, RELEASE_WITHIN
 from prcontact.data.results import ResultFolder
-from prcontact.data.schema import DatasetError
 from prcontact.data.store import load_dataset
+from prcontact.errors import DatasetError
 from prcontact.io import read_json
 from prcontact.report.blocks import _Block, pct
 from prcontact.report.evaluation_figures import save_figure

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from prcontact.data.schema import DatasetError
+from prcontact.errors import DatasetError
 from prcontact.io import read_json
 from prcontact.report.blocks import _Block, pct
 

@@ -314,7 +314,7 @@ def singularity_measure(P: PackedParameters, legs: LegKinematics) -> Singularity
     SingularityMeasure
         Flattened to N poses.
     """
-    L_ref = np.mean(np.hypot(P.legs[:, BPX], P.legs[:, BPY]))
+    L_ref = P.coupling_radius
     u2x, u2y = legs.u2[..., 0], legs.u2[..., 1]
     rbx, rby = legs.rb[..., 0], legs.rb[..., 1]
     A_n = np.stack([u2x, u2y, (u2y * rbx - u2x * rby) / L_ref], -1)

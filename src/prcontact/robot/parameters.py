@@ -174,6 +174,12 @@ class RobotParameters:
         object.__setattr__(self, "legs", legs)
         _check_nonnegative("robot", "coulomb_deadband", self.coulomb_deadband)
 
+    @property
+    def coupling_radius(self) -> float:
+        """The mean distance of the coupling points from the platform's point ``P`` (m),
+        see :attr:`PackedParameters.coupling_radius`."""
+        return pack(self).coupling_radius
+
     def with_changes(self, **changes: object) -> RobotParameters:
         """Return a copy with some fields replaced (the parameters themselves are immutable).
 
@@ -288,6 +294,14 @@ class PackedParameters:
 
     legs: np.ndarray
     platform: np.ndarray
+
+    @property
+    def coupling_radius(self) -> float:
+        """The mean distance ``|b_i|`` of the coupling points from the platform's point
+        ``P`` (m): the length that makes a rotation of the platform comparable with a
+        translation (the singularity measure's reference length, a rotation's length on
+        a retraction's path, the orientation's scale in the spatial blocks)."""
+        return float(np.mean(np.hypot(self.legs[:, BPX], self.legs[:, BPY])))
 
 
 def pack(params: RobotParameters) -> PackedParameters:

@@ -718,7 +718,7 @@ class RealtimeModel:
         self.params = params
         self._L = np.ascontiguousarray(packed.legs)
         self._Pf = np.ascontiguousarray(packed.platform)
-        self._l_ref = float(np.mean(np.hypot(self._L[:, BPX], self._L[:, BPY])))
+        self._l_ref = packed.coupling_radius
         # the compiled tick reads the settings from this array (see the properties)
         self.settings = np.array(
             [self._l_ref, singular_tolerance, fk_max_iterations, fk_tolerance], dtype=float

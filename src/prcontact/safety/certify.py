@@ -35,7 +35,8 @@ import numpy as np
 import pandas as pd
 from mapie.risk_control import BinaryClassificationController, BinaryRisk
 
-from prcontact.data.schema import DatasetError
+from prcontact.data.predictions import conformal_columns
+from prcontact.errors import DatasetError
 from prcontact.monitor.policy import (
     P_CHAIN,
     ExpectedHarmPolicy,
@@ -140,8 +141,8 @@ def add_conformal_p_values(
             inner = inner.sort_values(["event_id", "t_since_detection"], kind="stable")
             calibration = inner.iloc[::CALIBRATION_STRIDE]
             values[rows] = conformal_p_values(calibration, out[rows], probability)
-        out[f"{prefix}_p_collision"] = values[:, 0]
-        out[f"{prefix}_p_clamping"] = values[:, 1]
+        collision, clamping = conformal_columns(prefix)
+        out[collision], out[clamping] = values[:, 0], values[:, 1]
     return out
 
 

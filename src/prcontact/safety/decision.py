@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from prcontact.control.reactions import OPENINGS, RETRACTION, Action
+from prcontact.data.predictions import conformal_columns
 from prcontact.monitor.config import DEADLINE_TOLERANCE
 from prcontact.monitor.policy import (
     OUTCOME_TARGETS,
@@ -122,8 +123,9 @@ class ConformalPolicy:
             The :class:`~prcontact.control.reactions.Action` value and the chain (0-based,
             -1 unless an opening) of each sample.
         """
-        in_collision = X[f"{self.prefix}_p_collision"].to_numpy() >= self.epsilon_collision
-        in_clamping = X[f"{self.prefix}_p_clamping"].to_numpy() >= self.epsilon_clamping
+        collision, clamping = conformal_columns(self.prefix)
+        in_collision = X[collision].to_numpy() >= self.epsilon_collision
+        in_clamping = X[clamping].to_numpy() >= self.epsilon_clamping
         retract, opening = in_collision & ~in_clamping, in_clamping & ~in_collision
         action = np.select(
             [retract, opening],

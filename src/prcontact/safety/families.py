@@ -42,8 +42,8 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from prcontact.data.predictions import SOURCES
-from prcontact.errors import ConfigError
+from prcontact.data.predictions import SOURCES, conformal_columns
+from prcontact.errors import UnknownFamilyError
 from prcontact.monitor.policy import ExpectedHarmPolicy, ThresholdPolicy
 
 # where p(clamping) comes from: a name of prcontact.data.predictions.SOURCES
@@ -55,10 +55,6 @@ Rule = Literal["threshold", "class_wise", "expected_harm", "conformal"]
 Gate = Literal["disagreement", "unfamiliarity"]
 # the prediction column each gate reads
 GATE_COLUMNS = {"disagreement": SOURCES["ensemble"].spread, "unfamiliarity": "unfamiliarity"}
-
-
-class UnknownFamilyError(ConfigError):
-    """A name that is no policy family's."""
 
 
 @dataclass(frozen=True)
@@ -99,7 +95,7 @@ class Family:
     def columns(self) -> tuple[str, ...]:
         """The prediction columns it needs (without them it is not scored)."""
         if self.rule == "conformal":
-            return (f"{self.name}_p_collision", f"{self.name}_p_clamping")
+            return conformal_columns(self.name)
         if self.gate is None:
             return (self.probability,)
         return (self.probability, GATE_COLUMNS[self.gate])

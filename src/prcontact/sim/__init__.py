@@ -19,7 +19,7 @@ _PUBLIC = {
     "load_bench": "prcontact.sim.config",
     # the plant and the human body parts
     "Plant": "prcontact.sim.plant",
-    "PlantError": "prcontact.sim.plant",
+    "PlantError": "prcontact.errors",
     "HumanBody": "prcontact.sim.mjcf",
     "build_model": "prcontact.sim.mjcf",
     "robot_geoms": "prcontact.sim.mjcf",
@@ -27,7 +27,7 @@ _PUBLIC = {
     "Scenario": "prcontact.sim.scenario",
     "ContactSpec": "prcontact.sim.scenario",
     "ReactionSpec": "prcontact.sim.scenario",
-    "ScenarioError": "prcontact.sim.scenario",
+    "ScenarioError": "prcontact.errors",
     "load_scenario": "prcontact.sim.scenario",
     "ClosedLoop": "prcontact.sim.bench",
     "ScenarioLog": "prcontact.sim.recording",
@@ -35,6 +35,9 @@ _PUBLIC = {
     "react_on_detection": "prcontact.sim.bench",
     "policy_for": "prcontact.sim.bench",
     "summarize": "prcontact.sim.recording",
+    # the bench as a robot on the network (the live extra)
+    "BenchServer": "prcontact.sim.serve",
+    "ServeResult": "prcontact.sim.serve",
     # campaigns: their catalogue of runs, each run into one contact event
     "CampaignConfig": "prcontact.sim.campaign",
     "Configuration": "prcontact.sim.campaign",

@@ -13,9 +13,9 @@ import pandas as pd
 from prcontact.control.interface import Reason
 from prcontact.control.reactions import REACTIONS, Action, Reaction
 from prcontact.data.outcome import RELEASE_HOLD, release_tick
+from prcontact.errors import PlantError
 from prcontact.sim.bench import ClosedLoop
 from prcontact.sim.campaign import CampaignConfig, Counterfactuals
-from prcontact.sim.plant import PlantError
 from prcontact.sim.recording import Recorder
 
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from prcontact.control.config import OPENING_VARIANTS
 from prcontact.data.outcome import RELEASE_FORCE
-from prcontact.errors import ConfigError, KinematicsError
+from prcontact.errors import ConfigError, KinematicsError, ScenarioError
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
@@ -37,7 +37,6 @@ from prcontact.sim.scenario import (
     MAX_SPEED,
     ContactSpec,
     Scenario,
-    ScenarioError,
     closing_direction,
     place_body_part,
     planned_motion,

@@ -18,7 +18,7 @@ import numpy as np
 
 from prcontact.control.interface import Measurement, seconds
 from prcontact.control.stack import RobotStack
-from prcontact.errors import ConfigError, PrcontactError
+from prcontact.errors import ConfigError, PlantError
 from prcontact.robot.buffers import as_vector, bind, copy_with_views
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
@@ -67,10 +67,6 @@ _BAD_STATE_WARNINGS = (
     (mujoco.mjtWarning.mjWARN_BADQVEL, "bad joint velocity"),
     (mujoco.mjtWarning.mjWARN_BADQACC, "bad joint acceleration"),
 )
-
-
-class PlantError(PrcontactError):
-    """The simulation left its valid range (loop gap, NaN, joint limit): the run is void."""
 
 
 class Plant:
@@ -201,13 +197,13 @@ class Plant:
         # of the plant's buffers, bound once per plant (a fork binds its own).
         m, d = self.model, self.data
         mj = np.array([MJ_STEP1, MJ_STEP2, m._address, d._address], dtype=np.int64)
-        rt = self._rt
+        L, _, settings, buffer, info = self._rt.kernel_arrays
         self._measure_arguments = (mj, d.qpos, d.qvel, d.site_xpos, self._sites, self._state)
         self._apply_arguments = (
             *(mj, d.qpos, d.qvel, self._noise, self._clock, d.ctrl, d.qfrc_applied),
             *(self._state, d.sensordata, len(ROBOT_GEOMS), self.contact_force),
             *(self.contact_force_total, self.contact_point, self._which),
-            *(self._robot_dofs, rt._L, rt.settings, rt.buffer, rt._info),
+            *(self._robot_dofs, L, settings, buffer, info),
             *(m.jnt_type, d.xanchor, d.xaxis),
         )
         self._ticks_arguments = (

@@ -13,7 +13,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from prcontact.data.store import CampaignStore, sha256
-from prcontact.errors import ConfigError
+from prcontact.errors import ConfigError, PlantError
 from prcontact.monitor.config import MonitorConfig, load_monitor_config, require_model_files
 from prcontact.monitor.monitor import ContactMonitor
 from prcontact.robot.config import load_robot_sets
@@ -22,7 +22,6 @@ from prcontact.sim.bench import run_scenario
 from prcontact.sim.campaign import CampaignConfig, Run, catalogue, load_campaign
 from prcontact.sim.config import BenchConfig, load_bench
 from prcontact.sim.episode import failed_event, run_event
-from prcontact.sim.plant import PlantError
 from prcontact.sim.scenario import Scenario
 from prcontact.sim.workspace import draw_configurations
 from prcontact.tomlio import read_toml

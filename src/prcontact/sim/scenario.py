@@ -30,7 +30,7 @@ import numpy as np
 from prcontact.control.config import MotionLimits
 from prcontact.control.reactions import REACTIONS, Action
 from prcontact.control.trajectory import PointToPoint
-from prcontact.errors import ConfigError, PrcontactError
+from prcontact.errors import ConfigError, ScenarioError
 from prcontact.robot.model import RobotModel
 from prcontact.sim.config import BenchConfig
 from prcontact.sim.mjcf import HumanBody, robot_geoms
@@ -38,10 +38,6 @@ from prcontact.tomlio import Table, read_toml
 
 CONTACT_KINDS = ("collision", "clamping")
 CLAMP_CLEARANCE = 0.002  # m between the hand and the active link when the passive link meets it
-
-
-class ScenarioError(PrcontactError, ValueError):
-    """A scenario cannot be set up as asked (unreachable, or the contact cannot be placed)."""
 
 
 @dataclass(frozen=True)

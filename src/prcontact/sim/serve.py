@@ -23,17 +23,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from prcontact.errors import PrcontactError
+from prcontact.errors import ServeError
 from prcontact.monitor.live import COMMAND_TOPIC
 from prcontact.monitor.replay import JointMapping
 from prcontact.monitor.ros2 import Header, Imu, JointState, Node, Time, Vector3
 from prcontact.sim.bench import ClosedLoop
 
 SPIN = 200_000  # ns before a tick's start that the paced loop stops sleeping and spins
-
-
-class ServeError(PrcontactError):
-    """The bench cannot serve: no monitor answers."""
 
 
 @dataclass

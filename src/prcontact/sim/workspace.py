@@ -16,11 +16,10 @@ from dataclasses import dataclass, replace
 
 from scipy.stats import qmc
 
-from prcontact.errors import ConfigError, KinematicsError
+from prcontact.errors import ConfigError, KinematicsError, ScenarioError
 from prcontact.robot.model import RobotModel
 from prcontact.robot.parameters import RobotParameters
 from prcontact.sim.config import BenchConfig
-from prcontact.sim.scenario import ScenarioError
 
 
 @dataclass(frozen=True)
