@@ -180,6 +180,40 @@ def test_a_bad_input_file_is_named_before_any_work(
     assert not list(work.iterdir())  # it failed on the input, before any work
 
 
+
+# every command that writes a directory of results
+WRITERS = [
+    ["simulate-one"],
+    ["simulate"],
+    ["train"],
+    ["evaluate"],
+    ["report"],
+    ["compare"],
+    ["monitor", "replay", "{log}"],
+    ["reproduce"],
+]
+
+
+@pytest.mark.parametrize("where", ["file", "under a file"])
+@pytest.mark.parametrize("command", WRITERS, ids=lambda c: " ".join(c))
+def test_an_output_directory_that_cannot_be_one_is_refused_before_any_work(
+    command, where, tmp_path, capsys, monkeypatch
+):
+    blocker = tmp_path / "results.txt"
+    blocker.write_text("a user's notes, kept")
+    out = blocker if where == "file" else blocker / "sub"
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    args = [a.format(log=tmp_path / "log.parquet") for a in command]
+    assert main([*args, "--out", str(out)]) == 2
+    _, err = capsys.readouterr()
+    assert err.startswith("prcontact: error: ") and err.count("\n") == 1
+    assert f"{out} {'is a file' if where == 'file' else f'lies under the file {blocker}'}" in err
+    assert "give a directory" in err
+    assert blocker.read_text() == "a user's notes, kept"
+    assert not list(work.iterdir())
+
 def test_bad_config_file_names_the_key(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(IMES_TOML.read_text().replace("l2 = 0.62002", "l2 = 'long'"))

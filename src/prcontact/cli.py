@@ -61,6 +61,19 @@ bench_app = typer.Typer(add_completion=False, help="The simulated bench as a rob
 app.add_typer(bench_app, name="bench")
 
 
+def _output_directory(path: Path | None) -> Path | None:
+    """Refuse, before any work, an output directory that is a file or lies under one."""
+    if path is None:
+        return path
+    for where in (path, *path.parents):
+        if where.exists():
+            if not where.is_dir():
+                what = "is a file" if where == path else f"lies under the file {where}"
+                raise typer.BadParameter(f"{path} {what}: give a directory")
+            break
+    return path
+
+
 def _show_help_without_subcommand(ctx: typer.Context) -> None:
     if ctx.invoked_subcommand is None:
         typer.echo(ctx.get_help())
@@ -150,7 +163,9 @@ def simulate_one(
         DEFAULT_ROBOT
     ),
     bench: Annotated[Path, typer.Option(help="Bench and stack configuration.")] = DEFAULT_BENCH,
-    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/one"),
+    out: Annotated[
+        Path, typer.Option(callback=_output_directory, help="Output directory.")
+    ] = Path("results/one"),
     reaction: Annotated[
         str | None,
         typer.Option(
@@ -258,9 +273,10 @@ def simulate(
     config: Annotated[Path, typer.Option("--config", "-c", help="Campaign file (TOML).")] = (
         DEFAULT_CAMPAIGN
     ),
-    out: Annotated[Path, typer.Option(help="Output directory (resumed if it exists).")] = Path(
-        "results/campaign"
-    ),
+    out: Annotated[
+        Path,
+        typer.Option(callback=_output_directory, help="Output directory (resumed if it exists)."),
+    ] = Path("results/campaign"),
     n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
     scheduler: Annotated[
         str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786.")
@@ -346,9 +362,9 @@ def train(
     robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
         DEFAULT_ROBOT
     ),
-    out: Annotated[Path, typer.Option(help="Directory for the model files.")] = Path(
-        "results/models"
-    ),
+    out: Annotated[
+        Path, typer.Option(callback=_output_directory, help="Directory for the model files.")
+    ] = Path("results/models"),
     grid: GridOption = "small",
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
@@ -372,9 +388,9 @@ def evaluate(
     bench: Annotated[Path, typer.Option(help="Bench file (the stack's reactions).")] = (
         DEFAULT_BENCH
     ),
-    out: Annotated[Path, typer.Option(help="Directory for the evaluation.")] = Path(
-        "results/evaluation"
-    ),
+    out: Annotated[
+        Path, typer.Option(callback=_output_directory, help="Directory for the evaluation.")
+    ] = Path("results/evaluation"),
     grid: GridOption = "small",
     n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
@@ -431,7 +447,9 @@ def report(
     compared: Annotated[
         Path | None, typer.Option("--compare", help="Output of prcontact compare.")
     ] = None,
-    out: Annotated[Path, typer.Option(help="Directory for the report.")] = Path("results/report"),
+    out: Annotated[
+        Path, typer.Option(callback=_output_directory, help="Directory for the report.")
+    ] = Path("results/report"),
     robot: Annotated[
         Path, typer.Option(help="Robot file of the campaign (its plant set is drawn).")
     ] = DEFAULT_ROBOT,
@@ -456,9 +474,9 @@ def compare(
     evaluation: Annotated[Path, typer.Option(help="Evaluation directory.")] = Path(
         "results/evaluation"
     ),
-    out: Annotated[Path, typer.Option(help="Directory for the comparison.")] = Path(
-        "results/compare"
-    ),
+    out: Annotated[
+        Path, typer.Option(callback=_output_directory, help="Directory for the comparison.")
+    ] = Path("results/compare"),
     n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
 ) -> None:
     """Trade-off fronts of every decision policy, tuned and certified operating points."""
@@ -691,7 +709,9 @@ def monitor_replay(
         DEFAULT_ROBOT
     ),
     stack: Annotated[Path, typer.Option(help="The stack's settings.")] = DEFAULT_STACK,
-    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/replay"),
+    out: Annotated[
+        Path, typer.Option(callback=_output_directory, help="Output directory.")
+    ] = Path("results/replay"),
     topic: Annotated[str, typer.Option(help="JointState topic of an MCAP bag.")] = (
         "/joint_states"
     ),
@@ -777,7 +797,9 @@ def reproduce(
             "not have)."
         ),
     ] = CONFIGS / "test_campaign.toml",
-    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results"),
+    out: Annotated[
+        Path, typer.Option(callback=_output_directory, help="Output directory.")
+    ] = Path("results"),
     n_jobs: Annotated[int, typer.Option(help="Worker processes; -1 for all cores.")] = -1,
     quick: Annotated[bool, typer.Option(help="The quick campaign (smoke runs).")] = False,
     grid: GridOption = "small",
