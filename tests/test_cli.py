@@ -180,7 +180,6 @@ def test_a_bad_input_file_is_named_before_any_work(
     assert not list(work.iterdir())  # it failed on the input, before any work
 
 
-
 # every command that writes a directory of results
 WRITERS = [
     ["simulate-one"],
@@ -213,6 +212,7 @@ def test_an_output_directory_that_cannot_be_one_is_refused_before_any_work(
     assert "give a directory" in err
     assert blocker.read_text() == "a user's notes, kept"
     assert not list(work.iterdir())
+
 
 def test_bad_config_file_names_the_key(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
