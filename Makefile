@@ -53,11 +53,16 @@ reproduce: $(VENV)/.installed $(VENV)/.kernels
 analyses: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/prcontact reproduce --analyses
 
+# the tests in TEST_WORKERS processes, each file's in one (its fixtures built once), the
+# tests of the quick reproduction in one (tests/conftest.py)
+TEST_WORKERS ?= 2
+PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
+
 test: $(VENV)/.installed-dev $(VENV)/.kernels lint
-	$(BIN)/python -m pytest
+	$(PYTEST)
 
 test-fast: $(VENV)/.installed-dev $(VENV)/.kernels
-	$(BIN)/python -m pytest -m "not slow"
+	$(PYTEST) -m "not slow"
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .

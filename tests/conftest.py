@@ -112,6 +112,27 @@ duration = 0.05
     return path
 
 
+QUICK = "quick_results"
+
+
+def _group(item) -> str:
+    marker = item.get_closest_marker("xdist_group")
+    if marker is not None:
+        return marker.args[0] if marker.args else marker.kwargs["name"]
+    return QUICK if QUICK in item.fixturenames else item.path.name
+
+
+def pytest_collection_modifyitems(items):
+    """Under ``pytest -n N --dist loadgroup`` (make test): the tests that read the quick
+    reproduction (its fixture, or the group named after it) run in one process, so it is
+    made once, and first, being the longest; every other file's tests run in one process,
+    so its module fixtures are built once."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(_group(item)))
+    items.sort(key=lambda item: _group(item) != QUICK)
+
+
 @pytest.fixture(scope="session")
 def quick_results(tmp_path_factory):
     """``prcontact reproduce --quick --analyses`` once per session, from a directory

@@ -21,7 +21,8 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-pytestmark = pytest.mark.slow
+# the report of the quick reproduction: with its other readers, in one test process
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("quick_results")]
 
 INSTALL = (
     "the browser test needs Chromium and its WebDriver: apt-get install chromium "

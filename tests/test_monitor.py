@@ -7,10 +7,12 @@ import json
 import math
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tracemalloc
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -779,21 +781,49 @@ def test_monitor_replay_command(models, clamping_log, tmp_path, capsys):
     assert "no such file" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_the_core_install_alone_replays_a_log(models, clamping_log, tmp_path):
-    """``pip install prcontact`` without extras (the robot side and the CLI, no pandas,
-    scikit-learn, MuJoCo or matplotlib) replays a log with the same decisions."""
-    path, _ = clamping_log
-    venv = tmp_path / "core"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+def _core_install(venv: Path) -> Path:
+    """``pip install prcontact`` (uv's where it is: seconds, from its cache) into a new
+    virtual environment; its Python."""
     python = venv / "bin" / "python"
-    pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
-    subprocess.run([*pip, str(ROOT)], check=True, capture_output=True)
+    uv = shutil.which("uv", path=Path(sys.executable).parent) or shutil.which("uv")
+    if uv is None:
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        pip = [str(python), "-m", "pip", "--disable-pip-version-check"]
+        subprocess.run([*pip, "install", "--quiet", str(ROOT)], check=True, capture_output=True)
+    else:
+        pip = [uv, "pip", "--quiet"]
+        subprocess.run([uv, "venv", "--quiet", "--python", sys.executable, str(venv)], check=True)
+        install = [*pip, "install", "--python", str(python), str(ROOT)]
+        subprocess.run(install, check=True, capture_output=True)
     listed = subprocess.run(
-        [str(python), "-m", "pip", "list", "--format=freeze"], capture_output=True, text=True
+        [*pip, "list", "--python", str(python), "--format=freeze"]
+        if uv
+        else [*pip, "list", "--format=freeze"],
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout.lower()
     for offline in ("pandas", "scikit-learn", "mujoco", "matplotlib"):
         assert f"\n{offline}==" not in f"\n{listed}", f"the core install pulled in {offline}"
+    return python
+
+
+@pytest.mark.slow
+def test_the_core_install_alone_replays_a_log(models, clamping_log, tmp_path):
+    """``pip install prcontact`` without extras (the robot side and the CLI, no pandas,
+    scikit-learn, MuJoCo or matplotlib) and its kernels built (``make kernels``: here this
+    checkout's build of the same sources) replays a log with the same decisions."""
+    path, _ = clamping_log
+    venv = tmp_path / "core"
+    python = _core_install(venv)
+    assert compiled.BUILT is not None, "the kernels are not built: run make kernels"
+    package = subprocess.run(
+        [str(python), "-c", "import prcontact, os; print(os.path.dirname(prcontact.__file__))"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    shutil.copy(compiled.BUILT.__file__, package)
     config = tmp_path / "eager.toml"
     config.write_text("[decision]\nt_low = 0.5\nt_high = 0.5\n")
     done = subprocess.run(
