@@ -153,8 +153,18 @@ def network_sources(network: str) -> tuple[Source, Source]:
 
 def conformal_columns(prefix: str) -> tuple[str, str]:
     """The columns of the class-conditional conformal p-values of collision and clamping
-    that :func:`prcontact.safety.certify.add_conformal_p_values` adds under ``prefix`` (a
-    conformal family's name)."""
+    that :func:`prcontact.safety.certify.add_conformal_p_values` adds.
+
+    Parameters
+    ----------
+    prefix : str
+        Their prefix: a conformal family's name.
+
+    Returns
+    -------
+    tuple of str
+        The p-value columns of collision and of clamping.
+    """
     return f"{prefix}_p_collision", f"{prefix}_p_clamping"
 
 
