@@ -25,7 +25,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from prcontact.cli import main
 from prcontact.control.reactions import Action
-from prcontact.errors import ServeError
+from prcontact.errors import RealtimePriorityError, ServeError
 from prcontact.monitor.live import LiveMonitor
 from prcontact.monitor.monitor import MonitorReason
 from prcontact.monitor.replay import DECISION_COLUMNS, measurements, replay, same_decisions
@@ -42,6 +42,7 @@ from prcontact.monitor.ros2 import (
     Wrench,
     message_definition,
     ros_name,
+    set_realtime_priority,
 )
 from prcontact.sim.bench import run_scenario, scenario_stack
 from prcontact.sim.config import load_bench
@@ -306,3 +307,40 @@ def test_lockstep_over_dds_decides_bit_for_bit_as_the_closed_loop(
         f"same decisions as recorded in {scenario}_decisions.parquet: yes"
         in capsys.readouterr().out
     )
+
+
+def test_a_node_with_a_priority_runs_its_dds_threads_one_above_the_caller():
+    """Cyclone DDS's threads (started with the domain) inherit the priority the caller has
+    then: one above its own, so that a sample is delivered while the caller runs."""
+    code = """
+import os, threading
+from prcontact.monitor.ros2 import Node
+node = Node({domain}, priority=20)
+me = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+others = set()
+for tid in os.listdir("/proc/self/task"):
+    if int(tid) != threading.get_native_id():
+        stat = open(f"/proc/self/task/{tid}/stat").read().rpartition(")")[2].split()
+        others.add((int(stat[38]), int(stat[37])))  # policy, rt_priority
+print(me == (os.SCHED_FIFO, 20), (os.SCHED_FIFO, 21) in others, len(others))
+"""
+    code = code.replace("{domain}", str(fresh_domain()))
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if "not allowed" in done.stderr:
+        pytest.skip("this user may not use real-time priorities")
+    assert done.returncode == 0, done.stderr
+    caller_fifo, threads_above, n_threads = done.stdout.split()
+    assert caller_fifo == "True" and threads_above == "True" and int(n_threads) > 0
+
+
+def test_a_priority_the_system_refuses_is_a_clear_error(monkeypatch):
+    def refuse(*_):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    with pytest.raises(RealtimePriorityError, match=r"run as root, or allow it .* priority 0"):
+        set_realtime_priority(50)
+    with pytest.raises(RealtimePriorityError, match=r"1 to 99 .* not 100"):
+        set_realtime_priority(100)
+    with pytest.raises(RealtimePriorityError, match=r"1 to 98 .* not 99"):
+        Node(fresh_domain(), priority=99)

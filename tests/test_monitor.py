@@ -44,6 +44,7 @@ from prcontact.monitor.monitor import FAULTS, ContactMonitor, MonitorReason
 from prcontact.monitor.networks import load_model
 from prcontact.monitor.replay import (
     DECISION_COLUMNS,
+    DecisionLog,
     JointMapping,
     mcap_measurements,
     parquet_measurements,
@@ -213,6 +214,25 @@ def test_replaying_a_simulated_log_gives_the_same_decisions(sets, models, clampi
     assert len(replayed["t"]) == len(recorded)
     for column in ("action", "reason", "chain", "p_clamping", "evidence", "F_ext_hat_x"):
         np.testing.assert_array_equal(replayed[column], recorded[column], err_msg=column)
+
+
+def test_a_decision_log_in_blocks_keeps_every_row_as_recorded(sets, models, clamping_log):
+    """A live session's log grows by blocks (no tick copies the rows before it): in blocks
+    of 7 rows, every column is that of a log of one block."""
+    path, _ = clamping_log
+    monitor = monitor_for(sets, models, EAGER)
+    measurements = list(parquet_measurements(path))
+    one, blocks = DecisionLog(len(measurements)), DecisionLog(7)
+    for m in measurements:
+        d = monitor.step(m)
+        one.record(d)
+        blocks.record(d)
+    expected, got = one.columns(), blocks.columns()
+    assert blocks.n == len(measurements) > 7 * 100
+    assert (expected["action"] != 0).any()
+    assert set(got) == set(expected)
+    for column, values in expected.items():
+        np.testing.assert_array_equal(got[column], values, err_msg=column)
 
 
 IMU_COLUMNS = ["imu_a_x", "imu_a_y", "imu_omega"]

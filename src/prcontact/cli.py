@@ -551,6 +551,16 @@ DdsConfigOption = Annotated[
     Path | None,
     typer.Option(help="Cyclone DDS configuration file (default: this machine's loopback only)."),
 ]
+PriorityOption = Annotated[
+    int,
+    typer.Option(
+        min=0,
+        max=98,
+        help="Real-time priority (Linux SCHED_FIFO, 1-98; its DDS threads one above): the "
+        "machine's other work no longer delays the loop; needs root or an rtprio limit. "
+        "0: ordinary scheduling.",
+    ),
+]
 
 
 @monitor_app.command("live")
@@ -575,6 +585,7 @@ def monitor_live(
     ),
     domain: DomainOption = 0,
     dds_config: DdsConfigOption = None,
+    priority: PriorityOption = 0,
     topic: TopicOption = "/joint_states",
     active_joints: ActiveJointsOption = "qa_1,qa_2,qa_3",
     passive_joints: PassiveJointsOption = "qp_1,qp_2,qp_3",
@@ -620,7 +631,7 @@ def monitor_live(
         robot_stack = scenario_stack(load_scenario(scenario)[0], params, load_bench(bench))
     stack_config = robot_stack.config if robot_stack is not None else load_stack(stack)
     monitor = ContactMonitor.from_files(params, stack_config, models, monitor_config, robot_stack)
-    node = Node(domain, dds_config)
+    node = Node(domain, dds_config, priority)
     gap = max_gap_ms / 1e3 if max_gap_ms > 0 else None
     live = LiveMonitor(monitor, node, mapping, gap, record)
     typer.echo(f"monitor live on DDS domain {domain}: {topic} -> /joint_commands", err=True)
@@ -663,6 +674,7 @@ def bench_serve(
     ] = False,
     domain: DomainOption = 0,
     dds_config: DdsConfigOption = None,
+    priority: PriorityOption = 0,
     ticks: Annotated[int | None, typer.Option(help="Ticks to run (default: the scenario's).")] = (
         None
     ),
@@ -681,7 +693,7 @@ def bench_serve(
 
     sets = _bench_sets(robot)
     loop = ClosedLoop(load_scenario(scenario)[0], sets["model"], sets["plant"], load_bench(bench))
-    server = BenchServer(loop, Node(domain, dds_config), paced=paced, wait=wait)
+    server = BenchServer(loop, Node(domain, dds_config, priority), paced=paced, wait=wait)
     mode = "paced" if paced else "lockstep"
     typer.echo(f"bench serve ({mode}) on DDS domain {domain}: waiting for a monitor", err=True)
     server.wait_for_monitor(wait)

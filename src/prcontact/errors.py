@@ -103,3 +103,7 @@ class ServeError(PrcontactError):
 
 class UnknownFamilyError(ConfigError):
     """A name that is no policy family's."""
+
+
+class RealtimePriorityError(PrcontactError):
+    """The system does not allow the real-time scheduling asked for."""

@@ -110,7 +110,10 @@ def held_out_units(
     configurations = data["configuration"].to_numpy()
     by_blocks = 0 < config.cv_blocks < data["configuration"].nunique()
     if by_blocks:  # held-out blocks of nearby configurations
-        units = SpatialBlocks(config.cv_blocks, robot).blocks(data, configurations)
+        # one seed for every training draw (whose random_state differs): the draws then
+        # differ in their training only, on the same held-out units
+        blocks = SpatialBlocks(config.cv_blocks, robot, random_state=0)
+        units = blocks.blocks(data, configurations)
     else:
         units = data["configuration"].astype(str).to_numpy()
     data = data.assign(**{UNIT: units})

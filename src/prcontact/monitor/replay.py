@@ -115,13 +115,22 @@ class DecisionLog:
     Parameters
     ----------
     n : int
-        Ticks to hold (grows if more come).
+        Ticks to hold; more come in further blocks of as many rows (a live session of
+        unknown length), so that no tick copies what is already recorded.
     """
 
-    def __init__(self, n: int = 1024) -> None:
-        self._values = np.full((max(n, 1), len(DECISION_COLUMNS)), np.nan)
+    def __init__(self, n: int = 4096) -> None:
+        self._block = max(n, 1)
+        self._blocks = [self._new_block()]
+        self._values = self._blocks[0]  # the block being filled
+        self._row = 0  # the next row of it
         self._details: dict[int, str] = {}
         self.n = 0
+
+    def _new_block(self) -> np.ndarray:
+        # not filled: each record writes its whole row, and the memory behind an unwritten
+        # array is mapped page by page as the rows come, not all in one tick
+        return np.empty((self._block, len(DECISION_COLUMNS)))
 
     def record(self, d: Decision) -> None:
         """Append one decision.
@@ -131,9 +140,12 @@ class DecisionLog:
         d : Decision
             The monitor's decision of this tick.
         """
-        if self.n == len(self._values):
-            self._values = np.vstack([self._values, np.full_like(self._values, np.nan)])
-        row = self._values[self.n]
+        if self._row == self._block:
+            self._values = self._new_block()
+            self._blocks.append(self._values)
+            self._row = 0
+        row = self._values[self._row]
+        self._row += 1
         row[:12] = (
             d.t,
             int(d.action),
@@ -160,7 +172,7 @@ class DecisionLog:
             :data:`DECISION_COLUMNS`, with ``action`` and ``reason`` also by name
             (``action_name``, ``reason_name``) and a fault's ``detail``.
         """
-        values = self._values[: self.n]
+        values = np.concatenate(self._blocks)[: self.n]
         out = {c: values[:, j].copy() for j, c in enumerate(DECISION_COLUMNS)}
         for column in ("action", "reason", "chain", "contact_type"):
             out[column] = out[column].astype(np.int64)

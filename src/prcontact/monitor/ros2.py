@@ -18,6 +18,7 @@ machine (127.0.0.1, multicast off, the peers listed); a robot's network needs it
 """
 
 # no postponed annotations: the binding resolves the fields' types when the class is made
+import os
 import struct
 import typing
 from dataclasses import dataclass, field
@@ -30,6 +31,8 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
+
+from prcontact.errors import RealtimePriorityError
 
 LOOPBACK_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "dds_loopback.xml"
 """A Cyclone DDS configuration (a ``CYCLONEDDS_URI``) for this machine only: the loopback
@@ -397,6 +400,37 @@ def dds_topic(name: str) -> str:
     return "rt/" + name.lstrip("/")
 
 
+def set_realtime_priority(priority: int) -> None:
+    """Schedule the calling thread first-in first-out at a real-time priority (Linux's
+    ``SCHED_FIFO``), or back as an ordinary thread with 0.
+
+    A thread so scheduled runs whenever it is ready, before every ordinary one: the other
+    work of the machine no longer delays a 1 kHz loop (only the kernel and threads of a
+    higher priority do). The threads it starts inherit the priority.
+
+    Parameters
+    ----------
+    priority : int
+        1 (lowest) to 99; 0 for ordinary scheduling.
+
+    Raises
+    ------
+    RealtimePriorityError
+        Where the system does not allow it, naming what to change.
+    """
+    if not 0 <= priority <= 99:
+        raise RealtimePriorityError(f"a real-time priority is 1 to 99 (0: none), not {priority}")
+    policy = os.SCHED_FIFO if priority else os.SCHED_OTHER
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except PermissionError as e:
+        raise RealtimePriorityError(
+            f"real-time priority {priority} is not allowed for this user ({e.strerror}): "
+            "run as root, or allow it (an rtprio limit in /etc/security/limits.conf, or "
+            "CAP_SYS_NICE), or use priority 0"
+        ) from None
+
+
 class Node:
     """A DDS participant with ROS 2-named topics, all of :data:`QOS`.
 
@@ -406,15 +440,32 @@ class Node:
         The DDS domain (ROS 2's ``ROS_DOMAIN_ID``).
     config : str or Path, optional
         A Cyclone DDS configuration file (default :data:`LOOPBACK_CONFIG`).
+    priority : int
+        0: ordinary scheduling. Else the real-time priority (1-98,
+        :func:`set_realtime_priority`) of the calling thread from now on, and one above
+        it for the threads of Cyclone DDS that receive and send the samples (started
+        with the domain): a sample that arrives is delivered at once, even while the
+        calling thread runs.
     """
 
-    def __init__(self, domain: int = 0, config: str | Path | None = None) -> None:
+    def __init__(
+        self, domain: int = 0, config: str | Path | None = None, priority: int = 0
+    ) -> None:
         path = Path(config or LOOPBACK_CONFIG)
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no Cyclone DDS configuration file")
+        if priority:
+            if priority > 98:
+                raise RealtimePriorityError(
+                    f"a node's real-time priority is 1 to 98 (its DDS threads run one "
+                    f"above), not {priority}"
+                )
+            set_realtime_priority(priority + 1)  # what the domain's threads inherit
         # the domain holds the configuration; the participant joins it
         self.domain = Domain(domain, path.resolve().as_uri())
         self.participant = DomainParticipant(domain)
+        if priority:
+            set_realtime_priority(priority)
         self._topics: dict[str, Topic] = {}
 
     def _topic(self, name: str, cls) -> Topic:

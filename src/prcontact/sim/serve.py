@@ -153,7 +153,7 @@ class BenchServer:
         for k in range(n):
             paced = self.paced and start is not None
             if paced:
-                _sleep_until(start + k * self.period)
+                sleep_until(start + k * self.period)
             m = plant.measure()
             stamp = round(m.t * 1e9)
             sent = self._publish(m, stamp)
@@ -215,7 +215,7 @@ class BenchServer:
                     return np.array(sample.effort[:3], dtype=float), time.monotonic_ns()
 
 
-def _sleep_until(t: int) -> None:
+def sleep_until(t: int) -> None:
     """Sleep to shortly before ``t`` (monotonic ns), then spin to it."""
     ahead = t - time.monotonic_ns() - SPIN
     if ahead > 0:
