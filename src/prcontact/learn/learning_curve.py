@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 from sklearn.pipeline import Pipeline
 
+from prcontact.data.predictions import SOURCES
 from prcontact.learn.blocks import SpatialBlocks
 from prcontact.learn.predictions import PredictionFits, chain_probabilities, prediction_frame
 from prcontact.learn.search import Fit
@@ -17,8 +18,9 @@ from prcontact.learn.training import network_fit
 from prcontact.learn.units import UNIT
 from prcontact.robot.parameters import RobotParameters
 
-CURVE_PROBABILITY = "p_clamping_time_course"
-"""The network of the learning curve: its column in the predictions."""
+CURVE_PROBABILITY = SOURCES["time_course"].column
+"""The network of the learning curve (the time-course network): its column in the
+predictions, as the curve's family reads it (:mod:`prcontact.safety.learning_curve`)."""
 
 
 @dataclass(frozen=True)
