@@ -216,7 +216,14 @@ class BenchServer:
 
 
 def sleep_until(t: int) -> None:
-    """Sleep to shortly before ``t`` (monotonic ns), then spin to it."""
+    """Sleep to shortly before ``t`` (``SPIN`` ahead), then spin to it: the paced
+    loop's wake-up, on time to a few microseconds where the system wakes it on time.
+
+    Parameters
+    ----------
+    t : int
+        The instant (``time.monotonic_ns``).
+    """
     ahead = t - time.monotonic_ns() - SPIN
     if ahead > 0:
         time.sleep(ahead * 1e-9)
