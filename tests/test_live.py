@@ -25,7 +25,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from prcontact.cli import main
 from prcontact.control.reactions import Action
-from prcontact.errors import RealtimePriorityError, ServeError
+from prcontact.errors import ConfigError, RealtimePriorityError, ServeError
 from prcontact.monitor.live import LiveMonitor
 from prcontact.monitor.monitor import MonitorReason
 from prcontact.monitor.replay import DECISION_COLUMNS, measurements, replay, same_decisions
@@ -344,3 +344,16 @@ def test_a_priority_the_system_refuses_is_a_clear_error(monkeypatch):
         set_realtime_priority(100)
     with pytest.raises(RealtimePriorityError, match=r"1 to 98 .* not 99"):
         Node(fresh_domain(), priority=99)
+
+
+def test_a_missing_or_broken_dds_configuration_is_named(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="no such Cyclone DDS configuration file"):
+        Node(fresh_domain(), tmp_path / "none.xml")
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<CycloneDDS><Domain><General><NoSuchElement/></General></Domain>")
+    with pytest.raises(ConfigError, match=r"broken\.xml: Cyclone DDS cannot open domain"):
+        Node(fresh_domain(), broken)
+    scenario = str(SCENARIOS / "platform_collision.toml")
+    assert main(["bench", "serve", scenario, "--dds-config", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("prcontact: error: ") and err.count("\n") == 1 and "broken.xml" in err

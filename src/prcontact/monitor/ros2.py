@@ -24,6 +24,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cyclonedds.core import DDSException
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int8, int32, sequence, uint8, uint32
@@ -32,7 +33,7 @@ from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
-from prcontact.errors import RealtimePriorityError
+from prcontact.errors import ConfigError, RealtimePriorityError
 
 LOOPBACK_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "dds_loopback.xml"
 """A Cyclone DDS configuration (a ``CYCLONEDDS_URI``) for this machine only: the loopback
@@ -453,7 +454,10 @@ class Node:
     ) -> None:
         path = Path(config or LOOPBACK_CONFIG)
         if not path.is_file():
-            raise FileNotFoundError(f"{path}: no Cyclone DDS configuration file")
+            raise ConfigError(
+                f"{path}: no such Cyclone DDS configuration file (give an XML file, as "
+                "configs/dds_loopback.xml)"
+            )
         if priority:
             if priority > 98:
                 raise RealtimePriorityError(
@@ -462,8 +466,16 @@ class Node:
                 )
             set_realtime_priority(priority + 1)  # what the domain's threads inherit
         # the domain holds the configuration; the participant joins it
-        self.domain = Domain(domain, path.resolve().as_uri())
-        self.participant = DomainParticipant(domain)
+        try:
+            self.domain = Domain(domain, path.resolve().as_uri())
+            self.participant = DomainParticipant(domain)
+        except DDSException as e:
+            if priority:
+                set_realtime_priority(0)
+            raise ConfigError(
+                f"{path}: Cyclone DDS cannot open domain {domain} with this configuration "
+                f"({e}); check its XML against configs/dds_loopback.xml"
+            ) from None
         if priority:
             set_realtime_priority(priority)
         self._topics: dict[str, Topic] = {}
