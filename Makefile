@@ -54,9 +54,9 @@ analyses: $(VENV)/.installed $(VENV)/.kernels
 	$(BIN)/prcontact reproduce --analyses
 
 # the tests in TEST_WORKERS processes, each file's in one (its fixtures built once), the
-# tests of the quick reproduction in one (tests/conftest.py)
+# tests of the quick reproduction in one and first, the longest (tests/conftest.py)
 TEST_WORKERS ?= 2
-PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
+PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test: $(VENV)/.installed-dev $(VENV)/.kernels lint
 	$(PYTEST)

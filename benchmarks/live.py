@@ -55,6 +55,13 @@ def timer_floor(ticks: int, priority: int) -> str:
     )
 
 
+def start_monitor(core: int | None) -> None:
+    """The monitor process's start: ordinary scheduling, pinned to ``core`` if given."""
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    if core is not None:
+        os.sched_setaffinity(0, {core})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", nargs="?", default="results/models")
@@ -107,8 +114,9 @@ def main() -> None:
             ],
             stdout=subprocess.PIPE,
             text=True,
+            # ordinary scheduling until its own --priority (not this thread's, inherited);
             # pinned from its start, so the DDS threads it makes stay on its core too
-            preexec_fn=(lambda: os.sched_setaffinity(0, {cores[-1]})) if args.pin else None,
+            preexec_fn=lambda: start_monitor(cores[-1] if args.pin else None),
         )
         if args.pin:
             os.sched_setaffinity(0, {cores[0]})

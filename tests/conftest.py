@@ -116,19 +116,22 @@ QUICK = "quick_results"
 
 
 def _group(item) -> str:
-    marker = item.get_closest_marker("xdist_group")
-    if marker is not None:
-        return marker.args[0] if marker.args else marker.kwargs["name"]
-    return QUICK if QUICK in item.fixturenames else item.path.name
+    marks = [
+        m.args[0] if m.args else m.kwargs.get("name", "default")
+        for m in item.iter_markers("xdist_group")
+    ]
+    if marks:
+        return "_".join(marks)  # as pytest-xdist joins them
+    return QUICK if QUICK in item.fixturenames else item.nodeid.partition("::")[0]
 
 
 def pytest_collection_modifyitems(items):
-    """Under ``pytest -n N --dist loadgroup`` (make test): the tests that read the quick
-    reproduction (its fixture, or the group named after it) run in one process, so it is
-    made once, and first, being the longest; every other file's tests run in one process,
-    so its module fixtures are built once."""
+    """Under ``pytest -n N --dist loadgroup --no-loadscope-reorder`` (make test): the tests
+    that read the quick reproduction (its fixture, or the group named after it) run in one
+    process, so it is made once, and first, being the longest; every other file's tests run
+    in one process, so its module fixtures are built once."""
     for item in items:
-        if item.get_closest_marker("xdist_group") is None:
+        if next(item.iter_markers("xdist_group"), None) is None:
             item.add_marker(pytest.mark.xdist_group(_group(item)))
     items.sort(key=lambda item: _group(item) != QUICK)
 

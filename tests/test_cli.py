@@ -214,6 +214,22 @@ def test_an_output_directory_that_cannot_be_one_is_refused_before_any_work(
     assert not list(work.iterdir())
 
 
+def test_an_output_directory_this_user_may_not_reach_is_refused(tmp_path, capsys, monkeypatch):
+    closed = tmp_path / "closed"
+    exists = Path.exists
+
+    def no_entry(path):
+        if path == closed / "out":
+            raise PermissionError(13, "Permission denied")
+        return exists(path)
+
+    monkeypatch.setattr(Path, "exists", no_entry)
+    assert main(["train", "--out", str(closed / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("prcontact: error: ") and err.count("\n") == 1
+    assert "Permission denied" in err and str(closed) in err
+
+
 def test_bad_config_file_names_the_key(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(IMES_TOML.read_text().replace("l2 = 0.62002", "l2 = 'long'"))

@@ -357,3 +357,22 @@ def test_a_missing_or_broken_dds_configuration_is_named(tmp_path, capsys):
     assert main(["bench", "serve", scenario, "--dds-config", str(broken)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("prcontact: error: ") and err.count("\n") == 1 and "broken.xml" in err
+
+
+def test_a_node_that_cannot_open_its_domain_gives_back_the_callers_scheduling():
+    code = """
+import os
+import prcontact.monitor.ros2 as ros2
+def refuse(*_):
+    raise KeyboardInterrupt
+ros2.Domain = refuse
+try:
+    ros2.Node(0, priority=20)
+except KeyboardInterrupt:
+    print(os.sched_getscheduler(0) == os.SCHED_OTHER)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if "not allowed" in done.stderr:
+        pytest.skip("this user may not use real-time priorities")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "True"

@@ -110,11 +110,15 @@ def output_directory(path: Path | None) -> Path | None:
     if path is None:
         return path
     for where in (path, *path.parents):
-        if where.exists():
-            if not where.is_dir():
-                what = "is a file" if where == path else f"lies under the file {where}"
-                raise typer.BadParameter(f"{path} {what}: give a directory")
-            break
+        try:
+            if not where.exists():
+                continue
+        except OSError as e:  # a directory on the way this user may not enter
+            raise typer.BadParameter(f"{path}: {e.strerror} at {where}") from None
+        if not where.is_dir():
+            what = "is a file" if where == path else f"lies under the file {where}"
+            raise typer.BadParameter(f"{path} {what}: give a directory")
+        break
     return path
 
 

@@ -145,7 +145,6 @@ class DecisionLog:
             self._blocks.append(self._values)
             self._row = 0
         row = self._values[self._row]
-        self._row += 1
         row[:12] = (
             d.t,
             int(d.action),
@@ -161,6 +160,7 @@ class DecisionLog:
         row[12:15], row[15:18], row[18:21], row[21:24] = d.setpoint, d.F_ext_hat, d.x_hat, d.tau_a
         if d.detail:
             self._details[self.n] = d.detail
+        self._row += 1  # only a row written in full counts
         self.n += 1
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -172,7 +172,7 @@ class DecisionLog:
             :data:`DECISION_COLUMNS`, with ``action`` and ``reason`` also by name
             (``action_name``, ``reason_name``) and a fault's ``detail``.
         """
-        values = np.concatenate(self._blocks)[: self.n]
+        values = np.concatenate([*self._blocks[:-1], self._values[: self._row]])
         out = {c: values[:, j].copy() for j, c in enumerate(DECISION_COLUMNS)}
         for column in ("action", "reason", "chain", "contact_type"):
             out[column] = out[column].astype(np.int64)

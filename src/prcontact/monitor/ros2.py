@@ -459,23 +459,31 @@ class Node:
                 "configs/dds_loopback.xml)"
             )
         if priority:
-            if priority > 98:
+            if not 0 < priority <= 98:
                 raise RealtimePriorityError(
                     f"a node's real-time priority is 1 to 98 (its DDS threads run one "
                     f"above), not {priority}"
                 )
-            set_realtime_priority(priority + 1)  # what the domain's threads inherit
-        # the domain holds the configuration; the participant joins it
+            before = os.sched_getscheduler(0), os.sched_getparam(0)
+            try:
+                set_realtime_priority(priority + 1)  # what the domain's threads inherit
+            except RealtimePriorityError as e:
+                raise RealtimePriorityError(
+                    f"priority {priority} runs the DDS threads at {priority + 1}: {e}"
+                ) from None
         try:
+            # the domain holds the configuration; the participant joins it
             self.domain = Domain(domain, path.resolve().as_uri())
             self.participant = DomainParticipant(domain)
-        except DDSException as e:
-            if priority:
-                set_realtime_priority(0)
-            raise ConfigError(
-                f"{path}: Cyclone DDS cannot open domain {domain} with this configuration "
-                f"({e}); check its XML against configs/dds_loopback.xml"
-            ) from None
+        except BaseException as e:
+            if priority:  # the caller's scheduling as it was
+                os.sched_setscheduler(0, *before)
+            if isinstance(e, DDSException):
+                raise ConfigError(
+                    f"{path}: Cyclone DDS cannot open domain {domain} with this "
+                    f"configuration ({e}); check its XML against configs/dds_loopback.xml"
+                ) from None
+            raise
         if priority:
             set_realtime_priority(priority)
         self._topics: dict[str, Topic] = {}
