@@ -143,6 +143,15 @@ monitor_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 bench_app.callback(invoke_without_command=True)(_show_help_without_subcommand)
 
 
+# the options several commands share, declared once
+ScenarioArgument = Annotated[
+    Path, typer.Argument(help="Scenario file (TOML), see configs/scenarios/.")
+]
+BenchRobotOption = Annotated[Path, typer.Option(help="Robot file with model and plant sets.")]
+ModelRobotOption = Annotated[Path, typer.Option(help="Robot file (its model set is used).")]
+BenchOption = Annotated[Path, typer.Option(help="Bench and stack configuration.")]
+StackOption = Annotated[Path, typer.Option(help="The stack's settings.")]
+ModelsOption = Annotated[Path, typer.Option(help="Models directory (prcontact train --out).")]
 ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parameter file (TOML).")]
 
 
@@ -207,6 +216,23 @@ DrawsOption = Annotated[
 ]
 
 
+def check_n_jobs(n_jobs: int) -> None:
+    """Check ``--n-jobs``.
+
+    Parameters
+    ----------
+    n_jobs : int
+        Worker processes.
+
+    Raises
+    ------
+    ConfigError
+        Unless it is >= 1 or -1 (all cores).
+    """
+    if n_jobs == 0 or n_jobs < -1:
+        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
+
+
 def training_config(
     grid: str, n_jobs: int, scheduler: str | None, cv_blocks: int, draws: int = 1
 ) -> TrainingConfig:
@@ -239,8 +265,7 @@ def training_config(
 
     if grid not in GRIDS:
         raise ConfigError(f"unknown grid '{grid}'; choose one of: {', '.join(GRIDS)}")
-    if n_jobs == 0 or n_jobs < -1:
-        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
+    check_n_jobs(n_jobs)
     if cv_blocks < 0 or cv_blocks == 1:
         raise ConfigError(
             f"--cv-blocks must be 0 (one fold per configuration) or >= 2, got {cv_blocks}"

@@ -17,30 +17,29 @@ from prcontact.cli.base import (
     DEFAULT_MONITOR,
     DEFAULT_ROBOT,
     DEFAULT_SCENARIO,
+    BenchOption,
+    BenchRobotOption,
     DataOption,
     DdsConfigOption,
     DomainOption,
     MonitorConfigOption,
     PriorityOption,
+    ScenarioArgument,
     app,
     bench_app,
     bench_sets,
+    check_n_jobs,
     output_directory,
 )
-from prcontact.errors import ConfigError
 from prcontact.pipeline.scenarios import simulate_and_write
 from prcontact.robot import load_robot_sets
 
 
 @app.command("simulate-one")
 def simulate_one(
-    scenario: Annotated[
-        Path, typer.Argument(help="Scenario file (TOML), see configs/scenarios/.")
-    ] = DEFAULT_SCENARIO,
-    robot: Annotated[Path, typer.Option(help="Robot file with model and plant sets.")] = (
-        DEFAULT_ROBOT
-    ),
-    bench: Annotated[Path, typer.Option(help="Bench and stack configuration.")] = DEFAULT_BENCH,
+    scenario: ScenarioArgument = DEFAULT_SCENARIO,
+    robot: BenchRobotOption = (DEFAULT_ROBOT),
+    bench: BenchOption = DEFAULT_BENCH,
     out: Annotated[Path, typer.Option(callback=output_directory, help="Output directory.")] = Path(
         "results/one"
     ),
@@ -173,8 +172,7 @@ def simulate(
     --monitor, a closed-loop test of the contact monitor."""
     from prcontact.pipeline.campaign import simulate_campaign
 
-    if n_jobs == 0 or n_jobs < -1:
-        raise ConfigError(f"--n-jobs must be >= 1 or -1 (all cores), got {n_jobs}")
+    check_n_jobs(n_jobs)
     result = simulate_campaign(config, out, monitor, monitor_config, n_jobs, scheduler, quick)
     timing = result.manifest["timing"]
     tables = result.manifest["tables"]
@@ -194,13 +192,9 @@ def simulate(
 
 @bench_app.command("serve")
 def bench_serve(
-    scenario: Annotated[
-        Path, typer.Argument(help="Scenario file (TOML), see configs/scenarios/.")
-    ] = DEFAULT_SCENARIO,
-    robot: Annotated[Path, typer.Option(help="Robot file with model and plant sets.")] = (
-        DEFAULT_ROBOT
-    ),
-    bench: Annotated[Path, typer.Option(help="Bench and stack configuration.")] = DEFAULT_BENCH,
+    scenario: ScenarioArgument = DEFAULT_SCENARIO,
+    robot: BenchRobotOption = (DEFAULT_ROBOT),
+    bench: BenchOption = DEFAULT_BENCH,
     paced: Annotated[
         bool,
         typer.Option(

@@ -16,6 +16,7 @@ from prcontact.cli.base import (
     DataOption,
     DrawsOption,
     GridOption,
+    ModelRobotOption,
     app,
     output_directory,
     training_config,
@@ -27,9 +28,7 @@ from prcontact.robot import load_robot, load_robot_sets
 @app.command()
 def train(
     data: DataOption = Path("results/campaign"),
-    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
-        DEFAULT_ROBOT
-    ),
+    robot: ModelRobotOption = (DEFAULT_ROBOT),
     out: Annotated[
         Path, typer.Option(callback=output_directory, help="Directory for the model files.")
     ] = Path("results/models"),
@@ -50,9 +49,7 @@ def train(
 @app.command()
 def evaluate(
     data: DataOption = Path("results/campaign"),
-    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
-        DEFAULT_ROBOT
-    ),
+    robot: ModelRobotOption = (DEFAULT_ROBOT),
     bench: Annotated[Path, typer.Option(help="Bench file (the stack's reactions).")] = (
         DEFAULT_BENCH
     ),

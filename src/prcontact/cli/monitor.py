@@ -18,8 +18,11 @@ from prcontact.cli.base import (
     DdsConfigOption,
     DomainOption,
     ImuTopicOption,
+    ModelRobotOption,
+    ModelsOption,
     PassiveJointsOption,
     PriorityOption,
+    StackOption,
     TopicOption,
     joint_mapping,
     monitor_app,
@@ -30,14 +33,10 @@ from prcontact.robot import load_robot
 
 @monitor_app.command("live")
 def monitor_live(
-    models: Annotated[Path, typer.Option(help="Models directory (prcontact train --out).")] = (
-        Path("results/models")
-    ),
+    models: ModelsOption = (Path("results/models")),
     config: Annotated[Path, typer.Option(help="Monitor configuration.")] = DEFAULT_MONITOR,
-    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
-        DEFAULT_ROBOT
-    ),
-    stack: Annotated[Path, typer.Option(help="The stack's settings.")] = DEFAULT_STACK,
+    robot: ModelRobotOption = (DEFAULT_ROBOT),
+    stack: StackOption = DEFAULT_STACK,
     scenario: Annotated[
         Path | None,
         typer.Option(
@@ -123,14 +122,10 @@ def monitor_live(
 @monitor_app.command("replay")
 def monitor_replay(
     log: Annotated[Path, typer.Argument(help="A 1 kHz log (.parquet) or a ROS 2 bag (.mcap).")],
-    models: Annotated[Path, typer.Option(help="Models directory (prcontact train --out).")] = (
-        Path("results/models")
-    ),
+    models: ModelsOption = (Path("results/models")),
     config: Annotated[Path, typer.Option(help="Monitor configuration.")] = DEFAULT_MONITOR,
-    robot: Annotated[Path, typer.Option(help="Robot file (its model set is used).")] = (
-        DEFAULT_ROBOT
-    ),
-    stack: Annotated[Path, typer.Option(help="The stack's settings.")] = DEFAULT_STACK,
+    robot: ModelRobotOption = (DEFAULT_ROBOT),
+    stack: StackOption = DEFAULT_STACK,
     out: Annotated[Path, typer.Option(callback=output_directory, help="Output directory.")] = Path(
         "results/replay"
     ),

@@ -14,6 +14,7 @@ from prcontact.cli.base import (
     DEFAULT_MONITOR,
     DEFAULT_ROBOT,
     DEFAULT_SCENARIO,
+    BenchOption,
     ConfigOption,
     CvBlocksOption,
     DrawsOption,
@@ -27,7 +28,7 @@ from prcontact.cli.base import (
 @app.command()
 def reproduce(
     config: ConfigOption = DEFAULT_ROBOT,
-    bench: Annotated[Path, typer.Option(help="Bench and stack configuration.")] = DEFAULT_BENCH,
+    bench: BenchOption = DEFAULT_BENCH,
     scenarios: Annotated[
         Path, typer.Option(help="Directory of scenario files to run on the bench.")
     ] = DEFAULT_SCENARIO.parent,
