@@ -152,6 +152,8 @@ ModelRobotOption = Annotated[Path, typer.Option(help="Robot file (its model set 
 BenchOption = Annotated[Path, typer.Option(help="Bench and stack configuration.")]
 StackOption = Annotated[Path, typer.Option(help="The stack's settings.")]
 ModelsOption = Annotated[Path, typer.Option(help="Models directory (prcontact train --out).")]
+FitsOption = Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")]
+SchedulerOption = Annotated[str | None, typer.Option(help="Dask scheduler address.")]
 ConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Robot parameter file (TOML).")]
 
 

@@ -38,7 +38,7 @@ from prcontact.robot import load_robot_sets
 @app.command("simulate-one")
 def simulate_one(
     scenario: ScenarioArgument = DEFAULT_SCENARIO,
-    robot: BenchRobotOption = (DEFAULT_ROBOT),
+    robot: BenchRobotOption = DEFAULT_ROBOT,
     bench: BenchOption = DEFAULT_BENCH,
     out: Annotated[Path, typer.Option(callback=output_directory, help="Output directory.")] = Path(
         "results/one"
@@ -193,7 +193,7 @@ def simulate(
 @bench_app.command("serve")
 def bench_serve(
     scenario: ScenarioArgument = DEFAULT_SCENARIO,
-    robot: BenchRobotOption = (DEFAULT_ROBOT),
+    robot: BenchRobotOption = DEFAULT_ROBOT,
     bench: BenchOption = DEFAULT_BENCH,
     paced: Annotated[
         bool,

@@ -15,8 +15,10 @@ from prcontact.cli.base import (
     CvBlocksOption,
     DataOption,
     DrawsOption,
+    FitsOption,
     GridOption,
     ModelRobotOption,
+    SchedulerOption,
     app,
     output_directory,
     training_config,
@@ -28,13 +30,13 @@ from prcontact.robot import load_robot, load_robot_sets
 @app.command()
 def train(
     data: DataOption = Path("results/campaign"),
-    robot: ModelRobotOption = (DEFAULT_ROBOT),
+    robot: ModelRobotOption = DEFAULT_ROBOT,
     out: Annotated[
         Path, typer.Option(callback=output_directory, help="Directory for the model files.")
     ] = Path("results/models"),
     grid: GridOption = "small",
-    n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
-    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
+    n_jobs: FitsOption = -1,
+    scheduler: SchedulerOption = None,
     cv_blocks: CvBlocksOption = 4,
     draws: DrawsOption = 1,
 ) -> None:
@@ -49,7 +51,7 @@ def train(
 @app.command()
 def evaluate(
     data: DataOption = Path("results/campaign"),
-    robot: ModelRobotOption = (DEFAULT_ROBOT),
+    robot: ModelRobotOption = DEFAULT_ROBOT,
     bench: Annotated[Path, typer.Option(help="Bench file (the stack's reactions).")] = (
         DEFAULT_BENCH
     ),
@@ -57,8 +59,8 @@ def evaluate(
         Path, typer.Option(callback=output_directory, help="Directory for the evaluation.")
     ] = Path("results/evaluation"),
     grid: GridOption = "small",
-    n_jobs: Annotated[int, typer.Option(help="Parallel fits; -1 for all cores.")] = -1,
-    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
+    n_jobs: FitsOption = -1,
+    scheduler: SchedulerOption = None,
     n_boot: Annotated[int, typer.Option(help="Bootstrap resamples of events.")] = 200,
     cv_blocks: CvBlocksOption = 4,
     models: Annotated[

@@ -35,7 +35,7 @@ from prcontact.robot import load_robot
 def monitor_live(
     models: ModelsOption = (Path("results/models")),
     config: Annotated[Path, typer.Option(help="Monitor configuration.")] = DEFAULT_MONITOR,
-    robot: ModelRobotOption = (DEFAULT_ROBOT),
+    robot: ModelRobotOption = DEFAULT_ROBOT,
     stack: StackOption = DEFAULT_STACK,
     scenario: Annotated[
         Path | None,
@@ -124,7 +124,7 @@ def monitor_replay(
     log: Annotated[Path, typer.Argument(help="A 1 kHz log (.parquet) or a ROS 2 bag (.mcap).")],
     models: ModelsOption = (Path("results/models")),
     config: Annotated[Path, typer.Option(help="Monitor configuration.")] = DEFAULT_MONITOR,
-    robot: ModelRobotOption = (DEFAULT_ROBOT),
+    robot: ModelRobotOption = DEFAULT_ROBOT,
     stack: StackOption = DEFAULT_STACK,
     out: Annotated[Path, typer.Option(callback=output_directory, help="Output directory.")] = Path(
         "results/replay"
